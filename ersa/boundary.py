@@ -21,9 +21,8 @@ import json
 import math
 import os
 import pickle
-import signal
 from collections.abc import Callable, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -39,6 +38,7 @@ from ersa.models.system import build_model
 from ersa.paper import TABLE1  # also re-exported: ersa.boundary.TABLE1
 from ersa.sim.integrators import MAX_STEPS, SimulationSettings, simulate_batch
 from ersa.sim.result import SimulationResult
+from ersa.workers import process_pool, stop_pool
 
 AMPLITUDES = tuple(TABLE1["alpha0"])
 """Default initial rotations α0 [rad]: Table 1's, from 0.2° to 10°."""
@@ -227,27 +227,6 @@ def _number(value: object) -> bool:
         and math.isfinite(value)
 
 
-def _ignore_interrupts() -> None:
-    """In a worker: Ctrl-C goes to the whole process group, but only the main process
-    handles it (and ends the workers); SIGTERM ends a worker at once."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-
-
-def _stop_pool(pool: ProcessPoolExecutor, finished: bool) -> None:
-    """Shut the pool down; when interrupted, terminate its workers rather than wait for
-    their tasks, so that none outlives the main process."""
-    if finished:
-        pool.shutdown()
-        return
-    processes = list(getattr(pool, "_processes", {}).values())  # no public handle to them
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        process.terminate()
-    for process in processes:
-        process.join(5)
-
-
 def flutter_boundary(config: Config, damper: str | Damper | None,
                      alpha0s: Sequence[float] = AMPLITUDES,
                      settings: BoundarySettings | None = None, *,
@@ -308,8 +287,7 @@ def flutter_boundary(config: Config, damper: str | Damper | None,
         record(_amplitude_task(config, damper, groups[0], settings))
     elif groups:
         own = executor is None
-        pool = ProcessPoolExecutor(len(groups), initializer=_ignore_interrupts) if own \
-            else executor
+        pool = process_pool(len(groups)) if own else executor
         finished = False
         try:
             futures = [pool.submit(_amplitude_task, config, damper, g, settings)
@@ -319,7 +297,7 @@ def flutter_boundary(config: Config, damper: str | Damper | None,
             finished = True
         finally:
             if own:
-                _stop_pool(pool, finished)
+                stop_pool(pool, finished)
     damper_name = damper if isinstance(damper, str) else getattr(damper, "name", "none")
     actuator = getattr(config.resolve_damper(damper), "actuator", None)
     return BoundaryResult(tuple(alpha0s), tuple(done[a][0] for a in alpha0s),

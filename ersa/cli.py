@@ -23,7 +23,15 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from ersa.errors import ErsaError, InputError
+from ersa.errors import (
+    ErsaError,
+    InputError,
+    Terminated,
+    clear_interrupt,
+    pending_interrupt,
+    raise_if_interrupted,
+    record_interrupt,
+)
 
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {}
 
@@ -1237,13 +1245,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class Terminated(BaseException):
-    """Raised in the main process by SIGTERM, so that it stops like Ctrl-C does: finished
-    work is kept, temporary files are removed, workers are ended."""
+def _on_signal(signum: int, frame: Any) -> None:
+    """SIGINT and SIGTERM: recorded (a C++ solver may swallow the exception) and raised."""
+    raise record_interrupt(signum)
 
 
-def _on_sigterm(signum: int, frame: Any) -> None:
-    raise Terminated
+_SIGNAL_EXIT = {signal.SIGINT: (130, "interrupted (SIGINT)"),
+                signal.SIGTERM: (143, "terminated (SIGTERM)")}
+
+
+def _interrupted(signum: int) -> int:
+    """The one line and the exit code of a command stopped by ``signum``."""
+    code, what = _SIGNAL_EXIT[signum]
+    print(f"ersa: {what}; finished work is kept", file=sys.stderr)
+    return code
 
 
 def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.ArgumentParser:
@@ -1295,27 +1310,29 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parse_args(parser, argv)
     except SystemExit as exc:  # argparse's usage errors (2) and --help (0)
         return exc.code if isinstance(exc.code, int) else 2
-    previous = None
+    previous = {}
+    clear_interrupt()
     if threading_main():
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+        previous = {n: signal.signal(n, _on_signal) for n in _SIGNAL_EXIT}
     debug = os.environ.get("ERSA_DEBUG", "") not in ("", "0")
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _one_line_warning
             _check_outputs(args)
             code = COMMANDS[args.command](args)
+            raise_if_interrupted()  # a solver swallowed the signal: its result is not used
             sys.stdout.flush()
             return code
     except BrokenPipeError:  # e.g. piped into head: not an error of the user's
         _quiet_stdout()
         return 0
     except KeyboardInterrupt:
-        print("ersa: interrupted (SIGINT); finished work is kept", file=sys.stderr)
-        return 130
+        return _interrupted(signal.SIGINT)
     except Terminated:
-        print("ersa: terminated (SIGTERM); finished work is kept", file=sys.stderr)
-        return 143
+        return _interrupted(signal.SIGTERM)
     except ErsaError as exc:
+        if pending_interrupt() is not None:  # e.g. a solver stopped by the signal
+            return _interrupted(pending_interrupt())
         if debug:
             import traceback
 
@@ -1325,10 +1342,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"ersa: error: {option + ': ' if option else ''}{text}", file=sys.stderr)
         return exc.exit_code
     except OSError as exc:  # e.g. a disk that filled up while writing
+        if pending_interrupt() is not None:
+            return _interrupted(pending_interrupt())
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
         print(f"ersa: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except Exception as exc:  # last resort: one line, exit 1, traceback on request
+        if pending_interrupt() is not None:  # the handler's exception, wrapped by C code
+            return _interrupted(pending_interrupt())
         if debug:
             import traceback
 
@@ -1339,8 +1360,8 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return 1
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def threading_main() -> bool:

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from ersa.errors import ConfigError
+from ersa.errors import ConfigError, Terminated
 from ersa.rfa.approximation import MAX_LAGS, RationalFunctionApproximation
 from ersa.rfa.constraints import FitConstraints
 from ersa.rfa.derivatives import FlutterDerivatives
@@ -317,7 +317,7 @@ class Plugins:
                     del sys.modules[module_name]
                     raise
                 return module
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, Terminated):  # a signal, not the plugin's failure
             raise
         except BaseException as exc:  # SyntaxError, SystemExit, anything the code raises
             detail = " ".join(str(exc).split()) or "no message"

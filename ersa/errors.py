@@ -72,3 +72,44 @@ class SolverError(ErsaError, RuntimeError):
     """A numerical method (optimiser, root search, compiler) failed on valid input."""
 
     exit_code = 1
+
+
+# --------------------------------------------------------------------------- signals
+class Terminated(BaseException):
+    """SIGTERM, raised like Ctrl-C's KeyboardInterrupt so that a command stops cleanly:
+    finished work is kept, temporary files are removed, workers are ended."""
+
+
+_RECEIVED: list[int] = []
+"""The signals (SIGINT, SIGTERM) received since :func:`clear_interrupt`. C++ solvers
+(CasADi's IPOPT, CVODES) catch the exception a signal handler raises and return as if
+stopped by the user, so the signal is recorded too and checked after each solve."""
+
+
+def record_interrupt(signum: int) -> BaseException:
+    """Note signal ``signum`` and return the exception it raises (KeyboardInterrupt for
+    SIGINT, :class:`Terminated` for SIGTERM)."""
+    _RECEIVED.append(signum)
+    return _exception(signum)
+
+
+def _exception(signum: int) -> BaseException:
+    import signal
+
+    return Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def pending_interrupt() -> int | None:
+    """The first signal received since :func:`clear_interrupt`, None if none."""
+    return _RECEIVED[0] if _RECEIVED else None
+
+
+def clear_interrupt() -> None:
+    _RECEIVED.clear()
+
+
+def raise_if_interrupted() -> None:
+    """Raise the pending signal's exception: called after every solve that may have
+    swallowed it, and before an output is written."""
+    if _RECEIVED:
+        raise _exception(_RECEIVED[0])

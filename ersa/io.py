@@ -88,10 +88,14 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
 
         raise ErsaError(f"{path}: is not a regular file; not replaced")
     path.parent.mkdir(parents=True, exist_ok=True)
+    from ersa.errors import raise_if_interrupted
+
+    raise_if_interrupted()  # a signal a solver swallowed: its result is not written
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
+        raise_if_interrupted()
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual mode
         os.replace(tmp, path)
     except BaseException:

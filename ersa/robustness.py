@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
 from dataclasses import dataclass, field, replace
 
 import casadi as ca
@@ -53,6 +53,7 @@ from ersa.models.system import build_model
 from ersa.rfa.approximation import RationalFunctionApproximation
 from ersa.rfa.derivatives import FlutterDerivatives
 from ersa.rfa.notation import SCANLAN_MAP
+from ersa.workers import process_pool, stop_pool
 
 __all__ = ["DERIVATIVES", "METHODS", "PerturbedAero", "RobustnessProblem",
            "RobustnessRequirements", "RobustnessResult",
@@ -645,13 +646,16 @@ def run_samples(problem: RobustnessProblem, coefficients: np.ndarray, *,
     if executor is None and len(chunks) == 1:
         return _sample_task(problem, chunks[0])
     own = executor is None
-    pool = ProcessPoolExecutor(len(chunks)) if own else executor
+    pool = process_pool(len(chunks)) if own else executor
+    finished = False
     try:
         futures = [pool.submit(_sample_task, problem, chunk) for chunk in chunks]
-        return np.concatenate([future.result() for future in futures])
+        samples = np.concatenate([future.result() for future in futures])
+        finished = True
+        return samples
     finally:
-        if own:
-            pool.shutdown(cancel_futures=True)
+        if own:  # on a signal or an error the workers are ended, not waited for
+            stop_pool(pool, finished)
 
 
 # --------------------------------------------------------------------------- result

@@ -20,6 +20,10 @@ import numpy as np
 
 from ersa.errors import ConfigError
 
+MAX_STATIONS = 20_000
+"""Most stations (data rows) of a mode-shape file: far more than a span's integrals need,
+and every spanwise integral and load costs time in proportion to them."""
+
 COMPONENTS = ("h", "alpha", "p")
 """Mode-shape components: vertical h (down) [m], rotation α (nose-up) [rad], lateral p
 (downwind) [m], each per unit modal coordinate."""
@@ -53,9 +57,29 @@ def span_weights(x: np.ndarray) -> np.ndarray:
     from scipy.integrate import simpson  # not at import: ``import ersa`` stays light
 
     x = np.asarray(x, dtype=float)
-    if x.size < 3:
-        return np.array(simpson(np.eye(x.size), x=x, axis=1)) if x.size == 2 else np.zeros(1)
-    return np.asarray(simpson(np.eye(x.size), x=x, axis=1))
+    n = x.size
+    if n < 4:  # one panel (or a trapezoid): the unit vectors directly
+        return np.asarray(simpson(np.eye(n), x=x, axis=1)) if n >= 2 else np.zeros(n)
+    # Simpson's rule is local: the weights of each 3-point panel, summed (O(n), where
+    # the unit vectors of all n stations would take an n x n matrix)
+    odd = n if n % 2 else n - 1
+    index = np.arange(0, odd - 2, 2)[:, None] + np.arange(3)
+    weights = np.zeros(n)
+    np.add.at(weights, index, _panel_weights(x[index]))
+    if n % 2 == 0:  # scipy's correction of the last interval (Cartwright), from its 4 points
+        tail = np.asarray(simpson(np.eye(4), x=x[-4:], axis=1))
+        tail[:3] -= _panel_weights(x[None, -4:-1])[0]
+        weights[-4:] += tail
+    return weights
+
+
+def _panel_weights(panels: np.ndarray) -> np.ndarray:
+    """Simpson weights of 3-point panels, shape (k, 3), by scipy on the unit vectors."""
+    from scipy.integrate import simpson
+
+    k = panels.shape[0]
+    return np.asarray(simpson(np.broadcast_to(np.eye(3), (k, 3, 3)),
+                              x=np.broadcast_to(panels[:, None, :], (k, 3, 3)), axis=-1))
 
 
 @dataclass(frozen=True, eq=False)
@@ -317,15 +341,20 @@ def read_mode_shapes(path: str | Path, span: float, modes: dict[str, tuple[float
     source : str
         The description file, named when a mode of the table is not in the CSV.
     """
+    from ersa.io import read_text  # regular files only, bounded, never blocking
+
     path = str(path)
+    text = read_text(path)
+    if "\x00" in text:
+        raise ConfigError(path, f"row {text[:text.index(chr(0))].count(chr(10)) + 1}",
+                          "holds NUL bytes: not a CSV text file")
     try:
-        with open(path, newline="", encoding="utf-8") as handle:
-            rows = [(i + 1, row) for i, row in enumerate(csv.reader(handle))
-                    if row and not row[0].lstrip().startswith("#")]
-    except OSError as exc:
-        raise ConfigError(path, "", f"cannot read ({exc.strerror})") from None
-    except (UnicodeDecodeError, csv.Error) as exc:
+        rows = [(i + 1, row) for i, row in enumerate(csv.reader(text.splitlines()))
+                if row and not row[0].lstrip().startswith("#")]
+    except csv.Error as exc:
         raise ConfigError(path, "", f"not a CSV text file ({exc})") from None
+    if len(rows) - 1 > MAX_STATIONS:
+        raise ConfigError(path, "", f"{len(rows) - 1} stations; the limit is {MAX_STATIONS}")
     if not rows:
         raise ConfigError(path, "", "is empty: it needs a header x,NAME.h,NAME.alpha,...")
     header_line, header = rows[0]

@@ -49,7 +49,7 @@ from ersa.controllers import GainScheduled
 from ersa.design.h2 import ShapingFilter, Turbulence, fit_shaping_filter
 from ersa.design.model import LinearModel
 from ersa.design.parameters import GainParameters, gain_parameters, linear_combination
-from ersa.errors import ErsaError
+from ersa.errors import ErsaError, raise_if_interrupted
 from ersa.models.coordinates import Coordinates
 from ersa.models.deck import DECK_COORDINATES
 
@@ -413,6 +413,7 @@ class _NLP:
                            {**IPOPT_OPTIONS, "ipopt.max_iter": max_iter})
         solution = solver(x0=ca.DM(self.x0), lbx=ca.DM(self.lbx), ubx=ca.DM(self.ubx),
                           lbg=ca.DM(self.lbg), ubg=ca.DM(self.ubg))
+        raise_if_interrupted()  # IPOPT stops at SIGINT/SIGTERM as if the user asked it to
         return x, solution, solver.stats()["return_status"]
 
 

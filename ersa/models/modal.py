@@ -195,7 +195,23 @@ def _distributed_points(structure: ModalStructure, placement: Placement
 
     x0, x1 = placement.extent or (0.0, structure.span)
     inside = structure.x[(structure.x > x0) & (structure.x < x1)]
+    if inside.size + 2 > MAX_DAMPER_POINTS:  # each point is a device of the model
+        return _resampled(x0, x1)
     x = np.concatenate([[x0], inside, [x1]])
+    return x, span_weights(x)
+
+
+MAX_DAMPER_POINTS = 201
+"""Most quadrature points of a distributed damper: each is a device (with its own input)
+of the model. A file with more stations inside the extent is sampled at this many equally
+spaced points instead (the shapes are splines), which Simpson's rule integrates to far
+better than the file's precision."""
+
+
+def _resampled(x0: float, x1: float) -> tuple[np.ndarray, np.ndarray]:
+    from ersa.structure import span_weights
+
+    x = np.linspace(x0, x1, MAX_DAMPER_POINTS)
     return x, span_weights(x)
 
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ersa.errors import SimulationError
+from ersa.errors import SimulationError, raise_if_interrupted
 from ersa.models.system import BridgeModel
 from ersa.sim.actuated import (
     actuated_step,
@@ -355,6 +355,7 @@ def _run(model: BridgeModel, settings: SimulationSettings, n_steps: int, chunk: 
                 X = np.asarray(fn(x0=states[-1][-1], u=winds[m:2 * m, done:done + steps],
                                   p=speed)["xf"], dtype=float)
             except RuntimeError:  # CVODES gives up on a blow-up: keep what came before
+                raise_if_interrupted()  # or it was stopped by a signal
                 X = _cvodes_until_failure(model, settings, states[-1][-1],
                                           winds[m:2 * m, done:done + steps].T, speed)
                 diverged = True
@@ -367,6 +368,7 @@ def _run(model: BridgeModel, settings: SimulationSettings, n_steps: int, chunk: 
             block = block[:, :bad + (1 if np.all(np.isfinite(block[:, bad])) else 0)]
         states.append(block.T)
         done += block.shape[1] if diverged else steps
+        raise_if_interrupted()  # CVODES returns early when a signal stops it
     diverged = diverged or done < n_steps
     states = np.vstack(states)
     n = states.shape[0]
