@@ -19,6 +19,10 @@ from ersa.errors import ConfigError
 
 __all__ = ["Actuator", "read_actuator", "steps_of"]
 
+MAX_DELAY_STEPS = 2000
+"""Longest delay line of a simulation, in steps of dt: the line is that many states per
+input of the step function (40 s at the default dt = 0.02 s)."""
+
 _LIMITS = ("max_input", "max_rate")
 _TIMES = ("max_stroke", "delay", "time_constant", "sample_time")
 
@@ -93,7 +97,13 @@ class Actuator:
 
     def delay_steps(self, dt: float) -> int:
         """The delay as a whole number of steps of ``dt`` (0 without a delay)."""
-        return 0 if self.delay is None else steps_of(self.delay, dt, self.error("delay", ""))
+        if self.delay is None:
+            return 0
+        steps = steps_of(self.delay, dt, self.error("delay", ""))
+        if steps > MAX_DELAY_STEPS:  # checked before the delay line is built
+            raise self.error("delay", f"{self.delay:g} s is {steps} steps of dt = {dt:g} s; "
+                                      f"the limit is {MAX_DELAY_STEPS} steps")
+        return steps
 
     def sample_steps(self, dt: float) -> int:
         """The sample time as a whole number of steps of ``dt`` (1 without sampling)."""
@@ -124,6 +134,9 @@ def steps_of(duration: float, dt: float, error: ConfigError) -> int:
     """``duration`` / ``dt`` as a whole number ≥ 1, or ``error`` (its key kept) naming the
     step."""
     ratio = duration / dt
+    if not math.isfinite(ratio) or ratio > 1e15:
+        raise ConfigError(error.source, error.key, f"{duration:g} s is {ratio:.3g} steps of "
+                                                   f"dt = {dt:g} s: far too many")
     steps = int(round(ratio))
     if steps < 1 or abs(ratio - steps) > 1e-9 * max(1.0, ratio):
         raise ConfigError(error.source, error.key,

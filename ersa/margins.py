@@ -37,6 +37,10 @@ from ersa.errors import InputError
 from ersa.models.system import BridgeModel
 from ersa.numerics import find_root
 
+MAX_DELAY_SAMPLES = 500
+"""Most samples of delay in a sampled loop (delay / sample_time): the transition matrix
+carries the last commands, so its size grows with them (eigenvalues cost its cube)."""
+
 __all__ = ["Loop", "MarginSettings", "Margins", "closed_loop_growth", "compute_margins",
            "discrete_closed_loop", "closed_loop_matrix", "zoh_discretise",
            "delay_margin", "gain_margins", "loop_at", "actuated_critical_speed"]
@@ -234,6 +238,10 @@ def zoh_discretise(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, 
     if h <= 0:
         return np.eye(n), np.zeros((n, m))
     E = _expm_block(A.tobytes(), B.tobytes(), n, m, float(h))
+    if not np.all(np.isfinite(E)):
+        raise InputError(f"over a sample of {h:g} s the plant grows beyond floating point: "
+                         "a sample time must be far shorter than the periods of the modes",
+                         "sample_time")
     return E[:n, :n], E[:n, n:]
 
 
@@ -291,6 +299,11 @@ def discrete_closed_loop(loop: Loop, gain: float = 1.0) -> np.ndarray:
     else:
         Gamma0, Gamma1 = Gamma, np.zeros_like(Gamma)
     blocks = d + 1  # c[k−1] … c[k−d−1]
+    if blocks > MAX_DELAY_SAMPLES:  # checked before the matrix is allocated
+        raise InputError(f"a delay of {loop.delay:g} s (the actuator's, or one the delay "
+                         f"margin's scan tries) is {d} samples of sample_time "
+                         f"{Ts:g} s; the sampled loop's limit is {MAX_DELAY_SAMPLES} samples",
+                         "sample_time")
     size = na + m * blocks
     M = np.zeros((size, size))
     M[:na, :na] = Phi
@@ -594,6 +607,15 @@ def compute_margins(model: BridgeModel, settings: MarginSettings = MarginSetting
     >>> m.delay_margin > 0, m.gain_margin_low < 1 < m.gain_margin_high
     (True, True)
     """
+    try:
+        return _compute_margins(model, settings)
+    except InputError as exc:  # the sample time is the actuator table's key
+        if exc.parameter == "sample_time" and model.actuator is not None:
+            raise model.actuator.error("sample_time", str(exc)) from None
+        raise
+
+
+def _compute_margins(model: BridgeModel, settings: MarginSettings) -> Margins:
     from ersa.flutter.statespace import operating_point
 
     state = operating_point(model, settings.gamma)

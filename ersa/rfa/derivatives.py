@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ersa.errors import ConfigError
-from ersa.io import atomic_write_text
+from ersa.io import MAX_INPUT_BYTES, atomic_write_text
 from ersa.rfa.notation import (
     COMPLEX_COLUMNS,
     ELEMENTS,
@@ -62,8 +62,8 @@ DEFAULT_EXTRAPOLATION = "quasi-steady"
 """ersa's default: the only policy that keeps the aerodynamic stiffness at high wind
 speed (``hold`` makes Q = k² c → 0 as k → 0, which removes static divergence)."""
 
-MAX_BYTES = 5_000_000
-"""Largest derivative file read (5 MB)."""
+MAX_BYTES = MAX_INPUT_BYTES
+"""Largest derivative file read: every input file's, 16 MiB (:data:`ersa.io.MAX_INPUT_BYTES`)."""
 MAX_ROWS = 20_000
 """Most data rows in a derivative file."""
 K_LIMITS = (1e-6, 1e3)
