@@ -38,7 +38,7 @@ from ersa.models.system import build_model
 from ersa.paper import TABLE1  # also re-exported: ersa.boundary.TABLE1
 from ersa.sim.integrators import MAX_STEPS, SimulationSettings, simulate_batch
 from ersa.sim.result import SimulationResult
-from ersa.workers import process_pool, stop_pool
+from ersa.workers import check_workers, process_pool, stop_pool
 
 AMPLITUDES = tuple(TABLE1["alpha0"])
 """Default initial rotations α0 [rad]: Table 1's, from 0.2° to 10°."""
@@ -262,7 +262,9 @@ def flutter_boundary(config: Config, damper: str | Damper | None,
     if len(alpha0s) > MAX_AMPLITUDES:
         raise InputError(f"{len(alpha0s)} initial amplitudes; the limit is {MAX_AMPLITUDES}",
                          "alpha0s")
-    if workers is not None and workers < 1:
+    if executor is None:
+        check_workers(workers)
+    elif workers is not None and workers < 1:
         raise InputError(f"workers must be at least 1, got {workers}", "workers")
     key = _checkpoint_key(config, damper, settings)
     done: dict[float, tuple[float | None, int]] = {}

@@ -53,7 +53,7 @@ from ersa.models.system import build_model
 from ersa.rfa.approximation import RationalFunctionApproximation
 from ersa.rfa.derivatives import FlutterDerivatives
 from ersa.rfa.notation import SCANLAN_MAP
-from ersa.workers import process_pool, stop_pool
+from ersa.workers import check_workers, process_pool, stop_pool
 
 __all__ = ["DERIVATIVES", "METHODS", "PerturbedAero", "RobustnessProblem",
            "RobustnessRequirements", "RobustnessResult",
@@ -64,6 +64,16 @@ __all__ = ["DERIVATIVES", "METHODS", "PerturbedAero", "RobustnessProblem",
 DERIVATIVES = ("H1", "H2", "H3", "H4", "A1", "A2", "A3", "A4")
 """The in-plane Scanlan derivatives perturbed, in this order."""
 METHODS = ("statespace", "pk")
+MAX_SAMPLES = 100_000
+"""Most Monte Carlo samples (each is a critical-speed search: about 10⁵ take an hour)."""
+MAX_TRUNCATION = 8.0
+"""Largest truncation of the normal coefficients ξ (in standard deviations)."""
+MAX_SCATTER = 10.0
+"""Largest relative scatter of a derivative (1000 %: the sign of every derivative already
+flips in most samples)."""
+MAX_FUNCTIONS = 101
+"""Most random functions per derivative (the sensitivities and the worst-case search take
+8 × functions parameters)."""
 
 _BLOCK = 16  # speeds per block of the sweep
 
@@ -122,18 +132,24 @@ class RobustnessSettings:
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise InputError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
-        if self.samples < 1:
-            raise InputError(f"samples must be at least 1, got {self.samples}")
-        if self.functions < 1 or self.functions % 2 == 0:
-            raise InputError(f"functions must be odd (1, 3, 5, …), got {self.functions}")
-        if not (self.truncation > 0 and math.isfinite(self.truncation)):
-            raise InputError(f"truncation must be positive, got {self.truncation}")
+        if not 1 <= self.samples <= MAX_SAMPLES:
+            raise InputError(f"samples must be 1 to {MAX_SAMPLES}, got {self.samples}",
+                             "samples")
+        if self.functions < 1 or self.functions % 2 == 0 or self.functions > MAX_FUNCTIONS:
+            raise InputError(f"functions must be odd (1, 3, 5, …) and at most {MAX_FUNCTIONS}, "
+                             f"got {self.functions}", "functions")
+        if not (isinstance(self.seed, int | np.integer) and self.seed >= 0):
+            raise InputError(f"seed must be a whole number ≥ 0, got {self.seed!r}", "seed")
+        if not 0 < self.truncation <= MAX_TRUNCATION:
+            raise InputError(f"truncation must be positive and at most {MAX_TRUNCATION:g} "
+                             f"(beyond, the normal distribution's tails hold < 1e-15), got "
+                             f"{self.truncation}", "truncation")
         if not (self.tol > 0):
             raise InputError(f"tol must be positive, got {self.tol}")
         for name, value in self.relative_scatter().items():
-            if not (value >= 0 and math.isfinite(value)):
-                raise InputError(f"scatter of {name}* must be finite and not negative, "
-                                 f"got {value}")
+            if not 0 <= value <= MAX_SCATTER:
+                raise InputError(f"scatter of {name}* must be 0 to {MAX_SCATTER:g} (relative), "
+                                 f"got {value}", "scatter")
 
     def relative_scatter(self) -> dict[str, float]:
         """The relative scatter of each of :data:`DERIVATIVES`."""
@@ -638,8 +654,10 @@ def run_samples(problem: RobustnessProblem, coefficients: np.ndarray, *,
                 executor: Executor | None = None, workers: int | None = None) -> np.ndarray:
     """The critical speed of each sample, through ``executor`` (or a pool of ``workers``
     processes; one worker runs here). Contiguous chunks keep the order."""
-    if workers is not None and workers < 1:
-        raise InputError(f"workers must be at least 1, got {workers}")
+    if executor is None:
+        check_workers(workers)
+    elif workers is not None and workers < 1:
+        raise InputError(f"workers must be at least 1, got {workers}", "workers")
     n = len(coefficients)
     workers = workers or (1 if executor is None else min(n, os.cpu_count() or 1))
     chunks = [c for c in np.array_split(coefficients, min(workers, n)) if len(c)]
@@ -866,8 +884,8 @@ def robustness(config: Config, damper: str | Damper | None,
     >>> bool(result.worst_case.v_crit <= result.samples.min())
     True
     """
-    if workers is not None and workers < 1:
-        raise InputError(f"workers must be at least 1, got {workers}")
+    if executor is None:  # before any work
+        check_workers(workers)
     problem = problem or prepare(config, damper, settings)
     settings = problem.settings
     zero = np.zeros((len(DERIVATIVES), settings.functions))

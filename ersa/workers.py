@@ -17,6 +17,20 @@ from concurrent.futures import ProcessPoolExecutor
 
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
+WORKERS_PER_CORE = 4
+"""A pool has at most this many processes per core: more only cost memory and start-up."""
+
+
+def check_workers(workers: int | None) -> None:
+    """Refuse a number of worker processes below 1 or above :data:`WORKERS_PER_CORE` per
+    core of this machine (``None``: the default)."""
+    from ersa.errors import InputError
+
+    limit = WORKERS_PER_CORE * (os.cpu_count() or 1)
+    if workers is not None and not 1 <= workers <= limit:
+        raise InputError(f"workers must be 1 to {limit} ({WORKERS_PER_CORE} per core), got "
+                         f"{workers}", "workers")
+
 
 def _die_with_parent(parent: int) -> None:
     """Make this process end when process ``parent`` does."""

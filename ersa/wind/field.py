@@ -43,6 +43,7 @@ from ersa.io import atomic_write_text
 from ersa.wind.records import WindRecord, read_commented_csv
 from ersa.wind.spectra import Spectrum, spectrum_by_name
 from ersa.wind.synthesis import (
+    MAX_SAMPLES,
     SCENARIO_CUTOFF,
     _finite,
     _generator,
@@ -322,7 +323,13 @@ def generate_field(mean_speed: float, turbulence_intensity: float, duration: flo
     v, sigma, t = _record_grid(mean_speed, turbulence_intensity, duration, dt)
     x = np.asarray(stations, dtype=float).reshape(-1)
     if x.size < 1 or not np.all(np.isfinite(x)):
-        raise SimulationError("stations must be one or more finite positions [m]")
+        raise SimulationError("stations must be one or more finite positions [m]", "stations")
+    values = t.size * x.size * len(settings.components)
+    if values > MAX_SAMPLES:  # checked before the phases and the series are allocated
+        raise SimulationError(f"{t.size} samples x {x.size} stations x "
+                              f"{len(settings.components)} component(s) = {values:.3g} values; "
+                              f"the limit is {MAX_SAMPLES:.0e}",
+                              ("stations", "n_stations", "duration", "dt"))
     order = np.argsort(x, kind="stable")
     xs = x[order]
     nyquist = 0.5 / float(dt)
