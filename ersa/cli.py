@@ -1268,7 +1268,8 @@ def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.Argume
 
 _PARAMETERS = {"wind_speed": "v", "mean_speed": "v", "turbulence_intensity": "tu",
                "target_speed": "critical_speed", "x0": "alpha0", "alpha0s": "alpha0",
-               "decay_rate": "decay", "u_max": "umax", "turbulence_intensities": "tu"}
+               "decay_rate": "decay", "u_max": "umax", "turbulence_intensities": "tu",
+               "initial_state": "alpha0_box"}
 """Library parameters whose option has another name (the rest share theirs)."""
 
 
@@ -1278,12 +1279,13 @@ def _option_of(parser: argparse.ArgumentParser, command: str, parameter: Any) ->
     actions = _subparser(parser, command)._actions
     found = []
     for name in names:
-        dest = _PARAMETERS.get(name, name)
-        for action in actions:
-            if action.dest == dest:
-                found.append(action.option_strings[0] if action.option_strings
-                             else (action.metavar or dest).upper())
-    return " / ".join(found)
+        for dest in dict.fromkeys((_PARAMETERS.get(name, name), name)):  # renamed, else same
+            matches = [a for a in actions if a.dest == dest]
+            found += [a.option_strings[0] if a.option_strings else (a.metavar or dest).upper()
+                      for a in matches]
+            if matches:
+                break
+    return " / ".join(dict.fromkeys(found))
 
 
 def _one_line_warning(message: Any, category: type, filename: str, lineno: int,

@@ -18,13 +18,11 @@ from typing import Any
 
 from ersa.config import Config
 from ersa.design.model import LinearModel, design_models
-from ersa.design.requirements import DesignSettings, Requirements, requirements
-from ersa.errors import ErsaError
+from ersa.design.requirements import V_RANGE, DesignSettings, Requirements, requirements
+from ersa.errors import ErsaError, InputError
 from ersa.flutter import critical_speed, pk_critical_speed
 from ersa.lmi.multimodel import SynthesisInfeasible
 from ersa.models.system import build_model
-
-V_RANGE = (1.0, 150.0)  # m/s, the searched speeds of the critical-speed checks
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,6 +114,9 @@ def design_controller(config: Config, damper: Any = None,
                             f"below {V_RANGE[1]:g} m/s; give --target-speed")
         target = settings.target_factor * v_passive
     speeds = settings.design_speeds or tuple(f * target for f in settings.speed_fractions)
+    if max(speeds) > V_RANGE[1]:  # the default target, from the uncontrolled speed
+        raise InputError(f"the design speeds reach {max(speeds):g} m/s, beyond the searched "
+                         f"speeds {V_RANGE[0]:g} to {V_RANGE[1]:g} m/s", "target_speed")
     # the native structure of a damper that schedules (ERA): one gain per vertex of ρ
     scheduled = settings.structure == "native" and damper_obj.schedules()
     if scheduled and {p[0] for p in damper_obj.operating_points()} != {1.0, -1.0}:

@@ -17,6 +17,16 @@ METHODS = ("lmi", "tune")
 STRUCTURES = ("state-feedback", "native")
 TABLE1_AMPLITUDES = (0.0035, 0.0175, 0.0349, 0.0873, 0.1745)  # rad, the boundary's α0
 
+V_RANGE = (1.0, 150.0)
+"""Searched wind speeds of a design's critical-speed checks [m/s]: the target speed and
+the design speeds must lie in it."""
+MAX_DESIGN_SPEEDS = 16
+"""Most design speeds (each is a model, two with a scheduled structure, of the LMIs or
+the NLP)."""
+LIMITS = {"decay_rate": 1e3, "max_input": 1e12, "h2_max": 1e6, "initial_state": 10.0}
+"""Largest values of the requirements (1/s; the input's SI unit; the H2 norm; m or rad):
+beyond them the LMIs' data overflow, and no bridge damper meets or needs them."""
+
 
 @dataclass(frozen=True)
 class DesignSettings:
@@ -104,17 +114,32 @@ class DesignSettings:
         for name in ("decay_rate", "tu"):
             value = getattr(self, name)
             if not (value >= 0 and math.isfinite(value)):
-                raise InputError(f"{name} must be finite and not negative, got {value:g}")
+                raise InputError(f"{name} must be finite and not negative, got {value:g}", name)
         for name in ("target_speed", "max_input", "h2_max"):
             value = getattr(self, name)
             if value is not None and not (value > 0 and math.isfinite(value)):
-                raise InputError(f"{name} must be positive, got {value:g}")
-        if self.design_speeds is not None and not all(
-                v > 0 and math.isfinite(v) for v in self.design_speeds):
-            raise InputError(f"design speeds must be positive, got {list(self.design_speeds)}")
+                raise InputError(f"{name} must be positive, got {value:g}", name)
+        for name, top in LIMITS.items():
+            values = [v for _, v in self.initial_state] if name == "initial_state" \
+                else [getattr(self, name)]
+            if any(v is not None and v > top for v in values):
+                raise InputError(f"{name} must be at most {top:g}, got "
+                                 f"{max(v for v in values if v is not None):g}", name)
+        lo, hi = V_RANGE
+        if self.target_speed is not None and not lo < self.target_speed <= hi:
+            raise InputError(f"the target speed {self.target_speed:g} m/s lies outside the "
+                             f"searched speeds {lo:g} to {hi:g} m/s", "target_speed")
+        if self.design_speeds is not None:
+            if not all(lo <= v <= hi for v in self.design_speeds):
+                raise InputError(f"design speeds must lie in the searched speeds {lo:g} to "
+                                 f"{hi:g} m/s, got {list(self.design_speeds)}", "design_speeds")
+            if not 1 <= len(self.design_speeds) <= MAX_DESIGN_SPEEDS:
+                raise InputError(f"{len(self.design_speeds)} design speeds; the limit is "
+                                 f"{MAX_DESIGN_SPEEDS}", "design_speeds")
         if not self.initial_state or any(not (v > 0 and math.isfinite(v))
                                          for _, v in self.initial_state):
-            raise InputError("the box of initial states needs positive half-widths")
+            raise InputError("the box of initial states needs positive half-widths",
+                             "initial_state")
         if not (self.robust_scatter >= 0 and math.isfinite(self.robust_scatter)):
             raise InputError(f"robust_scatter must be finite and not negative, got "
                              f"{self.robust_scatter:g}")

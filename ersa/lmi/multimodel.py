@@ -55,6 +55,7 @@ from ersa.numerics import find_root
 
 _EPS = 1e-7      # strictness margin of the LMIs (scaled units)
 _FEASIBLE = ("optimal",)
+MAX_WEIGHT = 1e6  # (u_max / u_ref)² at most (Clarabel is inaccurate from about 1e8)
 # A little more static regularisation than Clarabel's default (1e-8): without it tight
 # input bounds stop with "insufficient progress" a step from the optimum. The faer linear
 # solver is about three times faster on these small dense SDPs than the default.
@@ -147,8 +148,14 @@ class _Problem:
             col = max(float(np.abs(m.B_u[:, i]).max()) for m in models)
             self.u_ref[i] = drive / max(col, 1e-300)
         finite = np.isfinite(u_max)
-        self.weights = np.where(finite, (np.where(finite, u_max, 1.0) / self.u_ref) ** 2,
-                                1.0 if not finite.any() else 1e6)
+        wanted = np.where(finite, (np.where(finite, u_max, 1.0) / self.u_ref) ** 2,
+                          1.0 if not finite.any() else 1e6)
+        # a bound far above the input scale is met by any sensible gain, and its weight
+        # would leave mu below the solver's accuracy: it is capped (a stricter bound), and
+        # mu_true converts the certified mu back to the bound asked for
+        self.weights = np.minimum(wanted, MAX_WEIGHT)
+        self.shrink = float(np.max(np.where(finite, self.weights / wanted, 0.0))) \
+            if finite.any() else 1.0
         self.weight = cp.Parameter(len(u_max), pos=True, value=self.weights)
         self.sigma = cp.Parameter(nonneg=True)
         self.sin, self.cos = cp.Parameter(nonneg=True), cp.Parameter(nonneg=True)
@@ -324,14 +331,14 @@ def _solve_group(lmi: _Problem, decay_rate: float, min_damping: float,
     status = lmi.solve(lmi.full)
     if status not in _FEASIBLE:
         _diagnose(lmi, decay_rate, min_damping, h2_max, status)
-    mu = float(lmi.mu.value)
+    mu = float(lmi.mu.value) * lmi.shrink
     limited = np.isfinite(u_max)
     if limited.any() and mu > 1.0 + 1e-6 and lmi.has_h2:
         _h2_infeasible(lmi, h2_max)  # the H2 bound costs more input than allowed
     if limited.any() and mu > 1.0 + 1e-6:
         def within(z: float) -> bool:
             lmi.set(decay_rate, z, h2_max)
-            return lmi.solve(lmi.full) in _FEASIBLE and float(lmi.mu.value) <= 1.0
+            return lmi.solve(lmi.full) in _FEASIBLE and float(lmi.mu.value) * lmi.shrink <= 1.0
         best = _largest_feasible(within, 0.0, min_damping, 1e-3) \
             if min_damping > 0 and within(0.0) else None
         extra = "" if best is None else (f"; within the input bound the largest minimum "
