@@ -1269,7 +1269,8 @@ def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.Argume
 _PARAMETERS = {"wind_speed": "v", "mean_speed": "v", "turbulence_intensity": "tu",
                "target_speed": "critical_speed", "x0": "alpha0", "alpha0s": "alpha0",
                "decay_rate": "decay", "u_max": "umax", "turbulence_intensities": "tu",
-               "initial_state": "alpha0_box"}
+               "initial_state": "alpha0_box", "max_gain_margin_low": "gain_margin",
+               "min_gain_margin_high": "gain_margin"}
 """Library parameters whose option has another name (the rest share theirs)."""
 
 

@@ -188,7 +188,11 @@ class RobustnessRequirements:
         if not 0 < self.quantile < 100:
             raise InputError(f"the quantile must lie between 0 and 100 %, got {self.quantile}")
         if not 0 <= self.max_loss < 1:
-            raise InputError(f"max_loss must lie in [0, 1), got {self.max_loss}")
+            raise InputError(f"max_loss must lie in [0, 1), got {self.max_loss}", "max_loss")
+        if self.v_required is not None and not (self.v_required > 0
+                                                and math.isfinite(self.v_required)):
+            raise InputError(f"v_required must be a positive, finite speed [m/s], got "
+                             f"{self.v_required}", "v_required")
 
 
 def perturbation_basis(reduced_velocity: np.ndarray, functions: int = 3) -> np.ndarray:

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from ersa.boundary import AMPLITUDES, BoundarySettings, flutter_boundary
 from ersa.config import Config, DerivativeAero
 from ersa.dampers.era import ERA
-from ersa.errors import ErsaError
+from ersa.errors import ErsaError, InputError
 from ersa.flutter import FlutterResult, critical_speed, pk_critical_speed
 from ersa.flutter.pk import compare_with_pk
 from ersa.margins import MarginSettings, compute_margins
@@ -94,6 +94,24 @@ class MarginRequirements:
     min_gain_margin_high: float | None = None
     min_boundary_speed: float | None = None
     v: float | None = None
+
+    def __post_init__(self) -> None:
+        # a requirement that any loop meets, or none can, is a mistake: refused, not judged
+        for name, value in (("min_delay_margin", self.min_delay_margin),
+                            ("min_boundary_speed", self.min_boundary_speed),
+                            ("margin_v", self.v)):
+            if value is not None and not (value > 0 and math.isfinite(value)):
+                raise InputError(f"{name} must be positive and finite, got {value}", name)
+        low, high = self.max_gain_margin_low, self.min_gain_margin_high
+        for name, value in (("max_gain_margin_low", low), ("min_gain_margin_high", high)):
+            if value is not None and not math.isfinite(value):
+                raise InputError(f"{name} must be finite, got {value}", name)
+        if low is not None and not 0 <= low <= 1:
+            raise InputError(f"the low gain factor must lie in [0, 1] (the controller as "
+                             f"designed is the factor 1), got {low:g}", "max_gain_margin_low")
+        if high is not None and not high >= 1:
+            raise InputError(f"the high gain factor must be at least 1 (the controller as "
+                             f"designed), got {high:g}", "min_gain_margin_high")
 
     @property
     def stated(self) -> bool:
