@@ -78,15 +78,23 @@ def placement_study(config: Config, damper: str | Damper, positions, *,
     span = config.structure.span
     if not xs or any(not 0.0 <= x <= span for x in xs):
         raise InputError(f"the stations must lie on the span, 0 to {span:g} m, got "
-                         f"{', '.join(f'{x:g}' for x in xs) or 'none'}")
+                         f"{', '.join(f'{x:g}' for x in xs) or 'none'}", "positions")
     if length is None:
         length = config.placement(damper).length
-    if not length or length <= 0:
-        raise InputError(f"give the deck length of the {damper.name} device (--length [m])")
+    if not length:
+        raise InputError(f"give the deck length of the {damper.name} device (--length [m])",
+                         "length")
+    if not 0 < length <= span:
+        raise InputError(f"the deck length of the device must be positive and at most the "
+                         f"span {span:g} m, got {length:g}", "length")
     sweep_speeds(v_range, v_step)  # checked once, before the runs
     bare = critical_speed(build_model(config, None), v_range, v_step, tol=tol).v_crit
     speeds = []
-    for x in xs:
+    shapes = config.structure.shape_at(np.array(xs))[:, :2, :]  # h and alpha
+    for x, shape in zip(xs, shapes, strict=True):
+        if not np.any(np.abs(shape) > 1e-12 * np.max(np.abs(config.structure.shapes))):
+            speeds.append(bare)  # at a node of every mode the device does not move
+            continue
         placed = dataclasses.replace(config, placements={
             **config.placements, damper.name: Placement(positions=(x,), length=float(length))})
         speeds.append(critical_speed(build_model(placed, damper), v_range, v_step,

@@ -18,11 +18,23 @@ from pathlib import Path
 
 import numpy as np
 
-from ersa.errors import ConfigError
+from ersa.errors import ConfigError, InputError
 
 MAX_STATIONS = 20_000
 """Most stations (data rows) of a mode-shape file: far more than a span's integrals need,
 and every spanwise integral and load costs time in proportion to them."""
+
+SPAN_RANGE = (0.1, 1e5)
+"""Spans L of a span model [m]."""
+MAX_FREQUENCY = 100.0
+"""Highest natural frequency of a mode [Hz]: the modes that take part in a bridge's
+flutter lie below a few Hz, and a far faster one makes the state matrices too stiff."""
+SHAPE_RANGE = (1e-6, 10.0)
+"""The largest |value| of each mode's shape (per unit modal coordinate) lies in this
+range: mass-normalised shapes of a long span peak near 1e-4, unit shapes at 1. Outside
+it the modal coordinates and the damper's differ so much in scale that the analyses'
+round-off thresholds misjudge them (the critical speed of the example is the same from
+1e-6 to 10, and wrong at 100)."""
 
 COMPONENTS = ("h", "alpha", "p")
 """Mode-shape components: vertical h (down) [m], rotation α (nose-up) [rad], lateral p
@@ -218,6 +230,9 @@ class ModalStructure:
         """The same structure with only the modes ``names`` (in that order), e.g. to see
         whether one mode pair is enough."""
         unknown = [n for n in names if n not in self.names]
+        repeated = [n for n in dict.fromkeys(names) if list(names).count(n) > 1]
+        if repeated:
+            raise InputError(f"mode {', '.join(repeated)} is named more than once", "modes")
         if unknown or not names:
             raise ConfigError(self.path, "modes", f"no mode {', '.join(unknown) or '(none)'} "
                                                   f"(known: {', '.join(self.names)})")
@@ -419,8 +434,14 @@ def read_mode_shapes(path: str | Path, span: float, modes: dict[str, tuple[float
         raise ConfigError(path, f"row {data[-1][0]}, column x",
                           f"the stations must end at the span {span:g} m, got {x[-1]:g}")
     for j, name in enumerate(names):
-        if not np.any(shapes[:, :, j]):
+        peak = float(np.max(np.abs(shapes[:, :, j])))
+        if peak == 0:
             raise ConfigError(path, f"column {name}.*", f"mode {name!r} is zero everywhere")
+        if not SHAPE_RANGE[0] <= peak <= SHAPE_RANGE[1]:
+            raise ConfigError(path, f"column {name}.*",
+                              f"mode {name!r} peaks at {peak:.3g}; a shape (per unit modal "
+                              f"coordinate) must peak between {SHAPE_RANGE[0]:g} and "
+                              f"{SHAPE_RANGE[1]:g}: rescale the mode")
     ordered = tuple(Mode(n, *modes[n]) for n in names)
     return ModalStructure(float(span), x, shapes, ordered,
                           extra["mass"] if "mass" in seen else None,
@@ -431,6 +452,9 @@ def read_structure(reader) -> ModalStructure:
     """A ``[structure]`` table (a :class:`ersa.config.TableReader`) and its CSV."""
     reader.string("model", choices=("modal",))
     span = reader.number("span", "positive")
+    if not SPAN_RANGE[0] <= span <= SPAN_RANGE[1]:
+        raise reader.error("span", f"must lie between {SPAN_RANGE[0]:g} and {SPAN_RANGE[1]:g} m, "
+                                   f"got {span:g}")
     relative = Path(reader.string("mode_shapes"))
     path = relative if relative.is_absolute() else Path(reader.source).parent / relative
     if not path.exists():
@@ -441,6 +465,12 @@ def read_structure(reader) -> ModalStructure:
         table = modes_reader.table(name)
         modes[name] = (table.number("frequency", "positive"),
                        table.number("damping_ratio", "nonnegative", default=0.0))
+        if modes[name][0] > MAX_FREQUENCY:
+            raise table.error("frequency", f"must be at most {MAX_FREQUENCY:g} Hz, got "
+                                           f"{modes[name][0]:g}")
+        if modes[name][1] >= 1:
+            raise table.error("damping_ratio", f"must be below 1 (critical damping), got "
+                                               f"{modes[name][1]:g}")
         table.finish()
     if not modes:
         raise modes_reader.error("", "needs at least one [structure.modes.NAME] table")

@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 
 from ersa.config import Config, QuasiSteadyAero, Section, StaticCoefficients
-from ersa.errors import ConfigError
+from ersa.errors import ConfigError, InputError
 from ersa.models.aero import static_coefficients, wind_channels
 from ersa.models.coordinates import Coordinates, Motion
 from ersa.models.damper import Damper
@@ -121,11 +121,13 @@ class ModalInfo:
         component = 1 if name == "alpha" else 0
         j = self.structure.dominant(COMPONENTS[component])
         if j is None:
-            raise KeyError(f"no {'torsional' if component else 'vertical'} mode to set "
-                           f"{name!r} with; states are q_<mode>")
+            raise InputError(f"the span model has no {'torsional' if component else 'vertical'}"
+                             f" mode (modes {', '.join(self.modes)}) to set an initial {name} "
+                             "with", "x0")
         amplitude = float(self.structure.shape_at(self.reference)[component, j])
         if amplitude == 0:
-            raise KeyError(f"mode {self.modes[j]} has no {name} at the reference station")
+            raise InputError(f"mode {self.modes[j]} has no {name} at the reference station "
+                             f"{self.reference:g} m to set an initial {name} with", "x0")
         return j, amplitude
 
     def deck_at(self, x: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -216,8 +218,8 @@ def _resampled(x0: float, x1: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _coordinate_shape(structure: ModalStructure, placement: Placement,
-                      x: np.ndarray, source: str) -> np.ndarray:
-    """ψ(x) of a distributed damper's own coordinates, scaled to max |ψ| = 1."""
+                      x: np.ndarray, source: str, damper: str) -> np.ndarray:
+    """ψ(x) of distributed damper ``damper``'s own coordinates, scaled to max |ψ| = 1."""
     if placement.shape is not None:
         name, _, component = placement.shape.partition(".")
         j, c = structure.names.index(name), COMPONENTS.index(component)
@@ -226,10 +228,15 @@ def _coordinate_shape(structure: ModalStructure, placement: Placement,
         if j is None:
             j, c = structure.dominant("h"), 0
         if j is None:
-            raise ConfigError(source, "dampers.shape", "no torsional or vertical mode to "
-                                                       "shape a distributed damper: give shape")
+            raise ConfigError(source, f"dampers.{damper}.shape", "no torsional or vertical mode "
+                                                           "to shape a distributed damper: "
+                                                           "give shape")
     psi = structure.shape_at(x)[:, c, j]
     peak = np.max(np.abs(structure.shapes[:, c, j]))
+    if peak == 0:
+        raise ConfigError(source, f"dampers.{damper}.shape",
+                          f"{structure.names[j]}.{COMPONENTS[c]} is zero everywhere: choose a "
+                          "component the mode has")
     return psi / peak
 
 
@@ -243,7 +250,11 @@ def _devices(damper: Damper, placement: Placement, structure: ModalStructure,
     devices: list[Device] = []
     if placement.distributed:
         x, weights = _distributed_points(structure, placement)
-        psi = _coordinate_shape(structure, placement, x, source)
+        psi = _coordinate_shape(structure, placement, x, source, damper.name)
+        if not np.any(np.abs(psi) > 1e-9):
+            raise ConfigError(source, f"dampers.{damper.name}.extent",
+                              f"the damper's shape is zero over the extent {x[0]:g} to "
+                              f"{x[-1]:g} m: it would not move")
         stations = [(xs, ws, psi[s] * own, psi[s] * own_rates)
                     for s, (xs, ws) in enumerate(zip(x, weights, strict=True))]
     else:
@@ -254,6 +265,12 @@ def _devices(damper: Damper, placement: Placement, structure: ModalStructure,
     phi = structure.shape_at(np.array([s[0] for s in stations]))
     keep = [k for k, s in enumerate(stations)
             if s[1] > 0 and (np.any(phi[k, :2]) or (psi is not None and psi[k] != 0))]
+    if not keep or (psi is None and len(keep) < len(stations)):
+        nodes = [f"{stations[k][0]:g}" for k in range(len(stations)) if k not in keep]
+        raise ConfigError(source, f"dampers.{damper.name}.position"
+                                  + ("s" if len(placement.positions) > 1 else ""),
+                          f"x = {', '.join(nodes)} m is a node of every mode (h and alpha "
+                          "are zero there): the damper would not move with the deck")
     for number, k in enumerate(keep):
         xs, weight, values, rates = stations[k]
         deck = ca.mtimes(ca.DM(phi[k, :2]), q_modes)
@@ -483,7 +500,8 @@ def station_response(model, states: np.ndarray, stations) -> dict[str, np.ndarra
     psi = None
     damper = model.damper
     if damper is not None and info.placement is not None and info.placement.distributed:
-        psi = _coordinate_shape(info.structure, info.placement, xs, model.source)
+        psi = _coordinate_shape(info.structure, info.placement, xs, model.source,
+                                model.damper_name)
         inside = (xs >= (info.placement.extent or (0, span))[0]) & \
             (xs <= (info.placement.extent or (0, span))[1])
         psi = np.where(inside, psi, 0.0)
