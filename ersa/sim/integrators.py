@@ -302,6 +302,8 @@ def simulate_batch(model: BridgeModel, wind_speeds, duration: float, x0s=None, *
     if duration / settings.dt > MAX_STEPS:  # checked before any array is allocated
         raise SimulationError(f"duration / dt = {duration / settings.dt:.3g} steps; the limit "
                               f"is {MAX_STEPS:.0e} steps", ("duration", "dt"))
+    if settings.integrator == "rk4":
+        _check_step(model, settings.dt, float(np.max(speeds)) if batch else 0.0)
     n_steps = max(1, int(round(duration / settings.dt)))
     half_times = 0.5 * settings.dt * np.arange(2 * n_steps + 1)
     runs = [(float(speeds[b]), _initial_state(model, x0s[b]), _wind_samples(winds[b],
@@ -320,6 +322,28 @@ def simulate_batch(model: BridgeModel, wind_speeds, duration: float, x0s=None, *
         with ThreadPoolExecutor(threads) as pool:
             return list(pool.map(run, runs))
     return [run(args) for args in runs]
+
+
+RK4_REACH = 2.83
+"""|λ| dt beyond which RK4 diverges for every direction of λ (its stability region
+reaches 2√2 on the imaginary axis and 2.79 on the negative real one)."""
+
+
+def _check_step(model: BridgeModel, dt: float, speed: float) -> None:
+    """Refuse a step that RK4 cannot be stable with: the fastest eigenvalue of the
+    linearised model at rest (at the run's speed) times dt beyond :data:`RK4_REACH`. Such
+    a run would only report a numerical blow-up as divergence."""
+    x, w, v = (ca.MX.sym("x", model.n_states), ca.MX.sym("w", model.n_wind), ca.MX.sym("v"))
+    jacobian = ca.Function("rk4_check", [x, w, v], [ca.jacobian(model.rhs(x, w, v), x)])
+    A = np.asarray(jacobian(np.zeros(model.n_states), np.zeros(model.n_wind), speed),
+                   dtype=float)
+    if not np.all(np.isfinite(A)):
+        return  # the run itself reports what is wrong
+    fastest = float(np.max(np.abs(np.linalg.eigvals(A)), initial=0.0))
+    if fastest * dt > RK4_REACH:
+        raise SimulationError(f"dt = {dt:g} s is too long for the model's fastest motion "
+                              f"(|lambda| = {fastest:.4g} 1/s, {fastest / (2 * math.pi):.4g} Hz): "
+                              f"RK4 needs dt < {RK4_REACH / fastest:.3g} s", "dt")
 
 
 def _run(model: BridgeModel, settings: SimulationSettings, n_steps: int, chunk: int,
