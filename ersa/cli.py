@@ -148,6 +148,9 @@ def _fit_rfa(args: argparse.Namespace) -> int:
 
     if (args.data is None) == (not args.theodorsen):
         raise ErsaError("fit-rfa: give either DATA.csv or --theodorsen")
+    from ersa.rfa.fitting import check_error_points
+
+    check_error_points(args.error_at)
     lags = args.lag_values if args.lag_values else args.lags
     n_lags = len(lags) if isinstance(lags, list) else lags
     if args.theodorsen:

@@ -36,6 +36,7 @@ from ersa.actuator import Actuator
 from ersa.errors import InputError
 from ersa.models.system import BridgeModel
 from ersa.numerics import find_root
+from ersa.sim.integrators import MAX_WIND_SPEED
 
 MAX_DELAY_SAMPLES = 500
 """Most samples of delay in a sampled loop (delay / sample_time): the transition matrix
@@ -86,8 +87,9 @@ class MarginSettings:
     def __post_init__(self) -> None:
         if not (isinstance(self.pade_order, int) and 1 <= self.pade_order <= 20):
             raise InputError(f"the Padé order must be a whole number 1-20, got {self.pade_order}")
-        if self.v is not None and not (self.v > 0 and math.isfinite(self.v)):
-            raise InputError(f"the speed of the margins must be positive, got {self.v}")
+        if self.v is not None and not 0 < self.v <= MAX_WIND_SPEED:
+            raise InputError(f"the speed of the margins must be positive and at most "
+                             f"{MAX_WIND_SPEED:g} m/s, got {self.v}", "v")
         for name in ("delay_max", "gain_max"):
             value = getattr(self, name)
             if not (value > 0 and math.isfinite(value)):

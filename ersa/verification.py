@@ -26,6 +26,7 @@ from ersa.models.system import build_model
 from ersa.paper import PAPER_GAINS, TABLE1, V_CRIT_ERA_K1, V_CRIT_UNCONTROLLED
 from ersa.robustness import RobustnessRequirements, robustness
 from ersa.scenarios import Scenario, paper_reference, run_scenario
+from ersa.sim.integrators import MAX_WIND_SPEED
 
 
 @dataclass(frozen=True)
@@ -102,6 +103,9 @@ class MarginRequirements:
                             ("margin_v", self.v)):
             if value is not None and not (value > 0 and math.isfinite(value)):
                 raise InputError(f"{name} must be positive and finite, got {value}", name)
+        if self.v is not None and self.v > MAX_WIND_SPEED:
+            raise InputError(f"the speed of the margins must be at most {MAX_WIND_SPEED:g} "
+                             f"m/s, got {self.v:g}", "margin_v")
         low, high = self.max_gain_margin_low, self.min_gain_margin_high
         for name, value in (("max_gain_margin_low", low), ("min_gain_margin_high", high)):
             if value is not None and not math.isfinite(value):

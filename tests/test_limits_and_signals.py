@@ -346,6 +346,14 @@ LIMITS = [
     (["design", EXAMPLE, "--damper", "rmd", "--decay-rate", "1e308"], ("--decay-rate",)),
     (["design", EXAMPLE, "--damper", "rmd", "--h2-max", "1e308"], ("--h2-max",)),
     (["design", EXAMPLE, "--damper", "rmd", "--alpha0-box", "1e308"], ("--alpha0-box",)),
+    (["flutter", EXAMPLE, "--damper", "era", "--gamma", "1e308"], ("--gamma", "one turn")),
+    (["flutter", EXAMPLE, "--damper", "rmd", "--v-step", "1e308"], ("--v-step", "exceeds")),
+    (["margins", EXAMPLE, "--damper", "memd", "--v", "1e308"], ("--v", "1000 m/s")),
+    (["simulate", EXAMPLE, "--damper", "rmd", "--v", "1e308"], ("--v", "1000 m/s")),
+    (["simulate", EXAMPLE, "--damper", "rmd", "--alpha0", "1e308"], ("--alpha0",)),
+    (["boundary", EXAMPLE, "--damper", "rmd", "--alpha0", "1e308"], ("--alpha0", "pi/2")),
+    (["fit-rfa", "--theodorsen", "--error-at", "nan", "--out", "{tmp}/rfa.toml"],
+     ("--error-at",)),
 ]
 
 

@@ -42,8 +42,9 @@ def operating_point(model: BridgeModel, gamma: float | None = None) -> np.ndarra
     For ERA, γ = 0 (arms horizontal, ρ = cos γ = 1) makes the gain K1; γ = π gives K2.
     """
     x0 = model.initial_state()
-    if gamma is not None and not math.isfinite(gamma):
-        raise InputError(f"the arm angle must be finite, got {gamma}", "gamma")
+    if gamma is not None and not (math.isfinite(gamma) and abs(gamma) <= 2 * math.pi):
+        raise InputError(f"the arm angle must be finite and within one turn (|gamma| <= 2 pi), "
+                         f"got {gamma}", "gamma")
     if gamma is not None:
         for name in model.coordinate_names:
             if name.startswith("gamma"):
@@ -351,6 +352,9 @@ def sweep_speeds(v_range: tuple[float, float], v_step: float) -> np.ndarray:
                          "v_range")
     if not (v_step > 0 and math.isfinite(v_step)):
         raise InputError(f"the speed step must be positive, got {v_step:g}", "v_step")
+    if v_step > hi - lo:  # else the sweep would be LO alone
+        raise InputError(f"the speed step {v_step:g} m/s exceeds the range {lo:g} to {hi:g} "
+                         "m/s", "v_step")
     points = (hi - lo) / v_step
     if points > MAX_SWEEP_POINTS:
         raise InputError(f"the sweep from {lo:g} to {hi:g} m/s in steps of {v_step:g} m/s has "

@@ -90,6 +90,7 @@ class RFAFit:
 
     def summary(self, error_at: Sequence[float] = ()) -> dict:
         """The figures ``ersa fit-rfa --json`` prints (``error_at``: k where to report)."""
+        check_error_points(error_at)
         rfa = self.rfa
         out = {"method": self.method, "max_rel_error": self.max_rel_error,
                "element_errors": self.element_errors, "lags": rfa.lags.tolist(),
@@ -110,6 +111,15 @@ def fit_errors(rfa: RationalFunctionApproximation, data: FlutterDerivatives
     diff = np.abs(rfa.evaluate(data.k) - q).max(axis=0)
     scale = np.abs(q).max(axis=0)
     return {name: float(diff.flat[i] / scale.flat[i]) for i, name in enumerate(ELEMENTS)}
+
+
+def check_error_points(points: Sequence[float] | None) -> None:
+    """Refuse reduced frequencies where a fit's error cannot be reported: each must be a
+    positive, finite k (checked before a fit, so that nothing is computed in vain)."""
+    bad = [k for k in points or () if not (k > 0 and np.isfinite(k))]
+    if bad:
+        raise InputError(f"reduced frequencies must be positive and finite, got "
+                         f"{', '.join(f'{k:g}' for k in bad)}", "error_at")
 
 
 def fit_error_at(rfa: RationalFunctionApproximation, data: FlutterDerivatives,

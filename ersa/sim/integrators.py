@@ -76,6 +76,10 @@ class SimulationSettings:
                                   "integrator")
 
 
+MAX_WIND_SPEED = 1000.0
+"""Fastest mean wind speed of a run or a linearisation [m/s], ten times any gust measured."""
+MAX_INITIAL = 1000.0
+"""Largest |value| of an initial state (m, rad or their rates)."""
 MAX_STEPS = 10_000_000
 """Most output steps of one run (a 300 s run at dt = 0.02 s has 15 000): every step keeps
 the states and outputs, so ten million are already gigabytes."""
@@ -289,8 +293,9 @@ def simulate_batch(model: BridgeModel, wind_speeds, duration: float, x0s=None, *
     batch = speeds.size
     if not (duration > 0 and math.isfinite(duration)):
         raise SimulationError(f"duration must be positive, got {duration}", "duration")
-    if not np.all(np.isfinite(speeds)) or np.any(speeds < 0):
-        raise SimulationError(f"wind speeds must be finite and not negative, got {speeds}",
+    if not np.all(np.isfinite(speeds)) or np.any(speeds < 0) or np.any(speeds > MAX_WIND_SPEED):
+        raise SimulationError(f"wind speeds must lie in 0 to {MAX_WIND_SPEED:g} m/s, got "
+                              f"{speeds}",
                               "wind_speed")
     x0s = [None] * batch if x0s is None else list(x0s)
     winds = [None] * batch if winds is None else list(winds)
@@ -460,8 +465,9 @@ def _initial_state(model: BridgeModel, x0: Mapping[str, float] | np.ndarray | No
         return model.initial_state()
     state = model.initial_state(**x0) if isinstance(x0, Mapping) else \
         np.asarray(x0, dtype=float).ravel()
-    if not np.all(np.isfinite(state)):
-        raise SimulationError(f"the initial state must be finite, got {state.tolist()}", "x0")
+    if not np.all(np.isfinite(state)) or np.any(np.abs(state) > MAX_INITIAL):
+        raise SimulationError(f"the initial state must be finite and at most {MAX_INITIAL:g} "
+                              f"(m, rad or their rates), got {state.tolist()}", "x0")
     if state.size != model.n_states:
         raise SimulationError(f"x0 has {state.size} values, the model has {model.n_states} "
                               f"states ({', '.join(model.state_names)})")
