@@ -73,7 +73,8 @@ def calibrate(config: Config, parameter: str, target_speed: float, damper=None,
 
     def mismatch(value: float) -> float:
         result = critical_speed(build_model(with_value(value), damper),
-                                v_range=(0.05 * target_speed, v_hi), v_step=1.0, tol=1e-6)
+                                v_range=(0.05 * target_speed, v_hi),
+                                v_step=min(1.0, 0.1 * (v_hi - 0.05 * target_speed)), tol=1e-6)
         if result.v_crit is not None:
             return result.v_crit - target_speed
         low = result.unstable_at_lowest_speed  # below the range, or stable all through it
