@@ -197,7 +197,7 @@ def test_bad_file_gives_one_line_naming_file_row_and_column(tmp_path, content, k
 def test_files_too_large_or_not_files(tmp_path):
     big = tmp_path / "big.csv"
     big.write_bytes(b"V*,H1\n" + b"5,1 # padding padding padding\n" * (MAX_BYTES // 20))
-    with pytest.raises(ersa.ConfigError, match="larger than 5 MB"):
+    with pytest.raises(ersa.ConfigError, match="larger than 16.8 MB"):  # 16 MiB
         read_derivatives(big)
     long = tmp_path / "long.csv"
     long.write_text("V*,H1\n" + "".join(f"{5 + i * 1e-3:.4f},1\n" for i in range(MAX_ROWS + 1)))

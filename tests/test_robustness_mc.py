@@ -211,7 +211,7 @@ def test_cli_json_and_errors(capsys, tmp_path):
     assert set(out["sensitivities"]) == set(DERIVATIVES)
     assert plot.stat().st_size > 0
     assert main(["robustness", EXAMPLE, "--damper", "none", "--samples", "0"]) == 2
-    assert "samples must be at least 1" in capsys.readouterr().err
+    assert "samples must be 1 to 100000" in capsys.readouterr().err
     capsys.readouterr()
     assert main(["robustness", EXAMPLE, "--scatter", "0.1", "--scatter-from-data"]) == 2
     assert capsys.readouterr().err.startswith("ersa: error: ersa robustness: argument")
