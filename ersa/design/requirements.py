@@ -145,7 +145,16 @@ class DesignSettings:
                              f"{self.robust_scatter:g}")
         if self.robust_samples < 1 or self.robust_models < 0:
             raise InputError(f"robust_samples must be at least 1 and robust_models not "
-                             f"negative, got {self.robust_samples} and {self.robust_models}")
+                             f"negative, got {self.robust_samples} and {self.robust_models}",
+                             ("robust_samples", "robust_models"))
+        from ersa.robustness import MAX_SAMPLES
+
+        if self.robust_samples > MAX_SAMPLES:
+            raise InputError(f"robust_samples must be at most {MAX_SAMPLES}, got "
+                             f"{self.robust_samples}", "robust_samples")
+        if self.robust_models > MAX_DESIGN_SPEEDS:  # each adds a model per design speed
+            raise InputError(f"robust_models must be at most {MAX_DESIGN_SPEEDS}, got "
+                             f"{self.robust_models}", "robust_models")
 
 
 @dataclass(frozen=True)
