@@ -1368,6 +1368,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
+        clear_interrupt()  # a library call after this command must not see its signal
 
 
 def threading_main() -> bool:
