@@ -76,8 +76,9 @@ class SimulationSettings:
                                   "integrator")
 
 
-MAX_WIND_SPEED = 1000.0
-"""Fastest mean wind speed of a run or a linearisation [m/s], ten times any gust measured."""
+MAX_WIND_SPEED = 1e4
+"""Fastest mean wind speed of a run or a linearisation [m/s] (a hundred times any gust
+measured: beyond it the aerodynamic terms overflow the analyses)."""
 MAX_INITIAL = 1000.0
 """Largest |value| of an initial state (m, rad or their rates)."""
 MAX_STEPS = 10_000_000
