@@ -3,7 +3,9 @@
 A pool's workers ignore Ctrl-C (it reaches the whole process group, and the main process
 ends them), end at once on SIGTERM, and die with their parent even when it is killed
 with SIGKILL and has no chance to end them: on Linux through ``prctl(PR_SET_PDEATHSIG)``,
-elsewhere through a thread that watches the parent's process id.
+elsewhere through a thread that watches the parent's process id. (The death signal
+follows the thread that started the worker: pools are made and used by one thread, the
+caller's, so it lives as long as the pool is needed.)
 """
 
 from __future__ import annotations
