@@ -70,6 +70,8 @@ _LAZY = {
     **dict.fromkeys(("design_gains", "verify_gains", "design_model", "LMISettings",
                      "LMIInfeasible"), "ersa.lmi"),
     "tune_gains": "ersa.lmi.tune",
+    "design_controller": "ersa.design",
+    "design_and_verify": "ersa.workflows",
     "verify_design": "ersa.verification",
     "preliminary_design": "ersa.device",
     "placement_study": "ersa.placement",

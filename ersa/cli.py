@@ -528,8 +528,9 @@ def _design_lmi(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------ ersa design
 @command("design")
 def _design(args: argparse.Namespace) -> int:
-    from ersa.design import DesignSettings, design_controller
+    from ersa.design import DesignSettings
     from ersa.io import atomic_write_text, toml_dumps
+    from ersa.workflows import design_and_verify
 
     config, damper = _load(args, "a design")
     d = DesignSettings()
@@ -544,7 +545,7 @@ def _design(args: argparse.Namespace) -> int:
         robust_scatter=args.scatter if args.scatter is not None else d.robust_scatter,
         robust_from_data=args.scatter_from_data, robust_samples=args.robust_samples,
         robust_models=args.robust_models)
-    result = design_controller(config, damper, settings, progress=message)
+    result = design_and_verify(config, damper, settings, progress=message)
     summary = result.summary()
     if args.out:
         comment = (f"# {result.damper} controller of ersa design --method {args.method} "

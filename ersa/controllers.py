@@ -143,11 +143,3 @@ GENERAL_CONTROLLERS: tuple[type, ...] = (StateFeedback, ScheduledStateFeedback)
 
 register_controller("state-feedback", StateFeedback)
 register_controller("scheduled-state-feedback", ScheduledStateFeedback)
-def __getattr__(name: str):
-    # Old spelling: the paper's gains of Eq. (26) live in ersa.paper with its other data.
-    # By name, so that this description module does not depend on the paper's module.
-    if name == "PAPER_GAINS":
-        from importlib import import_module
-
-        return import_module("ersa.paper").PAPER_GAINS
-    raise AttributeError(f"module 'ersa.controllers' has no attribute {name!r}")

@@ -382,3 +382,38 @@ def _paper_checks(config: Config, damper: Damper, v_linear: float | None,
                         0.015,
                         f"Table 2, J1 = {j1} %"))
     return checks
+
+
+def verify_against_current(config: Config, current: Damper, designed: Damper, *,
+                           alpha0: Sequence[float] = AMPLITUDES,
+                           turbulence_intensity: float = 0.05, duration: float = 300.0,
+                           progress: Callable[[str], None] | None = None) -> dict:
+    """:func:`verify_design` of a designed controller and of the damper's current one (or
+    the uncontrolled damper), side by side, with whether the design is no worse.
+
+    Returns
+    -------
+    dict
+        ``design`` and ``current`` (each :meth:`Verification.summary`), ``against`` (what
+        the design is judged against), ``linear_not_worse``, ``boundary_not_worse`` (every
+        amplitude) and ``J9_ratio`` (design / current, None without a current J9).
+    """
+    say = progress or (lambda _text: None)
+    label = "current controller" if current.controller is not None else "uncontrolled damper"
+    results: dict = {}
+    for key, damper in (("design", designed), ("current", current)):
+        say(f"verification of the {'design' if key == 'design' else label}")
+        results[key] = verify_design(config, damper, alpha0=alpha0,
+                                     turbulence_intensity=turbulence_intensity,
+                                     duration=duration).summary()
+    d, c = results["design"], results["current"]
+
+    def at_least(a, b):
+        return a is not None and (b is None or a >= b)
+    results["against"] = label
+    results["linear_not_worse"] = at_least(d["v_crit_statespace"], c["v_crit_statespace"])
+    results["boundary_not_worse"] = all(
+        at_least(a, b) for a, b in zip(d["v_crit_boundary"], c["v_crit_boundary"], strict=True))
+    j9d, j9c = d["criteria"].get("J9"), c["criteria"].get("J9")
+    results["J9_ratio"] = None if not j9c or j9d is None else j9d / j9c
+    return results

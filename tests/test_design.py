@@ -325,7 +325,9 @@ def test_cli_design_tune_without_the_tune_module_is_a_clear_error(capsys, monkey
 
 
 def test_design_verification_is_judged_against_the_current_controller(example):
-    result = design_controller(example, "rmd", DesignSettings(
+    from ersa.workflows import design_and_verify
+
+    result = design_and_verify(example, "rmd", DesignSettings(
         max_input=5e4, alpha0=(0.0349,), duration=60.0, tu=0.05))
     ver = result.verification
     assert ver["against"] == "current controller"

@@ -2,9 +2,9 @@
 
 :func:`design_controller` builds the design models (:mod:`ersa.design.model`), runs the
 chosen method (``lmi`` here, ``tune`` in :mod:`ersa.design.tune` when present), computes
-the linear critical speed of the result by state space and by p-k, and ends with the
-verification of :func:`ersa.verification.verify_design`, judged against the damper's
-current controller (or the uncontrolled damper), never against a published example.
+the linear critical speed of the result by state space and by p-k. The verification that
+follows in ``ersa design`` (:func:`ersa.workflows.design_and_verify`) is a layer above:
+design is an analysis, verification checks it.
 """
 
 from __future__ import annotations
@@ -76,7 +76,8 @@ def linear_critical_speeds(config: Config, damper, *, with_pk: bool = True) -> d
 def design_controller(config: Config, damper: Any = None,
                       settings: DesignSettings | None = None,
                       progress: Callable[[str], None] | None = None) -> DesignResult:
-    """Design a controller for ``damper`` and verify it.
+    """Design a controller for ``damper`` (unverified: :func:`ersa.workflows.design_and_verify`
+    adds the verification that ``settings.verify`` asks for).
 
     Parameters
     ----------
@@ -158,12 +159,8 @@ def design_controller(config: Config, damper: Any = None,
     robust = None
     if settings.robust:
         robust = _robust_summary(config, designed, perturbed, settings, speeds_found)
-    verification = {}
-    if settings.verify:
-        verification = _verify(config, damper_obj, designed, settings, say)
     return DesignResult(damper_obj.name, controller, status, objective, tuple(constraints),
-                        speeds_found, solve_seconds, req, settings, tuple(models),
-                        verification, robust)
+                        speeds_found, solve_seconds, req, settings, tuple(models), {}, robust)
 
 
 def _perturbed_aero(config: Config, current, settings: DesignSettings,
@@ -236,28 +233,3 @@ def _tune(models, settings: DesignSettings, damper_obj, req: Requirements, secti
     outcome = design_tune(models, settings, damper_obj, section, req)
     return (outcome["controller"], outcome["status"], outcome["objective"],
             outcome["constraints"])
-
-
-def _verify(config: Config, current, designed, settings: DesignSettings,
-            say: Callable[[str], None]) -> dict:
-    """verify_design of the design and of the damper's current controller, side by side."""
-    from ersa.verification import verify_design
-
-    label = "current controller" if current.controller is not None else "uncontrolled damper"
-    results = {}
-    for key, damper in (("design", designed), ("current", current)):
-        say(f"verification of the {'design' if key == 'design' else label}")
-        results[key] = verify_design(config, damper, alpha0=settings.alpha0,
-                                     turbulence_intensity=settings.tu,
-                                     duration=settings.duration).summary()
-    d, c = results["design"], results["current"]
-
-    def at_least(a, b):
-        return a is not None and (b is None or a >= b)
-    results["against"] = label
-    results["linear_not_worse"] = at_least(d["v_crit_statespace"], c["v_crit_statespace"])
-    results["boundary_not_worse"] = all(
-        at_least(a, b) for a, b in zip(d["v_crit_boundary"], c["v_crit_boundary"], strict=True))
-    j9d, j9c = d["criteria"].get("J9"), c["criteria"].get("J9")
-    results["J9_ratio"] = None if not j9c or j9d is None else j9d / j9c
-    return results

@@ -1,0 +1,55 @@
+"""Workflows: analyses followed by their verification, as the commands run them.
+
+A workflow sits above verification in the package's layers (README, "Package layout"): the
+design of :mod:`ersa.design` is an analysis, and :mod:`ersa.verification` checks it, so the
+call that does both lives here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+from ersa.config import Config
+from ersa.design.api import DesignResult, design_controller
+from ersa.design.requirements import DesignSettings
+from ersa.verification import verify_against_current
+
+__all__ = ["design_and_verify"]
+
+
+def design_and_verify(config: Config, damper: Any = None,
+                      settings: DesignSettings | None = None,
+                      progress: Callable[[str], None] | None = None) -> DesignResult:
+    """Design a controller (:func:`ersa.design.design_controller`) and, when
+    ``settings.verify``, verify it against the damper's current controller (or the
+    uncontrolled damper): what ``ersa design`` does.
+
+    Parameters
+    ----------
+    config : Config
+    damper : str or Damper, optional
+        A damper of ``config`` (the file's only one by default).
+    settings : DesignSettings, optional
+        Method, structure, requirements and the verification scenario (``alpha0``, ``tu``,
+        ``duration``).
+    progress : callable, optional
+        Receives one line of text per stage.
+
+    Returns
+    -------
+    DesignResult
+        With ``verification`` filled in (:func:`ersa.verification.verify_against_current`),
+        or empty when ``settings.verify`` is False.
+    """
+    settings = settings or DesignSettings()
+    result = design_controller(config, damper, settings, progress)
+    if not settings.verify:
+        return result
+    current = config.resolve_damper(damper, default=True)
+    designed = dataclasses.replace(current, controller=result.controller)
+    verification = verify_against_current(
+        config, current, designed, alpha0=settings.alpha0,
+        turbulence_intensity=settings.tu, duration=settings.duration, progress=progress)
+    return dataclasses.replace(result, verification=verification)
