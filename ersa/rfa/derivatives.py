@@ -53,10 +53,12 @@ EXTRAPOLATIONS = ("hold", "linear", "quasi-steady")
   end of the data;
 * ``linear``: every derivative continues along the straight line through its two end
   points, in V*;
-* ``quasi-steady``: towards K → 0 (V* above the data) the derivatives follow their
-  quasi-steady forms H1*, H2*, A1*, A2* ∝ V* and H3*, H4*, A3*, A4* ∝ V*², anchored at
-  the lowest-K point (so Re Q(k) is held and Im Q(k) ∝ k, and Q(0) is the static
-  stiffness); below the data (V* under the lowest point) it holds, as ``hold``.
+* ``quasi-steady``: on both sides the derivatives follow their quasi-steady forms
+  H1*, H2*, A1*, A2* ∝ V* and H3*, H4*, A3*, A4* ∝ V*², anchored at the nearest end of
+  the data (so Re Q(k) is held and Im Q(k) ∝ k). Above the data (K → 0) Q(0) is then the
+  static stiffness; below it (V* → 0, low wind) the damping derivatives fall linearly
+  and the stiffness ones quadratically to zero with V*, so the self-excited damping
+  (∝ U) and stiffness (∝ U²) vanish with the wind.
 """
 DEFAULT_EXTRAPOLATION = "quasi-steady"
 """ersa's default: the only policy that keeps the aerodynamic stiffness at high wind
@@ -290,10 +292,7 @@ class FlutterDerivatives:
             kb = k[below][:, None]
             end = y[-1]
             if policy == "quasi-steady":
-                # Re Q held, Im Q ∝ k: K H1*, K² H3* … constant (docs/derivatives.md)
-                q = np.empty((kb.shape[0], 8))
-                q[:, 0::2] = self.k_min**2 * end[0::2]
-                q[:, 1::2] = kb * self.k_min * end[1::2]
+                q = _quasi_steady(kb, self.k_min, end)
             elif policy == "linear":  # k²(c_end + s (π/k − V*_end)), written without 1/k
                 q = kb**2 * (end - slopes[1] * x[-1]) + math.pi * kb * slopes[1]
             else:
@@ -302,9 +301,12 @@ class FlutterDerivatives:
         if np.any(above):
             ka = k[above][:, None]
             first = y[0]
-            if policy == "linear":
-                first = first + slopes[0] * (math.pi / ka - x[0])
-            out[above] = ka**2 * first
+            if policy == "quasi-steady":
+                out[above] = _quasi_steady(ka, self.k_max, first)
+            else:
+                if policy == "linear":
+                    first = first + slopes[0] * (math.pi / ka - x[0])
+                out[above] = ka**2 * first
         return out
 
     def transfer(self, k: float) -> np.ndarray:
@@ -406,6 +408,23 @@ class FlutterDerivatives:
         if path is not None:
             atomic_write_text(path, text)
         return text
+
+
+def _quasi_steady(k: np.ndarray, k_end: float, row: np.ndarray) -> np.ndarray:
+    """Q(k) beyond the data in the quasi-steady form through the end row ``row`` (c_mn's
+    Re, Im at k_end, the columns of ``_table``), shape (m, 8).
+
+    Quasi-steady forces are Q(k) = A0 + ik A1 (:mod:`ersa.rfa.quasisteady`): Re Q is
+    held at its end value and Im Q grows as k, i.e. K H1*, K H2*, K A1*, K A2* and
+    K² H3*, K² H4*, K² A3*, K² A4* keep the end row's values. The same form serves both
+    sides: towards K → 0 (above the data's V*) it is the static limit, towards K → ∞
+    (below it, low wind) the damping derivatives fall as V* and the stiffness ones as V*²,
+    so that every self-excited force vanishes with the wind (docs/derivatives.md).
+    """
+    q = np.empty((k.shape[0], 8))
+    q[:, 0::2] = k_end**2 * row[0::2]
+    q[:, 1::2] = k * k_end * row[1::2]
+    return q
 
 
 def _average_repeats(k: np.ndarray, c: np.ndarray, lateral: dict[str, np.ndarray],
