@@ -192,6 +192,10 @@ def _fit_rfa(args: argparse.Namespace) -> int:
         print(f"  c_{element}: max relative error {100 * error:.4f} %")
     print(f"  maximum: {100 * fit.max_rel_error:.4f} % (k = {data.k[0]:.4g} to "
           f"{data.k[-1]:.4g})")
+    print("  pointwise, against each element's size at that V* (pointwise_errors):")
+    for name, item in summary["pointwise"].items():
+        print(f"    {name}*: max {100 * item['error']:.3g} % at V* = {item['v_star']:.4g} "
+              f"(k = {item['k']:.4g})")
     for item in summary["error_at"]:
         print(f"  at k = {item['k']:.4g}: {100 * item['error']:.4f} %")
     return 0

@@ -15,7 +15,8 @@ from ersa.rfa.derivatives import FlutterDerivatives, check_convention, read_deri
 # Loaded on first use: Theodorsen's plate (scipy.special, slow to import) and the fitting
 # (cvxpy). Turning an ``[aero]`` description into an RFA is ersa.models.aerodata's job.
 _LAZY = {name: "ersa.rfa.fitting" for name in
-         ("RFAFit", "fit_error_at", "fit_errors", "fit_minimum_state", "fit_rfa", "fit_roger")}
+         ("PointwiseError", "RFAFit", "fit_error_at", "fit_errors", "fit_minimum_state",
+          "fit_rfa", "fit_roger", "pointwise_errors")}
 _LAZY.update({name: "ersa.rfa.theodorsen" for name in
               ("flat_plate_derivatives", "flat_plate_transfer", "theodorsen_function")})
 

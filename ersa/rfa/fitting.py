@@ -35,8 +35,8 @@ from ersa.rfa.approximation import MAX_LAGS, RationalFunctionApproximation
 from ersa.rfa.constraints import FitConstraints
 from ersa.rfa.derivatives import ELEMENTS, FlutterDerivatives
 
-__all__ = ["FitConstraints", "RFAFit", "fit_error_at", "fit_errors", "fit_minimum_state",
-           "fit_rfa", "fit_roger", "lag_bounds"]
+__all__ = ["FitConstraints", "PointwiseError", "RFAFit", "fit_error_at", "fit_errors",
+           "fit_minimum_state", "fit_rfa", "fit_roger", "lag_bounds", "pointwise_errors"]
 
 _A2 = (8, 9, 10, 11)  # θ = (A0, A1, A2 row by row, lag coefficients …): A2's entries
 COINCIDENT = 1e-2
@@ -99,6 +99,9 @@ class RFAFit:
                "mass_bound_active": bool(self.details.get("mass_bound_active", False))}
         if self.data is not None:
             out["k_range"] = [float(self.data.k[0]), float(self.data.k[-1])]
+            out["pointwise"] = {name: {"error": e.error, "v_star": e.reduced_velocity,
+                                       "k": e.reduced_frequency}
+                                for name, e in pointwise_errors(rfa, self.data).items()}
         out["error_at"] = [{"k": float(k), "error": self.error_at(k)} for k in error_at]
         return out
 
@@ -110,6 +113,73 @@ def fit_errors(rfa: RationalFunctionApproximation, data: FlutterDerivatives
     diff = np.abs(rfa.evaluate(data.k) - q).max(axis=0)
     scale = np.abs(q).max(axis=0)
     return {name: float(diff.flat[i] / scale.flat[i]) for i, name in enumerate(ELEMENTS)}
+
+
+@dataclass(frozen=True)
+class PointwiseError:
+    """The largest pointwise error of one derivative over the data.
+
+    Attributes
+    ----------
+    name : str
+        Scanlan's name (``"H1"`` … ``"A4"``).
+    error : float
+        max over the data of |X̂*(V*) − X*(V*)| / |c_mn(V*)| (see :func:`pointwise_errors`).
+    reduced_velocity : float
+        V* = U/(fB) = π/k where it occurs.
+    reduced_frequency : float
+        k = ωb/U there.
+    """
+
+    name: str
+    error: float
+    reduced_velocity: float
+    reduced_frequency: float
+
+
+def pointwise_errors(rfa: RationalFunctionApproximation, data: FlutterDerivatives
+                     ) -> dict[str, PointwiseError]:
+    """Each Scanlan derivative's largest error relative to its element's local size.
+
+    At every data point, derivative X* of element c_mn (H4*, H1* of c_hh; H3*, H2* of c_hα;
+    A4*, A1* of c_αh; A3*, A2* of c_αα, Eqs. 16–17) has the error
+
+        e_X(V*) = |X̂*(V*) − X*(V*)| / √(X_re*(V*)² + X_im*(V*)²),
+
+    X̂* the RFA's, X_re*, X_im* the data's two derivatives of that element: the error
+    against the element's own magnitude |c_mn| at that V* (up to the factor of Eqs. 16–17),
+    so a derivative that crosses zero does not make it infinite. Unlike
+    :func:`fit_errors`, which divides by max_k |Q_mn| over the whole table, it shows a
+    misfit where the element is small (at high V* for c_hh). An element zero at a point
+    (both derivatives zero) has there the error |X̂*| over the element's largest magnitude.
+
+    Returns
+    -------
+    dict
+        Name → :class:`PointwiseError`, in Scanlan's order H1* … A4*.
+
+    Examples
+    --------
+    >>> from ersa.rfa.theodorsen import flat_plate_derivatives
+    >>> fit = fit_roger(flat_plate_derivatives(), [0.1, 0.4])
+    >>> worst = pointwise_errors(fit.rfa, fit.data)["H1"]
+    >>> bool(worst.error < 0.03), bool(2 <= worst.reduced_velocity <= 20)
+    (True, True)
+    """
+    from ersa.rfa.notation import SCANLAN_COLUMNS, SCANLAN_MAP, complex_to_scanlan
+
+    measured = complex_to_scanlan(data.coefficients)
+    fitted = complex_to_scanlan(rfa.evaluate(data.k) / data.k[:, None, None] ** 2)
+    out = {}
+    for _element, (_factor, re, im) in SCANLAN_MAP.items():
+        size = np.hypot(measured[re], measured[im])
+        size = np.where(size > 0, size, size.max() if size.max() > 0 else 1.0)
+        for name in (re, im):
+            e = np.abs(fitted[name] - measured[name]) / size
+            i = int(np.argmax(e))
+            out[name] = PointwiseError(name, float(e[i]), float(data.reduced_velocity[i]),
+                                       float(data.k[i]))
+    return {name: out[name] for name in SCANLAN_COLUMNS}
 
 
 def fit_error_at(rfa: RationalFunctionApproximation, data: FlutterDerivatives,
@@ -594,17 +664,48 @@ def fit_rfa(data: FlutterDerivatives, lags: int | Sequence[float] = 2,
     if method == "roger":
         if not np.isscalar(lags):
             return fit_roger(data, lags, constraints)
-        from scipy.optimize import minimize
-
-        start = time.perf_counter()
-        k_scale = float(np.median(data.k))
-
-        def cost(log_lags: np.ndarray) -> float:
-            return fit_roger(data, np.exp(log_lags), constraints, "numpy").max_rel_error
-        guess = np.log(k_scale * np.geomspace(0.3, 2.0, int(lags)))
-        result = minimize(cost, guess, method="Nelder-Mead", options={"xatol": 1e-4})
-        fit = fit_roger(data, np.sort(np.exp(result.x)), constraints)
-        return RFAFit(fit.rfa, fit.element_errors, fit.max_rel_error, "roger",
-                      time.perf_counter() - start, result.nfev, fit.details, fit.warnings,
-                      data)
+        return _roger_search(data, int(lags), constraints)
     raise InputError(f"method must be minimum-state or roger, got {method!r}")
+
+
+ROGER_SEPARATION = 1.2
+"""Least ratio between two of Roger's searched lags: nearer lags make a near-double pole
+whose coefficients grow without bound and cancel."""
+
+
+def _roger_search(data: FlutterDerivatives, lags: int,
+                  constraints: FitConstraints | None) -> RFAFit:
+    """Roger's fit with N lags chosen by Nelder–Mead over log R inside the lag box
+    (``constraints.lag_bounds``, by default :func:`lag_bounds`), kept
+    :data:`ROGER_SEPARATION` apart."""
+    from scipy.optimize import minimize
+
+    start = time.perf_counter()
+    box = _Problem.build(data, constraints or FitConstraints()).box
+    low, high = np.log(box)
+    apart = np.log(ROGER_SEPARATION)
+    if lags > 1 and (lags - 1) * apart >= high - low:
+        raise InputError(f"the lag bounds {list(box)} leave no room for {lags} lags "
+                         f"{ROGER_SEPARATION:g} times apart: widen them or use fewer lags",
+                         "lag_bounds")
+
+    def cost(log_lags: np.ndarray) -> float:
+        ordered = np.sort(log_lags)
+        crowded = np.maximum(apart - np.diff(ordered), 0.0).sum()
+        if crowded > 0:  # outside the feasible set: a penalty rising away from it
+            return 1e3 * (1.0 + crowded)
+        return fit_roger(data, np.exp(ordered), constraints, "numpy").max_rel_error
+
+    k_scale = float(np.median(data.k))
+    guess = np.log(k_scale * np.geomspace(0.3, 2.0, lags))
+    if guess[-1] - guess[0] < (lags - 1) * apart:
+        guess = guess[0] + apart * np.arange(lags)
+    guess = np.clip(guess, low, high)
+    if lags > 1 and np.diff(guess).min() < apart:  # pushed together at a bound
+        guess = np.linspace(low, high, lags + 2)[1:-1]
+    result = minimize(cost, guess, method="Nelder-Mead", bounds=[(low, high)] * lags,
+                      options={"xatol": 1e-4, "fatol": 1e-9})
+    fit = fit_roger(data, np.exp(np.sort(np.clip(result.x, low, high))), constraints)
+    return RFAFit(fit.rfa, fit.element_errors, fit.max_rel_error, "roger",
+                  time.perf_counter() - start, result.nfev,
+                  {**fit.details, "lag_box": list(box)}, fit.warnings, data)
