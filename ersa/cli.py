@@ -744,13 +744,19 @@ def _robustness(args: argparse.Namespace) -> int:
     if args.json:
         emit_json(result.summary())
         return 0
+    for line in result.warnings:
+        message(f"warning: {line}")
     q = result.quantiles()
+
+    def speed(v: float | None) -> str:
+        return "below the range" if v is None else f"{v:.2f} m/s"
     print(f"{name}: nominal v_crit = {result.v_crit_nominal:.2f} m/s")
-    print(f"quantiles of v_crit: 5 % {q['5']:.2f}, 50 % {q['50']:.2f}, 95 % {q['95']:.2f} m/s "
-          f"({result.samples.size} samples)")
+    print(f"quantiles of v_crit: 5 % {speed(q['5'])}, 50 % {speed(q['50'])}, 95 % "
+          f"{speed(q['95'])} ({result.samples.size - result.below_range} samples; "
+          f"{result.below_range} unstable at the lowest speed, left out)")
     print(f"worst case over the box |xi| <= {settings.truncation:g}: "
-          f"{result.worst_case.v_crit:.2f} m/s (corner of the sensitivities: "
-          f"{result.corner.v_crit:.2f} m/s)")
+          f"{speed(result.worst_case.v_crit)} (corner of the sensitivities: "
+          f"{speed(result.corner.v_crit)})")
     speeds = [f * result.v_crit_nominal for f in (0.9, 0.95, 1.0)]
     print("P(v_crit < v): " + ", ".join(
         f"{v:.1f} m/s {100 * result.probability_below(v):.1f} %" for v in speeds))

@@ -359,6 +359,8 @@ def plot_robustness(result, path: str | Path | None = None, *, ax: Any = None):
     a.step(v, p, where="post", color="C0", label="samples")
     a.axvline(result.v_crit_nominal, color="k", ls="-", lw=1, label="nominal")
     for key, value in result.quantiles().items():
+        if value is None or not np.isfinite(value):
+            continue
         a.axvline(value, color="C1", ls=":", lw=1)
         a.text(value, 1.01, f"{key} %", ha="center", va="bottom", fontsize=7,
                transform=a.get_xaxis_transform())

@@ -43,11 +43,11 @@ import casadi as ca
 import numpy as np
 
 from ersa.config import Config, DerivativeAero
-from ersa.errors import ConfigError, InputError
+from ersa.errors import ConfigError, ErsaError, InputError
 from ersa.flutter.modes import first_crossing
 from ersa.flutter.statespace import coupled_states, operating_point, sweep_speeds
 from ersa.models.aero import aeroelastic_terms
-from ersa.models.aerodata import aero_derivatives, aero_rfa
+from ersa.models.aerodata import aero_derivatives, config_rfa
 from ersa.models.damper import Damper
 from ersa.models.system import build_model
 from ersa.rfa.approximation import RationalFunctionApproximation
@@ -63,6 +63,10 @@ __all__ = ["DERIVATIVES", "METHODS", "PerturbedAero", "RobustnessProblem",
 DERIVATIVES = ("H1", "H2", "H3", "H4", "A1", "A2", "A3", "A4")
 """The in-plane Scanlan derivatives perturbed, in this order."""
 METHODS = ("statespace", "pk")
+BELOW_RANGE = math.nan
+"""The critical speed of a sample already unstable at the lowest searched speed: it lies
+below the range and has no value; such samples are counted apart
+(:attr:`RobustnessResult.below_range`), kept out of the quantiles and warned about."""
 
 _BLOCK = 16  # speeds per block of the sweep
 
@@ -310,8 +314,8 @@ class _Evaluator:
         return float(np.max(np.linalg.eigvals(A).real))
 
     def critical(self, theta: np.ndarray) -> float:
-        """v_crit [m/s]: +inf without flutter in the range, the lowest speed if unstable
-        there already (its critical speed lies below the range).
+        """v_crit [m/s]: +inf without flutter in the range, :data:`BELOW_RANGE` (NaN) if
+        unstable at the lowest speed already (its critical speed lies below the range).
 
         The sweep goes block by block and stops at the first unstable speed: the same
         first crossing as a full sweep, for a fraction of the eigenvalues.
@@ -328,7 +332,7 @@ class _Evaluator:
                 break
         swept = np.concatenate(rates)
         if swept[0] > 0:  # unstable at the lowest speed: v_crit lies below the range
-            return float(self.speeds[0])
+            return BELOW_RANGE
         crossing = first_crossing(swept, self.speeds[:swept.size],
                                   lambda s, _i: self.growth(s, theta), self.tol)
         return math.inf if crossing is None else float(crossing.v)
@@ -557,7 +561,7 @@ def prepare(config: Config, damper: str | Damper | None,
     if settings.from_data and not isinstance(config.aero, DerivativeAero):
         raise ConfigError(config.source, "aero.model", "--scatter-from-data needs measured "
                           "derivatives (model = \"derivatives\") with repeated rows")
-    rfa = aero_rfa(config.aero)
+    rfa = config_rfa(config)  # the description's one aerodynamic model, mass-bounded
     derivatives = aero_derivatives(config.aero)
     sigma = standard_deviation(derivatives, settings)
     basis = perturbation_basis(derivatives.reduced_velocity, settings.functions)
@@ -606,7 +610,7 @@ def _pk(config: Config, damper, derivatives: FlutterDerivatives,
                                v_step=settings.v_step, gamma=settings.gamma,
                                tol=settings.tol)
     if result.v_crit is None:
-        return settings.v_range[0] if result.unstable_at_lowest_speed else math.inf
+        return BELOW_RANGE if result.unstable_at_lowest_speed else math.inf
     return float(result.v_crit)
 
 
@@ -664,7 +668,9 @@ class RobustnessResult:
     v_crit_nominal : float
         Critical speed of the nominal derivatives [m/s].
     samples : numpy.ndarray
-        Critical speed of each sample [m/s] (+inf: no flutter in the range).
+        Critical speed of each sample [m/s] (+inf: no flutter in the range; NaN,
+        :data:`BELOW_RANGE`: unstable at the lowest searched speed already, counted by
+        :attr:`below_range` and kept out of the quantiles).
     coefficients : numpy.ndarray
         ξ of each sample, shape (samples, 8, functions).
     sensitivities : dict
@@ -674,6 +680,8 @@ class RobustnessResult:
     corner : PerturbedAero
         The corner of the box that the sensitivities point to (the search's start).
     problem : RobustnessProblem
+    warnings : tuple of str
+        One line each, for the user (samples below the range).
     """
 
     v_crit_nominal: float
@@ -684,35 +692,62 @@ class RobustnessResult:
     corner: PerturbedAero
     problem: RobustnessProblem
     details: dict = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
 
-    def quantiles(self, percents: Sequence[float] = (5.0, 50.0, 95.0)) -> dict[str, float]:
-        """Quantiles of the critical speed [m/s], keyed by percent (``"5"``, …).
+    @property
+    def below_range(self) -> int:
+        """Samples unstable at the lowest searched speed (critical speed below the range)."""
+        return int(np.count_nonzero(np.isnan(self.samples)))
 
-        Linear interpolation between samples; with samples without flutter in the range
-        (+inf) the nearest sample below (inverted CDF), so that inf − inf never arises.
+    def quantiles(self, percents: Sequence[float] = (5.0, 50.0, 95.0)
+                  ) -> dict[str, float | None]:
+        """Quantiles of the critical speed [m/s] over the samples with a critical speed in
+        or above the range, keyed by percent (``"5"``, …); None if there is none.
+
+        Samples unstable at the lowest searched speed (:attr:`below_range`) have no value
+        and are left out (the result's ``warnings`` say how many). Linear interpolation
+        between samples; with samples without flutter in the range (+inf) the nearest
+        sample below (inverted CDF), so that inf − inf never arises.
         """
-        method = "linear" if np.all(np.isfinite(self.samples)) else "inverted_cdf"
-        return {f"{p:g}": float(np.quantile(self.samples, p / 100.0, method=method))
+        valued = self.samples[~np.isnan(self.samples)]
+        if valued.size == 0:
+            return {f"{p:g}": None for p in percents}
+        method = "linear" if np.all(np.isfinite(valued)) else "inverted_cdf"
+        return {f"{p:g}": float(np.quantile(valued, p / 100.0, method=method))
                 for p in percents}
 
+    def conservative_quantile(self, percent: float) -> float | None:
+        """The ``percent`` quantile [m/s] of all samples, those unstable at the lowest
+        searched speed ranked below every other (inverted CDF); None when it falls among
+        them (it lies below the range). For a requirement on the quantile, where leaving
+        those samples out would be unconservative (``ersa verify --robust``)."""
+        if not self.below_range:
+            return self.quantiles([percent])[f"{percent:g}"]
+        ranked = np.sort(_ranked(self.samples))
+        value = float(np.quantile(ranked, percent / 100.0, method="inverted_cdf"))
+        return None if value == -math.inf else value
+
     def probability_below(self, v: float | np.ndarray) -> np.ndarray | float:
-        """P(v_crit < v), the empirical distribution of the samples."""
-        ordered = np.sort(self.samples)
-        p = np.searchsorted(ordered, np.asarray(v, dtype=float), side="left") / ordered.size
+        """P(v_crit < v), the empirical distribution of all samples, for v in the searched
+        range: a sample unstable at its lowest speed counts as below every such v."""
+        ordered = np.sort(self.samples[~np.isnan(self.samples)])
+        p = (np.searchsorted(ordered, np.asarray(v, dtype=float), side="left")
+             + self.below_range) / self.samples.size
         return float(p) if np.ndim(p) == 0 else p
 
     def curve(self) -> tuple[np.ndarray, np.ndarray]:
-        """(v, P(v_crit ≤ v)) at the sorted finite samples: the distribution as a curve."""
+        """(v, P(v_crit ≤ v)) at the sorted finite samples: the distribution as a curve
+        (starting at the share of the samples below the range)."""
         v = np.sort(self.samples[np.isfinite(self.samples)])
-        return v, np.arange(1, v.size + 1) / self.samples.size
+        return v, (self.below_range + np.arange(1, v.size + 1)) / self.samples.size
 
     def design_models(self, lowest: int = 3) -> list[PerturbedAero]:
         """Perturbed aerodynamics for a robust design: the worst case, the corner and the
-        ``lowest`` samples with the lowest critical speeds."""
-        order = np.argsort(self.samples)[:lowest]
+        ``lowest`` samples with the lowest critical speeds (those below the range first)."""
+        order = np.argsort(_ranked(self.samples))[:lowest]
         return [self.worst_case, self.corner] + [
             self.problem.perturbed(self.coefficients[i], f"sample {i}",
-                                   float(self.samples[i])) for i in order]
+                                   _value(self.samples[i])) for i in order]
 
     def summary(self) -> dict:
         """The figures ``ersa robustness --json`` prints."""
@@ -720,9 +755,11 @@ class RobustnessResult:
         worst = self.worst_case
         return {
             "v_crit_nominal": self.v_crit_nominal,
-            "samples": self.samples.tolist(),
+            "samples": [_value(v) for v in self.samples],
+            "below_range": self.below_range,
             "quantiles": self.quantiles(),
             "worst_case": {"v_crit": worst.v_crit,
+                           "below_range": worst.v_crit is None,
                            "coefficients": {name: worst.coefficients[j].tolist()
                                             for j, name in enumerate(DERIVATIVES)},
                            "relative_change": _relative_change(self.problem,
@@ -736,8 +773,19 @@ class RobustnessResult:
                          "seed": self.problem.settings.seed,
                          "functions": self.problem.settings.functions,
                          "truncation": self.problem.settings.truncation},
+            "warnings": list(self.warnings),
             **self.details,
         }
+
+
+def _ranked(v: np.ndarray | float) -> np.ndarray | float:
+    """Critical speeds for ordering: a sample below the range (NaN) before every other."""
+    return np.where(np.isnan(v), -np.inf, v)
+
+
+def _value(v: float) -> float | None:
+    """A critical speed for output: None for one below the range (it has no value)."""
+    return None if math.isnan(v) else float(v)
 
 
 def _relative_change(problem: RobustnessProblem, xi: np.ndarray) -> dict[str, dict]:
@@ -788,6 +836,8 @@ def _search(problem: RobustnessProblem, x0: np.ndarray) -> tuple[np.ndarray, flo
     def objective(xi: np.ndarray) -> tuple[float, np.ndarray]:
         theta = problem.theta(xi)
         v = evaluator.critical(theta)
+        if math.isnan(v):  # below the range: lower than any speed in it (no gradient)
+            return float(evaluator.speeds[0]) - 1.0, np.zeros(xi.size)
         if not math.isfinite(v) or v <= evaluator.speeds[0]:
             return v if math.isfinite(v) else 1e6, np.zeros(xi.size)
         grad, _ = evaluator.gradient(theta, v)
@@ -815,19 +865,21 @@ def _worst_case(problem: RobustnessProblem, corner: np.ndarray, corner_v: float,
         v = problem.critical_speed(x)
     candidates = [(v, x, "search"), (corner_v, np.ravel(corner), "corner")]
     restarts = 0
-    best_v = min(c[0] for c in candidates)
-    while not pk and samples.size and float(samples.min()) < best_v and restarts < 5:
+    ranked = _ranked(samples)
+
+    def best() -> float:
+        return min(float(_ranked(c[0])) for c in candidates)
+    while not pk and samples.size and float(ranked.min()) < best() and restarts < 5:
         restarts += 1
-        i = int(np.argmin(samples))
+        i = int(np.argmin(ranked))
         candidates.append((*reversed(_search(problem, coefficients[i])), "search"))
         candidates.append((float(samples[i]), coefficients[i].ravel(), f"sample {i}"))
-        best_v = min(c[0] for c in candidates)
     if pk and samples.size:
-        i = int(np.argmin(samples))
+        i = int(np.argmin(ranked))
         candidates.append((float(samples[i]), coefficients[i].ravel(), f"sample {i}"))
-    best_v, best_x, found = min(candidates, key=lambda c: c[0])
-    assert not samples.size or best_v <= float(samples.min()) + problem.settings.tol, \
-        "the worst case lies above a sample"
+    best_v, best_x, found = min(candidates, key=lambda c: float(_ranked(c[0])))
+    assert not samples.size or float(_ranked(best_v)) <= float(ranked.min()) + \
+        problem.settings.tol, "the worst case lies above a sample"
     return best_x, best_v, {"restarts": restarts, "found_by": found}
 
 
@@ -868,6 +920,13 @@ def robustness(config: Config, damper: str | Damper | None,
     settings = problem.settings
     zero = np.zeros((len(DERIVATIVES), settings.functions))
     nominal = problem.critical_speed(zero)
+    lowest = float(settings.v_range[0])
+    if math.isnan(nominal):
+        raise ErsaError(f"robustness: the nominal model ({problem.rfa.source or 'rfa'}, "
+                        f"{settings.method}) is already unstable at the lowest searched speed "
+                        f"{lowest:g} m/s; its critical speed lies below the range, so nothing "
+                        f"can be perturbed about it (compare ersa flutter --method pk, lower "
+                        f"the start of v_range)")
     coefficients = draw_coefficients(settings)
     samples = run_samples(problem, coefficients, executor=executor, workers=workers)
     by_relative, by_xi = _sensitivities(problem, nominal)
@@ -877,12 +936,25 @@ def robustness(config: Config, damper: str | Damper | None,
     worst_xi, worst_v, info = _worst_case(problem, corner_xi, corner_v, samples, coefficients)
     sensitivities = {name: float(by_relative[j]) for j, name in enumerate(DERIVATIVES)}
     residual = problem.rfa_residual(coefficients)
+    warnings = []
+    below = int(np.count_nonzero(np.isnan(samples)))
+    if below:
+        warnings.append(f"{below} of {samples.size} samples are unstable at the lowest "
+                        f"searched speed {lowest:g} m/s: their critical speeds lie below the "
+                        f"range and are left out of the quantiles (lower the start of "
+                        f"v_range to place them)")
+    for label, v in (("the worst case", worst_v), ("the corner of the sensitivities",
+                                                   corner_v)):
+        if math.isnan(v):
+            warnings.append(f"{label} is unstable at the lowest searched speed {lowest:g} "
+                            f"m/s: its critical speed lies below the range")
     return RobustnessResult(nominal, samples, coefficients, sensitivities,
-                            problem.perturbed(worst_xi, "worst case", worst_v),
-                            problem.perturbed(corner_xi, "corner", corner_v), problem,
+                            problem.perturbed(worst_xi, "worst case", _value(worst_v)),
+                            problem.perturbed(corner_xi, "corner", _value(corner_v)), problem,
                             {"worst_case_search": info,
                              "rfa_residual": {"median": float(np.median(residual)),
-                                              "max": float(residual.max())}})
+                                              "max": float(residual.max())}},
+                            tuple(warnings))
 
 
 def robust_models(config: Config, damper: str | Damper | None,

@@ -246,8 +246,8 @@ def verify_design(config: Config, damper: str | Damper | None, *,
     if robust is not None:
         say(f"uncertain derivatives: {robust.settings.samples} samples")
         study = robustness(config, damper_obj, robust.settings)
-        checks += robustness_checks(study.v_crit_nominal, study.quantiles([robust.quantile])
-                                    [f"{robust.quantile:g}"], robust)
+        checks += robustness_checks(study.v_crit_nominal,
+                                    study.conservative_quantile(robust.quantile), robust)
         figures = {key: value for key, value in study.summary().items()
                    if key in ("v_crit_nominal", "quantiles", "worst_case", "sensitivities")}
     actuator = getattr(damper_obj, "actuator", None)
@@ -340,9 +340,10 @@ def _fit_note(config: Config, result: FlutterResult) -> str:
             f"{100 * report.error_at(k):.2f} % ({where} the fitted k = {k_lo:.3g}–{k_hi:.3g})")
 
 
-def robustness_checks(nominal: float, quantile: float, robust: RobustnessRequirements
+def robustness_checks(nominal: float, quantile: float | None, robust: RobustnessRequirements
                       ) -> list[Check]:
-    """Pass or fail of a robustness study's quantile [m/s] against the requirements.
+    """Pass or fail of a robustness study's quantile [m/s] against the requirements (None:
+    the quantile lies below the searched range, which fails).
 
     Examples
     --------
