@@ -47,15 +47,66 @@ def base_name(coordinate: str) -> str:
     return _BASE_NAMES.get(coordinate, re.sub(r"\d+$", "", coordinate) or coordinate)
 
 
-def mode_labels(vectors: np.ndarray, frequencies: np.ndarray, names: list[str],
-                mass: np.ndarray) -> list[str]:
-    """"heave 1", "torsion 1", "gamma 1", … by each mode's dominant kinetic-energy share.
+LAG_LABEL = "aero lag"
+"""The stem of the label of an aerodynamic lag root ("aero lag 1", …)."""
+LAG_SHARE = 0.5
+"""A root whose lag participation (:func:`lag_participation`) exceeds this is a lag root."""
 
-    ``vectors`` holds the coordinate amplitudes of each mode in its columns; the modes are
-    numbered within a label in order of ``frequencies``.
+
+def lag_participation(left: np.ndarray, right: np.ndarray, lag_rows: list[int]
+                      ) -> np.ndarray:
+    """The share of the aerodynamic lag states in each root, by participation factors.
+
+    With right eigenvectors u_j (columns of ``right``) and left ones w_j (rows of
+    ``left``) normalised so that w_j u_j = 1, the participation of state i in root j is
+    p_ij = w_ij u_ij (Pérez-Arriaga, Verghese & Schweppe 1982: ∂λ_j/∂A_ii), and
+    Σ_i p_ij = 1. The lag share is the group participation π_j = Re Σ_{i ∈ lag} p_ij:
+    the part of the root that belongs to the lag states, whose complement is the
+    structure's (deck, damper and controller states). Unlike a share of amplitudes or of
+    kinetic energy it needs no common unit: it is unchanged by any change of coordinates
+    among the lag states or among the other states. A lag root has π ≈ 1 and a
+    structural root π ≈ 0 where the aerodynamic terms are small (the low speed at which
+    modes are labelled); a root is a lag root when π > :data:`LAG_SHARE`, whatever its
+    frequency.
+
+    Parameters
+    ----------
+    left : array, shape (m, n)
+        Left eigenvectors of the roots, one per row (rows of V⁻¹ for the full set).
+    right : array, shape (n, m)
+        Right eigenvectors, one per column.
+    lag_rows : list of int
+        The lag states' positions in the state vector.
+
+    Examples
+    --------
+    >>> A = np.array([[0.0, 1.0, 0.0], [-1.0, -0.1, 0.05], [0.0, 0.2, -0.3]])
+    >>> values, right = np.linalg.eig(A)
+    >>> shares = lag_participation(np.linalg.inv(right), right, [2])
+    >>> [round(float(s), 2) for s in shares[np.argsort(values.real)]]
+    [0.0, 0.0, 1.0]
+    """
+    left, right = np.asarray(left), np.asarray(right)
+    scale = np.einsum("ji,ij->j", left, right)  # w_j u_j, 1 for V⁻¹ but kept general
+    lag = np.einsum("ji,ij->j", left[:, lag_rows], right[lag_rows, :])
+    return np.real(lag / scale)
+
+
+def mode_labels(vectors: np.ndarray, frequencies: np.ndarray, names: list[str],
+                mass: np.ndarray, lag_share: np.ndarray | None = None) -> list[str]:
+    """"heave 1", "torsion 1", "gamma 1", "aero lag 1", … of each mode.
+
+    A mode whose ``lag_share`` (:func:`lag_participation`) exceeds :data:`LAG_SHARE` is an
+    aerodynamic lag root, labelled ``"aero lag n"`` whatever its frequency; the others
+    are labelled by their dominant kinetic-energy share Re(q̄_i (M q)_i). ``vectors`` holds
+    the coordinate amplitudes of each mode in its columns; the modes are numbered within a
+    label in order of ``frequencies``, so a lag root never shifts a structural number.
     """
     bases = []
     for j in range(vectors.shape[1]):
+        if lag_share is not None and lag_share[j] > LAG_SHARE:
+            bases.append(LAG_LABEL)
+            continue
         q = vectors[:, j]
         share = np.real(np.conj(q) * (mass @ q))
         name = names[int(np.argmax(share))]

@@ -22,6 +22,7 @@ from ersa.errors import InputError
 from ersa.flutter.modes import (
     base_name,
     first_crossing,
+    lag_participation,
     mass_matrix,
     match_nearest,
     mode_labels,
@@ -254,10 +255,15 @@ def track_modes(eigenvalue_sets: list[np.ndarray]) -> np.ndarray:
 
 
 def structural_labels(model: BridgeModel, x0: np.ndarray, keep: np.ndarray,
-                      vectors: np.ndarray, frequencies: np.ndarray) -> list[str]:
+                      vectors: np.ndarray, frequencies: np.ndarray,
+                      left: np.ndarray | None = None) -> list[str]:
     """Labels of the modes whose state-space eigenvectors (over the states ``keep``) are
-    the columns of ``vectors``, by the kinetic energy share of each coordinate."""
+    the columns of ``vectors``, by the kinetic energy share of each coordinate; with their
+    left eigenvectors (rows of ``left``) a root mostly of lag states is an aerodynamic lag
+    root (:func:`~ersa.flutter.modes.lag_participation`)."""
     names = [model.state_names[i] for i in keep]
+    lags = [i for i, n in enumerate(names) if n.startswith("ae") and n[2:].isdigit()]
+    lag_share = lag_participation(left, vectors, lags) if left is not None and lags else None
     coordinates = [c for c in model.coordinate_names if c in names]
     rates = [model.index(f"{c}_dot") for c in coordinates]
     mass = mass_matrix(model.energy, x0, rates)
@@ -268,7 +274,7 @@ def structural_labels(model: BridgeModel, x0: np.ndarray, keep: np.ndarray,
         labels = [c[2:] if c.startswith("q_") else c for c in dominant]
         return [f"{label} ({j + 1})" if labels.count(label) > 1 else label
                 for j, label in enumerate(labels)]
-    return mode_labels(vectors[rows], frequencies, coordinates, mass)
+    return mode_labels(vectors[rows], frequencies, coordinates, mass, lag_share)
 
 
 def static_label(model: BridgeModel, keep: np.ndarray, matrix: np.ndarray,
@@ -406,8 +412,12 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
     values, vectors = np.linalg.eig(matrix(speeds[0]))
     osc = np.flatnonzero(values.imag > 0)
     order = osc[np.argsort(values[osc].imag)]
-    labels = structural_labels(model, x0, keep, vectors[:, order], values[order].imag) \
-        if order.size else []
+    try:  # the left eigenvectors, for the lag roots' labels
+        left = np.linalg.inv(vectors)[order]
+    except np.linalg.LinAlgError:  # a defective matrix: labels by the structure alone
+        left = None
+    labels = structural_labels(model, x0, keep, vectors[:, order], values[order].imag,
+                               left) if order.size else []
     sets = [values]
     for v in speeds[1:]:
         sets.append(np.linalg.eigvals(matrix(v)))
