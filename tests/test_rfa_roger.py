@@ -16,6 +16,7 @@ from sparse_tables import sparse_table
 
 from ersa.cli import main
 from ersa.config import Air, Config, DerivativeAero, Section
+from ersa.errors import InputError
 from ersa.models.aerodata import aero_rfa
 from ersa.rfa import (
     FitConstraints,
@@ -57,8 +58,10 @@ def test_roger_honours_an_explicit_lag_bound_through_the_description():
                           fit=FitConstraints(lag_bounds=box))
     rfa = aero_rfa(Config(section, Air(1.25), aero).aero)
     assert _inside(rfa.lags, box)
-    with pytest.raises(Exception, match="lag_bounds|no room"):
+    with pytest.raises(InputError, match="no room"):
         fit_rfa(TABLES["bluff"], 3, "roger", FitConstraints(lag_bounds=(0.1, 0.12)))
+    with pytest.raises(InputError, match="outside the lag bounds"):
+        fit_rfa(TABLES["bluff"], [0.01, 0.2], "roger", FitConstraints(lag_bounds=box))
 
 
 def test_roger_on_the_plate_reproduces_theodorsen_between_the_samples():

@@ -100,7 +100,7 @@ def test_robustness_sensitivities_match_finite_differences_of_the_determinant():
     for name in DERIVATIVES:
         fd = (determinant_speed(scaled(TABLE, name, 1 + eps))
               - determinant_speed(scaled(TABLE, name, 1 - eps))) / (2 * eps)
-        assert result.sensitivities[name] == pytest.approx(fd, rel=0.03, abs=0.03), name
+        assert result.sensitivities[name] == pytest.approx(fd, rel=0.01, abs=0.01), name
     assert max(abs(s) for s in result.sensitivities.values()) > 1.0  # not all zero
 
 

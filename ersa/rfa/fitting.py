@@ -481,6 +481,12 @@ def fit_roger(data: FlutterDerivatives, lags: Sequence[float],
     start = time.perf_counter()
     problem = _Problem.build(data, constraints or FitConstraints())
     lags = _check_lags(lags)
+    if problem.constraints.lag_bounds is not None:  # bounds the user set hold for given lags
+        low, high = problem.box
+        outside = lags[(lags < low * (1 - 1e-12)) | (lags > high * (1 + 1e-12))]
+        if outside.size:
+            raise InputError(f"lag value(s) {outside.tolist()} outside the lag bounds "
+                             f"{list(problem.box)}", "lag_bounds")
     N = lags.size
     theta, _, active = problem.solve(_roger_design(problem, lags), solver)
     coeff = theta[12:].reshape(2, 2, N).transpose(2, 0, 1)  # (N, 2, 2): A3, A4, …
@@ -641,8 +647,9 @@ def fit_rfa(data: FlutterDerivatives, lags: int | Sequence[float] = 2,
     data : FlutterDerivatives
     lags : int or sequence of float
         N; for Roger's method also the lag values themselves (given a count, they are
-        optimised by Nelder–Mead over their logarithms), for the minimum-state method a
-        first guess.
+        optimised by Nelder–Mead over their logarithms inside the lag box,
+        ``constraints.lag_bounds`` or :func:`lag_bounds`, at least
+        :data:`ROGER_SEPARATION` apart), for the minimum-state method a first guess.
     method : {"minimum-state", "roger"}
     constraints : FitConstraints, optional
     **options
