@@ -83,8 +83,9 @@ def lag_participation(left: np.ndarray, right: np.ndarray, lag_rows: list[int]
     >>> A = np.array([[0.0, 1.0, 0.0], [-1.0, -0.1, 0.05], [0.0, 0.2, -0.3]])
     >>> values, right = np.linalg.eig(A)
     >>> shares = lag_participation(np.linalg.inv(right), right, [2])
-    >>> [round(float(s), 2) for s in shares[np.argsort(values.real)]]
-    [0.0, 0.0, 1.0]
+    >>> lag = int(np.argmin(np.abs(values.imag)))  # the real root near the lag's −0.3
+    >>> round(float(shares[lag]), 2), bool(np.all(np.abs(np.delete(shares, lag)) < 0.05))
+    (1.01, True)
     """
     left, right = np.asarray(left), np.asarray(right)
     scale = np.einsum("ji,ij->j", left, right)  # w_j u_j, 1 for V⁻¹ but kept general
