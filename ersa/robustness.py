@@ -922,8 +922,9 @@ def robustness(config: Config, damper: str | Damper | None,
     nominal = problem.critical_speed(zero)
     lowest = float(settings.v_range[0])
     if math.isnan(nominal):
-        raise ErsaError(f"robustness: the nominal model ({problem.rfa.source or 'rfa'}, "
-                        f"{settings.method}) is already unstable at the lowest searched speed "
+        raise ErsaError(f"robustness of {config.source or 'the description'}: the nominal "
+                        f"model ({settings.method}) is already unstable at the lowest searched "
+                        f"speed "
                         f"{lowest:g} m/s; its critical speed lies below the range, so nothing "
                         f"can be perturbed about it (compare ersa flutter --method pk, lower "
                         f"the start of v_range)")
