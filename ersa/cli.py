@@ -13,8 +13,12 @@ they are stated once, in the library.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import errno
 import inspect
+import io
+import math
 import os
 import signal
 import sys
@@ -40,11 +44,21 @@ def message(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
 
 
+_JSON_OUT: list[list[str]] = []
+"""The JSON of the ``--json`` command that runs, kept until it ends: meanwhile standard
+output goes to standard error (:func:`ersa.io.stdout_to_stderr`), so that nothing a plugin
+or a library prints can reach it."""
+
+
 def emit_json(payload: Any) -> None:
     """One JSON object on stdout; NaN and infinities become null (valid JSON)."""
     from ersa.io import json_dumps
 
-    sys.stdout.write(json_dumps(payload) + "\n")
+    text = json_dumps(payload) + "\n"
+    if _JSON_OUT:
+        _JSON_OUT[-1].append(text)
+    else:
+        sys.stdout.write(text)
 
 
 def _draw(args: argparse.Namespace, plot: str, *data: Any) -> None:
@@ -934,16 +948,40 @@ def _field_options(parser: argparse.ArgumentParser) -> None:
                         help="coherence decay constant of w (8)")
 
 
-def _check_outputs(args: argparse.Namespace) -> None:
-    """Refuse an unwritable output before any long work, so nothing computed is lost."""
-    from ersa.io import check_writable
+OUTPUTS = ("out", "csv", "plot", "phase_plot", "checkpoint")
+"""Options naming a file the command writes (``reproduce --out`` is a folder)."""
+INPUTS = {"config": "the description", "controller": "the controller file of --controller",
+          "section": "the description of --section", "data": "the derivative file (DATA)"}
+"""Options naming a file the command reads, with their role; the TOML ones may name more
+files (:func:`ersa.config.referenced_files`)."""
+
+
+def _check_outputs(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Refuse, before any work, an output that cannot be written, that is one of the files
+    the command reads (the description, every file it names, a controller file, data) or
+    that another output of the command writes: so no input and nothing computed is lost."""
+    from ersa.io import check_outputs
 
     if args.command == "reproduce":
-        check_writable(Path(args.out) / "report.md")
+        check_outputs({"--out": Path(args.out) / "report.md"})
         return
-    inputs = tuple(getattr(args, name, None) for name in ("config", "controller", "data"))
-    for name in ("out", "csv", "plot", "phase_plot", "checkpoint"):
-        check_writable(getattr(args, name, None), inputs)
+    labels = {a.dest: a.option_strings[0] for a in _subparser(parser, args.command)._actions
+              if a.option_strings}
+    outputs = {labels[dest]: getattr(args, dest) for dest in OUTPUTS
+               if getattr(args, dest, None) is not None}
+    if not outputs:
+        return
+    inputs: dict[str, Any] = {}
+    for dest, role in INPUTS.items():
+        path = getattr(args, dest, None)
+        if path is None:
+            continue
+        inputs[role] = path
+        if dest != "data":
+            from ersa.config import referenced_files
+
+            inputs |= referenced_files(path)
+    check_outputs(outputs, inputs)
 
 
 def _damper_options(parser: argparse.ArgumentParser, controller: bool = True,
@@ -1234,7 +1272,22 @@ def build_parser() -> argparse.ArgumentParser:
     ben.add_argument("--quick", action="store_true", help="short runs (a smoke test)")
     ben.add_argument("--all", action="store_true",
                      help="also the long studies (the ERA nonlinear stage, about 3 min)")
+    for command_parser in sub.choices.values():  # no option takes nan or infinity
+        for action in command_parser._actions:
+            if action.type is float:
+                action.type = _finite_float
     return parser
+
+
+def _finite_float(text: str) -> float:
+    """A number option's value: finite (nan and inf are refused as the option's error)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid float value: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return value
 
 
 class Terminated(BaseException):
@@ -1302,9 +1355,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _one_line_warning
-            _check_outputs(args)
-            code = COMMANDS[args.command](args)
-            sys.stdout.flush()
+            _check_outputs(parser, args)
+            code, json_text = _run(args)
+            _write_stdout(json_text)
             return code
     except BrokenPipeError:  # e.g. piped into head: not an error of the user's
         _quiet_stdout()
@@ -1325,8 +1378,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"ersa: error: {option + ': ' if option else ''}{text}", file=sys.stderr)
         return exc.exit_code
     except OSError as exc:  # e.g. a disk that filled up while writing
-        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
-        print(f"ersa: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        where = exc.filename or ("standard output" if exc.errno in _WRITE_ERRNOS else "")
+        if exc.errno in _WRITE_ERRNOS:
+            _quiet_stdout()  # what stdout could not take must not fail again at exit
+        print(f"ersa: error: {where + ': ' if where else ''}{exc.strerror or exc}",
+              file=sys.stderr)
         return 2
     except Exception as exc:  # last resort: one line, exit 1, traceback on request
         if debug:
@@ -1341,6 +1397,55 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+_WRITE_ERRNOS = (errno.EFBIG, errno.ENOSPC, errno.EDQUOT, errno.EIO)
+"""A write that failed for want of room: every file ersa writes is named by its writer
+(:func:`ersa.io.atomic_write_bytes`), so one without a name is standard output."""
+
+
+def _run(args: argparse.Namespace) -> tuple[int, str]:
+    """The command's exit code and what it prints, written by :func:`_write_stdout` when
+    it ends. With ``--json`` the command runs with standard output sent to standard error,
+    so that only its JSON reaches stdout, whatever a plugin or a library prints."""
+    from ersa.io import stdout_to_stderr
+
+    pending: list[str] = []
+    _JSON_OUT.append(pending)
+    try:
+        if getattr(args, "json", False):
+            with stdout_to_stderr():
+                code = COMMANDS[args.command](args)
+        else:
+            printed = io.StringIO()
+            with contextlib.redirect_stdout(printed):
+                code = COMMANDS[args.command](args)
+            pending.append(printed.getvalue())
+    finally:
+        _JSON_OUT.remove(pending)
+    return code, "".join(pending)
+
+
+def _write_stdout(text: str) -> None:
+    """``text`` on stdout, by whole writes of its file descriptor (a buffered flush can
+    drop the rest of a partial write silently); a full disk or a file-size limit is one
+    line naming standard output."""
+    try:
+        sys.stdout.flush()
+        try:
+            fd = sys.stdout.fileno()
+        except (AttributeError, OSError, ValueError):  # a captured stream
+            sys.stdout.write(text)
+            sys.stdout.flush()
+            return
+        data = memoryview(text.encode("utf-8"))
+        while data:
+            data = data[os.write(fd, data):]
+    except BrokenPipeError:
+        raise
+    except OSError as exc:
+        _quiet_stdout()
+        raise ErsaError(f"standard output: cannot write ({exc.strerror or exc})") from None
 
 
 def threading_main() -> bool:

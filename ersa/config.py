@@ -291,7 +291,10 @@ class Plugins:
     source: str = "<config>"
 
     def load(self, name: str, where: TableReader) -> Any:
-        """Import plugin ``name`` (once per process), its stdout sent to stderr."""
+        """Import plugin ``name`` (once per process), its stdout sent to stderr (file
+        descriptor 1 included: :func:`ersa.io.stdout_to_stderr`)."""
+        from ersa.io import stdout_to_stderr
+
         spec = self.modules[name]
         key = f"plugins.{name}"
         if spec.endswith(".py"):
@@ -305,7 +308,7 @@ class Plugins:
         if module_name in sys.modules:
             return sys.modules[module_name]
         try:
-            with contextlib.redirect_stdout(sys.stderr):  # keep --json output clean
+            with stdout_to_stderr():  # keep --json output clean, os.write(1, ...) too
                 if path is None:
                     return importlib.import_module(spec)
                 loader_spec = importlib.util.spec_from_file_location(module_name, path)
@@ -954,3 +957,62 @@ def load_controller(path: str | Path) -> Any:
     controller = read_controller(root.table("controller"), plugins)
     root.finish()
     return controller
+
+
+FILE_ROLES = {"structure.mode_shapes": "the mode-shape file",
+              "aero.derivatives": "the derivative file"}
+"""What the files a description names are, for messages (others: "the file of KEY")."""
+
+
+def referenced_files(path: str | Path) -> dict[str, Path]:
+    """The files a TOML description (or controller file) names, by their role: every
+    string value that is a file relative to the description's folder (or absolute), e.g.
+    ``structure.mode_shapes``, ``aero.derivatives`` and ``.py`` plugins, and the source of
+    a plugin given as a top-level module name. Nothing is imported or fully checked: a
+    file that cannot be read or parsed names nothing (its loader reports why).
+
+    Examples
+    --------
+    >>> import ersa
+    >>> from ersa.config import referenced_files
+    >>> sorted(p.name for p in referenced_files(ersa.example_path("great_belt_span.toml"))
+    ...        .values())
+    ['great_belt_span_modes.csv']
+    """
+    from ersa.errors import ErsaError
+
+    try:
+        document = read_toml(path)
+    except ErsaError:
+        return {}
+    base = Path(path).parent
+    found: dict[str, Path] = {}
+
+    def visit(node: Any, key: str) -> None:
+        if isinstance(node, Mapping):
+            for name, value in node.items():
+                visit(value, f"{key}.{name}" if key else str(name))
+        elif isinstance(node, list):
+            for i, value in enumerate(node):
+                visit(value, f"{key}[{i}]")
+        elif isinstance(node, str) and node and "\x00" not in node:
+            candidate = Path(node) if Path(node).is_absolute() else base / node
+            if key.startswith("plugins.") and node.isidentifier():
+                candidate = _module_source(node) or candidate
+            with contextlib.suppress(OSError, ValueError):
+                if candidate.is_file():
+                    role = FILE_ROLES.get(key) or (
+                        f"the plugin {key[len('plugins.'):]!r}" if key.startswith("plugins.")
+                        else f"the file of {key}")
+                    found[f"{role} of {path}"] = candidate
+    visit(document, "")
+    return found
+
+
+def _module_source(name: str) -> Path | None:
+    """The source file of top-level module ``name``, found without importing it."""
+    with contextlib.suppress(ImportError, ValueError, AttributeError):
+        spec = importlib.util.find_spec(name)
+        if spec is not None and spec.origin and spec.origin.endswith(".py"):
+            return Path(spec.origin)
+    return None

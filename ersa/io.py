@@ -3,12 +3,16 @@ written whole or not at all)."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 import os
 import stat
-import tempfile
+import sys
+from collections.abc import Iterator, Mapping
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 MAX_INPUT_BYTES = 16 * 2**20
@@ -80,30 +84,100 @@ def read_text(path: str | Path, limit: int = MAX_INPUT_BYTES) -> str:
                           f"{exc.start})") from None
 
 
+TEMPORARY_AGE = 3600.0
+"""A temporary file of ersa's pattern older than this [s] is stale even if its process id
+is alive again (ids are reused); a write takes seconds."""
+
+
+def temporary_name(path: str | Path, kind: str = "tmp") -> Path:
+    """A unique temporary name beside ``path``: ``.NAME.PID.RANDOM.KIND`` (hidden, with the
+    writer's process id so that :func:`remove_stale_temporaries` can tell a live writer's
+    file from one left by a killed process)."""
+    import secrets
+
+    path = Path(path)
+    return path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.{kind}")
+
+
+def remove_stale_temporaries(path: str | Path, kind: str = "tmp") -> list[Path]:
+    """Remove the temporaries (:func:`temporary_name` with ``kind``) of writes of ``path``
+    that never finished (their process was killed, e.g. by SIGKILL): those of a process
+    that no longer runs, older than :data:`TEMPORARY_AGE`, or of the pattern of earlier
+    versions (no process id). Returns what was removed; a file that cannot be removed is
+    left (it only takes space)."""
+    import glob
+    import shutil
+    import time
+
+    path = Path(path)
+    removed: list[Path] = []
+    try:
+        candidates = list(path.parent.glob(f".{glob.escape(path.name)}.*.{kind}"))
+    except OSError:
+        return removed
+    for candidate in candidates:
+        middle = candidate.name[len(path.name) + 2:-len(kind) - 1].split(".")
+        ours = len(middle) == 2 and middle[0].isdigit() and len(middle[1]) == 8
+        earlier = len(middle) == 1 and len(middle[0]) == 8  # mkstemp's, of older versions
+        if not (ours or earlier):
+            continue  # e.g. the temporary file of a longer name that starts like this one
+        try:
+            age = time.time() - candidate.lstat().st_mtime
+        except OSError:
+            continue
+        if ours and process_running(int(middle[0])) and age < TEMPORARY_AGE:
+            continue
+        with contextlib.suppress(OSError):
+            if candidate.is_dir() and not candidate.is_symlink():
+                shutil.rmtree(candidate)
+            else:
+                candidate.unlink()
+            removed.append(candidate)
+    return removed
+
+
+def process_running(pid: int) -> bool:
+    """Whether process ``pid`` exists (on this machine)."""
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):  # another user's process: alive
+        return True
+    return True
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file and an atomic rename."""
+    """Write ``data`` to ``path`` through a temporary file and an atomic rename.
+
+    Temporary files that earlier writes of ``path`` left behind (a killed process) are
+    removed first. A failed write (a full disk, a file-size limit) removes its temporary
+    file, leaves ``path`` as it was and raises :class:`~ersa.errors.ErsaError` naming
+    ``path``.
+    """
+    from ersa.errors import ErsaError
+
     path = Path(path)
     if os.path.lexists(path) and not path.is_file() and not path.is_symlink():
-        from ersa.errors import ErsaError
-
         raise ErsaError(f"{path}: is not a regular file; not replaced")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = temporary_name(path)
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(path)
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual mode
         os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise ErsaError(f"{path}: cannot write ({exc.strerror or exc}); the file is "
+                            "unchanged") from None
         raise
     return path
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:
@@ -111,11 +185,9 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def check_writable(path: str | Path | None, inputs: tuple[str | Path | None, ...] = ()
-                   ) -> None:
+def check_writable(path: str | Path | None) -> None:
     """Fail early, before long work, if ``path`` could not be written: a folder, a device or
-    pipe (an atomic write would replace it by a file), one of the command's ``inputs``, or
-    a place without write access."""
+    pipe (an atomic write would replace it by a file), or a place without write access."""
     from ersa.errors import ErsaError
 
     if path is None:
@@ -126,19 +198,103 @@ def check_writable(path: str | Path | None, inputs: tuple[str | Path | None, ...
     if os.path.lexists(target) and not target.is_file():
         raise ErsaError(f"{path}: is not a regular file (a device, pipe or socket); outputs "
                         "are written as new files")
-    for source in inputs:
-        if source is not None and target.is_file() and Path(source).is_file() \
-                and os.path.samefile(source, target):
-            raise ErsaError(f"{path}: is also an input of this command; choose another output")
     parent = target.parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
+    probe = temporary_name(parent / "ersa-probe")
     try:  # the only reliable test (root passes every access check): write a probe
-        fd, probe = tempfile.mkstemp(dir=parent, prefix=".ersa-probe-")
-        os.close(fd)
+        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
         os.unlink(probe)
     except OSError as exc:
         raise ErsaError(f"{path}: cannot write there ({exc.strerror})") from None
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether paths ``a`` and ``b`` name one file: the same inode when both exist (symbolic
+    and hard links included), else the same resolved path."""
+    try:
+        if os.path.exists(a) and os.path.exists(b):
+            return os.path.samefile(a, b)
+        return os.path.realpath(a) == os.path.realpath(b)
+    except (OSError, ValueError):
+        return False
+
+
+def check_outputs(outputs: Mapping[str, str | Path | None],
+                  inputs: Mapping[str, str | Path | None] = MappingProxyType({})) -> None:
+    """Refuse, before any work, outputs that would overwrite an input or each other.
+
+    Every output is checked by :func:`check_writable`, then against every input file of
+    the command (by :func:`same_file`: a symbolic or hard link to an input is that input)
+    and against the other outputs.
+
+    Parameters
+    ----------
+    outputs : mapping
+        Label (e.g. ``"--out"``) to the path the command will write.
+    inputs : mapping
+        Role (e.g. ``"the mode-shape file of span.toml"``) to a file the command reads.
+
+    Raises
+    ------
+    ErsaError
+        One line naming the output, its label and the role it collides with, e.g.
+        ``--out m.csv is the mode-shape file of span.toml; choose another name``.
+
+    Examples
+    --------
+    >>> import ersa
+    >>> from ersa.io import check_outputs
+    >>> check_outputs({"--out": ersa.example_path()}, {"the description": ersa.example_path()})
+    Traceback (most recent call last):
+    ...
+    ersa.errors.ErsaError: --out ... is the description; choose another name
+    """
+    from ersa.errors import ErsaError
+
+    given = [(label, path) for label, path in outputs.items() if path is not None]
+    for i, (label, path) in enumerate(given):
+        for role, source in inputs.items():
+            if source is not None and os.path.exists(source) and same_file(path, source):
+                shown = "" if os.path.abspath(source) == os.path.abspath(path) \
+                    else f" ({source})"
+                raise ErsaError(f"{label} {path} is {role}{shown}; choose another name")
+        for other, other_path in given[:i]:
+            if same_file(path, other_path):
+                raise ErsaError(f"{label} {path} is also the output of {other}; choose "
+                                "another name")
+        check_writable(path)
+
+
+@contextlib.contextmanager
+def stdout_to_stderr() -> Iterator[None]:
+    """Within: standard output goes to standard error, at the file-descriptor level (so a
+    plugin's ``print``, ``os.write(1, ...)`` or C library output cannot reach a ``--json``
+    stdout); restored on exit. Where stdout has no file descriptor (a captured stream),
+    ``sys.stdout`` alone is swapped."""
+    original = sys.stdout
+    with contextlib.suppress(Exception):
+        original.flush()
+    saved = target = None
+    try:
+        target = original.fileno()
+        sys.stderr.flush()
+        saved = os.dup(target)
+        os.dup2(sys.stderr.fileno(), target)
+    except (AttributeError, OSError, ValueError, io.UnsupportedOperation):
+        if saved is not None:
+            os.close(saved)
+        saved = None
+    sys.stdout = sys.stderr
+    try:
+        yield
+    finally:
+        with contextlib.suppress(Exception):
+            sys.stderr.flush()
+        sys.stdout = original
+        if saved is not None:
+            os.dup2(saved, target)
+            os.close(saved)
 
 
 def json_dumps(payload: Any, indent: int | None = 2) -> str:

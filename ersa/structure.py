@@ -319,7 +319,7 @@ def read_mode_shapes(path: str | Path, span: float, modes: dict[str, tuple[float
     """
     path = str(path)
     try:
-        with open(path, newline="", encoding="utf-8") as handle:
+        with open(path, newline="", encoding="utf-8-sig") as handle:  # BOM: Excel
             rows = [(i + 1, row) for i, row in enumerate(csv.reader(handle))
                     if row and not row[0].lstrip().startswith("#")]
     except OSError as exc:

@@ -32,7 +32,8 @@ from ersa.config import (
     read_rfa_table,
     read_toml,
 )
-from ersa.io import atomic_write_text, toml_dumps
+from ersa.errors import ErsaError
+from ersa.io import atomic_write_text, read_text, toml_dumps
 from ersa.rfa.approximation import RationalFunctionApproximation
 from ersa.rfa.constraints import FitConstraints, mass_ratio
 from ersa.rfa.derivatives import FlutterDerivatives
@@ -118,9 +119,9 @@ def fit_report(data: FlutterDerivatives, lags: int = 2, method: str = "minimum-s
         return _MEMORY[key]
     path = cache_dir() / "rfa" / f"{key}.toml"
     report = None
-    if use_cache and path.exists():
+    if use_cache:
         try:
-            fit = tomllib.loads(path.read_text(encoding="utf-8"))["fit"]
+            fit = tomllib.loads(read_text(path))["fit"]  # bounded: never a FIFO
             report = FitReport(load_rfa(path), data, tuple(map(str, fit["warnings"])),
                                float(fit["max_rel_error"]))
         except Exception:  # a damaged cache entry is refitted, never trusted
@@ -136,13 +137,24 @@ def fit_report(data: FlutterDerivatives, lags: int = 2, method: str = "minimum-s
                              "max_rel_error": fit.max_rel_error, "seconds": fit.seconds}}
             try:
                 atomic_write_text(path, toml_dumps(table))
-            except OSError:  # a read-only cache only costs time
-                pass
+            except (OSError, ErsaError) as exc:  # a cache that cannot be written only costs time
+                _warn_cache(f"the RFA cache was not written ({exc}); the fit is redone in "
+                            "the next run")
     for line in report.warnings:
         print(f"ersa: warning: RFA fit of {data.source or 'the derivatives'}: {line}",
               file=sys.stderr)
     _MEMORY[key] = report
     return report
+
+
+_CACHE_WARNED: list[str] = []
+
+
+def _warn_cache(text: str) -> None:
+    """One warning per process about a cache that cannot be written."""
+    if not _CACHE_WARNED:
+        _CACHE_WARNED.append(text)
+        print(f"ersa: warning: {text}", file=sys.stderr)
 
 
 def fitted_rfa(data: FlutterDerivatives, lags: int = 2, method: str = "minimum-state",

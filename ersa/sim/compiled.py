@@ -166,23 +166,78 @@ def compile_function(function: ca.Function, compiled: bool = True
     key = f"{function.name()}_{digest}"
     with _LOCK:
         if key not in _LOADED:
-            library = jit_cache_dir() / f"{key}.so"
-            _LOADED[key] = _load_verified(source, library,
-                                          lambda: NativeFunction(library, function))
+            _LOADED[key] = _load_verified(source, jit_cache_dir() / f"{key}.so",
+                                          lambda path: NativeFunction(path, function),
+                                          lambda: VirtualFunction(function))
         return _LOADED[key]
 
 
-def _load_verified(source: str, library: Path, load: Callable[[], Any]) -> Any:
-    """``load()`` of a cached library, rebuilt first when the entry is missing or damaged
-    (truncated, another machine's, not a library), and rebuilt once more if loading fails:
-    a broken cache entry must not fail every later run."""
+def _load_verified(source: str, library: Path, load: Callable[[Path], Any],
+                   fallback: Callable[[], Any]) -> Any:
+    """``load(library)`` of a cached library, rebuilt first when the entry is missing or
+    damaged (truncated, another machine's, not a library), and rebuilt once more if loading
+    fails: a broken cache entry must not fail every later run.
+
+    A cache that cannot hold the library (a file or a read-only folder in its place, a full
+    disk) only costs time: the library is built in a private folder of this process, and
+    where nothing can be compiled at all, ``fallback()`` (CasADi's virtual machine) is
+    used, with a one-line warning."""
+    try:
+        return _load_built(source, library, load)
+    except (OSError, SolverError) as exc:
+        reason = _reason(exc)
+    try:
+        private = _private_dir() / library.name
+        function = _load_built(source, private, load)
+        _warn_cache(f"the compiled-code cache {library.parent} is not usable ({reason}); "
+                    "code is compiled for this run only")
+        return function
+    except (OSError, SolverError) as exc:
+        both = reason if _reason(exc) == reason else f"{reason}; {_reason(exc)}"
+        _warn_once(f"compiling generated code failed ({both}): this run uses CasADi's "
+                   "virtual machine")
+        return fallback()
+
+
+def _load_built(source: str, library: Path, load: Callable[[Path], Any]) -> Any:
     if not _intact(library):
         _build(source, library)
     try:
-        return load()
+        return load(library)
     except (OSError, RuntimeError, AttributeError):  # dlopen's "wrong ELF class", casadi's
         _build(source, library)
-        return load()
+        try:
+            return load(library)
+        except (RuntimeError, AttributeError) as exc:
+            raise SolverError(f"loading {library} failed ({_reason(exc)})") from None
+
+
+def _reason(exc: BaseException) -> str:
+    text = getattr(exc, "strerror", None) or str(exc)
+    where = getattr(exc, "filename", None)
+    return " ".join(f"{where}: {text}".split() if where else text.split())[:300]
+
+
+_PRIVATE: list[Path] = []
+_CACHE_WARNED = False
+
+
+def _private_dir() -> Path:
+    """A folder of this process's own for compiled code, removed at exit."""
+    if not _PRIVATE:
+        import atexit
+
+        folder = Path(tempfile.mkdtemp(prefix="ersa-jit-"))
+        atexit.register(shutil.rmtree, folder, True)
+        _PRIVATE.append(folder)
+    return _PRIVATE[0]
+
+
+def _warn_cache(text: str) -> None:
+    global _CACHE_WARNED
+    if not _CACHE_WARNED:
+        _CACHE_WARNED = True
+        print(f"ersa: warning: {text}", file=sys.stderr)
 
 
 def _intact(library: Path) -> bool:
@@ -241,18 +296,27 @@ def _own_machine() -> int:
 
 
 def _build(source: str, library: Path) -> None:
+    """Compile ``source`` into ``library`` through a private build folder beside it (named
+    like :func:`ersa.io.temporary_name`, so a killed build's folder is removed later)."""
+    from ersa.io import remove_stale_temporaries, temporary_name
+
     library.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
+    remove_stale_temporaries(library.parent / "build", "build")
+    tmp = temporary_name(library.parent / "build", "build")
+    tmp.mkdir()
+    try:
         c_file = Path(tmp) / "generated.c"
         c_file.write_text(source)
         partial = Path(tmp) / library.name
         result = subprocess.run([compiler(), *FLAGS, str(c_file), "-o", str(partial), "-lm"],
                                 capture_output=True, text=True, check=False)
         if result.returncode != 0:
-            detail = " ".join(result.stderr.split())[:300]
+            detail = " ".join(result.stderr.split())[:300] or f"exit {result.returncode}"
             raise SolverError(f"compiling generated code failed ({detail}); ERSA_JIT=0 runs "
                               "without a compiler")
         os.replace(partial, library)  # atomic: a concurrent process sees all or nothing
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def external_function(function: ca.Function, extra: tuple[ca.Function, ...] = ()
@@ -272,4 +336,5 @@ def external_function(function: ca.Function, extra: tuple[ca.Function, ...] = ()
     library = jit_cache_dir() / f"{function.name()}_{digest}.so"
     with _LOCK:
         return _load_verified(source, library,
-                              lambda: ca.external(function.name(), str(library)))
+                              lambda path: ca.external(function.name(), str(path)),
+                              lambda: function)
