@@ -4,7 +4,6 @@ written whole or not at all)."""
 from __future__ import annotations
 
 import contextlib
-import io
 import json
 import math
 import os
@@ -268,23 +267,17 @@ def check_outputs(outputs: Mapping[str, str | Path | None],
 
 @contextlib.contextmanager
 def stdout_to_stderr() -> Iterator[None]:
-    """Within: standard output goes to standard error, at the file-descriptor level (so a
-    plugin's ``print``, ``os.write(1, ...)`` or C library output cannot reach a ``--json``
-    stdout); restored on exit. Where stdout has no file descriptor (a captured stream),
-    ``sys.stdout`` alone is swapped."""
+    """Within: standard output goes to standard error, both ``sys.stdout`` and file
+    descriptor 1 (so a plugin's ``print``, ``os.write(1, ...)`` or a C library's output
+    cannot reach a ``--json`` stdout); restored on exit."""
     original = sys.stdout
-    with contextlib.suppress(Exception):
-        original.flush()
-    saved = target = None
-    try:
-        target = original.fileno()
-        sys.stderr.flush()
-        saved = os.dup(target)
-        os.dup2(sys.stderr.fileno(), target)
-    except (AttributeError, OSError, ValueError, io.UnsupportedOperation):
-        if saved is not None:
-            os.close(saved)
-        saved = None
+    for stream in (original, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    saved = None
+    with contextlib.suppress(OSError):
+        saved = os.dup(1)
+        os.dup2(2, 1)
     sys.stdout = sys.stderr
     try:
         yield
@@ -293,7 +286,7 @@ def stdout_to_stderr() -> Iterator[None]:
             sys.stderr.flush()
         sys.stdout = original
         if saved is not None:
-            os.dup2(saved, target)
+            os.dup2(saved, 1)
             os.close(saved)
 
 

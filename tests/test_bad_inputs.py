@@ -1,12 +1,17 @@
-"""A corpus of bad inputs across every command: each gets one clear line, never a traceback.
+"""A corpus of bad inputs: each gets one clear line, never a traceback.
 
-Every case runs ``ersa.cli.main(argv)`` in this process with stdout and stderr captured
-(signals, pipes and FIFOs that need a real process run as subprocesses) and checks:
+A bad file is tested once, where it is read: the loader (:func:`ersa.load_config`, the
+controller, derivative and checkpoint readers) is called directly and its one-line error
+must name the file, the key or row, and the problem. Then each command is run once with one
+bad file, to show that its handler reports that loader's error as it is. Command lines run
+``ersa.cli.main(argv)`` in this process with stdout and stderr captured (signals, pipes,
+file-size limits and file descriptors that need a real process run as subprocesses) and
+check:
 
 * no traceback, and the expected exit code (2 for bad input, 1 for an internal error);
 * exactly one ``ersa: error: ...`` line, naming the file, key or option at fault;
 * with ``--json``, stdout is one JSON object or nothing;
-* no half-written file, no ``.tmp`` file, no clobbered output;
+* no half-written file, no ``.tmp`` file, no clobbered input or output;
 * no hang (each case is stopped after a timeout).
 """
 
@@ -238,9 +243,53 @@ SPECIAL_EXPECTED = {"missing": ("missing.toml", "does not exist"),
                     "fifo": ("fifo.toml", "not a regular file"),
                     "huge": ("huge.toml", "MB, the limit of an input file")}
 
-COMMAND_ARGS = {  # the rest of a valid command line, around CONFIG
+@contextlib.contextmanager
+def _deadline(seconds: int = TIMEOUT):
+    """Stop a case that hangs (a FIFO opened for reading blocks forever)."""
+    previous = signal.signal(signal.SIGALRM, _alarm)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def _refusal(load, *args) -> str:
+    """The one-line message of the ErsaError that ``load(*args)`` raises."""
+    with _deadline(), pytest.raises(ersa.ErsaError) as info:
+        load(*args)
+    text = str(info.value)
+    assert "\n" not in text and text.strip() == text, text
+    return text
+
+
+def load_description(path) -> None:
+    """What every command does with its description: load it and build its damper (which
+    imports a declared plugin)."""
+    ersa.load_config(path).damper()
+
+
+@pytest.mark.parametrize("name", [*SPECIAL, *CONFIGS])
+def test_loader_refuses_bad_description(corpus, name):
+    path = _config_path(corpus, name)
+    expected = SPECIAL_EXPECTED.get(name) or CONFIGS[name][1]
+    if name not in SPECIAL and not name.startswith("derivatives"):  # else the CSV is named
+        expected = (Path(path).name, *expected)
+    text = _refusal(load_description, path)
+    for words in expected:
+        assert words in text, f"{words!r} not in {text!r}"
+
+
+def _commands_with(dest: str) -> list[str]:
+    """The commands with an option (or argument) ``dest``, read from the parser."""
+    parser = cli.build_parser()
+    return sorted(c for c in cli.COMMANDS if any(
+        a.dest == dest for a in cli._subparser(parser, c)._actions))
+
+
+COMMAND_ARGS = {  # what a command line needs besides CONFIG (short runs)
     "simulate": ["--duration", "1"],
-    "flutter": [],
     "calibrate": ["--critical-speed", "39.1", "--damper", "rmd"],
     "scenario": ["--duration", "2"],
     "compare": ["--duration", "2"],
@@ -248,28 +297,64 @@ COMMAND_ARGS = {  # the rest of a valid command line, around CONFIG
     "boundary": ["--duration", "2", "--workers", "1"],
     "design-device": ["--span", "100", "--j9", "1", "--j10", "1", "--j11", "1", "--j12", "1"],
     "verify": ["--duration", "2"],
+    "placement": ["--positions", "100"],
+    "design": ["--no-verify"],
 }
 
 
-@pytest.mark.parametrize("command", sorted(COMMAND_ARGS))
-@pytest.mark.parametrize("name", [*SPECIAL, *CONFIGS])
-def test_bad_description(corpus, command, name):
-    path = _config_path(corpus, name)
-    expected = SPECIAL_EXPECTED.get(name) or CONFIGS[name][1]
-    if name not in SPECIAL and not name.startswith("derivatives"):  # else the CSV is named
-        expected = (Path(path).name, *expected)
-    argv = [command, path, *COMMAND_ARGS[command], "--json"]
-    check_refused(argv, expected, files=corpus)
+def test_every_command_with_a_description_is_covered():
+    assert len(_commands_with("config")) >= 13
+    assert set(COMMAND_ARGS) <= set(_commands_with("config"))
 
 
-def test_plugin_output_stays_off_stdout(tmp_path):
-    (tmp_path / "chatty.py").write_text("print('hello from the plugin')\nclass Thing:\n"
-                                        "    pass\n")
-    data = _one_damper({"type": "p:Thing"})
-    data["plugins"] = {"p": "chatty.py"}
+@pytest.mark.parametrize("command", _commands_with("config"))
+def test_command_reports_the_loaders_error(corpus, command):
+    """One bad description through each command: its one line is the loader's message."""
+    path = _config_path(corpus, "misspelt_inertia")
+    message = _refusal(load_description, path)
+    err = check_refused([command, path, *COMMAND_ARGS.get(command, []), "--json"], (),
+                        files=corpus)
+    assert [line for line in err.splitlines() if line.startswith("ersa:")] == [
+        f"ersa: error: {message}"]
+
+
+def test_a_special_file_through_a_command_does_not_block(corpus):
+    check_refused(["flutter", _config_path(corpus, "fifo"), "--json"],
+                  SPECIAL_EXPECTED["fifo"], files=corpus)
+    check_refused(["simulate", "/dev/zero", "--json"], SPECIAL_EXPECTED["dev_zero"])
+
+
+def test_plugin_output_stays_off_stdout(tmp_path, capfd):
+    """``print`` and ``os.write(1, ...)`` of a plugin, at import and when ersa calls it,
+    reach stderr: with --json, stdout is the JSON alone (checked at the file descriptor)."""
+    (tmp_path / "chatty.py").write_text(
+        "import os\nprint('hello from the import')\nos.write(1, b'fd 1 at import\\n')\n"
+        "from dataclasses import dataclass\nfrom typing import ClassVar\nimport casadi as ca\n"
+        "import ersa\n\n@dataclass(frozen=True)\nclass Spring(ersa.Damper):\n"
+        "    mass: float = ersa.param(unit='kg/m', check='positive')\n"
+        "    stiffness: float = ersa.param(unit='N/m^2', check='positive')\n"
+        "    name: str = 'tmd'\n    controller: object = None\n"
+        "    coordinates: ClassVar[tuple[str, ...]] = ('z',)\n\n"
+        "    @property\n    def total_mass(self):\n        return self.mass\n\n"
+        "    def kinetic_energy(self, q, section):\n"
+        "        print('called'); os.write(1, b'fd 1 in a call\\n')\n"
+        "        return 0.5 * self.mass * q.rate('z') ** 2\n\n"
+        "    def potential_energy(self, q, inputs, section):\n"
+        "        return 0.5 * self.stiffness * (q['z'] - q['h']) ** 2\n\n"
+        "    def power(self, q, inputs, motion, section):\n"
+        "        return {'control': ca.SX(0)}\n")
+    data = _example()
+    data["plugins"] = {"tmd": "chatty.py"}
+    data["dampers"] = {"tmd": {"type": "tmd:Spring", "mass": 356.0, "stiffness": 140.5}}
     (tmp_path / "chatty.toml").write_text(toml_dumps(data))
-    _, out, err = run(["flutter", tmp_path / "chatty.toml", "--json"])
-    assert out == "" and "hello from the plugin" in err
+    code = cli.main(["flutter", str(tmp_path / "chatty.toml"), "--json"])
+    out, err = capfd.readouterr()
+    assert code == 0, err
+    assert json.loads(out)["v_crit"] > 0  # the whole of stdout is one JSON object
+    for line in ("hello from the import", "fd 1 at import", "called", "fd 1 in a call"):
+        assert line in err
+    print("after")  # stdout is ersa's again once the command ended
+    assert capfd.readouterr().out == "after\n"
 
 
 def test_unselected_plugin_is_not_imported(corpus, tmp_path):
@@ -331,19 +416,40 @@ CONTROLLERS = {
 }
 
 
-@pytest.mark.parametrize("command", ["simulate", "flutter", "scenario", "boundary", "verify"])
-@pytest.mark.parametrize("name", sorted(CONTROLLERS))
-def test_bad_controller_file(corpus, command, name):
-    content, expected = CONTROLLERS[name]
+def _controller_path(corpus: Path, name: str) -> Path:
+    content, _ = CONTROLLERS[name]
     if content is None:
-        path = _config_path(corpus, name)
-    else:
-        path = corpus / f"ctl_{name}.toml"
-        if not path.exists():
-            path.write_bytes(content)
-    argv = [command, corpus / "good.toml", "--controller", path, *COMMAND_ARGS[command],
-            "--json"]
-    check_refused(argv, expected, files=corpus)
+        return Path(_config_path(corpus, name))
+    path = corpus / f"ctl_{name}.toml"
+    if not path.exists():
+        path.write_bytes(content)
+    return path
+
+
+def load_controller_for(description, path) -> None:
+    """What a command does with ``--controller``: read the file and put its controller on
+    the description's damper (a controller of another kind is refused there)."""
+    from ersa.models.system import replace_controller
+
+    damper = ersa.load_config(description).damper()
+    replace_controller(damper, ersa.load_controller(path), str(path))
+
+
+@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+def test_loader_refuses_bad_controller_file(corpus, name):
+    text = _refusal(load_controller_for, corpus / "good.toml", _controller_path(corpus, name))
+    for words in CONTROLLERS[name][1]:
+        assert words in text, f"{words!r} not in {text!r}"
+
+
+@pytest.mark.parametrize("command", _commands_with("controller"))
+def test_command_reports_the_controller_loaders_error(corpus, command):
+    path = _controller_path(corpus, "misspelt")
+    message = _refusal(load_controller_for, corpus / "good.toml", path)
+    err = check_refused([command, corpus / "good.toml", "--controller", path,
+                         *COMMAND_ARGS.get(command, []), "--json"], (), files=corpus)
+    assert [line for line in err.splitlines() if line.startswith("ersa:")] == [
+        f"ersa: error: {message}"]
 
 
 # --------------------------------------------------------------------------- derivatives
@@ -365,19 +471,48 @@ DERIVATIVE_FILES = {
 }
 
 
+def _derivative_path(corpus: Path, name: str) -> Path:
+    if name not in DERIVATIVE_FILES:
+        return Path(_config_path(corpus, name))
+    path = corpus / f"deriv_{name}.csv"
+    if not path.exists():
+        path.write_bytes(DERIVATIVE_FILES[name][0])
+    return path
+
+
+def _read_for_a_fit(path) -> None:
+    """What ``fit-rfa`` reads: the table, with the rows its default fit needs."""
+    from ersa.rfa import read_derivatives
+    from ersa.rfa.derivatives import unknowns_per_element
+
+    read_derivatives(path, unknowns_per_element("minimum-state", 2))
+
+
+@pytest.mark.parametrize("name", [*sorted(set(DERIVATIVE_FILES) - {"too_many_rows"}),
+                                  *SPECIAL])
+def test_loader_refuses_bad_derivative_file(corpus, name):
+    path = _derivative_path(corpus, name)
+    expected = DERIVATIVE_FILES[name][1] if name in DERIVATIVE_FILES else SPECIAL_EXPECTED[name]
+    text = _refusal(_read_for_a_fit, path)
+    assert path.name in text
+    for words in expected:
+        assert words in text, f"{words!r} not in {text!r}"
+
+
+def test_fit_refuses_a_table_past_its_limit(corpus):
+    """A table the reader takes, but too long for a fit: the fit's one line."""
+    check_refused(["fit-rfa", _derivative_path(corpus, "too_many_rows"), "--json"],
+                  DERIVATIVE_FILES["too_many_rows"][1], files=corpus)
+
+
 @pytest.mark.parametrize("json_flag", [[], ["--json"]])
-@pytest.mark.parametrize("name", [*sorted(DERIVATIVE_FILES), "missing", "folder", "dev_zero",
-                                  "fifo", "huge"])
-def test_bad_derivative_file(corpus, tmp_path, name, json_flag):
-    if name in DERIVATIVE_FILES:
-        content, expected = DERIVATIVE_FILES[name]
-        path = corpus / f"deriv_{name}.csv"
-        if not path.exists():
-            path.write_bytes(content)
-    else:
-        path, expected = _config_path(corpus, name), SPECIAL_EXPECTED[name]
-    check_refused(["fit-rfa", path, "--out", tmp_path / "rfa.toml", *json_flag], expected,
-                  files=corpus)
+def test_fit_rfa_reports_the_derivative_loaders_error(corpus, tmp_path, json_flag):
+    path = _derivative_path(corpus, "short_row")
+    message = _refusal(_read_for_a_fit, path)
+    err = check_refused(["fit-rfa", path, "--out", tmp_path / "rfa.toml", *json_flag], (),
+                        files=corpus)
+    assert [line for line in err.splitlines() if line.startswith("ersa:")] == [
+        f"ersa: error: {message}"]
     assert not (tmp_path / "rfa.toml").exists()
 
 
@@ -470,20 +605,16 @@ OPTIONS = [  # (command line after CONFIG, words of the error)
 ]
 
 
-def _argv(command: str, corpus: Path, rest: list[str]) -> list:
-    argv = [command, corpus / "good.toml", *COMMAND_ARGS[command]]
-    if command == "design-device" and any(r.startswith("--j") for r in rest):
-        argv = [command, corpus / "good.toml", "--span", "100"]
-    if command == "design-lmi":
-        argv[1] = EXAMPLE
-    return [*argv, *rest]
-
-
-@pytest.mark.parametrize("json_flag", [[], ["--json"]])
 @pytest.mark.parametrize(("command", "rest", "expected"), OPTIONS,
                          ids=[f"{c}{''.join(r[:2])}" for c, r, _ in OPTIONS])
-def test_bad_option_value(corpus, command, rest, expected, json_flag):
-    check_refused([*_argv(command, corpus, rest), *json_flag], expected)
+def test_bad_option_value(corpus, command, rest, expected):
+    check_refused([*_argv(command, corpus, rest), "--json"], expected)
+
+
+def test_bad_option_value_without_json_is_the_same_line(corpus):
+    lines = [check_refused([*_argv("simulate", corpus, ["--dt", "0"]), *flag], ("--dt",))
+             for flag in ([], ["--json"])]
+    assert lines[0] == lines[1]
 
 
 WIND = [
@@ -553,39 +684,134 @@ def test_fit_rfa_refuses_unknown_options():
 
 
 # --------------------------------------------------------------------------- outputs
-OUTPUTS = [
-    ("simulate", "--out"), ("simulate", "--phase-plot"), ("flutter", "--plot"),
-    ("scenario", "--plot"), ("compare", "--out"), ("compare", "--csv"),
-    ("design-lmi", "--out"), ("boundary", "--plot"), ("boundary", "--checkpoint"),
-    ("verify", "--out"),
-]
+def _output_options() -> list[tuple[str, str]]:
+    """Every (command, option) that names a file the command writes, from the parser."""
+    parser = cli.build_parser()
+    return sorted((c, a.option_strings[0]) for c in cli.COMMANDS
+                  for a in cli._subparser(parser, c)._actions
+                  if a.dest in cli.OUTPUTS and a.option_strings and c != "reproduce")
+
+
+def test_every_file_option_is_an_input_or_an_output():
+    """A new option naming a file must be declared one or the other (cli.INPUTS, OUTPUTS),
+    so that the check of outputs against inputs sees it."""
+    parser = cli.build_parser()
+    for command in cli.COMMANDS:
+        for action in cli._subparser(parser, command)._actions:
+            metavar = action.metavar if isinstance(action.metavar, str) else ""
+            if "." in metavar or action.dest in ("config", "data"):
+                assert action.dest in cli.OUTPUTS or action.dest in cli.INPUTS, \
+                    (command, action.dest)
+    assert len(_output_options()) >= 16
+
+
+def _argv(command: str, corpus: Path, rest: list[str]) -> list:
+    argv = [command, corpus / "good.toml", *COMMAND_ARGS.get(command, [])]
+    if command == "design-device" and any(r.startswith("--j") for r in rest):
+        argv = [command, corpus / "good.toml", "--span", "100"]
+    if command in ("design-lmi", "design"):
+        argv[1] = EXAMPLE  # an ERA
+    if command == "fit-rfa":
+        argv = [command, DERIVATIVES]
+    if command == "wind":
+        argv = [command]
+    return [*argv, *rest]
+
+
+@pytest.mark.parametrize(("command", "option"), _output_options())
+def test_every_output_goes_through_the_check(corpus, tmp_path, command, option):
+    """Each output option is refused on an input of its command, before any work; where
+    the command reads no file, on a folder."""
+    argv = _argv(command, corpus, [])
+    inputs = [a for a in argv[1:2] if isinstance(a, Path)]
+    if command == "wind" or not inputs:
+        target, words = corpus / "folder", ("is a folder",)
+    else:
+        target = tmp_path / inputs[0].name  # a copy, so that an overwrite would show
+        target.write_bytes(inputs[0].read_bytes())
+        argv[1], words = target, (f"{option} {target} is the", "choose another name")
+    check_refused([*argv, option, target, "--json"], words, files=tmp_path)
 
 
 OUTPUT_PLACES = {"folder": ("folder", "is a folder"), "under_a_file": ("a_file/x.out", "cannot"),
                  "device": ("/dev/null", "not a regular file"),
                  "fifo": ("fifo.toml", "not a regular file"),
-                 "the_input": ("good.toml", "also an input")}
+                 "the_input": ("good.toml", "is the description")}
 
 
 @pytest.mark.parametrize("where", sorted(OUTPUT_PLACES))
-@pytest.mark.parametrize(("command", "option"), OUTPUTS)
-def test_unwritable_output(corpus, command, option, where):
+def test_unwritable_output(corpus, where):
     """Outputs that cannot be written, or must not be: refused before any work."""
     name, problem = OUTPUT_PLACES[where]
     target = corpus / name
-    argv = _argv(command, corpus, [])
-    if where == "the_input" and command == "design-lmi":
-        target = argv[1]
-    check_refused([*argv, option, target, "--json"], (str(target), problem), files=corpus)
+    check_refused(["simulate", corpus / "good.toml", "--duration", "1", "--out", target,
+                   "--json"], (str(target), problem), files=corpus)
     assert Path("/dev/null").is_char_device()
+
+
+@pytest.fixture
+def described(tmp_path) -> Path:
+    """A folder with descriptions that name other files: a span model's mode shapes, a
+    derivative table, a plugin, and a controller file."""
+    examples = Path(ersa.__file__).parents[1] / "examples"
+    for name in ("great_belt_span.toml", "great_belt_span_modes.csv",
+                 "active_mass_damper.toml", "active_mass_damper.py",
+                 "era_tuned_controller.toml"):
+        (tmp_path / name).write_bytes((examples / name).read_bytes())
+    (tmp_path / "d.csv").write_bytes(DERIVATIVES.read_bytes())
+    data = _one_damper()
+    data["aero"] = {"model": "derivatives", "derivatives": "d.csv"}
+    (tmp_path / "dm.toml").write_text(toml_dumps(data))
+    return tmp_path
+
+
+OVERWRITES = {  # (command line in the folder, the words of the one line)
+    "mode_shapes": (["simulate", "great_belt_span.toml", "--damper", "none", "--duration", "5",
+                     "--out", "great_belt_span_modes.csv"],
+                    ("--out great_belt_span_modes.csv is the mode-shape file of "
+                     "great_belt_span.toml; choose another name",)),
+    "derivatives": (["flutter", "dm.toml", "--method", "pk", "--plot", "d.csv"],
+                    ("--plot d.csv is the derivative file of dm.toml",)),
+    "plugin": (["design", "active_mass_damper.toml", "--damper", "amd", "--no-verify", "--out",
+                "active_mass_damper.py"],
+               ("--out active_mass_damper.py is the plugin 'amd' of active_mass_damper.toml",)),
+    "section": (["fit-rfa", "d.csv", "--section", "dm.toml", "--out", "dm.toml"],
+                ("--out dm.toml is the description of --section",)),
+    "data": (["fit-rfa", "d.csv", "--out", "d.csv"], ("--out d.csv is the derivative file",)),
+    "description": (["verify", "dm.toml", "--out", "dm.toml"],
+                    ("--out dm.toml is the description",)),
+    "controller": (["simulate", "great_belt_span.toml", "--controller",
+                    "era_tuned_controller.toml", "--phase-plot", "era_tuned_controller.toml"],
+                   ("--phase-plot era_tuned_controller.toml is the controller file",)),
+    "checkpoint_over_description": (["boundary", "dm.toml", "--checkpoint", "dm.toml"],
+                                    ("--checkpoint dm.toml is the description",)),
+    "two_outputs": (["compare", "dm.toml", "--out", "t.md", "--csv", "t.md"],
+                    ("--csv t.md is also the output of --out",)),
+    "two_outputs_by_path": (["boundary", "dm.toml", "--plot", "c.json", "--checkpoint",
+                             "./x/../c.json"], ("also the output of --plot",)),
+    "hard_link": (["flutter", "dm.toml", "--plot", "hard.csv"],
+                  ("--plot hard.csv is the derivative file of dm.toml", "d.csv")),
+    "symbolic_link": (["simulate", "great_belt_span.toml", "--out", "soft.csv"],
+                      ("--out soft.csv is the mode-shape file", "great_belt_span_modes.csv")),
+}
+
+
+@pytest.mark.parametrize("case", sorted(OVERWRITES))
+def test_outputs_never_overwrite_inputs(described, monkeypatch, case):
+    """Every file a command reads (the description, every file it names, a controller or
+    data file), and every other output of the command, is protected: one line naming both
+    roles, exit 2, before any work, and every file as it was."""
+    monkeypatch.chdir(described)
+    (described / "x").mkdir()
+    os.link(described / "d.csv", described / "hard.csv")
+    os.symlink("great_belt_span_modes.csv", described / "soft.csv")
+    argv, words = OVERWRITES[case]
+    check_refused([*argv, "--json"], words, files=described)
 
 
 def test_fit_and_wind_and_reproduce_outputs(corpus, tmp_path):
     check_refused(["fit-rfa", "--theodorsen", "--out", corpus / "folder"], ("is a folder",))
-    data = tmp_path / "derivatives.csv"
-    data.write_bytes(DERIVATIVES.read_bytes())
-    check_refused(["fit-rfa", data, "--out", data], ("also an input",), files=tmp_path)
-    check_refused(["fit-rfa", data, "--plot", "/dev/null"], ("not a regular file",))
+    check_refused(["fit-rfa", DERIVATIVES, "--plot", "/dev/null"], ("not a regular file",))
     check_refused(["wind", "--out", corpus / "a_file" / "w.csv"], ("a_file",))
     check_refused(["reproduce", "--out", corpus / "a_file", "--quick"], ("a_file",))
 
@@ -617,16 +843,32 @@ CHECKPOINTS = {
 }
 
 
+def _checkpoint_path(corpus: Path, tmp_path: Path, name: str) -> Path:
+    if name not in CHECKPOINTS:
+        return Path(_config_path(corpus, name))
+    path = tmp_path / "checkpoint.json"
+    content = CHECKPOINTS[name](_checkpoint_key(corpus / "good.toml"))
+    path.write_bytes(content if isinstance(content, bytes) else content.encode())
+    return path
+
+
 @pytest.mark.parametrize("name", [*sorted(CHECKPOINTS), "folder", "dev_zero", "fifo"])
-def test_bad_checkpoint(corpus, tmp_path, name):
-    if name in CHECKPOINTS:
-        path = tmp_path / "checkpoint.json"
-        content = CHECKPOINTS[name](_checkpoint_key(corpus / "good.toml"))
-        path.write_bytes(content if isinstance(content, bytes) else content.encode())
-    else:
-        path = _config_path(corpus, name)
-    check_refused(["boundary", corpus / "good.toml", *COMMAND_ARGS["boundary"],
-                   "--checkpoint", path, "--json"], (Path(path).name,), files=tmp_path)
+def test_loader_refuses_bad_checkpoint(corpus, tmp_path, name):
+    from ersa.boundary import read_checkpoint
+
+    path = _checkpoint_path(corpus, tmp_path, name)
+    assert path.name in _refusal(read_checkpoint, path, _checkpoint_key(corpus / "good.toml"))
+
+
+def test_boundary_reports_the_checkpoint_loaders_error(corpus, tmp_path):
+    from ersa.boundary import read_checkpoint
+
+    path = _checkpoint_path(corpus, tmp_path, "speed_string")
+    message = _refusal(read_checkpoint, path, _checkpoint_key(corpus / "good.toml"))
+    err = check_refused(["boundary", corpus / "good.toml", *COMMAND_ARGS["boundary"],
+                         "--checkpoint", path, "--json"], (), files=tmp_path)
+    assert [line for line in err.splitlines() if line.startswith("ersa:")] == [
+        f"ersa: error: {message}"]
 
 
 # --------------------------------------------------------------------------- noise
@@ -644,12 +886,15 @@ def test_cvodes_blow_up_is_one_result_not_thousands_of_warnings(capfd):
 
 
 def test_infeasible_lmi_names_the_options(capfd):
+    """The ersa line names the option; whatever a solver warns is not this test's business
+    (its text changes between releases), but no traceback or source line may show."""
     code = cli.main(["design-lmi", str(EXAMPLE), "--damper", "era", "--decay", "100", "--json"])
     out, err = capfd.readouterr()
     errors = [line for line in err.splitlines() if line.startswith("ersa: error:")]
     assert code == 2 and out == "" and len(errors) == 1, err
     assert errors[0].startswith("ersa: error: --decay: LMI synthesis infeasible"), errors[0]
-    assert "warning" not in err.lower() and ".py" not in err
+    assert "Traceback" not in err and not [line for line in err.splitlines()
+                                           if line.startswith("  File ")], err
 
 
 def test_internal_errors_exit_1_and_debug_shows_the_traceback(monkeypatch):
@@ -871,3 +1116,187 @@ def test_broken_pipe_is_quiet():
     process.wait(timeout=TIMEOUT)
     assert process.returncode == 0, err
     assert "Traceback" not in err and "error" not in err, err
+
+
+# --------------------------------------------------------------------------- full disks, caches
+_LIMITED = """import resource, sys
+limit = int(sys.argv[1])
+resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))  # a disk that is full at `limit`
+from ersa.cli import main
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+def _limited(tmp_path: Path, limit: int, argv: list, stdout=subprocess.DEVNULL):
+    """``ersa argv`` in a process that cannot write files beyond ``limit`` bytes (stderr is
+    a pipe, which the limit does not touch)."""
+    env = dict(os.environ, PYTHONPATH=str(Path(ersa.__file__).parents[1]),
+               ERSA_CACHE_DIR=str(tmp_path / "cache"))
+    return subprocess.run([sys.executable, "-c", _LIMITED, str(limit), *map(str, argv)],
+                          stdout=stdout, stderr=subprocess.PIPE, text=True, env=env,
+                          cwd=tmp_path, timeout=TIMEOUT, check=False)
+
+
+def _one_error(err: str) -> str:
+    assert "Traceback" not in err, err
+    errors = [line for line in err.splitlines() if line.startswith("ersa: error:")]
+    assert len(errors) == 1, err
+    return errors[0]
+
+
+def test_a_full_disk_names_the_file(tmp_path):
+    """A write that fails (here: a file-size limit, as a full disk) names the file, keeps
+    what was there, and leaves no temporary file; a fresh JIT cache that cannot be written
+    (the compiler's output is cut as well) only costs time."""
+    (tmp_path / "run.csv").write_text("kept\n")
+    done = _limited(tmp_path, 4000, ["simulate", EXAMPLE, "--damper", "rmd", "--duration", "20",
+                                     "--out", "run.csv"])
+    line = _one_error(done.stderr)
+    assert done.returncode == 2 and "run.csv" in line and "File too large" in line, line
+    assert (tmp_path / "run.csv").read_text() == "kept\n"
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+    assert "simulate" not in line and "internal" not in line
+
+
+def test_a_full_disk_on_stdout_is_named(tmp_path):
+    with open(tmp_path / "out.json", "w") as handle:
+        done = _limited(tmp_path, 100, ["flutter", EXAMPLE, "--damper", "rmd", "--json"],
+                        stdout=handle)
+    line = _one_error(done.stderr)
+    assert done.returncode == 2 and "standard output" in line and "File too large" in line
+
+
+@pytest.fixture
+def derivative_description(tmp_path) -> Path:
+    (tmp_path / "d.csv").write_bytes(DERIVATIVES.read_bytes())
+    data = _one_damper()
+    data["aero"] = {"model": "derivatives", "derivatives": "d.csv"}
+    (tmp_path / "dm.toml").write_text(toml_dumps(data))
+    return tmp_path / "dm.toml"
+
+
+def _results_with_cache(monkeypatch, cache: Path, description: Path) -> dict:
+    """flutter on a derivative table (the RFA cache) and simulate (the JIT cache) with the
+    cache at ``cache``, each from a fresh process's caches in memory."""
+    from ersa.models import aerodata
+    from ersa.sim import compiled
+
+    monkeypatch.setenv("ERSA_CACHE_DIR", str(cache))
+    results = {}
+    for argv, key in ((["flutter", description, "--damper", "rmd"], "v_crit"),
+                      (["simulate", EXAMPLE, "--damper", "rmd", "--duration", "1"], "max_abs")):
+        monkeypatch.setattr(aerodata, "_MEMORY", {})
+        monkeypatch.setattr(aerodata, "_CACHE_WARNED", [])
+        monkeypatch.setattr(compiled, "_LOADED", {})
+        monkeypatch.setattr(compiled, "_CACHE_WARNED", False)
+        code, out, err = run([*argv, "--json"])
+        assert code == 0 and "ersa: error" not in err and "Traceback" not in err, err
+        assert len([line for line in err.splitlines() if "cache" in line]) <= 2, err
+        results[argv[0]] = json.loads(out)[key]
+    return results
+
+
+@pytest.mark.parametrize("damage", ["cache_is_a_file", "cache_unwritable", "entry_is_a_folder"])
+def test_cache_problems_only_cost_time(tmp_path, monkeypatch, derivative_description, damage):
+    """The RFA cache (flutter on a derivative table) and the JIT cache (simulate): a cache
+    folder that is a file, that cannot be created, or entries that are folders give the
+    same results as a good cache, with a warning at most."""
+    good = tmp_path / "good_cache"
+    expected = _results_with_cache(monkeypatch, good, derivative_description)
+    cache = {"cache_is_a_file": tmp_path / "a_file", "entry_is_a_folder": tmp_path / "copy",
+             "cache_unwritable": Path("/proc/ersa-cache")}[damage]  # not even root writes there
+    if damage == "cache_is_a_file":
+        cache.write_text("not a folder\n")
+    if damage == "entry_is_a_folder":
+        entries = [e.relative_to(good) for e in good.rglob("*") if e.is_file()]
+        assert any(e.parts[0] == "rfa" for e in entries)
+        for entry in entries:
+            (cache / entry).mkdir(parents=True)  # a folder where the file would be
+    assert _results_with_cache(monkeypatch, cache, derivative_description) == expected
+
+
+# --------------------------------------------------------------------------- odd inputs
+def test_mode_shapes_with_a_byte_order_mark(tmp_path):
+    """A mode-shape CSV saved by a spreadsheet with a UTF-8 BOM reads as without one."""
+    source = Path(ersa.example_path("great_belt_span.toml"))
+    modes = source.with_name("great_belt_span_modes.csv")
+    (tmp_path / "great_belt_span.toml").write_bytes(source.read_bytes())
+    (tmp_path / "great_belt_span_modes.csv").write_bytes(b"\xef\xbb\xbf" + modes.read_bytes())
+    with_bom = ersa.load_config(tmp_path / "great_belt_span.toml").structure
+    plain = ersa.load_config(source).structure
+    assert [m.name for m in with_bom.modes] == [m.name for m in plain.modes]
+    assert np.array_equal(with_bom.x, plain.x)
+
+
+def _float_options() -> list[tuple[str, str, int]]:
+    """Every (command, option, number of values) that takes numbers, from the parser."""
+    parser = cli.build_parser()
+    found = []
+    for command in sorted(cli.COMMANDS):
+        for action in cli._subparser(parser, command)._actions:
+            if action.type is cli._finite_float and action.option_strings:
+                count = action.nargs if isinstance(action.nargs, int) else 1
+                found.append((command, action.option_strings[0], count))
+    return found
+
+
+def test_every_number_option_refuses_nan_and_infinity(corpus):
+    """nan, inf and -inf are refused by every number option (``simulate --stations nan``
+    wrote NaN columns), in one line naming the option, before any work."""
+    options = _float_options()
+    assert len(options) > 60 and ("simulate", "--stations", 1) in options
+    for command, option, count in options:
+        for value in ("nan", "inf", "-inf", "NaN"):
+            given = [f"{option}={value}"] if count == 1 else [option, *[value] * count]
+            if value.startswith("-") and count > 1:
+                continue  # argparse reads "-inf" after an option of several values as a flag
+            argv = [*_argv(command, corpus, []), *given]
+            status, out, err = run(argv)
+            line = _one_error(err)
+            assert status == 2 and out == "", (argv, err)
+            assert f"argument {option}" in line and "finite" in line, line
+
+
+def test_simulate_stations_nan_is_refused(corpus):
+    check_refused(["simulate", corpus / "good.toml", "--stations", "nan", "--json"],
+                  ("--stations", "finite", "nan"))
+
+
+def test_stale_temporary_files_are_removed_on_the_next_write(tmp_path):
+    """A write killed mid-way (SIGKILL) leaves its temporary file; the next write of the
+    same output removes it, and leaves a live writer's and other outputs' alone."""
+    from ersa.io import atomic_write_text, temporary_name
+
+    out = tmp_path / "table.csv"
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)
+    stale = out.with_name(f".table.csv.{dead.stdout.strip()}.0a1b2c3d.tmp")
+    earlier = out.with_name(".table.csv.k2j4_x9q.tmp")  # mkstemp's names, of older versions
+    live = temporary_name(out)  # this process's: a concurrent write
+    other = tmp_path / f".table.csv.5.{os.getpid()}.0a1b2c3d.tmp"  # of "table.csv.5"
+    for path in (stale, earlier, live, other):
+        path.write_text("partial")
+    atomic_write_text(out, "x\n")
+    assert out.read_text() == "x\n"
+    assert not stale.exists() and not earlier.exists()
+    assert live.exists() and other.exists()
+
+
+def test_sigkill_during_a_write_leaves_nothing_that_lasts(tmp_path):
+    """A process SIGKILLed between writing its temporary file and the rename leaves the
+    output as it was; the next run of a command writing that output leaves no temporary
+    file behind."""
+    out = tmp_path / "wind.csv"
+    out.write_text("before\n")
+    code = ("import os, signal, sys\nfrom ersa import io\n"
+            "os.replace = lambda *a: os.kill(os.getpid(), signal.SIGKILL)\n"
+            "io.atomic_write_text(sys.argv[1], 'partial')\n")
+    env = dict(os.environ, PYTHONPATH=str(Path(ersa.__file__).parents[1]))
+    killed = subprocess.run([sys.executable, "-c", code, str(out)], env=env, check=False,
+                            timeout=TIMEOUT)
+    assert killed.returncode == -signal.SIGKILL
+    assert out.read_text() == "before\n" and len(list(tmp_path.glob(".wind.csv.*.tmp"))) == 1
+    check = _spawn(["wind", "--duration", "10", "--out", out])
+    _, err = check.communicate(timeout=TIMEOUT)
+    assert check.returncode == 0, err
+    assert [p.name for p in tmp_path.iterdir()] == ["wind.csv"]
