@@ -200,6 +200,7 @@ def check_writable(path: str | Path | None) -> None:
     parent = target.parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
+    remove_stale_temporaries(parent / "ersa-probe")
     probe = temporary_name(parent / "ersa-probe")
     try:  # the only reliable test (root passes every access check): write a probe
         os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
