@@ -17,6 +17,7 @@ import functools
 import hashlib
 import os
 import shutil
+import stat
 import struct
 import subprocess
 import sys
@@ -245,6 +246,8 @@ def _intact(library: Path) -> bool:
     header, class, byte order and machine as the interpreter's own, and every program
     segment and the section table inside the file (a truncated file would fault)."""
     try:
+        if not stat.S_ISREG(os.stat(library).st_mode):  # a FIFO would block the open
+            return False
         with open(library, "rb") as handle:
             header = handle.read(64)
             size = os.fstat(handle.fileno()).st_size
