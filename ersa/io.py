@@ -209,6 +209,17 @@ def check_writable(path: str | Path | None) -> None:
         raise ErsaError(f"{path}: cannot write there ({exc.strerror})") from None
 
 
+_WARNED_ONCE: set[str] = set()
+
+
+def warn_once(key: str, text: str) -> None:
+    """``ersa: warning: text`` on stderr, once per process for each ``key`` (e.g. a cache
+    that cannot be written: one line, not one per entry)."""
+    if key not in _WARNED_ONCE:
+        _WARNED_ONCE.add(key)
+        print(f"ersa: warning: {text}", file=sys.stderr)
+
+
 def same_file(a: str | Path, b: str | Path) -> bool:
     """Whether paths ``a`` and ``b`` name one file: the same inode when both exist (symbolic
     and hard links included), else the same resolved path."""

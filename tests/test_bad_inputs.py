@@ -1186,9 +1186,8 @@ def _results_with_cache(monkeypatch, cache: Path, description: Path) -> dict:
     for argv, key in ((["flutter", description, "--damper", "rmd"], "v_crit"),
                       (["simulate", EXAMPLE, "--damper", "rmd", "--duration", "1"], "max_abs")):
         monkeypatch.setattr(aerodata, "_MEMORY", {})
-        monkeypatch.setattr(aerodata, "_CACHE_WARNED", [])
         monkeypatch.setattr(compiled, "_LOADED", {})
-        monkeypatch.setattr(compiled, "_CACHE_WARNED", False)
+        monkeypatch.setattr(ersa.io, "_WARNED_ONCE", set())
         code, out, err = run([*argv, "--json"])
         assert code == 0 and "ersa: error" not in err and "Traceback" not in err, err
         assert len([line for line in err.splitlines() if "cache" in line]) <= 2, err

@@ -33,7 +33,7 @@ from ersa.config import (
     read_toml,
 )
 from ersa.errors import ErsaError
-from ersa.io import atomic_write_text, read_text, toml_dumps
+from ersa.io import atomic_write_text, read_text, toml_dumps, warn_once
 from ersa.rfa.approximation import RationalFunctionApproximation
 from ersa.rfa.constraints import FitConstraints, mass_ratio
 from ersa.rfa.derivatives import FlutterDerivatives
@@ -138,23 +138,13 @@ def fit_report(data: FlutterDerivatives, lags: int = 2, method: str = "minimum-s
             try:
                 atomic_write_text(path, toml_dumps(table))
             except (OSError, ErsaError) as exc:  # a cache that cannot be written only costs time
-                _warn_cache(f"the RFA cache was not written ({exc}); the fit is redone in "
-                            "the next run")
+                warn_once("rfa-cache", f"the RFA cache was not written ({exc}); the fit is "
+                                       "redone in the next run")
     for line in report.warnings:
         print(f"ersa: warning: RFA fit of {data.source or 'the derivatives'}: {line}",
               file=sys.stderr)
     _MEMORY[key] = report
     return report
-
-
-_CACHE_WARNED: list[str] = []
-
-
-def _warn_cache(text: str) -> None:
-    """One warning per process about a cache that cannot be written."""
-    if not _CACHE_WARNED:
-        _CACHE_WARNED.append(text)
-        print(f"ersa: warning: {text}", file=sys.stderr)
 
 
 def fitted_rfa(data: FlutterDerivatives, lags: int = 2, method: str = "minimum-state",

@@ -31,6 +31,7 @@ import casadi as ca
 import numpy as np
 
 from ersa.errors import SolverError
+from ersa.io import warn_once
 
 _LOCK = threading.Lock()
 _LOADED: dict[str, NativeFunction] = {}
@@ -190,8 +191,8 @@ def _load_verified(source: str, library: Path, load: Callable[[Path], Any],
     try:
         private = _private_dir() / library.name
         function = _load_built(source, private, load)
-        _warn_cache(f"the compiled-code cache {library.parent} is not usable ({reason}); "
-                    "code is compiled for this run only")
+        warn_once("jit-cache", f"the compiled-code cache {library.parent} is not usable "
+                               f"({reason}); code is compiled for this run only")
         return function
     except (OSError, SolverError) as exc:
         both = reason if _reason(exc) == reason else f"{reason}; {_reason(exc)}"
@@ -220,7 +221,6 @@ def _reason(exc: BaseException) -> str:
 
 
 _PRIVATE: list[Path] = []
-_CACHE_WARNED = False
 
 
 def _private_dir() -> Path:
@@ -232,13 +232,6 @@ def _private_dir() -> Path:
         atexit.register(shutil.rmtree, folder, True)
         _PRIVATE.append(folder)
     return _PRIVATE[0]
-
-
-def _warn_cache(text: str) -> None:
-    global _CACHE_WARNED
-    if not _CACHE_WARNED:
-        _CACHE_WARNED = True
-        print(f"ersa: warning: {text}", file=sys.stderr)
 
 
 def _intact(library: Path) -> bool:
