@@ -318,6 +318,15 @@ def test_command_reports_the_loaders_error(corpus, command):
         f"ersa: error: {message}"]
 
 
+def test_fit_rfa_reports_the_section_loaders_error(corpus):
+    path = _config_path(corpus, "misspelt_inertia")
+    message = _refusal(ersa.load_config, path)
+    err = check_refused(["fit-rfa", DERIVATIVES, "--section", path, "--json"], (),
+                        files=corpus)
+    assert [line for line in err.splitlines() if line.startswith("ersa:")] == [
+        f"ersa: error: {message}"]
+
+
 def test_a_special_file_through_a_command_does_not_block(corpus):
     check_refused(["flutter", _config_path(corpus, "fifo"), "--json"],
                   SPECIAL_EXPECTED["fifo"], files=corpus)
