@@ -95,7 +95,12 @@ def temporary_name(path: str | Path, kind: str = "tmp") -> Path:
     import secrets
 
     path = Path(path)
-    return path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.{kind}")
+    return path.with_name(f".{_stem(path)}.{os.getpid()}.{secrets.token_hex(4)}.{kind}")
+
+
+def _stem(path: Path) -> str:
+    """The output's name in its temporary names, cut so that they fit in a file name."""
+    return path.name[:200]
 
 
 def remove_stale_temporaries(path: str | Path, kind: str = "tmp") -> list[Path]:
@@ -111,11 +116,11 @@ def remove_stale_temporaries(path: str | Path, kind: str = "tmp") -> list[Path]:
     path = Path(path)
     removed: list[Path] = []
     try:
-        candidates = list(path.parent.glob(f".{glob.escape(path.name)}.*.{kind}"))
+        candidates = list(path.parent.glob(f".{glob.escape(_stem(path))}.*.{kind}"))
     except OSError:
         return removed
     for candidate in candidates:
-        middle = candidate.name[len(path.name) + 2:-len(kind) - 1].split(".")
+        middle = candidate.name[len(_stem(path)) + 2:-len(kind) - 1].split(".")
         ours = len(middle) == 2 and middle[0].isdigit() and len(middle[1]) == 8
         earlier = len(middle) == 1 and len(middle[0]) == 8  # mkstemp's, of older versions
         if not (ours or earlier):
@@ -192,6 +197,8 @@ def check_writable(path: str | Path | None) -> None:
     if path is None:
         return
     target = Path(path)
+    if len(os.fsencode(target.name)) > 255:
+        raise ErsaError(f"{path}: cannot write there (File name too long)")
     if target.is_dir():
         raise ErsaError(f"{path}: is a folder, not a file")
     if os.path.lexists(target) and not target.is_file():
