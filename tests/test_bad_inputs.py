@@ -771,6 +771,11 @@ def described(tmp_path) -> Path:
     data = _one_damper()
     data["aero"] = {"model": "derivatives", "derivatives": "d.csv"}
     (tmp_path / "dm.toml").write_text(toml_dumps(data))
+    data["aero"]["derivatives"] = str(tmp_path / "d.csv")
+    (tmp_path / "absolute.toml").write_text(toml_dumps(data))
+    (tmp_path / "law.py").write_text("class Law:\n    pass\n")
+    (tmp_path / "law.toml").write_text('[plugins]\nlaw = "law.py"\n\n[controller]\n'
+                                       'type = "law:Law"\n')
     return tmp_path
 
 
@@ -798,6 +803,10 @@ OVERWRITES = {  # (command line in the folder, the words of the one line)
                     ("--csv t.md is also the output of --out",)),
     "two_outputs_by_path": (["boundary", "dm.toml", "--plot", "c.json", "--checkpoint",
                              "./x/../c.json"], ("also the output of --plot",)),
+    "absolute_reference": (["flutter", "absolute.toml", "--plot", "d.csv"],
+                           ("--plot d.csv is the derivative file of absolute.toml",)),
+    "controller_plugin": (["flutter", "dm.toml", "--controller", "law.toml", "--plot",
+                           "law.py"], ("--plot law.py is the plugin 'law' of law.toml",)),
     "hard_link": (["flutter", "dm.toml", "--plot", "hard.csv"],
                   ("--plot hard.csv is the derivative file of dm.toml", "d.csv")),
     "symbolic_link": (["simulate", "great_belt_span.toml", "--out", "soft.csv"],
