@@ -1,0 +1,167 @@
+"""Independent expectations for the golden figures: plain numpy and scipy, no ersa.
+
+Nothing here imports ersa. The example's data are read from its TOML file (the input, not
+an output), the equations of motion are typed from the paper (Eqs. 8–12, 27, 28, linearised
+by hand) instead of derived from energies by CasADi, and the flutter speed is the root of
+the classic flutter determinant
+
+    det(−ω² M + iω C + K − πρv²b² S Q(k) S) = 0,   k = ωb/v,  S = diag(1/b, 1, …),
+
+for real (v, ω), instead of ersa's state-space eigenvalue sweep or its p-k iteration.
+Q(k) is Eq. (18) with the matrices of Eq. (25), or a cubic spline through tabulated
+derivatives, or Theodorsen's function from ``scipy.special``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.optimize import brentq, fsolve
+from scipy.special import hankel2
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE_TOML = ROOT / "ersa" / "data" / "great_belt_erection.toml"
+EXAMPLE_CSV = ROOT / "ersa" / "data" / "great_belt_derivatives.csv"
+G = 9.81  # m/s², the value the paper's m_c g e_c = 3492 Nm/m implies (178 * 2 * 9.81)
+
+
+def example() -> dict:
+    """The example's description as plain numbers (the TOML file ersa reads)."""
+    return tomllib.loads(EXAMPLE_TOML.read_text())
+
+
+def rfa_transfer(aero: dict) -> Callable[[float], np.ndarray]:
+    """Q(k) = A0 + ik A1 + (ik)² A2 + D (ikI + R)⁻¹ E ik, Eq. (18)."""
+    A0, A1, A2, D, E = (np.array(aero[n], dtype=float) for n in ("A0", "A1", "A2", "D", "E"))
+    R = np.diag(np.array(aero["R"], dtype=float))
+
+    def Q(k: float) -> np.ndarray:
+        ik = 1j * k
+        return A0 + ik * A1 + ik**2 * A2 + D @ np.linalg.solve(ik * np.eye(len(R)) + R, E) * ik
+    return Q
+
+
+# Scanlan's derivative -> the part of c_mn it is proportional to (Eqs. 16-17)
+SCANLAN = {"H1": ("hh", "im"), "H4": ("hh", "re"), "H2": ("ha", "im"), "H3": ("ha", "re"),
+           "A1": ("ah", "im"), "A4": ("ah", "re"), "A2": ("aa", "im"), "A3": ("aa", "re")}
+
+
+def table_transfer(path: Path = EXAMPLE_CSV, scale: dict | None = None) -> Callable:
+    """Q(k) = k² c(k) by cubic splines in k through a table of complex derivatives (the
+    CSV's columns); ``scale`` multiplies Scanlan's derivatives, e.g. ``{"H2": 1.001}``."""
+    rows = [line.split(",") for line in path.read_text().splitlines()
+            if line.strip() and not line.startswith("#")]
+    data = {name: np.array([float(r[j]) for r in rows[1:]]) for j, name in enumerate(rows[0])}
+    k = data["k"]
+    names = ("hh", "ha", "ah", "aa")
+    splines = {}
+    factor = {SCANLAN[name]: f for name, f in (scale or {}).items()}
+    for n in names:
+        c = (data[f"c{n}_re"] * factor.get((n, "re"), 1.0)
+             + 1j * data[f"c{n}_im"] * factor.get((n, "im"), 1.0))
+        splines[n] = CubicSpline(k, c)
+
+    def Q(kk: float) -> np.ndarray:
+        c = [complex(splines[n](kk)) for n in names]
+        return kk**2 * np.array([[c[0], c[1]], [c[2], c[3]]])
+    return Q
+
+
+def theodorsen_transfer() -> Callable[[float], np.ndarray]:
+    """Theodorsen's flat plate, pitch axis at mid-chord, in Eq. (14)'s convention
+    (reference NOTES §2): C(k) = H₁⁽²⁾(k) / (H₁⁽²⁾(k) + i H₀⁽²⁾(k))."""
+    def Q(k: float) -> np.ndarray:
+        C = hankel2(1, k) / (hankel2(1, k) + 1j * hankel2(0, k))
+        ik = 1j * k
+        return np.array([[k**2 - 2 * C * ik, -(2 * C + ik * (1 + C))],
+                         [C * ik, k**2 / 8 - ik / 2 + C * (1 + ik / 2)]])
+    return Q
+
+
+def section_matrices(data: dict, damper: str | None = None,
+                     gains: tuple[list[float], list[float]] | None = None):
+    """(M, C, K, n) of the linearised structure with ``damper`` (Eqs. 8–12, 27, 28), in
+    the coordinates (h, α, damper…): SI units, per metre of deck."""
+    s = data["section"]
+    m, inertia = s["mass"], s["inertia"]
+    k_h = m * (2 * math.pi * s["frequency_vertical"]) ** 2       # bare-deck frequencies
+    k_a = inertia * (2 * math.pi * s["frequency_torsional"]) ** 2
+    if damper is None:
+        return np.diag([m, inertia]), np.zeros((2, 2)), np.diag([k_h, k_a])
+    d = data["dampers"][damper]
+    mc = d["mass"]
+    if damper == "rmd":  # Eq. (27): M_c = I_c γ̈ = gain I_c α̇ reacts on the deck
+        ic = 0.5 * mc * d["radius"] ** 2
+        gain = d["controller"]["gain"]
+        return (np.diag([m + mc, inertia]), np.diag([0.0, gain * ic]), np.diag([k_h, k_a]))
+    if damper == "memd":  # Eq. (28): m_c g u with u = P α + D α̇, I_c = 0
+        ctl = d["controller"]
+        return (np.diag([m + mc, inertia]), np.diag([0.0, -mc * G * ctl["derivative"]]),
+                np.diag([k_h, k_a - mc * G * ctl["proportional"]]))
+    if damper == "era":  # Eqs. (8)-(11) at γ1 = γ2 = 0, Eq. (12) with cos γ = 1 (gain K1)
+        e, bc, ic = d["arm_length"], d["eccentricity"], d["arm_inertia"]
+        J, Jc = inertia + 2 * mc * bc**2, ic + mc * e**2
+        tau, beta = math.sqrt(J / k_a), math.sqrt(J / (2 * Jc))
+        K1 = np.array(gains[0] if gains else d["controller"]["K1"], dtype=float)
+        M = np.array([[m + 2 * mc, 0, -mc * e, mc * e],
+                      [0, J, mc * e * bc, mc * e * bc],
+                      [-mc * e, mc * e * bc, Jc, 0],
+                      [mc * e, mc * e * bc, 0, Jc]])
+        K = np.diag([k_h, k_a, 0.0, 0.0])
+        C = np.zeros((4, 4))
+        # M_i = k_α J_c / J · K1 (β α, β τ α̇, γ_i, τ γ̇_i): +M_i on γ_i, −M_i on α
+        gain = k_a * Jc / J
+        for arm in (2, 3):
+            stiff = gain * np.array([0, K1[0] * beta, 0, 0], dtype=float)
+            damp = gain * np.array([0, K1[1] * beta * tau, 0, 0], dtype=float)
+            stiff[arm], damp[arm] = gain * K1[2], gain * K1[3] * tau
+            # generalised force Q = -(K_c q + C_c q̇) moved to the left-hand side
+            K[arm] -= stiff
+            C[arm] -= damp
+            K[1] += stiff
+            C[1] += damp
+        return M, C, K
+    raise ValueError(damper)
+
+
+def determinant(data: dict, Q: Callable, damper: str | None = None, gains=None):
+    """D(v, ω) of the flutter determinant; returns a function of (v [m/s], ω [rad/s])."""
+    M, C, K = section_matrices(data, damper, gains)
+    b, rho = data["section"]["half_width"], data["air"]["density"]
+    n = len(M)
+    S = np.diag([1 / b, 1.0])
+
+    def D(v: float, w: float) -> complex:
+        aero = np.zeros((n, n), dtype=complex)
+        aero[:2, :2] = math.pi * rho * v**2 * b**2 * S @ Q(w * b / v) @ S
+        return np.linalg.det(-w**2 * M + 1j * w * C + K - aero)
+    return D
+
+
+def flutter_speed(data: dict, Q: Callable, damper: str | None = None, guess=(40.0, 1.1),
+                  gains=None) -> tuple[float, float]:
+    """(v [m/s], f [Hz]) at which the determinant vanishes for real ω, from ``guess``
+    (v, ω); the root is checked to be one (|D| small against its scale)."""
+    D = determinant(data, Q, damper, gains)
+    scale = abs(D(guess[0], 0.0)) or 1.0
+
+    def eqs(z):
+        d = D(*z) / scale
+        return [d.real, d.imag]
+    (v, w), info, ok, msg = fsolve(eqs, guess, xtol=1e-13, full_output=True)
+    assert ok == 1 and abs(D(v, w)) < 1e-9 * scale, msg
+    return float(v), float(w / (2 * math.pi))
+
+
+def calibrate_torsional_frequency(data: dict, Q: Callable, v_target: float,
+                                  bracket=(0.17, 0.21)) -> float:
+    """f_α [Hz] that puts the bare deck's flutter speed at ``v_target`` (bisection)."""
+    def miss(f: float) -> float:
+        trial = {**data, "section": {**data["section"], "frequency_torsional": f}}
+        return flutter_speed(trial, Q, guess=(v_target, 2 * math.pi * 0.15))[0] - v_target
+    return brentq(miss, *bracket, xtol=1e-10)
