@@ -14,6 +14,7 @@ derivatives, or Theodorsen's function from ``scipy.special``.
 
 from __future__ import annotations
 
+import functools
 import math
 import tomllib
 from collections.abc import Callable
@@ -165,3 +166,16 @@ def calibrate_torsional_frequency(data: dict, Q: Callable, v_target: float,
         trial = {**data, "section": {**data["section"], "frequency_torsional": f}}
         return flutter_speed(trial, Q, guess=(v_target, 2 * math.pi * 0.15))[0] - v_target
     return brentq(miss, *bracket, xtol=1e-10)
+
+
+GUESSES = {"none": (39.0, 1.0), "rmd": (50.0, 0.9), "memd": (50.0, 0.9), "era": (54.0, 0.8)}
+
+
+@functools.cache
+def example_flutter_speeds() -> dict[str, tuple[float, float]]:
+    """(v [m/s], f [Hz]) of the example's bare deck ("none") and each of its dampers by
+    the flutter determinant on Eq. (25), from guesses near the paper's speeds."""
+    data = example()
+    Q = rfa_transfer(data["aero"])
+    return {d: flutter_speed(data, Q, None if d == "none" else d, guess)
+            for d, guess in GUESSES.items()}

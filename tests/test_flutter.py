@@ -6,8 +6,10 @@ import dataclasses
 import json
 import math
 
+import independent
 import numpy as np
 import pytest
+from figures import check_label, check_line, check_png, data_lines, panels, record, rules
 from scipy.optimize import fsolve
 
 import ersa
@@ -26,39 +28,50 @@ from ersa.rfa import fit_rfa, flat_plate_transfer, read_derivatives
 EXAMPLE_CSV = ersa.example_path("great_belt_derivatives.csv")
 
 
-@pytest.mark.parametrize("damper, expected, tolerance", [
-    ("none", 39.1, 0.1),          # the paper's uncontrolled critical speed
-    ("rmd", 39.1 * 1.272, 0.015 * 39.1 * 1.272),   # J1 = 27.2 % (Table 2)
-    ("memd", 39.1 * 1.272, 0.015 * 39.1 * 1.272),
-    ("era", 53.9, 0.015 * 53.9),  # Table 1 at the smallest amplitude, gain K1
-])
-def test_statespace_critical_speeds_of_the_example(example, damper, expected, tolerance,
-                                                    golden, printed):
-    result = critical_speed(ersa.build_model(example, damper))
+# What the example's 39.1 m/s pins: f_alpha = 0.18985 Hz was calibrated (docs/theory.md §11)
+# so that the bare deck with Eq. (25) flutters at the paper's 39.1 m/s. The paper's figure is
+# the calibration's target, not a check of the solution; the check is the flutter
+# determinant in tests/independent.py on the same data (numpy, equations typed from the
+# paper). On the same Q(k) the state space, p-k and the determinant solve one problem, so
+# with a root tolerance of 1e-6 m/s they agree to 1e-4 m/s (measured: 2e-7 m/s).
+TIGHT = 1e-6
+
+
+@pytest.mark.parametrize("damper", ["none", "rmd", "memd", "era"])
+def test_statespace_critical_speeds_against_the_flutter_determinant(example, damper, golden,
+                                                                    printed):
+    v, f = independent.example_flutter_speeds()[damper]
+    result = critical_speed(ersa.build_model(example, damper), tol=TIGHT)
     printed(result.v_crit, golden["linear_critical_speed"][damper], f"v_crit of {damper}")
-    assert result.v_crit == pytest.approx(expected, abs=tolerance)
-    assert 0.1 < result.frequency_hz < 0.2
+    assert result.v_crit == pytest.approx(v, abs=1e-4)
+    assert result.frequency_hz == pytest.approx(f, rel=1e-5)
 
 
-def test_pk_on_sampled_derivatives_agrees_with_statespace(example, golden, printed):
-    ss = critical_speed(ersa.build_model(example, None))
-    pk = pk_critical_speed(example, None, read_derivatives(EXAMPLE_CSV))
+def test_pk_on_sampled_derivatives_agrees_with_the_determinant(example, golden, printed):
+    pk = pk_critical_speed(example, None, read_derivatives(EXAMPLE_CSV), tol=TIGHT)
     printed(pk.v_crit, golden["pk_on_derivatives"]["none"], "p-k on the derivatives")
-    assert pk.v_crit == pytest.approx(ss.v_crit, rel=0.005)
-    assert pk.frequency_hz == pytest.approx(ss.frequency_hz, rel=0.005)
-    # with Q(k) of Eq. (25) itself the two methods meet exactly at Re p = 0
-    exact = pk_critical_speed(example, None, transfer=example.aero.evaluate)
+    # the determinant on a cubic spline through the same 15 samples: the two interpolants
+    # of the table differ by 1.4 mm/s in v_crit (both within 4 mm/s of Eq. 25 itself)
+    v, f = independent.flutter_speed(independent.example(), independent.table_transfer(),
+                                     guess=(39.0, 1.0))
+    assert pk.v_crit == pytest.approx(v, abs=0.005)
+    assert pk.frequency_hz == pytest.approx(f, rel=1e-4)
+    # with Q(k) of Eq. (25) itself p-k meets the determinant at Re p = 0
+    exact = pk_critical_speed(example, None, transfer=example.aero.evaluate, tol=TIGHT)
     printed(exact.v_crit, golden["pk_critical_speed"]["none"], "p-k on Q(k) of the RFA")
-    assert exact.v_crit == pytest.approx(ss.v_crit, abs=0.02)
-    np.testing.assert_allclose(exact.mode_shape["h/b"], ss.mode_shape["h/b"], rtol=1e-3)
+    v, _ = independent.example_flutter_speeds()["none"]
+    assert exact.v_crit == pytest.approx(v, abs=1e-4)
+    ss = critical_speed(ersa.build_model(example, None), tol=TIGHT)
+    np.testing.assert_allclose(exact.mode_shape["h/b"], ss.mode_shape["h/b"], rtol=1e-4)
 
 
 @pytest.mark.parametrize("damper", ["era", "rmd", "memd"])
 def test_pk_handles_the_linearised_controlled_structures(example, damper, golden, printed):
-    ss = critical_speed(ersa.build_model(example, damper))
-    pk = pk_critical_speed(example, damper, transfer=example.aero.evaluate)
+    pk = pk_critical_speed(example, damper, transfer=example.aero.evaluate, tol=TIGHT)
     printed(pk.v_crit, golden["pk_critical_speed"][damper], f"p-k v_crit of {damper}")
-    assert pk.v_crit == pytest.approx(ss.v_crit, abs=0.05)
+    v, f = independent.example_flutter_speeds()[damper]
+    assert pk.v_crit == pytest.approx(v, abs=1e-4)
+    assert pk.frequency_hz == pytest.approx(f, rel=1e-5)
 
 
 def typical_section(lags: int) -> Config:
@@ -160,25 +173,55 @@ def test_calibration_round_trips(example):
 
 def test_refitted_rfa_keeps_the_critical_speed(example):
     fit = fit_rfa(read_derivatives(EXAMPLE_CSV), 2, solver="numpy")
-    assert fit.max_rel_error < 0.01
+    # the table was sampled from Eq. (25): a 2-lag fit is exact up to the optimiser's
+    # residual (measured 4e-10), so the lags come back and v_crit moves by nanometres/s
+    assert fit.max_rel_error < 1e-8
+    np.testing.assert_allclose(fit.rfa.lags, [0.2021, 0.5840], rtol=1e-8)
     refitted = dataclasses.replace(example, aero=fit.rfa)
-    a = critical_speed(ersa.build_model(example, None)).v_crit
-    b = critical_speed(ersa.build_model(refitted, None)).v_crit
-    assert abs(a - b) < 0.3
+    a = critical_speed(ersa.build_model(example, None), tol=TIGHT).v_crit
+    b = critical_speed(ersa.build_model(refitted, None), tol=TIGHT).v_crit
+    assert a == pytest.approx(b, abs=1e-5)
 
 
-def test_cli_flutter_and_calibrate(capsys, tmp_path, golden, printed):
+def test_cli_flutter_and_calibrate(capsys, tmp_path, golden, printed, monkeypatch):
     example = str(ersa.example_path())
+    drawn = record(monkeypatch, "plot_flutter")
     assert main(["flutter", example, "--damper", "none", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert data["v_crit"] == pytest.approx(39.1, abs=0.1) and data["method"] == "statespace"
-    assert data["frequency_hz"] > 0
+    speeds = independent.example_flutter_speeds()
+    # the CLI refines the crossing to its default 0.01 m/s
+    assert data["v_crit"] == pytest.approx(speeds["none"][0], abs=0.01)
+    assert data["method"] == "statespace"
+    assert data["frequency_hz"] == pytest.approx(speeds["none"][1], rel=1e-4)
     plot = tmp_path / "f.png"
     assert main(["flutter", example, "--damper", "memd", "--method", "pk", "--plot",
                  str(plot), "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert data["method"] == "pk" and data["v_crit"] == pytest.approx(49.7, rel=0.015)
-    assert plot.stat().st_size > 10_000
+    assert data["method"] == "pk"
+    assert data["v_crit"] == pytest.approx(speeds["memd"][0], abs=0.01)
+    check_png(plot)
+    figure, (result, _) = drawn.one()
+    ax_f, ax_z, ax_r = panels(figure, 3)
+    for ax in (ax_f, ax_z):
+        check_label(ax.get_xlabel(), "wind speed", "m/s")
+        assert rules(ax, "v") == [data["v_crit"]]    # the critical speed marked
+    check_label(ax_f.get_ylabel(), "frequency", "Hz")
+    check_label(ax_z.get_ylabel(), "damping ratio", "%")
+    check_label(ax_r.get_xlabel(), "Re", "1/s")
+    check_label(ax_r.get_ylabel(), "Im", "rad/s")
+    modes = result.oscillatory_modes()
+    assert len(modes) == 2  # the deck's two branches; MEMD's slider has no mode of its own
+    for n, j in enumerate(modes):
+        check_line(data_lines(ax_f)[n], result.speeds, result.frequencies_hz[:, j])
+        check_line(data_lines(ax_z)[n], result.speeds, 100 * result.damping_ratios[:, j])
+        locus, start = data_lines(ax_r)[2 * n: 2 * n + 2]
+        check_line(locus, result.eigenvalues[:, j].real, result.eigenvalues[:, j].imag)
+        check_line(start, result.eigenvalues[:1, j].real, result.eigenvalues[:1, j].imag)
+    # the flutter branch's damping changes sign at the marked speed
+    flutter = [j for j in modes if np.any(result.damping_ratios[:, j] < 0)]
+    assert len(flutter) == 1
+    zeta = np.interp(data["v_crit"], result.speeds, result.damping_ratios[:, flutter[0]])
+    assert abs(zeta) < 2e-3
     assert main(["calibrate", example, "--critical-speed", "39.1", "--parameter",
                  "frequency_torsional", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
@@ -190,7 +233,9 @@ def test_cli_flutter_and_calibrate(capsys, tmp_path, golden, printed):
                           'K2 = [-2.3249, -0.4523, -0.5630, -1.2060]\n')
     assert main(["flutter", example, "--damper", "era", "--controller", str(controller),
                  "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["v_crit"] == pytest.approx(53.85, abs=0.05)
+    # the paper's K1, K2 typed in a controller file give the data file's ERA
+    assert json.loads(capsys.readouterr().out)["v_crit"] == pytest.approx(speeds["era"][0],
+                                                                          abs=0.01)
     controller.write_text('[controller]\ntype = "rate"\ngain = 1.0\n')
     assert main(["flutter", example, "--damper", "era", "--controller", str(controller)]) == 2
     assert "does not take a RateFeedback" in capsys.readouterr().err

@@ -125,20 +125,13 @@ def test_the_context_check_fails_on_a_changed_figure(golden):
 
 # ------------------------------------------------------------------ independent solver
 
-DAMPER_GUESS = {"none": (39.0, 1.0), "rmd": (50.0, 0.9), "memd": (50.0, 0.9),
-                "era": (54.0, 0.8)}
-
-
 @pytest.fixture(scope="module")
 def independent_speeds() -> dict:
     """(v [m/s], f [Hz]) of the flutter determinant per damper, on Eq. (25)."""
-    data = independent.example()
-    Q = independent.rfa_transfer(data["aero"])
-    return {d: independent.flutter_speed(data, Q, None if d == "none" else d, guess)
-            for d, guess in DAMPER_GUESS.items()}
+    return independent.example_flutter_speeds()
 
 
-@pytest.mark.parametrize("damper", list(DAMPER_GUESS))
+@pytest.mark.parametrize("damper", list(independent.GUESSES))
 def test_critical_speeds_of_the_independent_flutter_determinant(damper, independent_speeds,
                                                                  golden, printed):
     v, f = independent_speeds[damper]
