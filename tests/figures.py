@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from independent import rfa_transfer
 
 from ersa import plots
 
@@ -99,3 +100,59 @@ def check_png(path: str | Path, min_pixels: int = 200) -> np.ndarray:
     assert min(pixels.shape[:2]) >= min_pixels, f"{path}: {pixels.shape[:2]} pixels"
     assert len(np.unique(pixels.reshape(-1, pixels.shape[-1]), axis=0)) > 2, f"{path} is blank"
     return pixels
+
+
+def check_scenario_figure(figure, result) -> None:
+    """Fig. 4 of :func:`ersa.plots.plot_scenario` for ``result`` (a ScenarioResult): α
+    uncontrolled and controlled over t, the damper's coordinates, its control signals,
+    each axis labelled with its unit and each line the result's signal."""
+    top, middle, bottom = panels(figure, 3)
+    c, uc = result.controlled, result.uncontrolled
+    check_label(top.get_ylabel(), r"\alpha", "rad")
+    check_label(bottom.get_xlabel(), "t", "s")
+    lines = data_lines(top)
+    assert len(lines) == 2
+    check_line(lines[0], uc.time, uc["alpha"])
+    check_line(lines[1], c.time, c["alpha"])
+    motion = plots.damper_coordinates(c)
+    if motion:
+        lines = data_lines(middle)
+        assert [line.get_label().split(" [")[0] for line in lines] == motion
+        for line, name in zip(lines, motion, strict=True):
+            check_line(line, c.time, c[name])
+        units = {c.units.get(n) for n in motion}
+        if len(units) == 1 and None not in units:
+            check_label(middle.get_ylabel(), "damper displacement", units.pop())
+    for line in data_lines(bottom):
+        name = line.get_label().split(" [")[0]
+        check_line(line, c.time, c[name])
+        if name in c.units:
+            assert line.get_label() == f"{name} [{c.units[name]}]"
+    assert data_lines(bottom), "no control signal drawn"
+
+
+def check_derivatives_figure(figure, data=None, rfa=None, reference=None) -> None:
+    """Fig. 3 of :func:`ersa.plots.plot_derivatives`: 2 × 4 panels (real and imaginary
+    parts of c_hh, c_hα, c_αh, c_αα), v_red = π/k [-] below, the data's markers at the
+    data's values, the RFA's line at RFA(k) / k², the reference's at its values."""
+    axes = np.array(panels(figure, 8)).reshape(2, 4)
+    for column, (m, n) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+        for row, part in enumerate((np.real, np.imag)):
+            ax = axes[row, column]
+            assert ax.get_title().endswith("[-]")
+            if row == 1:
+                check_label(ax.get_xlabel(), "v_{red}", "-")
+            lines = iter(data_lines(ax))
+            if data is not None:
+                check_line(next(lines), data.reduced_velocity, part(data.coefficients[:, m, n]))
+            if rfa is not None:  # Eq. (18) evaluated here, not by ersa
+                line = next(lines)
+                v = np.asarray(line.get_xdata(), dtype=float)
+                Q = rfa_transfer({"A0": rfa.A0, "A1": rfa.A1, "A2": rfa.A2, "D": rfa.D,
+                                  "E": rfa.E, "R": rfa.lags})
+                c = np.array([Q(np.pi / x)[m, n] / (np.pi / x) ** 2 for x in v])
+                check_line(line, v, part(c), rtol=1e-9)
+            if reference is not None:
+                check_line(next(lines), reference.reduced_velocity,
+                           part(reference.coefficients[:, m, n]))
+            assert next(lines, None) is None, "more lines than data, RFA and reference"

@@ -6,8 +6,19 @@ from __future__ import annotations
 import json
 from concurrent.futures import ProcessPoolExecutor
 
+import independent
 import numpy as np
 import pytest
+from figures import (
+    check_derivatives_figure,
+    check_label,
+    check_line,
+    check_png,
+    check_scenario_figure,
+    data_lines,
+    panels,
+    record,
+)
 
 import ersa
 from ersa.boundary import BoundarySettings, flutter_boundary, free_vibration
@@ -21,13 +32,22 @@ def table1(example):
     return flutter_boundary(example, "era", workers=1)
 
 
-def test_table1_with_the_papers_gains(table1, golden, printed):
+# Table 1 of the paper, typed here from the paper (not from ersa.paper)
+PAPER_TABLE1 = {"alpha0": [0.0035, 0.0175, 0.0349, 0.0873, 0.1745],
+                "v_crit": [53.9, 52.6, 50.2, 43.2, 41.8]}
+HALF_SPAN = 1624 / 2  # m: a half-sine mode's generalised quantities are per-length × L/2
+
+
+def test_table1_meets_the_paper_and_pins_today(table1, golden, printed):
+    """Against the paper within 0.9 % (measured: at most 0.84 %, 0.35 m/s: ersa bisects the
+    growth of RK4 runs, the paper raised v "gradually"); the 2-decimal figures of
+    tests/golden.toml are a regression pin of today's output."""
     figures = golden["table1"]
-    assert list(table1.alpha0) == figures["alpha0"] == list(TABLE1["alpha0"])
+    assert list(table1.alpha0) == figures["alpha0"] == PAPER_TABLE1["alpha0"]
+    assert list(TABLE1["v_crit"]) == PAPER_TABLE1["v_crit"]  # ersa.paper types it right
     printed(table1.v_crit, figures["v_crit"], "Table 1 with the paper's gains")
-    # against the paper: "all within 0.9 %" (measured: at most 0.84 %)
-    worst = max(abs(got / paper - 1) for got, paper in zip(table1.v_crit, TABLE1["v_crit"],
-                                                           strict=True))
+    worst = max(abs(got / paper - 1) for got, paper in zip(table1.v_crit,
+                                                           PAPER_TABLE1["v_crit"], strict=True))
     assert worst < 0.009
     assert list(table1.v_crit) == sorted(table1.v_crit, reverse=True)  # falls with α0
 
@@ -41,13 +61,11 @@ def test_free_vibration_either_side_of_the_boundary(example, table1):
 
 def test_bare_deck_boundary_is_the_linear_critical_speed(example):
     """A linear system has one critical speed whatever the amplitude."""
-    from ersa.flutter import critical_speed
-
     result = flutter_boundary(example, None, [0.001, 0.05], BoundarySettings(tol=0.1),
                               workers=1)
-    linear = critical_speed(ersa.build_model(example, None)).v_crit
+    linear, _ = independent.example_flutter_speeds()["none"]  # the flutter determinant
     for v in result.v_crit:
-        assert v == pytest.approx(linear, abs=0.15)
+        assert v == pytest.approx(linear, abs=0.1)  # the bisection's tol
 
 
 def test_process_pool_and_dask_give_identical_results(example):
@@ -94,16 +112,23 @@ def test_resumed_sweep_equals_an_uninterrupted_one(example, tmp_path):
 def test_preliminary_design_reproduces_the_papers_figures(example):
     era = preliminary_design(example, "era", 1624, gear=80,
                              given={"J9": 5.07e4, "J10": 0.18e4, "J11": 4039, "J12": 1.41})
-    assert era.mass == pytest.approx(144.54e3, rel=1e-4)
-    assert era.mean_power == pytest.approx(0.14e6, rel=0.10)
-    assert era.peak_power == pytest.approx(1.5e6, rel=0.10)
+    # closed forms of Section 5 (to rounding), then the paper's figures at their precision
+    assert era.mass == pytest.approx(178 * HALF_SPAN, rel=1e-12)
+    assert era.mean_power == pytest.approx(5.07e4 / 300 * HALF_SPAN, rel=1e-12)
+    assert era.peak_power == pytest.approx(0.18e4 * HALF_SPAN, rel=1e-12)
+    assert era.motor_speed_rpm == pytest.approx(1.41 * 80 * 60 / (2 * np.pi), rel=1e-12)
+    assert (round(era.mass / 1e3, 2), round(era.mean_power / 1e6, 2),
+            round(era.peak_power / 1e6, 1)) == (144.54, 0.14, 1.5)
     assert era.motors == 3 and era.motor_speed_rpm < 1491
     rmd = preliminary_design(example, "rmd", 1624, gear=40,
                              given={"J9": 7.21e5, "J10": 1.89e4, "J11": 10980, "J12": 3.76})
-    assert rmd.mass == pytest.approx(289.1e3, rel=1e-3)
-    assert rmd.torque == pytest.approx(8.92e6, rel=1e-3)
-    assert rmd.mean_power == pytest.approx(2.0e6, rel=0.10)
-    assert rmd.peak_power == pytest.approx(15.7e6, rel=0.10)
+    assert rmd.mass == pytest.approx(356 * HALF_SPAN, rel=1e-12)
+    assert rmd.torque == pytest.approx(10980 * HALF_SPAN, rel=1e-12)
+    assert rmd.mean_power == pytest.approx(7.21e5 / 300 * HALF_SPAN, rel=1e-12)
+    # the paper prints 15.7 MW, which its own J10 × L/2 = 15.35 MW does not give
+    assert rmd.peak_power == pytest.approx(1.89e4 * HALF_SPAN, rel=1e-12)
+    assert (round(rmd.mass / 1e3, 1), round(rmd.torque / 1e6, 2),
+            round(rmd.mean_power / 1e6, 1)) == (289.1, 8.92, 2.0)
     assert rmd.motors == 16
     # without a gear, the largest the motor's speed allows at the peak rate
     free = preliminary_design(example, "rmd", 1624, given={"J9": 1, "J10": 1, "J11": 10980,
@@ -111,20 +136,39 @@ def test_preliminary_design_reproduces_the_papers_figures(example):
     assert free.gear == np.floor(1491 * 2 * np.pi / 60 / 3.76)
 
 
-def test_cli_boundary_design_device_and_reproduce(tmp_path, capsys):
+def test_cli_boundary_design_device_and_reproduce(tmp_path, capsys, monkeypatch):
     example = str(ersa.example_path())
     assert main(["boundary", example, "--damper", "era", "--alpha0", "0.0349", "--workers",
                  "1", "--quiet", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert data["alpha0"] == [0.0349] and data["v_crit"][0] == pytest.approx(50.2, rel=0.03)
+    # the paper's Table 1 at 0.0349 rad, 50.2 m/s, within the 0.4 m/s that Table 1 is
+    # met by (tests/test_golden.py)
+    assert data["alpha0"] == [0.0349] and data["v_crit"][0] == pytest.approx(50.2, abs=0.4)
     assert main(["design-device", example, "--damper", "era", "--span", "1624", "--gear",
                  "80", "--j9", "5.07e4", "--j10", "1800", "--j11", "4039", "--j12", "1.41",
                  "--json"]) == 0
     device = json.loads(capsys.readouterr().out)
-    assert device["mean_power_W"] == pytest.approx(0.14e6, rel=0.1)
+    # closed form J9 / 300 s × L/2 (the paper rounds it to 0.14 MW)
+    assert device["mean_power_W"] == pytest.approx(5.07e4 / 300 * 1624 / 2, rel=1e-12)
+    drawn = {name: record(monkeypatch, name) for name in (
+        "plot_phase_portrait", "plot_derivatives", "plot_boundary", "plot_scenario")}
+    phase = tmp_path / "phase.png"
     assert main(["simulate", example, "--damper", "era", "--v", "45", "--alpha0", "0.0349",
-                 "--phase-plot", str(tmp_path / "phase.png"), "--json"]) == 0
+                 "--phase-plot", str(phase), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["response"]["kind"] == "decaying"
+    check_png(phase)
+    figure, (run, _) = drawn["plot_phase_portrait"].one()
+    deck, arms = panels(figure, 2)
+    check_label(deck.get_xlabel(), r"\alpha", "rad")
+    check_label(deck.get_ylabel(), r"\dot\alpha", "rad/s")
+    check_line(data_lines(deck)[0], run["alpha"], run["alpha_dot"])
+    assert run["alpha"][0] == 0.0349  # the portrait starts at the initial rotation
+    check_label(arms.get_xlabel(), "damper coordinate", "rad")
+    check_label(arms.get_ylabel(), "its rate", "rad/s")
+    lines = data_lines(arms)
+    assert [line.get_label() for line in lines] == ["gamma1 [rad]", "gamma2 [rad]"]
+    for line, name in zip(lines, ("gamma1", "gamma2"), strict=True):
+        check_line(line, run[name], run[f"{name}_dot"])
     out = tmp_path / "report"
     assert main(["reproduce", "--quick", "--out", str(out)]) == 0
     report = (out / "report.md").read_text()
@@ -134,4 +178,19 @@ def test_cli_boundary_design_device_and_reproduce(tmp_path, capsys):
     results = json.loads((out / "results.json").read_text())
     assert {"rfa", "critical_speeds", "lmi", "table1", "table2", "design"} <= set(results)
     for figure in ("fig3_derivatives.png", "table1_boundary.png", "fig4_scenario.png"):
-        assert (out / figure).stat().st_size > 10_000
+        check_png(out / figure)
+    figure, (data, rfa, reference, _) = drawn["plot_derivatives"].one()
+    check_derivatives_figure(figure, data, rfa, reference)
+    figure, (curves, _, reference) = drawn["plot_boundary"].one()
+    (ax,) = panels(figure, 1)
+    check_label(ax.get_xlabel(), r"\alpha_0", "rad")
+    check_label(ax.get_ylabel(), "v_{crit}", "m/s")
+    lines = data_lines(ax)
+    assert len(lines) == len(curves) + 1  # one per gain set, the paper's as markers
+    for line, (alpha0, v) in zip(lines, curves.values(), strict=False):
+        check_line(line, alpha0, [np.nan if x is None else x for x in v])
+    # the markers are the paper's Table 1, typed here from the paper
+    check_line(lines[-1], [0.0035, 0.0175, 0.0349, 0.0873, 0.1745],
+               [53.9, 52.6, 50.2, 43.2, 41.8])
+    figure, (scenario, _) = drawn["plot_scenario"].one()
+    check_scenario_figure(figure, scenario)
