@@ -52,12 +52,17 @@ SCANLAN = {"H1": ("hh", "im"), "H4": ("hh", "re"), "H2": ("ha", "im"), "H3": ("h
            "A1": ("ah", "im"), "A4": ("ah", "re"), "A2": ("aa", "im"), "A3": ("aa", "re")}
 
 
+def read_table(path: Path = EXAMPLE_CSV) -> dict[str, np.ndarray]:
+    """The columns of a comma-separated table with ``#`` comment lines, by header name."""
+    rows = [line.split(",") for line in path.read_text().splitlines()
+            if line.strip() and not line.startswith("#")]
+    return {name: np.array([float(r[j]) for r in rows[1:]]) for j, name in enumerate(rows[0])}
+
+
 def table_transfer(path: Path = EXAMPLE_CSV, scale: dict | None = None) -> Callable:
     """Q(k) = k² c(k) by cubic splines in k through a table of complex derivatives (the
     CSV's columns); ``scale`` multiplies Scanlan's derivatives, e.g. ``{"H2": 1.001}``."""
-    rows = [line.split(",") for line in path.read_text().splitlines()
-            if line.strip() and not line.startswith("#")]
-    data = {name: np.array([float(r[j]) for r in rows[1:]]) for j, name in enumerate(rows[0])}
+    data = read_table(path)
     k = data["k"]
     names = ("hh", "ha", "ah", "aa")
     splines = {}

@@ -9,6 +9,7 @@ import math
 import control
 import numpy as np
 import pytest
+from figures import check_label, check_line, check_png, data_lines, panels, record
 
 import ersa
 from ersa.actuator import Actuator
@@ -180,7 +181,8 @@ def test_margins_of_every_damper_and_the_lag(example):
     assert root.root == pytest.approx(with_lag.delay_margin, rel=1e-7)
 
 
-def test_margins_cli(tmp_path, capsys):
+def test_margins_cli(tmp_path, capsys, monkeypatch):
+    drawn = record(monkeypatch, "plot_margins")
     plot = tmp_path / "margins.png"
     assert main(["margins", EXAMPLE, "--damper", "era", "--v", "45", "--json",
                  "--plot", str(plot)]) == 0
@@ -188,7 +190,15 @@ def test_margins_cli(tmp_path, capsys):
     assert {"delay_margin", "gain_margin_low", "gain_margin_high", "v"} <= set(data)
     assert data["v"] == 45.0 and 0.3 < data["delay_margin"] < 1.0
     assert len(data["curve"]["v"]) == MarginSettings.curve_points
-    assert plot.stat().st_size > 1000
+    check_png(plot)
+    figure, (margins, _) = drawn.one()
+    (ax,) = panels(figure, 1)
+    check_label(ax.get_xlabel(), "delay", "s")
+    check_label(ax.get_ylabel(), "v_{crit}", "m/s")
+    curve, marker = data_lines(ax)
+    # the curve is the JSON's: speed against the delay margin at that speed
+    check_line(curve, data["curve"]["delay_margin"], data["curve"]["v"])
+    check_line(marker, [data["delay_margin"]], [45.0])
     assert main(["margins", EXAMPLE, "--damper", "era", "--v", "45"]) == 0
     assert "delay margin" in capsys.readouterr().out
     assert main(["margins", EXAMPLE, "--damper", "era", "--pade-order", "0"]) == 2

@@ -5,8 +5,10 @@ from __future__ import annotations
 import json
 import math
 
+import independent
 import numpy as np
 import pytest
+from figures import check_derivatives_figure, check_png, record
 
 import ersa
 from ersa.cli import main
@@ -222,7 +224,8 @@ def test_config_points_at_derivatives_and_theodorsen(example_data, write_config,
         ersa.load_config(write_config(example_data, "bad.toml"))
 
 
-def test_cli_fit_rfa(capsys, tmp_path, golden, printed):
+def test_cli_fit_rfa(capsys, tmp_path, golden, printed, monkeypatch):
+    drawn = record(monkeypatch, "plot_derivatives")
     data = ersa.example_path("great_belt_derivatives.csv")
     out, plot = tmp_path / "rfa.toml", tmp_path / "fig3.png"
     assert main(["fit-rfa", str(data), "--out", str(out), "--plot", str(plot), "--json"]) == 0
@@ -233,7 +236,17 @@ def test_cli_fit_rfa(capsys, tmp_path, golden, printed):
     assert {"A0", "A1", "A2", "D", "E"} <= set(result)
     rfa = aerodata.load_rfa(out)
     np.testing.assert_allclose(rfa.A0, result["A0"])
-    assert plot.stat().st_size > 10_000
+    check_png(plot)
+    figure, (table, fitted, reference, _) = drawn.one()
+    # the markers are the CSV's values, the line Eq. (18) of the fit, the dashes the plate
+    csv = independent.read_table(data)
+    order = np.argsort(csv["k"])
+    np.testing.assert_allclose(table.k, csv["k"][order], rtol=1e-12)
+    for j, name in enumerate(("chh", "cha", "cah", "caa")):
+        np.testing.assert_allclose(table.coefficients[:, j // 2, j % 2],
+                                   (csv[f"{name}_re"] + 1j * csv[f"{name}_im"])[order],
+                                   rtol=1e-12)
+    check_derivatives_figure(figure, table, fitted, reference)
     assert main(["fit-rfa"]) == 2
     assert main(["fit-rfa", "--theodorsen", "--method", "roger", "--lag-values", "0.1",
                  "0.5"]) == 0

@@ -10,6 +10,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
+from figures import check_label, check_line, check_png, data_lines, panels, record, rules
 
 import ersa
 from ersa.cli import main
@@ -199,7 +200,8 @@ def test_verification_requirements_pass_and_fail():
     assert checks[0].expected == pytest.approx(45.0)
 
 
-def test_cli_json_and_errors(capsys, tmp_path):
+def test_cli_json_and_errors(capsys, tmp_path, monkeypatch):
+    drawn = record(monkeypatch, "plot_robustness")
     plot = tmp_path / "p.png"
     assert main(["robustness", EXAMPLE, "--damper", "none", "--samples", "20", "--scatter",
                  "0.05", "--json", "--plot", str(plot)]) == 0
@@ -209,7 +211,24 @@ def test_cli_json_and_errors(capsys, tmp_path):
     assert len(out["samples"]) == 20 and set(out["quantiles"]) == {"5", "50", "95"}
     assert out["worst_case"]["v_crit"] <= min(out["samples"])
     assert set(out["sensitivities"]) == set(DERIVATIVES)
-    assert plot.stat().st_size > 0
+    check_png(plot)
+    figure, _ = drawn.one()
+    dist, sens = panels(figure, 2)
+    check_label(dist.get_xlabel(), "critical speed", "m/s")
+    check_label(dist.get_ylabel(), "P(v_{crit} < v)", "-")
+    # the empirical distribution of the JSON's samples, computed here
+    samples = np.sort(out["samples"])
+    (cdf,) = data_lines(dist)
+    check_line(cdf, samples, np.arange(1, samples.size + 1) / samples.size)
+    marked = rules(dist, "v")
+    quantiles = [out["quantiles"][p] for p in ("5", "50", "95")]
+    np.testing.assert_allclose(quantiles, np.quantile(samples, [0.05, 0.5, 0.95]), rtol=1e-12)
+    assert marked == [out["v_crit_nominal"], *quantiles, out["worst_case"]["v_crit"]]
+    check_label(sens.get_ylabel(), r"\partial v_{crit}", "m/s")
+    bars = sens.patches
+    assert [t.get_text() for t in sens.get_xticklabels()] == [f"{n}*" for n in DERIVATIVES]
+    np.testing.assert_allclose([b.get_height() for b in bars],
+                               [out["sensitivities"][n] for n in DERIVATIVES], rtol=1e-12)
     assert main(["robustness", EXAMPLE, "--damper", "none", "--samples", "0"]) == 2
     assert "samples must be at least 1" in capsys.readouterr().err
     capsys.readouterr()

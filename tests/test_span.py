@@ -9,6 +9,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+from figures import check_label, check_line, check_png, data_lines, panels, record, rules
 from scipy.optimize import brentq
 
 import ersa
@@ -391,7 +392,7 @@ def test_the_span_example_reproduces_the_section_example(example):
         assert b == pytest.approx(a, rel=1e-6), damper
 
 
-def test_cli_on_a_span_model(tmp_path, capsys):
+def test_cli_on_a_span_model(tmp_path, capsys, monkeypatch):
     import json
 
     from ersa.cli import main
@@ -407,11 +408,19 @@ def test_cli_on_a_span_model(tmp_path, capsys):
     pair = json.loads(capsys.readouterr().out)
     assert set(pair["mode_shares"]) == {"VS1", "TS1"}
     assert abs(pair["v_crit"] - full["v_crit"]) > 0.01 * full["v_crit"]
+    drawn = record(monkeypatch, "plot_placement")
     assert main(["placement", config, "--damper", "rmd", "--positions", "406", "812",
                  "--v-range", "30", "60", "--json", "--plot", str(tmp_path / "p.png")]) == 0
     study = json.loads(capsys.readouterr().out)
     assert study["best_position"] == 406.0 and study["v_crit"][0] > study["bare"]
-    assert (tmp_path / "p.png").stat().st_size > 0
+    check_png(tmp_path / "p.png")
+    figure, _ = drawn.one()
+    (ax,) = panels(figure, 1)
+    check_label(ax.get_xlabel(), "station x", "m")
+    check_label(ax.get_ylabel(), "critical speed", "m/s")
+    (line,) = data_lines(ax)
+    check_line(line, [406.0, 812.0], study["v_crit"])
+    assert rules(ax, "h") == [study["bare"]]
     out = tmp_path / "run.csv"
     assert main(["simulate", config, "--damper", "rmd", "--v", "40", "--duration", "4",
                  "--stations", "406", "812", "--out", str(out)]) == 0
