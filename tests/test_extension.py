@@ -9,6 +9,7 @@ from typing import ClassVar
 import casadi as ca
 import numpy as np
 import pytest
+from figures import check_scenario_figure
 
 import ersa
 
@@ -91,6 +92,7 @@ def test_a_user_damper_plots_with_panels_of_its_own(example_data, write_config):
     config = _tmd_config(example_data, write_config)
     scenario = run_scenario(config, "tmd", Scenario(turbulence_intensity=0.1, duration=20.0))
     figure = plot_scenario(scenario)
+    check_scenario_figure(figure, scenario)
     for panel in figure.axes:  # α, the mass's motion z, and (passive) its acceleration
         assert panel.get_lines() and panel.get_ylabel()
         assert any(np.ptp(line.get_ydata()) > 0 for line in panel.get_lines())
@@ -111,6 +113,7 @@ def test_plots_draw_into_given_axes_with_units(example):
     figure = Figure()
     axes = figure.subplots(3, 1)
     assert plot_scenario(result, ax=axes) is figure and len(figure.axes) == 3
+    check_scenario_figure(figure, result)
     assert axes[1].get_ylabel() == "damper displacement [rad]"
     assert axes[2].get_ylabel() == "control signal [N m/m]"
     names = {t.get_text() for t in axes[2].get_legend().get_texts()}
@@ -134,8 +137,6 @@ def test_importing_the_plots_chooses_no_backend():
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
-@pytest.mark.skipif(not (EXAMPLES / "active_mass_damper.toml").exists(),
-                    reason="the active mass damper example is not in this checkout")
 def test_example_plugin_is_imported_only_when_its_damper_is_selected(tmp_path):
     """examples/active_mass_damper.toml declares its damper's file in [plugins]; the file is
     found relative to the description (here a copy elsewhere) and imported on selection."""

@@ -9,8 +9,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 TEXT = {".py", ".md", ".toml", ".csv", ".txt", ".cfg", ".yml", ".yaml", ".json"}
 SKIP_DIRS = {"__pycache__", "build", "dist", "ersa-out", "node_modules"}
-# written on other branches of the same change; checked in full once they exist
-PENDING = {"docs/derivatives.md", "docs/design.md"}
 
 
 def repository_files() -> list[Path]:
@@ -50,8 +48,7 @@ def test_every_citation_of_the_docs_exists():
             for name, refs in CITATION.findall(line):
                 document = ROOT / "docs" / name
                 if not document.exists():
-                    if f"docs/{name}" not in PENDING:
-                        problems.append(f"{path.relative_to(ROOT)}:{n}: no docs/{name}")
+                    problems.append(f"{path.relative_to(ROOT)}:{n}: no docs/{name}")
                     continue
                 have = sections(document)
                 for ref in re.findall(r"\d+(?:\.\d+)*", refs):
@@ -85,8 +82,7 @@ def test_links_between_the_documents_resolve():
             name = resolved.relative_to(ROOT).as_posix() if resolved.is_relative_to(ROOT) \
                 else str(resolved)
             if not resolved.exists():
-                if name not in PENDING:
-                    problems.append(f"{document.name}: link to missing {target}")
+                problems.append(f"{document.name}: link to missing {name}")
                 continue
             anchored += bool(anchor)
             if anchor and resolved.suffix == ".md" and anchor not in anchors(resolved):
