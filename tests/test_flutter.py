@@ -107,15 +107,17 @@ def test_theodorsen_typical_section_against_the_textbook():
     U_exact, w_exact = theodorsen_determinant(config)
     pk = pk_critical_speed(config, None, transfer=lambda k: flat_plate_transfer(k, -0.2),
                            v_range=(0.2, 4.0), v_step=0.05, tol=1e-6)
-    ss = critical_speed(ersa.build_model(config, None), v_range=(0.2, 4.0), v_step=0.05)
+    ss = critical_speed(ersa.build_model(config, None), v_range=(0.2, 4.0), v_step=0.05,
+                        tol=TIGHT)
     # exact Theodorsen aerodynamics: p-k meets the flutter determinant
     assert pk.v_crit == pytest.approx(U_exact, rel=1e-5)
     assert 2 * math.pi * pk.frequency_hz == pytest.approx(w_exact, rel=1e-5)
     # Hodges & Pierce's p-k figures cross at U/(b ω_θ) ≈ 2.18 with ω/ω_θ ≈ 0.65
     assert pk.v_crit == pytest.approx(2.18, rel=0.01)
     assert 2 * math.pi * pk.frequency_hz == pytest.approx(0.65, rel=0.01)
-    # the state space on a 3-lag RFA of the plate agrees with both
-    assert ss.v_crit == pytest.approx(pk.v_crit, rel=0.005)
+    # the state space on a 3-lag RFA of the plate agrees with both to the fit's error
+    # (about 0.1 % in Q(k); measured 2e-4 in v_crit)
+    assert ss.v_crit == pytest.approx(pk.v_crit, rel=1e-3)
 
 
 def test_linearisation_equals_finite_differences(example):
@@ -154,9 +156,19 @@ def test_modes_are_tracked_continuously(example):
     assert len(modes) == 2
     jumps = np.abs(np.diff(result.eigenvalues[:, modes], axis=0))
     assert jumps.max() < 0.05  # no swaps between the vertical and torsional branches
-    # at low speed the two frequencies are the structural ones
+    # at the lowest speed (1 m/s) the frequencies are the structure's with the RFA's
+    # added mass: (ik)² A2 in Eq. (18) gives the force πρb⁴ S A2 S q̈ whatever v is, while
+    # the A0, A1 and lag terms vanish as v → 0 (at 1 m/s they move f by about 1e-4)
+    data = independent.example()
+    M, _, K = independent.section_matrices(data)
+    b, rho = data["section"]["half_width"], data["air"]["density"]
+    S = np.diag([1 / b, 1.0])
+    added = -math.pi * rho * b**4 * S @ np.array(data["aero"]["A2"]) @ S
+    f_still = np.sort(np.sqrt(np.linalg.eigvals(np.linalg.solve(M + added, K)).real)) / (
+        2 * math.pi)
+    assert result.speeds[0] == 1.0
     f0 = np.sort(result.frequencies_hz[0, modes])
-    assert f0 == pytest.approx([0.100, 0.18985], rel=0.03)
+    assert f0 == pytest.approx(f_still, rel=1e-3)
 
 
 def test_calibration_round_trips(example):

@@ -11,6 +11,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 from figures import check_label, check_line, check_png, data_lines, panels, record, rules
+from scipy.stats import norm
 
 import ersa
 from ersa.cli import main
@@ -55,8 +56,8 @@ def test_median_of_a_symmetric_perturbation_is_within_one_percent_of_nominal(exa
     q = result.quantiles()
     assert abs(q["50"] - result.v_crit_nominal) <= 0.01 * result.v_crit_nominal
     assert q["5"] < q["50"] < q["95"]
-    # the empirical distribution: P(v_crit < median) is one half
-    assert result.probability_below(q["50"]) == pytest.approx(0.5, abs=0.01)
+    # the empirical distribution: of 200 distinct samples exactly 100 lie below the median
+    assert result.probability_below(q["50"]) == 0.5
 
 
 def test_basis_has_unit_pointwise_variance_and_samples_the_stated_scatter():
@@ -68,8 +69,11 @@ def test_basis_has_unit_pointwise_variance_and_samples_the_stated_scatter():
     xi = draw_coefficients(settings)
     assert np.abs(xi).max() <= settings.truncation
     delta = xi @ perturbation_basis(v, settings.functions).T   # (samples, 8, points)
-    # pointwise standard deviation 1 (less 1.4 % from the truncation at 3)
-    np.testing.assert_allclose(delta.std(axis=0), 0.986, atol=0.05)
+    # pointwise standard deviation 1 less the truncation at 3: sqrt(1 - 6 φ(3) / (2Φ(3) - 1))
+    # = 0.9866; an estimate from 4000 samples scatters by 1/sqrt(8000) = 0.011, and the
+    # largest of 120 correlated estimates lies within 3.6 of those (measured 0.030)
+    truncated = math.sqrt(1 - 6 * norm.pdf(3) / (2 * norm.cdf(3) - 1))
+    np.testing.assert_allclose(delta.std(axis=0), truncated, atol=0.04)
     # smooth: neighbouring points strongly correlated, unlike independent noise
     c = np.corrcoef(delta[:, 0, 0], delta[:, 0, 1])[0, 1]
     assert c > 0.95
