@@ -224,12 +224,16 @@ def test_config_points_at_derivatives_and_theodorsen(example_data, write_config,
         ersa.load_config(write_config(example_data, "bad.toml"))
 
 
-def test_cli_fit_rfa(capsys, tmp_path, golden, printed, monkeypatch):
+def test_cli_fit_rfa_recovers_eq25_and_pins_today(capsys, tmp_path, golden, printed,
+                                                  monkeypatch):
+    """The table was sampled from Eq. (25): the fit's error is 0 but for the optimiser's
+    residual, whose printed 4e-10 is a regression pin; the lags are the paper's."""
     drawn = record(monkeypatch, "plot_derivatives")
     data = ersa.example_path("great_belt_derivatives.csv")
     out, plot = tmp_path / "rfa.toml", tmp_path / "fig3.png"
     assert main(["fit-rfa", str(data), "--out", str(out), "--plot", str(plot), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
+    assert result["max_rel_error"] < 1e-8
     printed(result["max_rel_error"], golden["fit"]["great_belt_max_rel_error"], "fit error")
     printed(result["lags"], golden["fit"]["great_belt_lags"], "fitted lags")
     assert np.allclose(result["lags"], [0.2021, 0.5840], rtol=1e-5)  # Eq. (25)'s, recovered

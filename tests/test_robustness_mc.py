@@ -301,7 +301,10 @@ def test_rfa_residual_is_the_weighted_part_the_rfa_does_not_follow(rmd_problem):
     assert residual[0] == pytest.approx(direct, rel=1e-9)
 
 
-def test_documented_figures_of_the_example(example, golden, printed):
+def test_documented_figures_of_the_example_pins_today(example, golden, printed):
+    """Regression pins (tests/golden.toml [source.robustness]): the seeded Monte Carlo
+    quantiles, the local worst-case search, the refits' residuals and the state-space
+    sensitivities are ersa's own output today, with no source outside ersa."""
     want = golden["robustness"]
     result = robustness(example, "era", RobustnessSettings())
     printed(list(result.quantiles().values()), want["era_quantiles"], "ERA quantiles [m/s]")
@@ -318,6 +321,8 @@ def test_documented_figures_of_the_example(example, golden, printed):
 
 @pytest.mark.slow
 def test_documented_pk_sensitivities(example, golden, printed):
+    """ersa's p-k sensitivities at the printed figures, which tests/test_golden.py checks
+    against central differences of an independent flutter determinant."""
     problem = prepare(example, None, RobustnessSettings(samples=1, method="pk"))
     by_relative, _ = ersa.robustness._sensitivities(problem, math.nan)
     by_name = dict(zip(DERIVATIVES, by_relative, strict=True))
