@@ -184,3 +184,34 @@ def example_flutter_speeds() -> dict[str, tuple[float, float]]:
     Q = rfa_transfer(data["aero"])
     return {d: flutter_speed(data, Q, None if d == "none" else d, guess)
             for d, guess in GUESSES.items()}
+
+
+def normalised_closed_loop(data: dict, K1, K2, rho: float, damper: str = "era") -> np.ndarray:
+    """z' = A z of the ERA's normalised (TORA-like) model with the blended law frozen at
+    ρ = cos γ: [1 ερ; ερ 1] (α̃'', γ'') = (−α̃ − u/β_c, u), u = ½((1+ρ)K1 + (1−ρ)K2) z,
+    z = (β_c α, β_c τ α̇, γ, τ γ̇), ε = 2 m_c e_c b_c β_c / J (docs/theory.md §7)."""
+    s, era = data["section"], data["dampers"][damper]
+    J = s["inertia"] + 2 * era["mass"] * era["eccentricity"] ** 2
+    beta = math.sqrt(J / (2 * (era["arm_inertia"] + era["mass"] * era["arm_length"] ** 2)))
+    eps = 2 * era["mass"] * era["arm_length"] * era["eccentricity"] * beta / J
+    K = 0.5 * ((1 + rho) * np.asarray(K1, dtype=float) + (1 - rho) * np.asarray(K2, dtype=float))
+    rhs = np.array([[-1.0, 0, 0, 0], [0, 0, 0, 0]]) + np.outer([-1 / beta, 1.0], K)
+    acc = np.linalg.solve(np.array([[1, eps * rho], [eps * rho, 1]]), rhs)
+    return np.array([[0, 1, 0, 0], acc[0], [0, 0, 0, 1], acc[1]])
+
+
+def common_lyapunov_exists(matrices, margin: float = 1e-6) -> bool:
+    """Whether one P ≻ 0 has Aᵢᵀ P + P Aᵢ ⪯ −margin·I for all the Aᵢ (an SDP, Clarabel;
+    "optimal" or "infeasible" only: an inaccurate answer fails)."""
+    import cvxpy as cp
+
+    n = matrices[0].shape[0]
+    P = cp.Variable((n, n), symmetric=True)
+    cons = [P >> 1e-9 * np.eye(n)]
+    for a in matrices:
+        lhs = a.T @ P + P @ a + margin * np.eye(n)
+        cons.append(0.5 * (lhs + lhs.T) << 0)
+    problem = cp.Problem(cp.Minimize(cp.trace(P)), cons)
+    problem.solve(solver=cp.CLARABEL)
+    assert problem.status in ("optimal", "infeasible"), problem.status
+    return problem.status == "optimal"

@@ -19,6 +19,7 @@ from pathlib import Path
 import independent
 import numpy as np
 import pytest
+from scipy.optimize import minimize_scalar
 
 import ersa
 from ersa.cli import main
@@ -173,22 +174,33 @@ def test_calibration_by_the_independent_determinant(golden, printed):
 
 
 def test_lmi_design_figures_of_its_printed_gains(golden, printed):
-    """Given the design's gains (a pin), its critical speed by the flutter determinant and
-    the least decay of the frozen blended law at ρ = 0 by the normalised model of the
-    reference notes (§4: at ρ = 0 the arm and deck decouple but for the torque's reaction
-    −u/β_c): α̃'' = −α̃ − u/β_c, γ'' = u, u = ½(K1 + K2) z."""
+    """Given the design's gains (a pin): its critical speed by the flutter determinant,
+    the least decay of the frozen blended law at ρ = 0 and the certified range ρ0, both on
+    the normalised model typed from docs/theory.md §7 (tests/independent.py)."""
     lmi = golden["lmi"]
     K1, K2 = ([float(x) for x in lmi[k]] for k in ("K1", "K2"))
     data = independent.example()
     v, _ = independent.flutter_speed(data, independent.rfa_transfer(data["aero"]), "era",
                                      (55.0, 0.8), gains=(K1, K2))
     printed(v, lmi["v_crit_linear"], "determinant v_crit of the LMI design")
-    s, era = data["section"], data["dampers"]["era"]
-    J = s["inertia"] + 2 * era["mass"] * era["eccentricity"] ** 2
-    beta = math.sqrt(J / (2 * (era["arm_inertia"] + era["mass"] * era["arm_length"] ** 2)))
-    K = 0.5 * (np.array(K1) + np.array(K2))
-    A = np.array([[0, 1, 0, 0], -np.array([1, 0, 0, 0]) - K / beta, [0, 0, 0, 1], K])
-    printed(-np.linalg.eigvals(A).real.max(), lmi["least_decay"], "least decay at rho = 0")
+    def decay(rho: float) -> float:
+        return -np.linalg.eigvals(independent.normalised_closed_loop(data, K1, K2, rho)).real.max()
+    # the least decay over ρ lies at ρ = −0.009, next to ρ = 0 where u barely acts
+    least = minimize_scalar(decay, bounds=(-1.0, 1.0), method="bounded",
+                            options={"xatol": 1e-9})
+    assert abs(least.x) < 0.01 and least.fun <= min(decay(r) for r in np.linspace(-1, 1, 201))
+    printed(least.fun, lmi["least_decay"], "least decay")
+    printed(decay(0.0), lmi["least_decay"], "decay at rho = 0")
+    # ρ0: one Lyapunov function per side on 9 points of [ρ0, 1] and of [−1, −ρ0]. ersa
+    # prints the provable end of a bisection bracket 0.02 wide, so the figure must be
+    # provable and 0.02 below it not (the switch lies at 0.267 with these gains)
+    rho0 = float(lmi["certified_range"])
+
+    def provable(start: float) -> bool:
+        return all(independent.common_lyapunov_exists(
+            [independent.normalised_closed_loop(data, K1, K2, r)
+             for r in side * np.linspace(start, 1.0, 9)]) for side in (1.0, -1.0))
+    assert provable(rho0) and not provable(rho0 - 0.02)
 
 
 def test_pk_sensitivities_by_the_independent_determinant(golden, printed):
