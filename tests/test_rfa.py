@@ -137,14 +137,24 @@ def test_noisy_scanlan_data_gives_an_rfa_close_to_the_truth(paper_rfa, tmp_path)
     k_dense = np.pi / np.linspace(2, 20, 100)
     truth = paper_rfa.evaluate(k_dense)
     error = np.abs(fit.rfa.evaluate(k_dense) - truth).max(axis=0) / np.abs(truth).max(axis=0)
-    assert error.max() < 0.02
+    # a least-squares fit through 1 % noise errs by about the noise (measured 1.1 %)
+    assert error.max() < 0.015
 
 
-def test_theodorsen_plate_with_two_lags_below_3_percent():
+def test_theodorsen_plate_with_two_lags_within_a_quarter_percent():
+    """The 2-lag minimum-state optimum on v_red 2–20 errs by 0.22 % (tests/golden.toml),
+    between the fitted points too: measured here against C(k) from scipy.special's
+    Hankel functions on 2000 points (tests/independent.py)."""
     fit = fit_minimum_state(flat_plate_derivatives(), 2, solver="numpy")
-    assert fit.max_rel_error < 0.03
-    dense = flat_plate_derivatives(np.pi / np.linspace(2, 20, 200))
-    assert max(ersa.rfa.fit_errors(fit.rfa, dense).values()) < 0.03
+    assert fit.max_rel_error < 0.0025
+    rfa = fit.rfa
+    Q = independent.rfa_transfer({"A0": rfa.A0, "A1": rfa.A1, "A2": rfa.A2, "D": rfa.D,
+                                  "E": rfa.E, "R": rfa.lags})
+    plate = independent.theodorsen_transfer()
+    k = np.pi / np.linspace(2, 20, 2000)
+    truth = np.array([plate(x) for x in k])
+    error = np.abs(np.array([Q(x) for x in k]) - truth).max(axis=0) / np.abs(truth).max(axis=0)
+    assert error.max() < 0.0025
 
 
 def test_roger_with_given_lags_equals_numpy_least_squares(paper_rfa):
