@@ -215,3 +215,90 @@ def common_lyapunov_exists(matrices, margin: float = 1e-6) -> bool:
     problem.solve(solver=cp.CLARABEL)
     assert problem.status in ("optimal", "infeasible"), problem.status
     return problem.status == "optimal"
+
+
+def era_free_vibration(data: dict, speeds, alpha0, duration: float = 300.0,
+                       dt: float = 0.02, gains=None) -> tuple[np.ndarray, np.ndarray]:
+    """Free vibrations of the deck with ERA and the RFA's aerodynamics, one per wind speed
+    and initial rotation (integrated side by side), from α = ``alpha0`` [rad] (one, or one
+    per speed) with every other state at rest:
+    classic RK4 of the nonlinear Eqs. (8)–(12) with the lag states of Eqs. (19)–(20).
+
+    The arms' masses sit at (reference notes §3, y up, h down, γ absolute)
+    x1 = −e cos γ1 − b_c cos α, y1 = e sin γ1 + b_c sin α − h and
+    x2 = e cos γ2 + b_c cos α, y2 = −e sin γ2 − b_c sin α − h; the motors carry the
+    gravity compensation of Eq. (7), which cancels the arms' weight in the γ equations and
+    reacts on the deck. Returns (t [s], α [rad] of shape (speeds, steps + 1)).
+    """
+    s, d, aero = data["section"], data["dampers"]["era"], data["aero"]
+    m, inertia, b = s["mass"], s["inertia"], s["half_width"]
+    k_h = m * (2 * math.pi * s["frequency_vertical"]) ** 2
+    k_a = inertia * (2 * math.pi * s["frequency_torsional"]) ** 2
+    mc, e, bc, ic = d["mass"], d["arm_length"], d["eccentricity"], d["arm_inertia"]
+    K1, K2 = (np.array(g, dtype=float) for g in (gains or (d["controller"]["K1"],
+                                                           d["controller"]["K2"])))
+    J, Jc = inertia + 2 * mc * bc**2, ic + mc * e**2
+    tau, beta = math.sqrt(J / k_a), math.sqrt(J / (2 * Jc))
+    rho_air = data["air"]["density"]
+    A0, A1, A2, D, E = (np.array(aero[n], dtype=float) for n in ("A0", "A1", "A2", "D", "E"))
+    R = np.array(aero["R"], dtype=float)
+    v = np.asarray(speeds, dtype=float)
+    n = v.size
+    S = np.diag([1 / b, 1.0])
+    added = -math.pi * rho_air * b**4 * S @ A2 @ S       # (ik)² A2 moved to the masses
+    q_air = math.pi * rho_air * v**2 * b**2              # (n,)
+
+    def rates(z):
+        q, qd, lag = z[:, :4], z[:, 4:8], z[:, 8:]
+        h, al, g1, g2 = q.T
+        hd, ald, g1d, g2d = qd.T
+        zeros, ones = np.zeros(n), np.ones(n)
+        # Jacobians of the two arm masses [x; y] with respect to (h, α, γ1, γ2)
+        J1 = np.stack([np.stack([zeros, bc * np.sin(al), e * np.sin(g1), zeros], -1),
+                       np.stack([-ones, bc * np.cos(al), e * np.cos(g1), zeros], -1)], 1)
+        J2 = np.stack([np.stack([zeros, -bc * np.sin(al), zeros, -e * np.sin(g2)], -1),
+                       np.stack([-ones, -bc * np.cos(al), zeros, -e * np.cos(g2)], -1)], 1)
+        c1 = np.stack([bc * np.cos(al) * ald**2 + e * np.cos(g1) * g1d**2,
+                       -bc * np.sin(al) * ald**2 - e * np.sin(g1) * g1d**2], -1)
+        c2 = np.stack([-bc * np.cos(al) * ald**2 - e * np.cos(g2) * g2d**2,
+                       bc * np.sin(al) * ald**2 + e * np.sin(g2) * g2d**2], -1)
+        M = mc * (np.swapaxes(J1, 1, 2) @ J1 + np.swapaxes(J2, 1, 2) @ J2)
+        M[:, 0, 0] += m
+        M[:, 1, 1] += inertia
+        M[:, 2, 2] += ic
+        M[:, 3, 3] += ic
+        M[:, :2, :2] += added
+        rhs = -mc * (np.einsum("nji,nj->ni", J1, c1) + np.einsum("nji,nj->ni", J2, c2))
+        rhs[:, 0] -= k_h * h
+        rhs[:, 1] -= k_a * al
+        x = np.stack([h / b, al], -1)
+        xd = np.stack([hd / b, ald], -1)
+        force = q_air[:, None] * (x @ A0.T + (b / v)[:, None] * xd @ A1.T + lag @ D.T)
+        rhs[:, 0] += force[:, 0] / b
+        rhs[:, 1] += force[:, 1]
+        for arm, g, gd in ((2, g1, g1d), (3, g2, g2d)):  # Eq. (12); the weight cancels
+            gain = k_a * Jc / (2 * J)  # the prefactor of Eq. (12)
+            law = (1 + np.cos(g))[:, None] * K1 + (1 - np.cos(g))[:, None] * K2
+            state = np.stack([beta * al, beta * tau * ald, g, tau * gd], -1)
+            torque = gain * (law * state).sum(-1)
+            rhs[:, arm] += torque
+            rhs[:, 1] -= torque
+        qdd = np.linalg.solve(M, rhs[..., None])[..., 0]
+        lag_rate = -(v / b)[:, None] * R * lag + xd @ E.T
+        return np.concatenate([qd, qdd, lag_rate], 1)
+
+    steps = int(round(duration / dt))
+    z = np.zeros((n, 8 + R.size))
+    z[:, 1] = alpha0
+    alpha = np.empty((n, steps + 1))
+    alpha[:, 0] = z[:, 1]
+    with np.errstate(all="ignore"):  # a run that flutters may overflow: it reads as inf
+        for i in range(steps):
+            k1 = rates(z)
+            k2 = rates(z + 0.5 * dt * k1)
+            k3 = rates(z + 0.5 * dt * k2)
+            k4 = rates(z + dt * k3)
+            z = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            alpha[:, i + 1] = z[:, 1]
+    alpha[~np.isfinite(alpha)] = np.inf
+    return np.arange(steps + 1) * dt, alpha

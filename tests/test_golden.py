@@ -228,6 +228,41 @@ def test_pk_sensitivities_by_the_independent_determinant(golden, printed):
         printed((v[0] - v[1]) / (2 * step), text, f"dv/d{name}* [m/s]")
 
 
+def bracketed_by_time_integration(speeds, gains=None, margin: float = 0.25) -> None:
+    """Each boundary speed of Table 1's amplitudes lies between a free vibration that
+    decays ``margin`` [m/s] below it and one that grows ``margin`` above it: the RK4 of
+    tests/independent.py (Eqs. 8–12 with the RFA's lag states; 150 s at dt = 0.04 s, the
+    ten runs side by side). Growth is the largest |α| of the last quarter of the run over
+    that of the second quarter (past the start's transient between the modes)."""
+    data = independent.example()
+    amplitudes = np.repeat(PAPER_TABLE1["alpha0"], 2)
+    trial = np.array([v + s for v in speeds for s in (-margin, margin)])
+    t, alpha = independent.era_free_vibration(data, trial, amplitudes, duration=150.0,
+                                              dt=0.04, gains=gains)
+    quarter = t.size // 4
+    late, early = (np.abs(alpha[:, -quarter:]).max(1),
+                   np.abs(alpha[:, quarter:2 * quarter]).max(1))
+    growth = np.where(np.isinf(early), np.inf, late / early)  # inf: it overflowed early
+    decays, grows = growth[0::2], growth[1::2]
+    assert np.all(decays < 1) and np.all(grows > 1), (
+        f"at {trial.tolist()} m/s the independent RK4 gives growth {growth.round(3).tolist()}")
+
+
+def test_table1_is_bracketed_by_an_independent_time_integration(golden):
+    """Table 1 with the paper's K1, K2 to ±0.25 m/s (its 0.01 digits are the midpoints of
+    ersa's 0.1 m/s bisection brackets: a pin)."""
+    bracketed_by_time_integration([float(v) for v in golden["table1"]["v_crit"]])
+
+
+@pytest.mark.slow
+def test_lmi_boundary_is_bracketed_by_an_independent_time_integration(golden):
+    """The LMI design's boundary at Table 1's amplitudes, with its printed gains."""
+    lmi = golden["lmi"]
+    bracketed_by_time_integration([float(v) for v in lmi["boundary"]],
+                                  gains=([float(x) for x in lmi["K1"]],
+                                         [float(x) for x in lmi["K2"]]))
+
+
 # ------------------------------------------------------------------ paper and closed forms
 
 
