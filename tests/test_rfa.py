@@ -5,8 +5,10 @@ from __future__ import annotations
 import json
 import math
 
+import independent
 import numpy as np
 import pytest
+from figures import check_derivatives_figure, check_png, record
 
 import ersa
 from ersa.cli import main
@@ -135,14 +137,24 @@ def test_noisy_scanlan_data_gives_an_rfa_close_to_the_truth(paper_rfa, tmp_path)
     k_dense = np.pi / np.linspace(2, 20, 100)
     truth = paper_rfa.evaluate(k_dense)
     error = np.abs(fit.rfa.evaluate(k_dense) - truth).max(axis=0) / np.abs(truth).max(axis=0)
-    assert error.max() < 0.02
+    # a least-squares fit through 1 % noise errs by about the noise (measured 1.1 %)
+    assert error.max() < 0.015
 
 
-def test_theodorsen_plate_with_two_lags_below_3_percent():
+def test_theodorsen_plate_with_two_lags_within_a_quarter_percent():
+    """The 2-lag minimum-state optimum on v_red 2–20 errs by 0.22 % (tests/golden.toml),
+    between the fitted points too: measured here against C(k) from scipy.special's
+    Hankel functions on 2000 points (tests/independent.py)."""
     fit = fit_minimum_state(flat_plate_derivatives(), 2, solver="numpy")
-    assert fit.max_rel_error < 0.03
-    dense = flat_plate_derivatives(np.pi / np.linspace(2, 20, 200))
-    assert max(ersa.rfa.fit_errors(fit.rfa, dense).values()) < 0.03
+    assert fit.max_rel_error < 0.0025
+    rfa = fit.rfa
+    Q = independent.rfa_transfer({"A0": rfa.A0, "A1": rfa.A1, "A2": rfa.A2, "D": rfa.D,
+                                  "E": rfa.E, "R": rfa.lags})
+    plate = independent.theodorsen_transfer()
+    k = np.pi / np.linspace(2, 20, 2000)
+    truth = np.array([plate(x) for x in k])
+    error = np.abs(np.array([Q(x) for x in k]) - truth).max(axis=0) / np.abs(truth).max(axis=0)
+    assert error.max() < 0.0025
 
 
 def test_roger_with_given_lags_equals_numpy_least_squares(paper_rfa):
@@ -222,18 +234,33 @@ def test_config_points_at_derivatives_and_theodorsen(example_data, write_config,
         ersa.load_config(write_config(example_data, "bad.toml"))
 
 
-def test_cli_fit_rfa(capsys, tmp_path, golden, printed):
+def test_cli_fit_rfa_recovers_eq25_and_pins_today(capsys, tmp_path, golden, printed,
+                                                  monkeypatch):
+    """The table was sampled from Eq. (25): the fit's error is 0 but for the optimiser's
+    residual, whose printed 4e-10 is a regression pin; the lags are the paper's."""
+    drawn = record(monkeypatch, "plot_derivatives")
     data = ersa.example_path("great_belt_derivatives.csv")
     out, plot = tmp_path / "rfa.toml", tmp_path / "fig3.png"
     assert main(["fit-rfa", str(data), "--out", str(out), "--plot", str(plot), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
+    assert result["max_rel_error"] < 1e-8
     printed(result["max_rel_error"], golden["fit"]["great_belt_max_rel_error"], "fit error")
     printed(result["lags"], golden["fit"]["great_belt_lags"], "fitted lags")
     assert np.allclose(result["lags"], [0.2021, 0.5840], rtol=1e-5)  # Eq. (25)'s, recovered
     assert {"A0", "A1", "A2", "D", "E"} <= set(result)
     rfa = aerodata.load_rfa(out)
     np.testing.assert_allclose(rfa.A0, result["A0"])
-    assert plot.stat().st_size > 10_000
+    check_png(plot)
+    figure, (table, fitted, reference, _) = drawn.one()
+    # the markers are the CSV's values, the line Eq. (18) of the fit, the dashes the plate
+    csv = independent.read_table(data)
+    order = np.argsort(csv["k"])
+    np.testing.assert_allclose(table.k, csv["k"][order], rtol=1e-12)
+    for j, name in enumerate(("chh", "cha", "cah", "caa")):
+        np.testing.assert_allclose(table.coefficients[:, j // 2, j % 2],
+                                   (csv[f"{name}_re"] + 1j * csv[f"{name}_im"])[order],
+                                   rtol=1e-12)
+    check_derivatives_figure(figure, table, fitted, reference)
     assert main(["fit-rfa"]) == 2
     assert main(["fit-rfa", "--theodorsen", "--method", "roger", "--lag-values", "0.1",
                  "0.5"]) == 0
