@@ -112,36 +112,71 @@ def test_rmd_and_memd_follow_eqs_27_and_28(example):
                                               / (s.inertia + memd.inertia)], rtol=1e-10)
 
 
+def paper_eq12_torques(section, era, x):
+    """M_c1, M_c2 of Eq. (12) (the gain blended by the arm angle), typed from the paper."""
+    J = section.inertia + 2 * era.mass * era.eccentricity**2
+    Jc = era.mass * era.arm_length**2
+    tau, beta = np.sqrt(J / section.stiffness_torsional), np.sqrt(J / (2 * Jc))
+    K1, K2 = np.array(era.controller.K1), np.array(era.controller.K2)
+    torques = []
+    for arm in (2, 3):
+        g = x[arm]
+        z = np.array([beta * x[1], beta * tau * x[5], g, tau * x[4 + arm]])
+        gain = (1 + np.cos(g)) * K1 + (1 - np.cos(g)) * K2
+        torques.append(section.stiffness_torsional * Jc / (2 * J) * gain @ z)
+    return torques
+
+
 def test_era_control_law_is_eq_12(example):
     model = ersa.build_model(example, "era")
     era, s = example.dampers["era"], example.section
-    J = s.inertia + 2 * era.mass * era.eccentricity**2
-    Jc = era.mass * era.arm_length**2
-    tau, beta = np.sqrt(J / s.stiffness_torsional), np.sqrt(J / (2 * Jc))
-    K1, K2 = np.array(era.controller.K1), np.array(era.controller.K2)
     rng = np.random.default_rng(12)
     for _ in range(20):
         x = np.zeros(model.n_states)
         x[:8] = rng.normal(0, [0.1, 0.05, 1.5, 1.5, 0.1, 0.03, 1.0, 1.0])
         u = np.asarray(model.control(x)).ravel()
-        for i, arm in enumerate((2, 3)):
-            g = x[arm]
-            z = np.array([beta * x[1], beta * tau * x[5], g, tau * x[4 + arm]])
-            gain = (1 + np.cos(g)) * K1 + (1 - np.cos(g)) * K2
-            expected = s.stiffness_torsional * Jc / (2 * J) * gain @ z
-            assert u[i] == pytest.approx(expected, rel=1e-12)
+        assert u == pytest.approx(paper_eq12_torques(s, era, x), rel=1e-12)
+
+
+def paper_closed_loop_poles(section, era):
+    """Eigenvalues of Eqs. (8)–(12) in still air, linearised at rest by central
+    differences of the equations typed in this file (not ersa's CasADi Jacobian)."""
+    p = dict(m=section.mass, I=section.inertia, kh=section.stiffness_vertical,
+             ka=section.stiffness_torsional, ch=section.damping_vertical,
+             ca=section.damping_torsional, mc=era.mass, e=era.arm_length,
+             b=era.eccentricity, Ic=era.arm_inertia)
+
+    def f(x):
+        M1, M2 = paper_eq12_torques(section, era, x)
+        return np.concatenate([x[4:], paper_era_accelerations(p, x[:4], x[4:], M1, M2,
+                                                              0.0, 0.0)])
+    step = 1e-6
+    jacobian = np.column_stack([(f(step * e) - f(-step * e)) / (2 * step) for e in np.eye(8)])
+    return np.linalg.eigvals(jacobian)
 
 
 def test_printed_eq2_coordinates_would_destabilise_the_papers_gains(example):
     """docs/theory.md §10.1: the coordinates printed under Eq. (2) reverse each arm, which
     is the same as e_c → −e_c (the compensation then still cancels gravity). With them the
-    paper's gains make the deck unstable at every wind speed; with Eqs. (7)–(11) they do
-    not."""
-    from ersa.flutter.statespace import linearize
+    paper's gains make the deck unstable; with Eqs. (7)–(11) they do not. The reference
+    is the paper's equations typed here, in still air; with wind, ersa's model."""
+    from ersa.flutter.statespace import state_matrices
 
     era = example.dampers["era"]
     printed_arms = dataclasses.replace(era, arm_length=-era.arm_length)
-    for v in (5.0, 20.0, 35.0):
-        growth = np.max(linearize(ersa.build_model(example, printed_arms), v).poles().real)
-        assert growth > 0.05  # measured about 0.11 1/s at every speed
-        assert np.max(linearize(ersa.build_model(example, era), v).poles().real) < 0
+    for arms, unstable in ((printed_arms, True), (era, False)):
+        reference = paper_closed_loop_poles(example.section, arms)
+        A = state_matrices(ersa.build_model(example, arms, aerodynamics=False), 0.0)[0]
+        poles = np.linalg.eigvals(A)
+        key = (lambda z: (round(z.imag, 6), z.real))
+        np.testing.assert_allclose(sorted(poles, key=key), sorted(reference, key=key),
+                                   rtol=1e-7, atol=1e-8)
+        growth = np.max(reference.real)
+        # measured: +0.115 1/s with the printed arms, -0.0021 1/s (the heave mode) without
+        assert (growth > 0.05) if unstable else (growth < -1e-3)
+    for v in (5.0, 20.0, 35.0):  # and the wind does not rescue the printed arms
+        printed = np.linalg.eigvals(state_matrices(ersa.build_model(example, printed_arms),
+                                                   v)[0])
+        assert np.max(printed.real) > 0.05  # measured about 0.11 1/s at every speed
+        right = np.linalg.eigvals(state_matrices(ersa.build_model(example, era), v)[0])
+        assert np.max(right.real) < 0
