@@ -44,20 +44,23 @@ def test_filter_against_exact_integral(example, damper, name):
     assert np.all(np.abs(h2 / exact - 1) < 0.02), (h2, exact)
 
 
-@pytest.mark.parametrize("damper", [None, "rmd", "era"])
-def test_h2_against_long_scenario(example, damper):
-    """σ_α of a one-hour run at Tu = 1 % (linear response) within 5 % of the H2 value; the
-    inputs' RMS and (ERA, RMD) the J9 proxy too."""
+@pytest.mark.parametrize("damper, tol", [(None, 0.03), ("rmd", 0.01), ("era", 0.01)])
+def test_h2_against_long_scenario(example, damper, tol):
+    """σ_α of a one-hour run at Tu = 1 % (linear response) against the H2 value, the
+    inputs' RMS and (ERA, RMD) the J9 proxy too. Measured (docs/design.md): σ_α within
+    0.1 % (ERA), 0.4 % (RMD), 1.9 % (bare deck, lightly damped, so its one-hour record
+    holds fewer independent cycles); inputs within 0.4 %; J9 proxy within 0.7-1.2 %. The
+    tolerances leave room for the record's sampling error, not for a wrong filter."""
     scenario = Scenario(35.0, 0.01, 3600.0, 0.02, seed=1, method="fft")
     result = run_scenario(example, damper or "rmd", scenario)
     run = result.uncontrolled if damper is None else result.controlled
     model = ersa.build_model(example, damper)
     rms = buffeting_rms(model, Turbulence(35.0, 0.01), duration=3600.0)
-    assert rms.sigma_alpha == pytest.approx(np.std(run["alpha"]), rel=0.05)
+    assert rms.sigma_alpha == pytest.approx(np.std(run["alpha"]), rel=tol)
     for name, sigma in rms.sigma_inputs.items():
-        assert sigma == pytest.approx(np.std(run[name]), rel=0.05)
+        assert sigma == pytest.approx(np.std(run[name]), rel=0.01)
     if damper is not None:
-        assert rms.j9_proxy == pytest.approx(result.criteria["J9"], rel=0.1)
+        assert rms.j9_proxy == pytest.approx(result.criteria["J9"], rel=0.02)
 
 
 def test_turbulence_scales_the_rms(example):
