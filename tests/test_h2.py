@@ -41,7 +41,8 @@ def test_filter_against_exact_integral(example, damper, name):
     C = output_matrix(model, ["alpha", "alpha_dot", "h"])
     h2 = h2_variance(A, B_w, C, fit_shaping_filter(turbulence))
     exact = spectral_variance(A, B_w, C, turbulence)
-    assert np.all(np.abs(h2 / exact - 1) < 0.02), (h2, exact)
+    # measured at most 0.29 % (docs/design.md: 0.3 %), the filter's fit error
+    assert np.all(np.abs(h2 / exact - 1) < 0.005), (h2, exact)
 
 
 @pytest.mark.parametrize("damper, tol", [(None, 0.03), ("rmd", 0.01), ("era", 0.01)])
