@@ -155,6 +155,10 @@ def paper_closed_loop_poles(section, era):
     return np.linalg.eigvals(jacobian)
 
 
+def _by_frequency(z: complex) -> tuple[float, float]:
+    return round(z.imag, 6), z.real
+
+
 def test_printed_eq2_coordinates_would_destabilise_the_papers_gains(example):
     """docs/theory.md §10.1: the coordinates printed under Eq. (2) reverse each arm, which
     is the same as e_c → −e_c (the compensation then still cancels gravity). With them the
@@ -168,9 +172,8 @@ def test_printed_eq2_coordinates_would_destabilise_the_papers_gains(example):
         reference = paper_closed_loop_poles(example.section, arms)
         A = state_matrices(ersa.build_model(example, arms, aerodynamics=False), 0.0)[0]
         poles = np.linalg.eigvals(A)
-        key = (lambda z: (round(z.imag, 6), z.real))
-        np.testing.assert_allclose(sorted(poles, key=key), sorted(reference, key=key),
-                                   rtol=1e-7, atol=1e-8)
+        np.testing.assert_allclose(sorted(poles, key=_by_frequency),
+                                   sorted(reference, key=_by_frequency), rtol=1e-7, atol=1e-8)
         growth = np.max(reference.real)
         # measured: +0.115 1/s with the printed arms, -0.0021 1/s (the heave mode) without
         assert (growth > 0.05) if unstable else (growth < -1e-3)

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from independent import linear_j3
 
 import ersa
 from ersa.cli import main
@@ -59,12 +60,20 @@ def test_criteria_on_synthetic_signals(example):
     assert j["J13"] == pytest.approx(0.8, rel=1e-6)
 
 
-def test_scenario_shares_the_wind_and_damps_the_deck(example):
-    result = run_scenario(example, "era", Scenario(turbulence_intensity=0.05, duration=120.0))
+@pytest.mark.parametrize("damper", ["era", "rmd", "memd"])
+def test_scenario_shares_the_wind_and_damps_the_deck(example, damper):
+    """J3 of the nonlinear runs against scipy's lsim of the loops linearised at rest, driven
+    by the same record: at Tu = 1 % the response is linear (measured within 0.4-0.5 %;
+    2 % leaves room for the buffeting term's product of α and the gust)."""
+    result = run_scenario(example, damper, Scenario(turbulence_intensity=0.01,
+                                                    duration=120.0))
     assert np.array_equal(result.controlled["wind"], result.uncontrolled["wind"])
-    assert np.std(result.wind.u) / 35.0 == pytest.approx(0.05, rel=1e-9)
-    assert 0.1 < result.criteria["J3"] < 0.6
-    assert result.criteria["J11"] > ersa.GRAVITY * 178 * 2  # compensation included
+    assert np.std(result.wind.u) / 35.0 == pytest.approx(0.01, rel=1e-9)
+    j3 = result.criteria["J3"]
+    assert j3 == pytest.approx(linear_j3(example, damper, result), rel=0.02)
+    assert j3 < 0.75  # measured 0.58 (ERA), 0.70 (RMD, MEMD) over 120 s from rest
+    if damper == "era":  # the compensation m_c g e_c cos γ is included in J11
+        assert result.criteria["J11"] > ersa.GRAVITY * 178 * 2
     with pytest.raises(ersa.ErsaError, match="needs a damper"):
         run_scenario(example, "none")
 
@@ -97,20 +106,38 @@ def test_comparison_reproduces_the_papers_energy_argument(table2, golden, printe
     for name, text in figures["j1"].items():
         printed(d[name]["J1"], text, f"J1 of {name}")
     assert "boundary" in table2["j1_source"]["era"]
-    # against the paper (docs/theory.md §10 explains the differences): RMD/ERA ≈ 14,
-    # measured 15.7-15.8; MEMD/ERA 1.4, measured 1.79-1.85; ERA's J3 0.30 / 0.31 / 0.22
+    # Against the paper's Table 2, per Tu. What differs from the paper: the reconstructed
+    # section (docs/theory.md §11: I and f_h), the buffeting coefficients it does not print,
+    # the turbulence record. Measured: RMD/ERA +10.8-11.0 %, MEMD/ERA +31-32 % (MEMD's J9
+    # holds the jerk of α, so the wind's cut-off, §8), ERA's J3 +10-28 %. The tolerances
+    # are those differences with 2 points to spare; the tight checks follow.
+    paper = {"era": [1.25e2, 3.06e3, 5.07e4], "rmd": [1.78e3, 4.37e4, 7.21e5],
+             "memd": [1.75e2, 4.27e3, 6.93e4]}
     for i in range(3):
-        assert ratio("J9", "rmd", "era")[i] == pytest.approx(14, rel=0.15)
-        assert ratio("J9", "memd", "era")[i] == pytest.approx(1.4, rel=0.35)
-        assert d["era"]["J3"][i] == pytest.approx([0.30, 0.31, 0.22][i], rel=0.3)
-    # energy grows with the square of the turbulence: 5x Tu gives about 25x J9
-    assert d["era"]["J9"][1] / d["era"]["J9"][0] == pytest.approx(25, rel=0.1)
-    assert d["rmd"]["J1"] == pytest.approx(27.2, abs=1.5)
+        assert ratio("J9", "rmd", "era")[i] == pytest.approx(
+            paper["rmd"][i] / paper["era"][i], rel=0.13)
+        assert ratio("J9", "memd", "era")[i] == pytest.approx(
+            paper["memd"][i] / paper["era"][i], rel=0.34)
+        assert d["era"]["J3"][i] == pytest.approx([0.30, 0.31, 0.22][i], rel=0.30)
+    # the paper's order of the dampers at every Tu: ERA < MEMD < RMD in J9 and J10
+    for key in ("J9", "J10"):
+        assert all(e < m < r for e, m, r in zip(d["era"][key], d["memd"][key], d["rmd"][key],
+                                                strict=True))
+    # Independent of the paper: at Tu = 1 % and 5 % the response is linear in the wind
+    # (test_h2: σ_α ∝ Tu to 1e-6), so 5x Tu gives 25x J9 (measured 24.95, the paper 24.5),
+    # and the RMD/ERA ratio does not depend on Tu (measured 15.77 at both; the paper
+    # 14.24 and 14.28)
+    for name in ("era", "rmd", "memd"):
+        assert d[name]["J9"][1] / d[name]["J9"][0] == pytest.approx(25, rel=0.02)
+    assert ratio("J9", "rmd", "era")[1] == pytest.approx(ratio("J9", "rmd", "era")[0],
+                                                         rel=0.005)
+    # J1 against the paper's 27.2 % (measured 27.4 %: the reconstructed section)
+    assert d["rmd"]["J1"] == pytest.approx(27.2, abs=0.5)
     assert set(d["era"]) >= {"J1", "J2", "J3", "J5", "J9", "J10", "J11", "J12", "J13",
                              "J9_gravity_net", "J9_gravity_abs"}
 
 
-def test_cli_wind_scenario_and_compare(tmp_path, capsys):
+def test_cli_wind_scenario_and_compare(tmp_path, capsys, monkeypatch):
     out = tmp_path / "wind.csv"
     assert main(["wind", "--v", "35", "--tu", "0.05", "--duration", "600", "--dt", "0.1",
                  "--seed", "1", "--out", str(out), "--json"]) == 0
@@ -122,10 +149,35 @@ def test_cli_wind_scenario_and_compare(tmp_path, capsys):
     assert lines[0] == "t,u" and data.shape == (6001, 2)
     example = str(ersa.example_path())
     plot = tmp_path / "fig4.png"
+    from ersa import plots
+
+    drawn, draw = [], plots.plot_scenario  # the figure the command draws, kept to read
+
+    def keep(result, path=None, **kwargs):
+        drawn.append((result, draw(result, path, **kwargs)))
+        return drawn[-1][1]
+    monkeypatch.setattr(plots, "plot_scenario", keep)
     assert main(["scenario", example, "--damper", "memd", "--tu", "0.2", "--duration", "60",
                  "--plot", str(plot), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["criteria"]["J3"] < 1 and plot.stat().st_size > 10_000
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    (result, figure), = drawn
+    top, middle, bottom = figure.axes
+    assert [line.get_label() for line in top.get_lines()] == ["uncontrolled", "controlled"]
+    assert top.get_ylabel() == r"$\alpha$ [rad]" and bottom.get_xlabel() == "t [s]"
+    uc, c = (line.get_ydata() for line in top.get_lines())
+    np.testing.assert_array_equal(c, result.controlled["alpha"])
+    # J3 of Table 2, σ_α,c / σ_α,uc, from the plotted curves
+    assert summary["criteria"]["J3"] == pytest.approx(np.std(c) / np.std(uc), rel=1e-12)
+    assert summary["criteria"]["J3"] < 1
+    # MEMD's mass follows Eq. (28)'s law u = −7 α − 104 α̇ of the paper, in m
+    (u,) = middle.get_lines()
+    assert u.get_label() == "u [m]" and middle.get_ylabel() == "damper displacement [m]"
+    run = result.controlled
+    np.testing.assert_allclose(u.get_ydata(), -7.0 * run["alpha"] - 104.0 * run["alpha_dot"],
+                               rtol=1e-12, atol=1e-15)
+    assert [line.get_label() for line in bottom.get_lines()] == ["Fc [N/m]"]
+    assert bottom.get_ylabel() == "control signal [N/m]"
     table = tmp_path / "table2.md"
     assert main(["compare", example, "--tu", "0.05", "--duration", "60", "--out", str(table),
                  "--json"]) == 0
