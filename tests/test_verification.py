@@ -5,21 +5,27 @@ from __future__ import annotations
 import json
 
 import pytest
+from independent import linear_j3
 
 import ersa
 from ersa.cli import main
+from ersa.scenarios import Scenario, run_scenario
 from ersa.verification import verify_design
 
 EXAMPLE = str(ersa.example_path())
 
 
 def test_paper_gains_pass_every_check(example):
-    result = verify_design(example, "era", alpha0=[0.0035, 0.1745], duration=300.0)
+    result = verify_design(example, "era", alpha0=[0.0035, 0.1745], duration=300.0,
+                           turbulence_intensity=0.01)
     names = [c.name for c in result.checks]
     assert "p-k against state space [m/s]" in names and len(result.checks) == 4
     assert result.passed
     assert result.v_crit_pk == pytest.approx(result.v_crit_statespace, rel=0.005)
-    assert 0.15 < result.criteria["J3"] < 0.45
+    # J3 of its scenario against scipy's lsim of the linearised loops driven by the same
+    # record (linear at Tu = 1 %: measured 1.2 % apart over 300 s; the paper: 0.30)
+    record = run_scenario(example, "era", Scenario(turbulence_intensity=0.01, duration=300.0))
+    assert result.criteria["J3"] == pytest.approx(linear_j3(example, "era", record), rel=0.02)
 
 
 def test_a_weaker_controller_fails_the_papers_check(tmp_path, capsys):
