@@ -5,32 +5,37 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import control
 import numpy as np
 import pytest
+from independent import central_jacobian, stationary_variance
 
 import ersa
 from ersa.design import design_models
-from ersa.design.h2 import Turbulence, fit_shaping_filter, h2_variance
+from ersa.design.h2 import Turbulence, fit_shaping_filter
 from ersa.design.tune import TuneSettings, damping_ratios, structure, tune_controller
-from ersa.flutter.statespace import (
-    coupled_states,
-    critical_speed,
-    linearize,
-    operating_point,
-)
+from ersa.flutter.statespace import coupled_states, critical_speed
 from ersa.scenarios import Scenario, run_scenario
 
 
 def independent_poles(config, damper, controller, speed, vertex):
     """Poles of the closed loop built from the description with the tuned controller,
-    linearised by ersa.flutter (not by the tuning's own Jacobians), via python-control."""
+    linearised here by central differences of its equations of motion at rest (arms at
+    γ = 0 or π for ERA's vertices): neither the tuning's Jacobians nor ersa.flutter's."""
     model = ersa.build_model(config, dataclasses.replace(damper, controller=controller))
-    gamma = None if vertex is None else (0.0 if vertex > 0 else math.pi)
-    sys = linearize(model, speed, operating_point(model, gamma))
-    keep = coupled_states(sys.A)
-    return control.ss(sys.A[np.ix_(keep, keep)], sys.B[keep], np.eye(keep.size),
-                      0).poles(), model, sys, keep
+    x0 = model.initial_state()
+    if vertex is not None:
+        for name in model.coordinate_names:
+            if name.startswith("gamma"):
+                x0[model.index(name)] = 0.0 if vertex > 0 else math.pi
+    A = central_jacobian(lambda x: model.rhs(x, 0.0, speed), x0)
+    B = central_jacobian(lambda w: model.rhs(x0, w, speed), np.zeros(1))
+    keep = coupled_states(A)  # a free rotor angle only integrates: not a pole of the loop
+    return np.linalg.eigvals(A[np.ix_(keep, keep)]), model, (A, B), keep
+
+
+def zeta(poles: np.ndarray) -> np.ndarray:
+    """Damping ratios ζ = −Re λ / |λ|."""
+    return -poles.real / np.abs(poles)
 
 
 CASES = {  # damper: measurements of the design models (the native structure's signals)
@@ -50,13 +55,13 @@ def test_tune_meets_requirements_at_every_model(example, name):
     assert result.success, result.status
     assert type(result.controller) is type(damper.controller)
     for model in models:
-        poles, built, sys, keep = independent_poles(example, damper, result.controller,
-                                                    model.speed, model.vertex)
-        assert np.min(damping_ratios(poles)) >= 0.03 - 1e-5, model.label
-        # σ_α by scipy's Lyapunov solver on the independent linearisation
+        poles, built, (A, B), keep = independent_poles(example, damper, result.controller,
+                                                       model.speed, model.vertex)
+        assert np.min(zeta(poles)) >= 0.03 - 1e-5, model.label
+        # σ_α by scipy's Lyapunov solver (assembled in the test) on that linearisation
         shaping = fit_shaping_filter(Turbulence(model.speed, settings.turbulence_intensity))
         C = np.eye(keep.size)[[list(keep).index(built.index("alpha"))]]
-        sigma = math.sqrt(h2_variance(sys.A[np.ix_(keep, keep)], sys.B[keep], C, shaping)[0])
+        sigma = math.sqrt(stationary_variance(A[np.ix_(keep, keep)], B[keep], C, shaping)[0])
         reported = [c for c in result.constraints
                     if c.name == "alpha_rms" and c.model == model.label]
         assert reported and reported[0].value == pytest.approx(sigma, rel=1e-6)
@@ -80,17 +85,18 @@ def rmd_min_effort(example, start_gain: float):
 def test_tune_from_several_starts_reaches_the_analytic_optimum(example):
     """Single-gain rate feedback at one speed: the input RMS falls with the gain as long
     as it stays above the damping bound, so the optimum is the smallest gain with
-    ζ_min(g) = 0.05, found here independently by bisection on numpy's poles."""
+    ζ_min(g) = 0.05, found here independently by bisection on the poles of a finite-difference
+    linearisation."""
     damper = example.dampers["rmd"]
 
-    def zeta(gain: float) -> float:
+    def least(gain: float) -> float:
         poles = independent_poles(example, damper, ersa.RateFeedback(gain), 45.0, None)[0]
-        return float(np.min(damping_ratios(poles)))
+        return float(np.min(zeta(poles)))
     lo, hi = 50.0, 400.0
-    assert zeta(lo) < 0.05 < zeta(hi)
+    assert least(lo) < 0.05 < least(hi)
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if zeta(mid) < 0.05 else (lo, mid)
+        lo, hi = (mid, hi) if least(mid) < 0.05 else (lo, mid)
     found = [rmd_min_effort(example, g).controller.gain for g in (130.0, 250.0, 400.0)]
     assert found == pytest.approx([0.5 * (lo + hi)] * 3, rel=1e-5)
 
