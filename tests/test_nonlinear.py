@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import ersa
-from ersa.boundary import BoundarySettings, flutter_boundary
+from ersa.boundary import BoundarySettings
 from ersa.controllers import ProportionalDerivative, RateFeedback, StateFeedback
 from ersa.design.nonlinear import NonlinearSettings, StageProblem, nonlinear_stage
 from ersa.design.parameters import gain_parameters
@@ -51,6 +51,14 @@ def test_parametric_model_is_the_plain_model(example, problem):
         assert np.allclose(a[name], b[name], rtol=1e-10, atol=1e-12)
 
 
+def eq29_energy(config, damper) -> float:
+    """J9 = ∫ (|M1 γ̇1| + |M2 γ̇2|) dt of Eq. (29), dynamic torques only (docs/theory.md §9),
+    by the trapezoidal rule on the scenario's simulated record."""
+    run = run_scenario(config, damper, SHORT.scenario).controlled
+    power = np.abs(run["M1"] * run["gamma1_dot"]) + np.abs(run["M2"] * run["gamma2_dot"])
+    return float(np.trapezoid(power, run.time))
+
+
 def test_objective_evaluation(example, problem):
     one = problem.evaluate(np.ones(8))
     assert one.score == 1.0 and one.energy_ratio == 1.0  # the start scores exactly 1
@@ -58,16 +66,25 @@ def test_objective_evaluation(example, problem):
     e = problem.evaluate(theta)
     gains = problem.parameters.build(list(problem.parameters.start * theta))
     tuned = dataclasses.replace(example.dampers["era"], controller=gains)
-    # the plain engine's boundary and J9 of the same gains (its own bisection path)
-    plain = flutter_boundary(example, tuned, SHORT.alpha0,
-                             dataclasses.replace(SHORT.boundary, tol=0.5), workers=1)
-    for v, w in zip(e.v_crit, plain.v_crit, strict=True):
-        assert abs(v - w) <= 0.5
-    j9 = run_scenario(example, tuned, SHORT.scenario).criteria["J9"]
-    assert e.j9 == pytest.approx(j9, rel=1e-9)
-    assert e.energy_ratio == pytest.approx(j9 / problem.reference_j9, rel=1e-12)
+    # each boundary speed brackets free vibrations simulated here for twice the sweep's
+    # 120 s: 1 m/s below α decays, 1 m/s above it grows
+    model = ersa.build_model(example, tuned)
+    for alpha0, v in zip(SHORT.alpha0, e.v_crit, strict=True):
+        below = ersa.simulate(model, v - 1.0, 240.0, {"alpha": alpha0})
+        above = ersa.simulate(model, v + 1.0, 240.0, {"alpha": alpha0})
+        assert not below.diverged and below.max_abs(0.1)["alpha"] < 0.5 * alpha0
+        assert above.diverged or above.max_abs(0.1)["alpha"] > 2 * alpha0
+    # J9 of the tuned and of the paper's gains by Eq. (29) integrated here
+    j9, j9_paper = eq29_energy(example, tuned), eq29_energy(example, "era")
+    assert e.j9 == pytest.approx(j9, rel=1e-3)
+    assert problem.reference_j9 == pytest.approx(j9_paper, rel=1e-3)
+    assert e.energy_ratio == pytest.approx(j9 / j9_paper, rel=2e-3)
+    # docs/design.md: −min_i v_i / v_ref,i + penalty · max(0, J9 ratio − budget), from the
+    # ingredients checked above
+    assert e.score == pytest.approx(min(v / r for v, r in zip(e.v_crit, problem.reference_v,
+                                                             strict=True)), rel=1e-12)
     assert e.objective == pytest.approx(
-        -e.score + SHORT.penalty * max(0.0, e.energy_ratio - SHORT.energy_budget))
+        -e.score + SHORT.penalty * max(0.0, j9 / j9_paper - SHORT.energy_budget), abs=0.02)
 
 
 @pytest.mark.slow
