@@ -72,8 +72,8 @@ def test_exponential_sines_give_their_rate(rate, kind):
     r = classify_response(T, ALPHA0 * sine(rate))
     assert r.kind == kind
     assert r.unstable == (kind != "decaying")
-    if rate:
-        assert r.growth_rate == pytest.approx(rate, rel=0.05)
+    if rate:  # an exact exponential envelope: the fit recovers it to round-off (1e-10)
+        assert r.growth_rate == pytest.approx(rate, rel=1e-6)
         # the fit window is the last half of the amplitudes after 60 s of transient
         assert r.amplitude_end / r.amplitude_start == pytest.approx(
             math.exp(rate * (r.fit_window[1] - r.fit_window[0])), rel=1e-6)
@@ -88,7 +88,7 @@ def test_very_slow_decay_over_300_s_is_decaying():
     # 0.18 Hz, exp(-0.002 t): the envelope loses only 21 % over the fit window
     r = classify_response(T, sine(-0.002))
     assert r.kind == "decaying" and not r.unstable
-    assert r.growth_rate == pytest.approx(-0.002, rel=0.01)
+    assert r.growth_rate == pytest.approx(-0.002, rel=1e-6)
 
 
 def test_rate_is_independent_of_offset_and_phase():
@@ -114,7 +114,16 @@ def test_van_der_pol_grows_then_settles_into_a_limit_cycle():
     # the same run judged on its growth only
     early = sol.t <= 40.0
     g = classify_response(sol.t[early], sol.y[0][early])
-    assert g.kind == "growing" and g.growth_rate == pytest.approx(mu * OMEGA / 2, rel=0.05)
+    assert g.kind == "growing"
+    # the reference: the averaged amplitude equation Ȧ = (μω/2) A (1 − A²/4), solved in
+    # closed form from A(0) = 0.01, over the classifier's fit window (the linear rate
+    # μω/2 alone is 3.7 % off there, as the amplitude nears 1; measured 0.13 % apart)
+    t0, t1 = g.fit_window
+
+    def averaged(t: float) -> float:
+        return 2.0 / math.sqrt(1.0 + (4.0 / 0.01**2 - 1.0) * math.exp(-mu * OMEGA * t))
+    rate = (math.log(averaged(t1)) - math.log(averaged(t0))) / (t1 - t0)
+    assert g.growth_rate == pytest.approx(rate, rel=0.01)
 
 
 def test_logistic_saturation_is_a_limit_cycle():
@@ -128,7 +137,7 @@ def test_diverged_flag_wins_and_keeps_the_statistics():
     x = sine(0.05)
     r = classify_response(T, x, diverged=True)
     assert r.kind == "diverged" and r.unstable
-    assert r.growth_rate == pytest.approx(0.05, rel=0.01)
+    assert r.growth_rate == pytest.approx(0.05, rel=1e-6)
     # a run that blew up to non-finite values is cut before them
     x[-100:] = np.nan
     assert classify_response(T, x, diverged=True).kind == "diverged"
@@ -157,7 +166,7 @@ def test_few_peaks_fall_back_to_the_amplitude_ratio():
     r = classify_response(t, sine(0.0, t))
     assert r.n_peaks == 5 and r.kind == "limit_cycle" and "min_peaks" in r.reason
     r = classify_response(t, sine(-0.05, t))  # ratio exp(-0.05 * 11.1) = 0.57
-    assert r.kind == "decaying" and r.growth_rate == pytest.approx(-0.05, rel=0.01)
+    assert r.kind == "decaying" and r.growth_rate == pytest.approx(-0.05, rel=1e-5)
     assert classify_response(t, sine(0.05, t)).kind == "growing"
 
 

@@ -37,4 +37,13 @@ def test_tuning_study(capsys):
                  "--no-boundary"]) == 0
     tune = json.loads(capsys.readouterr().out)["tune"]
     assert len(tune["candidates"]) == 36
-    assert tune["best"]["score"] > 0.9
+    # the reference is the paper's gains' boundary: Table 1 within 1 % (measured 0.9 %)
+    assert tune["reference_v_crit"] == pytest.approx(TABLE1["v_crit"], rel=0.01)
+    # docs/cli.md: on the example no candidate is at least as good everywhere at no more
+    # energy (the target, score >= 1, is not met); the best frugal design is 4 % worse at
+    # the smallest amplitude (score 0.957) and one with 1.19x the energy is within 1 %
+    best = tune["best"]
+    assert tune["energy_constraint_met"] and not tune["target_met"]
+    assert best["energy_ratio"] <= 1.0 and 0.95 <= best["score"] < 1.0
+    assert (best["decay_rate"], best["u_max"], best["radius"]) == (0.15, 8.0, 0.5)
+    assert max(c["score"] for c in tune["candidates"]) >= 0.99
