@@ -41,6 +41,28 @@ def test_other_dampers_conserve_energy_without_control(example, name, x0):
     assert drift(model, x0)[1] < 1e-6
 
 
+@pytest.mark.parametrize("integrator", ["rk4", "cvodes"])
+def test_damped_bare_deck_in_still_air_follows_the_closed_form(example, integrator):
+    """Two uncoupled damped oscillators: x(t) = x0 e^(−ζωt) (cos ω_d t + ζ/√(1−ζ²) sin ω_d t)
+    with ω = √(k/m), ω_d = ω √(1 − ζ²), for heave and torsion."""
+    section = dataclasses.replace(example.section, damping_ratio_vertical=0.02,
+                                  damping_ratio_torsional=0.05)
+    model = ersa.build_model(dataclasses.replace(example, section=section), None,
+                             aerodynamics=False)
+    run = ersa.simulate(model, 0.0, 60.0, {"h": 0.1, "alpha": 0.02}, dt=0.01,
+                        integrator=integrator)
+    t = run.time
+    for name, x0, k, m, zeta in (
+            ("h", 0.1, section.stiffness_vertical, section.mass, 0.02),
+            ("alpha", 0.02, section.stiffness_torsional, section.inertia, 0.05)):
+        w = np.sqrt(k / m)
+        wd = w * np.sqrt(1 - zeta**2)
+        exact = x0 * np.exp(-zeta * w * t) * (np.cos(wd * t)
+                                              + zeta / np.sqrt(1 - zeta**2) * np.sin(wd * t))
+        # RK4 at ω dt ≈ 0.012 is accurate to about 1e-9 of x0; CVODES to its tolerances
+        assert np.max(np.abs(run[name] - exact)) < 1e-6 * x0, name
+
+
 def test_motor_work_equals_energy_change(example):
     """With control and compensation on but no air, the motors' work is the change of
     mechanical energy: ΔE = ∫ (M_c1 (γ̇1 − α̇) + M_c2 (γ̇2 − α̇)) dt."""
@@ -78,7 +100,11 @@ def test_era_with_paper_gains_decays_at_45(example):
     run = ersa.simulate(ersa.build_model(example, "era"), 45.0, 300.0, {"alpha": 0.0349})
     assert not run.diverged
     assert run.max_abs(0.1)["alpha"] < 1e-3 * 0.0349
-    assert run.energy() > 0 and run.peak("power") > 0
+    # E_c and max |W_c| of Eq. (29) with ERA's dynamic torques (docs/theory.md §9), from
+    # the simulated torques and arm rates by the trapezoidal rule
+    power = np.abs(run["M1"] * run["gamma1_dot"]) + np.abs(run["M2"] * run["gamma2_dot"])
+    assert run.energy() == pytest.approx(np.trapezoid(power, run.time), rel=1e-6)
+    assert run.peak("power") == pytest.approx(np.max(power), rel=1e-12)
 
 
 def test_flutter_is_stopped_cleanly(example):
