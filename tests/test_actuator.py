@@ -126,7 +126,21 @@ def test_a_fast_lag_tends_to_the_ideal_actuator(example):
     errors = [relative_error(run(example, with_actuator(example, time_constant=T), v=40.0,
                                  duration=30.0, dt=0.001), ideal) for T in (0.004, 0.002)]
     assert errors[1] < 3e-3
-    assert errors[0] / errors[1] == pytest.approx(2.0, rel=0.15)  # first order in T
+    # first order in T: measured 2.0001 (the O(T²) remainder), so 0.5 % catches any other
+    assert errors[0] / errors[1] == pytest.approx(2.0, rel=0.005)
+
+
+def test_the_lag_is_a_first_order_filter_of_the_command(example):
+    """T u̇_applied = u_command − u_applied, against scipy's lsim of 1 / (T s + 1) driven by
+    the simulated command (linear interpolation between samples: measured 3e-5)."""
+    from scipy import signal
+
+    sim = run(example, with_actuator(example, time_constant=0.04), v=40.0, dt=0.01)
+    applied = sim["M1_applied"]
+    _, expected, _ = signal.lsim(([1.0], [0.04, 1.0]), sim["M1_command"], sim.time,
+                                 X0=[0.04 * applied[0]])
+    assert np.max(np.abs(expected - applied)) < 2e-4 * np.max(np.abs(applied))
+    assert np.max(np.abs(sim["M1_command"] - applied)) > 1e-2 * np.max(np.abs(applied))
 
 
 def test_zoh_with_a_tiny_sample_time_reproduces_the_continuous_controller(example):
