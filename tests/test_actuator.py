@@ -99,8 +99,11 @@ def test_a_tight_bound_lowers_the_large_amplitude_boundary(example):
     assert result.summary()["actuator"]["max_input"] == [2000.0]
     sim = run(example, tight, v=35.0, alpha0=0.1745, duration=60.0)
     fraction = sim.actuator["saturation_fraction"]
-    assert 0 < fraction["M1"] < 1 and 0 < fraction["M2"] < 1
-    assert np.max(np.abs(sim["M1_applied"])) <= 2000.0
+    for name in ("M1", "M2"):  # the share of samples where the law asks for more
+        command = sim[f"{name}_command"]
+        assert fraction[name] == pytest.approx(np.mean(np.abs(command) > 2000.0), abs=1e-12)
+        assert 0.1 < fraction[name] < 0.9  # measured 0.52 and 0.51
+        np.testing.assert_array_equal(sim[f"{name}_applied"], np.clip(command, -2000, 2000))
     # at the smallest amplitude the torques stay below the bound: the same boundary
     small = flutter_boundary(example, tight, [0.0035], settings, workers=1).v_crit[0]
     ideal_small = flutter_boundary(example, "era", [0.0035], settings, workers=1).v_crit[0]
