@@ -187,7 +187,12 @@ def test_admittance_table_fit_and_errors():
     k = np.geomspace(1e-2, 5.0, 40)
     table = 1 / (1 + (k / 0.3) ** 2) ** 0.5
     fit = fit_admittance(k, table, 3)
-    assert fit.max_error < 0.05 and all(p > 0 for p in fit.poles + fit.zeros)
+    assert all(p > 0 for p in fit.poles + fit.zeros)
+    # the fitted |χ|² against the table between and at its points: measured 0.16 %, the
+    # error the fit reports
+    fine = np.geomspace(1e-2, 5.0, 400)
+    error = np.max(np.abs(fit.magnitude_squared(fine) * np.sqrt(1 + (fine / 0.3) ** 2) - 1))
+    assert error < 0.005 and fit.max_error == pytest.approx(error, abs=1e-4)
     assert fit.response(0.0) == pytest.approx(1.0)
     with pytest.raises(SimulationError, match="admittance table needs"):
         fit_admittance(k[:4], table[:4], 3)
