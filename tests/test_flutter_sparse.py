@@ -66,7 +66,9 @@ def test_pk_on_a_sparse_table_agrees_with_the_dense_answer(section, kind, noise)
                                v_range=V_RANGE)
     assert exact.kind == result.kind == "flutter"
     assert result.critical_mode == exact.critical_mode == "torsion 1"
-    assert result.v_crit == pytest.approx(exact.v_crit, rel=0.02 if noise else 0.01)
+    # measured: within 0.13 % on the exact tables (docs/derivatives.md: 0.4 %), 0.41 % with
+    # 3 % noise (seed 1); the noise's realisation gets twice that
+    assert result.v_crit == pytest.approx(exact.v_crit, rel=0.01 if noise else 0.005)
 
 
 @pytest.mark.parametrize("section, kind, noise", CASES)
@@ -77,7 +79,9 @@ def test_statespace_on_the_rfa_of_a_sparse_table_agrees(section, kind, noise):
     result = critical_speed(ersa.build_model(config(section, aero)), v_range=V_RANGE)
     exact = dense(section, kind)
     assert result.kind == "flutter" and result.labels == exact.labels
-    assert result.v_crit == pytest.approx(exact.v_crit, rel=0.02 if noise else 0.01)
+    # measured: plate within 0.03 % (0.41 % noisy), bluff 0.61-0.79 % (0.59-0.89 % noisy);
+    # docs/derivatives.md: within 0.9 %
+    assert result.v_crit == pytest.approx(exact.v_crit, rel=0.0125 if noise else 0.01)
 
 
 def test_no_traceback_over_the_sparse_set(tmp_path, capsys):
@@ -97,7 +101,10 @@ def test_no_traceback_over_the_sparse_set(tmp_path, capsys):
                 assert main(["flutter", str(toml), "--method", method, "--v-range", "1",
                              "150", "--json"]) == 0
                 out = json.loads(capsys.readouterr().out)
-                assert out["kind"] == "flutter" and out["v_crit"] > 0
+                # the API's tolerances above, against p-k on the closed-form derivatives
+                assert out["kind"] == "flutter"
+                assert out["v_crit"] == pytest.approx(dense("great-belt", kind).v_crit,
+                                                      rel=0.0125)
                 assert [m["label"] for m in out["modes"]] == ["heave 1", "torsion 1"]
                 if method == "statespace":
                     check = out["pk_on_derivatives"]

@@ -46,4 +46,4 @@ def test_tuning_study(capsys):
     assert tune["energy_constraint_met"] and not tune["target_met"]
     assert best["energy_ratio"] <= 1.0 and 0.95 <= best["score"] < 1.0
     assert (best["decay_rate"], best["u_max"], best["radius"]) == (0.15, 8.0, 0.5)
-    assert max(c["score"] for c in tune["candidates"]) >= 0.99
+    assert max(c["score"] for c in tune["candidates"] if c["score"] is not None) >= 0.99
