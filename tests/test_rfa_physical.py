@@ -78,13 +78,14 @@ def test_mass_bound_keeps_the_mass_positive_definite_and_the_flutter_speed(examp
     k_flutter = 2 * np.pi * dense.frequency_hz * example.section.half_width / dense.v_crit
     assert sparse.k[0] < k_flutter < sparse.k[-1]
     plain = critical_speed(ersa.build_model(config, None))
-    assert plain.v_crit == pytest.approx(dense.v_crit, rel=0.02)
-    # weighting the table's interval around the flutter frequency brings it within 1 %
+    assert 0.005 < abs(plain.v_crit / dense.v_crit - 1) < 0.02  # measured 1.2 % low
+    # weighting the table's interval around the flutter frequency brings it within 0.5 %
+    # (measured 0.13 %)
     lo, hi = sparse.k[sparse.k <= k_flutter][-1], sparse.k[sparse.k >= k_flutter][0]
     weighted = with_table(example, sparse, fit=FitConstraints(weight_range=(lo, hi)))
     assert total_mass_margin(weighted, config_rfa(weighted)) >= margin - 1e-6
     result = critical_speed(ersa.build_model(weighted, None))
-    assert result.v_crit == pytest.approx(dense.v_crit, rel=0.01)
+    assert result.v_crit == pytest.approx(dense.v_crit, rel=0.005)
 
 
 def test_lags_at_a_bound_and_coincident_lags_warn():
@@ -106,7 +107,7 @@ def test_bluff_deck_with_a2_growing_as_v_squared_warns():
     scanlan["A2"] = 0.02 * SEVEN**2  # torsional damping ever more negative: bluff deck
     fit = fit_minimum_state(FlutterDerivatives.from_scanlan(**scanlan), 2)
     # a good fit of c(k) is possible only with a lag at the top of the box: it says so
-    assert fit.max_rel_error < 0.05
+    assert fit.max_rel_error < 0.035  # measured 2.9 %
     assert any("sits at the upper bound" in line for line in fit.warnings)
 
 
@@ -119,7 +120,7 @@ def test_no_warning_on_the_example_or_the_seven_point_plate(example):
     k = np.pi / SEVEN
     plate = fit_minimum_state(FlutterDerivatives.from_transfer_matrix(k, flat_plate_transfer(k)),
                               2, constraints)
-    assert plate.warnings == () and plate.max_rel_error < 0.01
+    assert plate.warnings == () and plate.max_rel_error < 0.003  # measured 0.14 %
 
 
 def test_recovery_of_a_known_rfa_with_the_mass_bound_given(example):
