@@ -307,7 +307,16 @@ def test_extrapolation_policies_beyond_the_data():
                                        fd.transfer(edge * (1 + 1e-10)), rtol=1e-8, atol=1e-12)
     # the quasi-steady forms keep the plate's aerodynamic stiffness (within the change of
     # F(k) from V* = 35 to 70); hold loses most of it, linear half of what it misses
-    assert error["quasi-steady"] < 0.1 and error["hold"] > 0.7
+    # Theodorsen's C(k) = H1(k) / (H1(k) + i H0(k)) (Hankel functions of the second kind,
+    # scipy.special): the quasi-steady error is |C(π/35) − C(π/70)| (measured 0.0837
+    # against 0.0839)
+    from scipy.special import hankel2
+
+    def theodorsen(k: float) -> complex:
+        return hankel2(1, k) / (hankel2(1, k) + 1j * hankel2(0, k))
+    change = abs(theodorsen(k_data.min()) - theodorsen(k_far))
+    assert error["quasi-steady"] == pytest.approx(change, rel=0.01)
+    assert error["hold"] > 0.7
     assert error["quasi-steady"] < error["linear"] / 3
     qs = plate.with_extrapolation("quasi-steady")
     q_end = plate.transfer_matrix()[0]
