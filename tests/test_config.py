@@ -20,8 +20,16 @@ def test_example_loads_with_the_reconstructed_data(example):
     assert era.controller.K1 == ersa.PAPER_GAINS.K1 and era.controller.K2 == ersa.PAPER_GAINS.K2
     assert example.dampers["rmd"].rotor_inertia == pytest.approx(0.5 * 356 * 16)
     assert example.aero.lags.tolist() == [0.2021, 0.5840]
-    # docs/theory.md §7: epsilon ≈ 0.198 and beta_c ≈ 39.2 for the example
+    # docs/theory.md §7: J = I + 2 m_c b_c², J_c = m_c e_c², τ = √(J / k_α),
+    # β_c = √(J / (2 J_c)), ε = 2 m_c e_c b_c β_c / J; ε ≈ 0.198, β_c ≈ 39.2 for the example
     n = era.normalisation(s)
+    J = s.inertia + 2 * era.mass * era.eccentricity**2
+    Jc = era.mass * era.arm_length**2
+    beta_c = math.sqrt(J / (2 * Jc))
+    assert n.beta_c == pytest.approx(beta_c, rel=1e-12)
+    assert n.tau == pytest.approx(math.sqrt(J / s.stiffness_torsional), rel=1e-12)
+    assert n.epsilon == pytest.approx(2 * era.mass * era.arm_length * era.eccentricity * beta_c
+                                      / J, rel=1e-12)
     assert n.epsilon == pytest.approx(0.198, abs=1e-3)
     assert n.beta_c == pytest.approx(39.2, abs=0.05)
 
