@@ -1,4 +1,5 @@
-"""Compiled and batched simulation: same numbers as the virtual machine, fallbacks, bench."""
+"""Compiled and batched simulation: same numbers as the virtual machine and as scipy's
+integrator, fallbacks, bench."""
 
 from __future__ import annotations
 
@@ -29,6 +30,21 @@ def test_compiled_equals_virtual_machine(turbulent):
     np.testing.assert_allclose(fast.states, slow.states, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(fast.outputs, slow.outputs, rtol=1e-9, atol=1e-9)
     assert fast.output_names == slow.output_names
+
+
+def test_compiled_rk4_against_scipys_dop853(example):
+    """The compiled RK4 against an independent integrator (scipy's DOP853 at rtol 1e-11)
+    on the model's right-hand side: the global error is O(dt⁴), measured 8.6e-9 of each
+    state's range at dt = 0.02 s (at dt = 0.04 s it is 16x larger and fails the bound)."""
+    from scipy.integrate import solve_ivp
+
+    model = ersa.build_model(example, "era")
+    x0 = model.initial_state(alpha=0.01)
+    run = simulate(model, 35.0, 20.0, x0, dt=0.02)
+    sol = solve_ivp(lambda _t, x: np.asarray(model.rhs(x, 0.0, 35.0)).ravel(), (0.0, 20.0),
+                    x0, t_eval=run.time, method="DOP853", rtol=1e-11, atol=1e-13)
+    error = np.max(np.abs(sol.y.T - run.states) / np.max(np.abs(sol.y), axis=1))
+    assert error < 5e-8
 
 
 def test_fused_outputs_equal_the_output_function(turbulent):
