@@ -7,6 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from independent import central_jacobian
 
 import ersa
 
@@ -150,9 +151,7 @@ def paper_closed_loop_poles(section, era):
         M1, M2 = paper_eq12_torques(section, era, x)
         return np.concatenate([x[4:], paper_era_accelerations(p, x[:4], x[4:], M1, M2,
                                                               0.0, 0.0)])
-    step = 1e-6
-    jacobian = np.column_stack([(f(step * e) - f(-step * e)) / (2 * step) for e in np.eye(8)])
-    return np.linalg.eigvals(jacobian)
+    return np.linalg.eigvals(central_jacobian(f, np.zeros(8)))
 
 
 def _by_frequency(z: complex) -> tuple[float, float]:
