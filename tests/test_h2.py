@@ -26,9 +26,17 @@ def test_filter_reproduces_the_spectrum(name):
     # |G|² = S / 2 (two-sided density of unit white noise) where the variance lies
     f = np.geomspace(0.01, 0.25, 40)
     exact = spectrum_by_name(name).density(f, 35.0, turbulence.sigma) / turbulence.band_fraction()
-    assert np.max(np.abs(2 * np.abs(shaping.response(f)) ** 2 / exact - 1)) < 0.02
-    # its Lyapunov variance is σ² plus the smooth tail beyond f_max (a few %)
-    assert 1.0 < shaping.variance() / turbulence.sigma**2 < 1.06
+    # measured within 0.63-0.67 % (docs/design.md: a least-squares fit on log |G|²)
+    assert np.max(np.abs(2 * np.abs(shaping.response(f)) ** 2 / exact - 1)) < 0.01
+    # its Lyapunov variance is σ² plus the smooth tail beyond f_max: the integral of the
+    # filter's target S_band / (1 + (f / 3 f_max)²) (docs/design.md), by the trapezoidal
+    # rule in log f over 1e-7-1e5 Hz; measured within 1e-4, 2.6-4.4 % above σ²
+    x = np.geomspace(1e-7, 1e5, 40001)
+    rolled = spectrum_by_name(name).density(x, 35.0, turbulence.sigma) \
+        / turbulence.band_fraction() / (1 + (x / (3 * turbulence.f_max)) ** 2)
+    target = np.trapezoid(rolled * x, np.log(x))
+    assert shaping.variance() == pytest.approx(target, rel=1e-3)
+    assert shaping.variance() > 1.02 * turbulence.sigma**2
     assert np.allclose(shaping.C @ shaping.B, 0.0)  # relative degree 2: ẇ has a variance
 
 
