@@ -70,6 +70,8 @@ def test_design_is_stable_above_the_papers_small_amplitude_speed(example, design
     printed(check.v_crit_k1, figures["v_crit_linear"], "its linear critical speed")
     paper = verify_gains(example, PRESETS["paper"], "era")
     printed(paper.v_crit_k1, golden["linear_critical_speed"]["era"], "the paper's gains'")
+    # the paper: 53.9 m/s with K1 (Table 1's small-amplitude limit); measured 53.85
+    assert paper.v_crit_k1 == pytest.approx(TABLE1["v_crit"][0], rel=0.005)
     assert check.v_crit_k1 > paper.v_crit_k1 + 1.0  # measured: 55.5 against 53.85 m/s
     # the honest part: around rho = 0 the frozen blended law is barely damped
     printed(check.decay_rate[np.argmin(np.abs(check.rho))], figures["least_decay"],
