@@ -41,4 +41,9 @@ def test_a_weaker_controller_fails_the_papers_check(tmp_path, capsys):
     out = tmp_path / "verify.md"
     assert main(["verify", EXAMPLE, "--damper", "memd", "--alpha0", "0.0349", "--duration",
                  "60", "--out", str(out)]) == 0
-    assert "| linear v_crit [m/s] |" in out.read_text()
+    row = next(line for line in out.read_text().splitlines()
+               if line.startswith("| linear v_crit [m/s] |"))
+    cells = [cell.strip() for cell in row.strip("|").split("|")]
+    # Table 2: J1 = 27.2 % over the bare deck's 39.1 m/s; measured 49.96 m/s (0.4 %)
+    assert float(cells[2]) == pytest.approx(39.1 * 1.272, abs=0.01)
+    assert float(cells[1]) == pytest.approx(39.1 * 1.272, rel=0.006) and cells[-1] == "pass"
