@@ -7,7 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from independent import central_jacobian
+from reference_solvers import central_jacobian
 
 import ersa
 

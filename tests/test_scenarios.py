@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from independent import linear_j3
+from reference_solvers import linear_j3
 
 import ersa
 from ersa.cli import main

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from independent import central_jacobian, stationary_variance
+from reference_solvers import central_jacobian, stationary_variance
 
 import ersa
 from ersa.design import design_models

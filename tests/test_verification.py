@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from independent import linear_j3
+from reference_solvers import linear_j3
 
 import ersa
 from ersa.cli import main

@@ -1,8 +1,9 @@
-"""Reference computations for the tests, written apart from ersa's own solvers.
+"""Second methods for the tests: scipy's solvers on ersa's model, not ersa's own.
 
-Each one takes ersa's description or its linearised matrices and solves the problem a
+Each one takes ersa's description, model or linearised matrices and solves the problem a
 second way (scipy's linear simulation, central differences, scipy's Lyapunov solver), so
-a test compares two methods, not one method with itself.
+a test compares two methods, not one method with itself. ``tests/independent.py`` goes
+further for the golden figures: no ersa at all.
 """
 
 from __future__ import annotations
