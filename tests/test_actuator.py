@@ -99,8 +99,11 @@ def test_a_tight_bound_lowers_the_large_amplitude_boundary(example):
     assert result.summary()["actuator"]["max_input"] == [2000.0]
     sim = run(example, tight, v=35.0, alpha0=0.1745, duration=60.0)
     fraction = sim.actuator["saturation_fraction"]
-    assert 0 < fraction["M1"] < 1 and 0 < fraction["M2"] < 1
-    assert np.max(np.abs(sim["M1_applied"])) <= 2000.0
+    for name in ("M1", "M2"):  # the share of samples where the law asks for more
+        command = sim[f"{name}_command"]
+        assert fraction[name] == pytest.approx(np.mean(np.abs(command) > 2000.0), abs=1e-12)
+        assert 0.1 < fraction[name] < 0.9  # measured 0.52 and 0.51
+        np.testing.assert_array_equal(sim[f"{name}_applied"], np.clip(command, -2000, 2000))
     # at the smallest amplitude the torques stay below the bound: the same boundary
     small = flutter_boundary(example, tight, [0.0035], settings, workers=1).v_crit[0]
     ideal_small = flutter_boundary(example, "era", [0.0035], settings, workers=1).v_crit[0]
@@ -126,7 +129,21 @@ def test_a_fast_lag_tends_to_the_ideal_actuator(example):
     errors = [relative_error(run(example, with_actuator(example, time_constant=T), v=40.0,
                                  duration=30.0, dt=0.001), ideal) for T in (0.004, 0.002)]
     assert errors[1] < 3e-3
-    assert errors[0] / errors[1] == pytest.approx(2.0, rel=0.15)  # first order in T
+    # first order in T: measured 2.0001 (the O(T²) remainder), so 0.5 % catches any other
+    assert errors[0] / errors[1] == pytest.approx(2.0, rel=0.005)
+
+
+def test_the_lag_is_a_first_order_filter_of_the_command(example):
+    """T u̇_applied = u_command − u_applied, against scipy's lsim of 1 / (T s + 1) driven by
+    the simulated command (linear interpolation between samples: measured 3e-5)."""
+    from scipy import signal
+
+    sim = run(example, with_actuator(example, time_constant=0.04), v=40.0, dt=0.01)
+    applied = sim["M1_applied"]
+    _, expected, _ = signal.lsim(([1.0], [0.04, 1.0]), sim["M1_command"], sim.time,
+                                 X0=[0.04 * applied[0]])
+    assert np.max(np.abs(expected - applied)) < 2e-4 * np.max(np.abs(applied))
+    assert np.max(np.abs(sim["M1_command"] - applied)) > 1e-2 * np.max(np.abs(applied))
 
 
 def test_zoh_with_a_tiny_sample_time_reproduces_the_continuous_controller(example):
