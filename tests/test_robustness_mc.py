@@ -10,6 +10,8 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
+from figures import check_label, check_line, check_png, data_lines, panels, record, rules
+from scipy.stats import norm
 
 import ersa
 from ersa.cli import main
@@ -54,8 +56,8 @@ def test_median_of_a_symmetric_perturbation_is_within_one_percent_of_nominal(exa
     q = result.quantiles()
     assert abs(q["50"] - result.v_crit_nominal) <= 0.01 * result.v_crit_nominal
     assert q["5"] < q["50"] < q["95"]
-    # the empirical distribution: P(v_crit < median) is one half
-    assert result.probability_below(q["50"]) == pytest.approx(0.5, abs=0.01)
+    # the empirical distribution: of 200 distinct samples exactly 100 lie below the median
+    assert result.probability_below(q["50"]) == 0.5
 
 
 def test_basis_has_unit_pointwise_variance_and_samples_the_stated_scatter():
@@ -67,8 +69,11 @@ def test_basis_has_unit_pointwise_variance_and_samples_the_stated_scatter():
     xi = draw_coefficients(settings)
     assert np.abs(xi).max() <= settings.truncation
     delta = xi @ perturbation_basis(v, settings.functions).T   # (samples, 8, points)
-    # pointwise standard deviation 1 (less 1.4 % from the truncation at 3)
-    np.testing.assert_allclose(delta.std(axis=0), 0.986, atol=0.05)
+    # pointwise standard deviation 1 less the truncation at 3: sqrt(1 - 6 φ(3) / (2Φ(3) - 1))
+    # = 0.9866; an estimate from 4000 samples scatters by 1/sqrt(8000) = 0.011, and the
+    # largest of 120 correlated estimates lies within 3.6 of those (measured 0.030)
+    truncated = math.sqrt(1 - 6 * norm.pdf(3) / (2 * norm.cdf(3) - 1))
+    np.testing.assert_allclose(delta.std(axis=0), truncated, atol=0.04)
     # smooth: neighbouring points strongly correlated, unlike independent noise
     c = np.corrcoef(delta[:, 0, 0], delta[:, 0, 1])[0, 1]
     assert c > 0.95
@@ -199,7 +204,8 @@ def test_verification_requirements_pass_and_fail():
     assert checks[0].expected == pytest.approx(45.0)
 
 
-def test_cli_json_and_errors(capsys, tmp_path):
+def test_cli_json_and_errors(capsys, tmp_path, monkeypatch):
+    drawn = record(monkeypatch, "plot_robustness")
     plot = tmp_path / "p.png"
     assert main(["robustness", EXAMPLE, "--damper", "none", "--samples", "20", "--scatter",
                  "0.05", "--json", "--plot", str(plot)]) == 0
@@ -209,7 +215,24 @@ def test_cli_json_and_errors(capsys, tmp_path):
     assert len(out["samples"]) == 20 and set(out["quantiles"]) == {"5", "50", "95"}
     assert out["worst_case"]["v_crit"] <= min(out["samples"])
     assert set(out["sensitivities"]) == set(DERIVATIVES)
-    assert plot.stat().st_size > 0
+    check_png(plot)
+    figure, _ = drawn.one()
+    dist, sens = panels(figure, 2)
+    check_label(dist.get_xlabel(), "critical speed", "m/s")
+    check_label(dist.get_ylabel(), "P(v_{crit} < v)", "-")
+    # the empirical distribution of the JSON's samples, computed here
+    samples = np.sort(out["samples"])
+    (cdf,) = data_lines(dist)
+    check_line(cdf, samples, np.arange(1, samples.size + 1) / samples.size)
+    marked = rules(dist, "v")
+    quantiles = [out["quantiles"][p] for p in ("5", "50", "95")]
+    np.testing.assert_allclose(quantiles, np.quantile(samples, [0.05, 0.5, 0.95]), rtol=1e-12)
+    assert marked == [out["v_crit_nominal"], *quantiles, out["worst_case"]["v_crit"]]
+    check_label(sens.get_ylabel(), r"\partial v_{crit}", "m/s")
+    bars = sens.patches
+    assert [t.get_text() for t in sens.get_xticklabels()] == [f"{n}*" for n in DERIVATIVES]
+    np.testing.assert_allclose([b.get_height() for b in bars],
+                               [out["sensitivities"][n] for n in DERIVATIVES], rtol=1e-12)
     assert main(["robustness", EXAMPLE, "--damper", "none", "--samples", "0"]) == 2
     assert "samples must be 1 to 100000" in capsys.readouterr().err
     capsys.readouterr()
@@ -278,7 +301,10 @@ def test_rfa_residual_is_the_weighted_part_the_rfa_does_not_follow(rmd_problem):
     assert residual[0] == pytest.approx(direct, rel=1e-9)
 
 
-def test_documented_figures_of_the_example(example, golden, printed):
+def test_documented_figures_of_the_example_pins_today(example, golden, printed):
+    """Regression pins (tests/golden.toml [source.robustness]): the seeded Monte Carlo
+    quantiles, the local worst-case search, the refits' residuals and the state-space
+    sensitivities are ersa's own output today, with no source outside ersa."""
     want = golden["robustness"]
     result = robustness(example, "era", RobustnessSettings())
     printed(list(result.quantiles().values()), want["era_quantiles"], "ERA quantiles [m/s]")
@@ -295,6 +321,8 @@ def test_documented_figures_of_the_example(example, golden, printed):
 
 @pytest.mark.slow
 def test_documented_pk_sensitivities(example, golden, printed):
+    """ersa's p-k sensitivities at the printed figures, which tests/test_golden.py checks
+    against central differences of an independent flutter determinant."""
     problem = prepare(example, None, RobustnessSettings(samples=1, method="pk"))
     by_relative, _ = ersa.robustness._sensitivities(problem, math.nan)
     by_name = dict(zip(DERIVATIVES, by_relative, strict=True))
