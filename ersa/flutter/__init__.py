@@ -17,8 +17,8 @@ from ersa.flutter.statespace import (
     linearize,
     operating_point,
     state_matrices,
-    track_modes,
 )
+from ersa.flutter.tracking import track_modes
 
 __all__ = ["CALIBRATABLE", "FlutterFitSettings", "FlutterResult", "aero_transfer", "calibrate",
            "coupled_states", "critical_speed", "derivative_check", "flutter_fit_aero",

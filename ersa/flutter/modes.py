@@ -119,21 +119,6 @@ def mode_labels(vectors: np.ndarray, frequencies: np.ndarray, names: list[str],
     return labels
 
 
-def match_nearest(previous: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """The entries of ``values`` nearest to each of ``previous``, each used once (greedy
-    on the sorted distances: enough for the small steps of a sweep)."""
-    cost = np.abs(previous[:, None] - values[None, :])
-    chosen = np.full(previous.size, -1)
-    used = np.zeros(values.size, dtype=bool)
-    for flat in np.argsort(cost, axis=None):
-        i, j = divmod(int(flat), values.size)
-        if chosen[i] < 0 and not used[j]:
-            chosen[i], used[j] = j, True
-            if np.all(chosen >= 0):
-                break
-    return values[chosen]
-
-
 def oscillatory_growth(values: np.ndarray) -> float:
     """max Re p over the modes that still oscillate (Im p > 0); −inf if none does."""
     osc = values[values.imag > 0]

@@ -36,6 +36,16 @@ from ersa.flutter.statespace import (
     structural_labels,
     sweep_speeds,
 )
+from ersa.flutter.tracking import (
+    REFINEMENTS,
+    Assignment,
+    Encounters,
+    Modes,
+    assign,
+    assignment_cost,
+    continue_modes,
+    verdict,
+)
 from ersa.models.system import BridgeModel, build_model
 from ersa.rfa.approximation import RationalFunctionApproximation
 from ersa.rfa.derivatives import FlutterDerivatives
@@ -191,57 +201,78 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
                             f"{float(np.ravel(k)[0]):.4g} ({aero.kind})")
         return A_s + math.pi * rho * v**2 * b**2 * np.einsum("...ab,abxy->...xy", q, coupling)
 
-    values0 = np.linalg.eigvals(A_s)
-    start = values0[values0.imag > 1e-9]
-    if start.size == 0:
+    values0, vectors0 = np.linalg.eig(A_s)
+    osc = np.flatnonzero(values0.imag > 1e-9)
+    if osc.size == 0:
         raise ErsaError("p-k found no oscillatory structural mode to follow")
-    start = start[np.argsort(start.imag)]
+    osc = osc[np.argsort(values0[osc].imag)]
+    still_air = Modes(values0[osc], vectors0[:, osc])
 
     def k_of(p: np.ndarray, v: float) -> np.ndarray:
         return np.maximum(np.abs(p.imag) * b / v, K_STATIC)
 
     solved = [0]  # eigenvalue problems, for ersa bench
 
-    def solve(v: float, guesses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Each mode's p at v from its guess, and whether it converged: the fixed point
-        k ← k(p(k)) accelerated by secant steps on r(k) = k(p(k)) − k, all modes at once."""
-        p = np.array(guesses, dtype=complex)
+    def step(v: float, previous: Modes) -> tuple[Modes, Assignment]:
+        """Each mode's p at v continued from ``previous`` (the modes at the speed before)
+        by the fixed point k ← k(p(k)), accelerated by secant steps on r(k) = k(p(k)) − k,
+        all modes at once. At every k each mode takes the eigenvalue the one-to-one
+        assignment of all the previous modes gives it (ersa.flutter.tracking)."""
+        n = previous.values.size
+        p = np.array(previous.values, dtype=complex)
+        vectors = np.array(previous.vectors, dtype=complex)
+        ratio, partner = np.zeros(n), np.arange(n)
         k = k_of(p, v)
-        done = np.zeros(p.size, dtype=bool)
-        k_prev = np.full(p.size, np.nan)
-        r_prev = np.full(p.size, np.nan)
+        done = np.zeros(n, dtype=bool)
+        k_prev = np.full(n, np.nan)
+        r_prev = np.full(n, np.nan)
+
+        def identify(todo: np.ndarray, kk: np.ndarray) -> np.ndarray:
+            values, vecs = np.linalg.eig(matrices(v, kk))
+            columns, ratios, partners = assign(
+                assignment_cost(previous.values, previous.vectors, values, vecs))
+            rows = np.arange(todo.size)
+            own = columns[rows, todo]
+            vectors[:, todo] = vecs[rows, :, own].T
+            ratio[todo], partner[todo] = ratios[rows, todo], partners[rows, todo]
+            return values[rows, own]
+
         for _ in range(min(30, max_iterations)):
             todo = np.flatnonzero(~done)
             solved[0] += todo.size
-            values = np.linalg.eigvals(matrices(v, k[todo]))
-            new = values[np.arange(todo.size), np.argmin(np.abs(values - p[todo, None]),
-                                                         axis=1)]
+            new = identify(todo, k[todo])
             g = k_of(new, v)
             r = g - k[todo]
             p[todo] = new
             done[todo[np.abs(r) <= 1e-10 + 1e-9 * g]] = True
             with np.errstate(divide="ignore", invalid="ignore"):
                 secant = k[todo] - r * (k[todo] - k_prev[todo]) / (r - r_prev[todo])
-            step = np.where(np.isfinite(secant) & (secant > 0), secant, g)
             k_prev[todo], r_prev[todo] = k[todo], r
-            k[todo] = step
+            k[todo] = np.where(np.isfinite(secant) & (secant > 0), secant, g)
             if done.all():
-                return p, done
+                break
         for j in np.flatnonzero(~done):  # a cycling or diverging secant: damped iteration
-            p[j], done[j] = _secant(lambda kk, j=j: _nearest(matrices(v, np.array([kk]))[0],
-                                                             p[j]),
-                                    lambda pp: float(k_of(np.array([pp]), v)[0]),
-                                    float(k[j]), max_iterations)
-        return p, done
+            index = np.array([j])
+            p[j], done[j] = _secant(lambda kk, index=index: complex(
+                identify(index, np.array([kk]))[0]),
+                lambda pp: float(k_of(np.array([pp]), v)[0]), float(k[j]), max_iterations)
+        return Modes(p, vectors, done), verdict(ratio, partner, vectors)
 
-    tracked, converged = [], []
-    guesses = start
+    floor = v_step / 2**REFINEMENTS
+    encounters = Encounters()
+
+    def advance(v0: float, modes: Modes, v1: float) -> Modes:
+        return continue_modes(step, v0, modes, v1, floor, encounters)
+
+    states, v_prev, modes = [], 0.0, still_air
     for v in speeds:
-        guesses, ok = solve(v, guesses)
-        tracked.append(guesses)
-        converged.append(ok)
-    tracked, converged = np.array(tracked), np.array(converged)
-    labels = _pk_labels(model, x0, keep, tracked[0], speeds[0], matrices, k_of)
+        modes = advance(v_prev, modes, float(v))
+        states.append(modes)
+        v_prev = float(v)
+    tracked = np.array([m.values for m in states])
+    converged = np.array([m.converged for m in states])
+    labels = structural_labels(model, x0, keep, still_air.vectors, still_air.values.imag)
+    warnings = encounters.warnings(labels, "p-k")
     order = np.argsort(tracked[0].imag, kind="stable")
     tracked, converged = tracked[:, order], converged[:, order]
     labels = [labels[j] for j in order]
@@ -250,8 +281,8 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
     def static(v: float) -> np.ndarray:
         return A_s + math.pi * rho * v**2 * b**2 * np.einsum("ab,abxy->xy", q0, coupling)
 
-    def continued(v: float, i: int) -> np.ndarray:
-        return solve(v, tracked[i - 1])[0]
+    def continued(v: float, i: int) -> Modes:
+        return advance(float(speeds[i - 1]), states[i - 1], v)
 
     flutter_values = np.array([oscillatory_growth(p) for p in tracked])
     det_values = np.array([np.linalg.det(static(v)) for v in speeds])
@@ -261,7 +292,6 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
     if flutter_values[0] > 0 or details["_real_unstable_at_lowest"]:
         details["lowest_speed_reason"] = _pk_lowest_speed_reason(
             values0, tracked[0], labels, speeds[0], b, aero.table)
-    warnings = []
     if aero.kind == "rfa":
         details["note"] = ("p-k evaluates the RFA itself: it checks the eigenvalue analysis, "
                            "not the fit to any derivatives")
@@ -273,10 +303,9 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
             j = int(np.argmin(np.abs(values)))  # the root through zero
             label = static_label(model, keep, static(v), A_s)
         else:
-            p = continued(v, i)
-            m = int(np.argmax(np.where(p.imag > 0, p.real, -np.inf)))
-            values, vectors = np.linalg.eig(matrices(v, k_of(p[m:m + 1], v))[0])
-            j = int(np.argmin(np.abs(values - p[m])))
+            modes = continued(v, i)
+            values, vectors = modes.values, modes.vectors
+            j = int(np.argmax(np.where(values.imag > 0, values.real, -np.inf)))
         if model.modal is not None:  # a span model: the modes taking part
             from ersa.flutter.multimode import mode_participation, participating
 
@@ -290,13 +319,20 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
         return complex(values[j]), shape, label
 
     result = analyse_sweep("pk", speeds, tracked, labels, flutter_values,
-                           lambda v, i: oscillatory_growth(continued(v, i)), det_values,
+                           lambda v, i: oscillatory_growth(continued(v, i).values),
+                           det_values,
                            lambda v, i: float(np.linalg.det(static(v))), tol, critical_at,
                            model.damper_name, details, warnings)
-    k_crit = None
+    k_crit = k_flutter = None
     if result.v_crit is not None:
-        k_crit = 2 * math.pi * result.frequency_hz * b / result.v_crit
-    details["k_crit"] = k_crit
+        k_crit = 2 * math.pi * result.frequency_hz * b / result.v_crit  # 0 for divergence
+    if result.kind == "flutter":
+        k_flutter = k_crit
+    elif result.v_flutter is not None:  # flutter above a divergence: its own k
+        p = continued(result.v_flutter, int(np.searchsorted(speeds, result.v_flutter))).values
+        j = int(np.argmax(np.where(p.imag > 0, p.real, -np.inf)))
+        k_flutter = float(k_of(p[j:j + 1], result.v_flutter)[0])
+    details["k_crit"], details["k_flutter"] = k_crit, k_flutter
     details["eigenproblems"] = solved[0]
     last = len(speeds) if result.v_crit is None else int(np.searchsorted(speeds, result.v_crit))
     extra = []
@@ -311,13 +347,14 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
         k_seen = np.abs(tracked[:upto].imag) * b / speeds[:upto, None]
         k_seen = k_seen[tracked[:upto].imag > 0]
         note = aero.table.range_note(k_seen.min(), k_seen.max()) if k_seen.size else None
-        if note and k_crit is not None:
-            inside = aero.table.k_min <= k_crit <= aero.table.k_max
-            note += (f"; the flutter frequency (k = {k_crit:.3g}, V* = {math.pi / k_crit:.3g})"
+        if note and k_flutter:  # a divergence has k = 0: no flutter frequency to place
+            inside = aero.table.k_min <= k_flutter <= aero.table.k_max
+            note += (f"; the flutter frequency (k = {k_flutter:.3g}, "
+                     f"V* = {math.pi / k_flutter:.3g})"
                      + (" lies inside the data" if inside else " lies OUTSIDE the data"))
         if note:
             extra.append(note)
-    grows = _untracked_growth(speeds[:last], tracked[:last], solve, matrices, k_of)
+    grows = _untracked_growth(speeds[:last], tracked[:last], step, matrices, k_of)
     if grows is not None:
         details["untracked_unstable_from"] = grows
         extra.append(f"a root that does not oscillate without wind (e.g. a heavily damped "
@@ -345,40 +382,35 @@ def aero_coupling(config: Config, B_f: np.ndarray, C_q: np.ndarray, components: 
     return np.einsum("xa,by->abxy", B_f @ S, S @ C_q)
 
 
-def _untracked_growth(speeds: np.ndarray, tracked: np.ndarray, solve, matrices, k_of
+def _untracked_growth(speeds: np.ndarray, tracked: np.ndarray, step, matrices, k_of
                       ) -> float | None:
     """The first sweep speed at which an oscillating root that p-k does not follow (it is
     real in still air) grows, once iterated to its own k; ``None`` if none does.
 
-    At each speed the eigenvalues of A(k) at the lowest tracked k not matched to a tracked
-    mode are candidates; only those in the right half-plane are iterated (rarely any).
+    At each speed the eigenvalues of A(k) at the lowest tracked k not assigned to a tracked
+    mode (ersa.flutter.tracking) are candidates; only those in the right half-plane are
+    iterated (rarely any).
     """
     if tracked.shape[1] == 0:
         return None
     for v, modes in zip(speeds, tracked, strict=True):
-        values = np.linalg.eigvals(matrices(v, k_of(modes[:1], v))[0])
-        values = values[values.imag > 1e-9]
+        values, vectors = np.linalg.eig(matrices(v, k_of(modes[:1], v))[0])
+        osc = values.imag > 1e-9
+        values, vectors = values[osc], vectors[:, osc]
         if values.size <= modes.size:
             continue
         followed = np.zeros(values.size, dtype=bool)
-        for p in modes:  # the tracked ones, nearest first
-            free = np.flatnonzero(~followed)
-            followed[free[np.argmin(np.abs(values[free] - p))]] = True
-        others = values[~followed]
-        others = others[others.real > 0]
+        followed[assign(assignment_cost(modes, None, values))[0]] = True
+        others = np.flatnonzero(~followed & (values.real > 0))
         if others.size == 0:
             continue
-        roots, done = solve(float(v), others)
-        apart = np.min(np.abs(roots[:, None] - modes[None, :]), axis=1) > \
-            1e-6 * np.maximum(np.abs(roots), 1.0)
-        if np.any(done & apart & (roots.real > 0) & (roots.imag > 1e-9)):
+        roots = step(float(v), Modes(values[others], vectors[:, others]))[0]
+        apart = np.min(np.abs(roots.values[:, None] - modes[None, :]), axis=1) > \
+            1e-6 * np.maximum(np.abs(roots.values), 1.0)
+        if np.any(roots.converged & apart & (roots.values.real > 0)
+                  & (roots.values.imag > 1e-9)):
             return float(v)
     return None
-
-
-def _nearest(matrix: np.ndarray, p: complex) -> complex:
-    values = np.linalg.eigvals(matrix)
-    return complex(values[np.argmin(np.abs(values - p))])
 
 
 def _secant(eigenvalue: Callable[[float], complex], k_of: Callable[[complex], float],
@@ -400,16 +432,6 @@ def _secant(eigenvalue: Callable[[float], complex], k_of: Callable[[complex], fl
         k_prev, r_prev = k, r
         k = max(k + step, K_STATIC)
     return p, False
-
-
-def _pk_labels(model: BridgeModel, x0: np.ndarray, keep: np.ndarray, modes: np.ndarray,
-               v: float, matrices, k_of) -> list[str]:
-    """Labels of the p-k modes at the lowest speed (as the state space labels its own)."""
-    vectors = []
-    for p in modes:
-        values, vecs = np.linalg.eig(matrices(v, k_of(np.array([p]), v))[0])
-        vectors.append(vecs[:, int(np.argmin(np.abs(values - p)))])
-    return structural_labels(model, x0, keep, np.array(vectors).T, modes.imag)
 
 
 def _pk_lowest_speed_reason(still_air: np.ndarray, modes: np.ndarray, labels: list[str],

@@ -24,10 +24,10 @@ from ersa.flutter.modes import (
     first_crossing,
     lag_participation,
     mass_matrix,
-    match_nearest,
     mode_labels,
     oscillatory_growth,
 )
+from ersa.flutter.tracking import Modes, track_sweep
 from ersa.models.system import BridgeModel
 
 if TYPE_CHECKING:
@@ -246,14 +246,6 @@ class FlutterResult:
                 **self.details}
 
 
-def track_modes(eigenvalue_sets: list[np.ndarray]) -> np.ndarray:
-    """Order each set of eigenvalues like the previous one (nearest-eigenvalue matching)."""
-    tracked = [np.asarray(eigenvalue_sets[0])]
-    for values in eigenvalue_sets[1:]:
-        tracked.append(match_nearest(tracked[-1], np.asarray(values)))
-    return np.array(tracked)
-
-
 def structural_labels(model: BridgeModel, x0: np.ndarray, keep: np.ndarray,
                       vectors: np.ndarray, frequencies: np.ndarray,
                       left: np.ndarray | None = None) -> list[str]:
@@ -409,7 +401,8 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
     matrix = _speed_polynomial(model, x0, keep, hi) or (
         lambda v: state_matrices(model, v, x0)[0][np.ix_(keep, keep)])
 
-    values, vectors = np.linalg.eig(matrix(speeds[0]))
+    sets = {float(v): np.linalg.eig(matrix(v)) for v in speeds}
+    values, vectors = sets[float(speeds[0])]
     osc = np.flatnonzero(values.imag > 0)
     order = osc[np.argsort(values[osc].imag)]
     try:  # the left eigenvectors, for the lag roots' labels
@@ -418,13 +411,10 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
         left = None
     labels = structural_labels(model, x0, keep, vectors[:, order], values[order].imag,
                                left) if order.size else []
-    sets = [values]
-    for v in speeds[1:]:
-        sets.append(np.linalg.eigvals(matrix(v)))
-    tracked = [values[order]]
-    for s in sets[1:]:
-        tracked.append(match_nearest(tracked[-1], s[s.imag >= 0]))
-    tracked = np.array(tracked).reshape(len(speeds), order.size)
+    tracked, encounters = track_sweep(
+        speeds, lambda v: sets.get(float(v)) or np.linalg.eig(matrix(v)),
+        Modes(values[order], vectors[:, order]))
+    sets = [sets[float(v)][0] for v in speeds]
     flutter_values = np.array([oscillatory_growth(s) for s in sets])
     det_values = np.array([np.prod(s).real for s in sets])
     details: dict = {"states": [model.state_names[i] for i in keep],
@@ -452,7 +442,7 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
         "statespace", speeds, tracked, labels, flutter_values,
         lambda v, i: oscillatory_growth(np.linalg.eigvals(matrix(v))),
         det_values, lambda v, i: float(np.prod(np.linalg.eigvals(matrix(v))).real), tol,
-        critical_at, model.damper_name, details, [])
+        critical_at, model.damper_name, details, encounters.warnings(labels, "state-space"))
 
 
 def _speed_polynomial(model: BridgeModel, x0: np.ndarray, keep: np.ndarray, v_max: float
