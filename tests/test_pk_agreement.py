@@ -135,6 +135,7 @@ def test_pk_warns_of_a_root_it_does_not_follow():
     σ ± √((5 − v)/100), σ = −0.5 + 0.1 v, that turns into σ ± i√((v − 5)/100) above
     5 m/s and grows above 5 m/s: first seen growing at the sweep's 5.5 m/s."""
     from ersa.flutter.pk import _untracked_growth
+    from ersa.flutter.tracking import Assignment, Modes
 
     def matrices(v, k):
         sigma = -0.5 + 0.1 * v
@@ -149,10 +150,11 @@ def test_pk_warns_of_a_root_it_does_not_follow():
     speeds = np.arange(1.0, 10.01, 0.5)
     followed = np.linalg.eigvals(matrices(1.0, [0.1])[0][:2, :2])
     tracked = np.tile(followed[followed.imag > 0], (speeds.size, 1))
-    found = _untracked_growth(speeds, tracked, lambda v, g: (np.asarray(g),
-                                                             np.ones(len(g), bool)),
-                              matrices, k_of)
+    def step(v, modes):  # the roots as found, converged
+        converged = np.ones(modes.values.size, bool)
+        return Modes(modes.values, modes.vectors, converged), Assignment(True)
+
+    found = _untracked_growth(speeds, tracked, step, matrices, k_of)
     assert found == 5.5
-    assert _untracked_growth(speeds[:8], tracked[:8], lambda v, g: (np.asarray(g),
-                                                                    np.ones(len(g), bool)),
-                             matrices, k_of) is None  # up to 4.5 m/s: still real
+    assert _untracked_growth(speeds[:8], tracked[:8], step, matrices,
+                             k_of) is None  # up to 4.5 m/s: still real

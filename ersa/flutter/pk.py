@@ -272,7 +272,7 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
     tracked = np.array([m.values for m in states])
     converged = np.array([m.converged for m in states])
     labels = structural_labels(model, x0, keep, still_air.vectors, still_air.values.imag)
-    warnings = encounters.warnings(labels, "p-k")
+    tracker_labels, warnings = list(labels), []  # the tracker's order, before sorting
     order = np.argsort(tracked[0].imag, kind="stable")
     tracked, converged = tracked[:, order], converged[:, order]
     labels = [labels[j] for j in order]
@@ -335,7 +335,7 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
     details["k_crit"], details["k_flutter"] = k_crit, k_flutter
     details["eigenproblems"] = solved[0]
     last = len(speeds) if result.v_crit is None else int(np.searchsorted(speeds, result.v_crit))
-    extra = []
+    extra = list(encounters.warnings(tracker_labels, "p-k", result.v_crit))
     stuck = [(labels[j], speeds[:last][~converged[:last, j]]) for j in range(len(labels))
              if not converged[:last, j].all()]
     for label, where in stuck:

@@ -9,6 +9,7 @@ crossing zero), each refined inside the first bracket of the sweep.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import weakref
 from collections.abc import Callable
@@ -145,7 +146,8 @@ class FlutterResult:
     v_flutter, v_divergence : float or None
         The two speeds apart, each ``None`` when not found in the range [m/s].
     labels : tuple of str
-        Each mode by its dominant degree of freedom at the lowest speed ("heave 1", …).
+        Each mode by its dominant degree of freedom in still air, where the tracking
+        starts ("heave 1", …).
     critical_mode : str or None
         The label of the mode that goes unstable at v_crit.
     uncertain : bool
@@ -438,11 +440,14 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
             details.update(mode_shares=shares, flutter_modes=participating(shares))
         return complex(values[j]), _mode_shape(model, keep, vectors[:, j]), label
 
-    return analyse_sweep(
+    result = analyse_sweep(
         "statespace", speeds, tracked, labels, flutter_values,
         lambda v, i: oscillatory_growth(np.linalg.eigvals(matrix(v))),
         det_values, lambda v, i: float(np.prod(np.linalg.eigvals(matrix(v))).real), tol,
-        critical_at, model.damper_name, details, encounters.warnings(labels, "state-space"))
+        critical_at, model.damper_name, details, [])
+    together = encounters.warnings(labels, "state-space", result.v_crit)
+    return dataclasses.replace(result, warnings=result.warnings + together) if together \
+        else result
 
 
 def _speed_polynomial(model: BridgeModel, x0: np.ndarray, keep: np.ndarray, v_max: float

@@ -144,17 +144,21 @@ class Encounters:
         if key not in self.seen:
             self.seen[key] = (float(v), assignment.mac)
 
-    def warnings(self, labels: list[str], method: str) -> list[str]:
-        """One line per pair of modes that came together, for the user."""
+    def warnings(self, labels: list[str], method: str, upto: float | None = None
+                 ) -> tuple[str, ...]:
+        """One line per pair of modes that came together at or below ``upto`` [m/s] (the
+        critical speed: above it the tracking changes no result), for the user."""
         lines = []
         for (i, j), (v, mac) in sorted(self.seen.items(), key=lambda kv: kv[1][0]):
+            if upto is not None and v > upto:
+                continue
             shape = "" if not np.isfinite(mac) else f" (MAC {mac:.2f})"
-            who = f"modes {labels[i]} and {labels[j]}" if i != j else \
-                f"mode {labels[i]} and an untracked root"
-            lines.append(f"{who} come together near {v:.4g} m/s{shape}: the {method} "
-                         "tracking cannot tell them apart even at its finest speed step, "
-                         "so their labels may swap there")
-        return lines
+            who = f"modes {labels[i]} and {labels[j]} come" if i != j else \
+                f"mode {labels[i]} and a root no mode follows come"
+            lines.append(f"{who} together near {v:.4g} m/s{shape}: the {method} tracking "
+                         "cannot tell them apart even at its finest speed step, so their "
+                         "labels may swap there")
+        return tuple(lines)
 
 
 Step = Callable[[float, Modes], tuple[Modes, Assignment]]

@@ -1,0 +1,296 @@
+"""Mode tracking (ersa.flutter.tracking): modes close in frequency are never merged, and
+p-k on a span with two pairs of modes 2 % apart equals an independent modal p-k written
+here (numpy and scipy's Hankel functions only: the modal equations with Theodorsen's
+Q(k) at each k, eigenvector tracking by MAC, an iteration on k per mode)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+from scipy.special import hankel2
+
+import ersa
+from ersa.flutter import critical_speed
+from ersa.flutter.tracking import Modes, track_modes, track_sweep
+from ersa.io import toml_dumps
+
+SPAN, RHO, B_HALF, MASS, INERTIA = 1624.0, 1.25, 15.5, 17800.0, 2.10e6
+
+# mode: frequency [Hz], h and α as coefficients of sin(nπx/L), n = 1, 2
+PAIRS = {
+    "VS1": (0.1317, {"h": (1.0, 0.1)}),
+    "VA1": (0.1345, {"h": (0.0, 1.0)}),
+    "TS1": (0.2784, {"alpha": (1.0, 0.0), "h": (0.02, 0.0)}),
+    "TA1": (0.2815, {"alpha": (0.1, 1.0)}),
+}
+ZETA = 0.005
+
+
+def _write_span(tmp_path, names, aero=None):
+    x = np.linspace(0.0, SPAN, 33)
+    columns = {}
+    for name in names:
+        for component, (a1, a2) in PAIRS[name][1].items():
+            columns[f"{name}.{component}"] = (a1 * np.sin(np.pi * x / SPAN)
+                                             + a2 * np.sin(2 * np.pi * x / SPAN))
+    lines = ["x," + ",".join(columns)] + [
+        ",".join(f"{v:.17g}" for v in (xi, *(c[i] for c in columns.values())))
+        for i, xi in enumerate(x)]
+    tag = "_".join(names)
+    (tmp_path / f"{tag}.csv").write_text("\n".join(lines) + "\n")
+    data = {"section": {"mass": MASS, "inertia": INERTIA, "half_width": B_HALF},
+            "structure": {"model": "modal", "span": SPAN, "mode_shapes": f"{tag}.csv",
+                          "modes": {n: {"frequency": PAIRS[n][0], "damping_ratio": ZETA}
+                                    for n in names}},
+            "air": {"density": RHO}, "aero": aero or {"model": "theodorsen"}}
+    path = tmp_path / f"{tag}.toml"
+    path.write_text(toml_dumps(data))
+    return ersa.load_config(path)
+
+
+# --------------------------------------------------------------- the independent modal p-k
+def _theodorsen(k: float) -> np.ndarray:
+    """Q(k) of the flat plate, (−A_L b, M_L) = πρv²b² Q (h/b, α) (mid-chord axis)."""
+    C = hankel2(1, k) / (hankel2(1, k) + 1j * hankel2(0, k))
+    return np.array([[k**2 - 2j * C * k, -(2 * C + 1j * k * (1 + C))],
+                     [1j * C * k, k**2 / 8 - 0.5j * k + C * (1 + 0.5j * k)]])
+
+
+class ModalPK:
+    """p-k of the modal equations M q̈ + C q̇ + K q = πρv²b² Σ_ab Q_ab(k) I_ab q with
+    closed-form strip integrals of the sine shapes (∫ sin_n sin_m = L/2 δ_nm)."""
+
+    def __init__(self, names):
+        coefficient = {c: np.array([PAIRS[n][1].get(c, (0.0, 0.0)) for n in names])
+                       for c in ("h", "alpha")}
+        scaled = np.stack([coefficient["h"] / B_HALF, coefficient["alpha"]])  # (2, n, 2)
+        self.I = 0.5 * SPAN * np.einsum("ain,bjn->abij", scaled, scaled)
+        M = 0.5 * SPAN * (MASS * coefficient["h"] @ coefficient["h"].T
+                          + INERTIA * coefficient["alpha"] @ coefficient["alpha"].T)
+        omega = 2 * math.pi * np.array([PAIRS[n][0] for n in names])
+        self.M, self.n = M, len(names)
+        self.K = np.diag(omega**2 * np.diag(M))
+        self.C = np.diag(2 * ZETA * omega * np.diag(M))
+        self.Minv = np.linalg.inv(M)
+
+    def matrix(self, v: float, k: float) -> np.ndarray:
+        F = math.pi * RHO * v**2 * B_HALF**2 * np.einsum("ab,abij->ij", _theodorsen(k),
+                                                         self.I)
+        n = self.n
+        A = np.zeros((2 * n, 2 * n), dtype=complex)
+        A[:n, n:] = np.eye(n)
+        A[n:, :n] = -self.Minv @ (self.K - F)
+        A[n:, n:] = -self.Minv @ self.C
+        return A
+
+    def still_air(self):
+        values, vectors = np.linalg.eig(self.matrix(0.0, 1.0))
+        up = np.flatnonzero(values.imag > 0)
+        return values[up], vectors[:, up]
+
+    def at(self, v: float, values, vectors):
+        """Each mode iterated on k at v, picking at each k the eigenvector of largest MAC
+        with the mode's vector at the previous speed."""
+        new_values, new_vectors = values.copy(), vectors.copy()
+        for j in range(values.size):
+            p, ref = values[j], vectors[:, j]
+            for _ in range(200):
+                k = max(abs(p.imag) * B_HALF / v, 1e-6)
+                lam, vec = np.linalg.eig(self.matrix(v, k))
+                mac = np.abs(ref.conj() @ vec) ** 2 / (
+                    np.linalg.norm(ref) ** 2 * np.linalg.norm(vec, axis=0) ** 2)
+                mac[lam.imag < 0] = -1
+                i = int(np.argmax(mac))
+                done = abs(abs(lam[i].imag) * B_HALF / v - k) < 1e-11
+                p = lam[i]
+                if done:
+                    break
+            new_values[j], new_vectors[:, j] = p, vec[:, i]
+        return new_values, new_vectors
+
+    def flutter_speed(self, v_max: float, step: float = 0.25) -> float:
+        values, vectors = self.still_air()
+        v = 0.0
+        while v < v_max:
+            v_next = v + step
+            after = self.at(v_next, values, vectors)
+            if np.max(after[0].real) > 0:
+                def growth(u, state=(values, vectors)):  # continued from the bracket's start
+                    return float(np.max(self.at(u, *state)[0].real))
+
+                return brentq(growth, v, v_next, xtol=1e-9)
+            v, (values, vectors) = v_next, after
+        raise AssertionError("no flutter")
+
+
+@pytest.fixture(scope="module")
+def independent():
+    return {names: ModalPK(list(names)).flutter_speed(120.0)
+            for names in (("VS1", "VA1", "TS1", "TA1"), ("VS1", "TS1"))}
+
+
+# --------------------------------------------------------------------------- the tests
+@pytest.mark.parametrize("v_range, v_step", [((1.0, 150.0), 0.5), ((30.0, 150.0), 1.0),
+                                             ((50.0, 100.0), 0.5), ((60.0, 150.0), 2.0),
+                                             ((50.0, 150.0), 5.0)])
+def test_pk_on_modes_two_percent_apart_equals_an_independent_modal_pk(tmp_path, independent,
+                                                                      v_range, v_step):
+    """Two pairs 2 % apart (0.1317/0.1345 Hz, 0.2784/0.2815 Hz): every start speed and
+    step gives the independent p-k's flutter speed to 0.1 %, and the tracked modes never
+    take the same eigenvalue (nearest-eigenvalue matching lost the critical mode here
+    and reported 70.4 m/s from 50 m/s against 63.6 m/s)."""
+    config = _write_span(tmp_path, list(PAIRS))
+    result = ersa.pk_critical_speed(config, v_range=v_range, v_step=v_step, tol=1e-4)
+    expected = independent[("VS1", "VA1", "TS1", "TA1")]
+    assert result.kind == "flutter"
+    assert result.v_crit == pytest.approx(expected, rel=1e-3)
+    values = result.eigenvalues
+    gaps = np.abs(values[:, :, None] - values[:, None, :])
+    gaps[:, np.arange(4), np.arange(4)] = np.inf
+    assert np.min(gaps) > 1e-3 * np.min(np.abs(values))
+    assert len(set(result.labels)) == 4
+
+
+@pytest.mark.parametrize("v_range", [(1.0, 150.0), (50.0, 150.0)])
+def test_with_the_pair_partners_removed_pk_still_agrees(tmp_path, independent, v_range):
+    config = _write_span(tmp_path, ["VS1", "TS1"])
+    result = ersa.pk_critical_speed(config, v_range=v_range, tol=1e-4)
+    assert result.v_crit == pytest.approx(independent[("VS1", "TS1")], rel=1e-3)
+
+
+def test_state_space_on_the_close_pairs(tmp_path, independent):
+    """The state space (an RFA of Theodorsen's Q, so within the fit) gives the same speed
+    to 0.5 %, its modes tracked one to one with four distinct labels."""
+    config = _write_span(tmp_path, list(PAIRS))
+    result = critical_speed(ersa.build_model(config), (50.0, 150.0), tol=1e-4)
+    assert result.v_crit == pytest.approx(independent[("VS1", "VA1", "TS1", "TA1")],
+                                          rel=5e-3)
+    values = result.eigenvalues
+    for row in values:
+        assert np.unique(np.round(row, 12)).size == row.size
+    assert len(set(result.labels)) == 4
+
+
+def test_eigenvectors_keep_crossing_modes_apart():
+    """Two modes of orthogonal shape whose frequencies cross: nearest-eigenvalue matching
+    swaps them at the crossing, the tracker keeps each on its own line."""
+    basis = np.linalg.qr(np.array([[1.0, 0.3], [0.2, 1.0]]))[0]
+
+    def eigen(v):
+        w1, w2 = 1.0 + 0.1 * v, 2.0 - 0.1 * v
+        K = basis @ np.diag([w1**2, w2**2]) @ basis.T
+        C = basis @ np.diag([0.02 * w1, 0.04 * w2]) @ basis.T
+        A = np.block([[np.zeros((2, 2)), np.eye(2)], [-K, -C]])
+        return np.linalg.eig(A)
+
+    speeds = np.arange(0.0, 10.01, 1.0)
+    values, vectors = eigen(0.0)
+    up = np.flatnonzero(values.imag > 0)
+    up = up[np.argsort(values[up].imag)]
+    tracked, encounters = track_sweep(speeds, eigen, Modes(values[up], vectors[:, up]))
+    assert tracked[:, 0].imag == pytest.approx(1.0 + 0.1 * speeds, rel=1e-3)
+    assert tracked[:, 1].imag == pytest.approx(2.0 - 0.1 * speeds, rel=1e-3)
+    assert not encounters.seen
+
+
+def test_distance_only_tracking_is_one_to_one():
+    """Without eigenvectors the eigenvalues are still assigned one to one: the nearest
+    root of both modes goes to the nearer one, the other mode takes the other root."""
+    tracked = track_modes([np.array([1.0j, 1.02j]), np.array([1.011j, 1.5j])])
+    assert tracked[1].tolist() == [1.011j, 1.5j]
+
+
+# ------------------------------------------------- a 12-mode quasi-steady span of 446 m
+def _span_446(tmp_path, zeta_torsion=(0.0895, 0.02, 0.02, 0.02)):
+    """12 sine modes (4 vertical, 4 torsional with a little lateral motion, 4 lateral)
+    of a 446 m span, B = 12.3 m, quasi-steady aerodynamics with the rotation lever: the
+    exact model (no lag states) and its derivatives tabulated as a Scanlan CSV."""
+    from ersa.rfa.quasisteady import QuasiSteadyCoefficients
+
+    span, b = 446.0, 6.15
+    x = np.linspace(0.0, span, 49)
+    columns, modes = {}, {}
+    frequencies = {"V": (0.30, 0.42, 0.75, 1.10), "T": (0.72, 1.30, 1.90, 2.50),
+                   "L": (0.20, 0.55, 1.00, 1.60)}
+    for i in range(4):
+        sine = np.sin((i + 1) * np.pi * x / span)
+        columns[f"V{i + 1}.h"] = sine
+        columns[f"T{i + 1}.alpha"], columns[f"T{i + 1}.p"] = sine, 0.05 * sine
+        columns[f"L{i + 1}.p"], columns[f"L{i + 1}.alpha"] = sine, 0.02 * sine
+        for kind, zeta in (("V", 0.005), ("T", zeta_torsion[i]), ("L", 0.005)):
+            modes[f"{kind}{i + 1}"] = {"frequency": frequencies[kind][i],
+                                       "damping_ratio": zeta}
+    lines = ["x," + ",".join(columns)] + [
+        ",".join(f"{v:.17g}" for v in (xi, *(c[j] for c in columns.values())))
+        for j, xi in enumerate(x)]
+    (tmp_path / "span446.csv").write_text("\n".join(lines) + "\n")
+    static = {"drag": 0.8, "lift": 0.1, "lift_slope": 5.0, "moment": 0.02,
+              "moment_slope": 1.3}
+    data = {"section": {"mass": 8000.0, "inertia": 2.54e5, "half_width": b},
+            "structure": {"model": "modal", "span": span, "mode_shapes": "span446.csv",
+                          "modes": modes},
+            "air": {"density": 1.25}, "aero": {"model": "quasi-steady", "static": static}}
+    (tmp_path / "exact.toml").write_text(toml_dumps(data))
+    v_star = np.linspace(0.5, 40.0, 80)
+    table = QuasiSteadyCoefficients(**static).scanlan(2 * math.pi / v_star)
+    lines = ["V*," + ",".join(table)] + [
+        ",".join(f"{v:.12g}" for v in (vs, *(t[i] for t in table.values())))
+        for i, vs in enumerate(v_star)]
+    (tmp_path / "qs446.csv").write_text("\n".join(lines) + "\n")
+    data["aero"] = {"model": "derivatives", "derivatives": "qs446.csv"}
+    (tmp_path / "table.toml").write_text(toml_dumps(data))
+    return tmp_path / "exact.toml", tmp_path / "table.toml"
+
+
+@pytest.fixture(scope="module")
+def span_446(tmp_path_factory):
+    exact, table = _span_446(tmp_path_factory.mktemp("span446"))
+    reference = critical_speed(ersa.build_model(ersa.load_config(exact)), (10.0, 200.0),
+                               tol=1e-4)
+    return table, reference
+
+
+@pytest.mark.parametrize("v_range", [(60.0, 200.0), (100.0, 200.0), (130.0, 150.0),
+                                     (139.0, 200.0), (150.0, 200.0)])
+def test_every_range_edge_of_the_446_m_span(span_446, v_range):
+    """p-k on the tabulated quasi-steady derivatives from every start speed: the flutter
+    speed of the exact (lag-free) quasi-steady state space to 0.1 %, with the divergence
+    above it when the range holds it, or, above the flutter speed, "already unstable"
+    (the divergence inside the range never reported in place of the flutter below).
+    Nearest-eigenvalue matching lost the flutter mode from 100 m/s (143.8 m/s, T2)."""
+    table, reference = span_446
+    assert reference.kind == "flutter" and 135.0 < reference.v_crit < 145.0
+    assert reference.v_divergence is not None and reference.v_divergence < 200.0
+    result = ersa.pk_critical_speed(ersa.load_config(table), v_range=v_range, tol=1e-3)
+    if v_range[0] < reference.v_crit:
+        assert result.kind == "flutter"
+        assert result.v_crit == pytest.approx(reference.v_crit, rel=1e-3)
+        assert result.critical_mode == reference.critical_mode
+        if v_range[1] > reference.v_divergence:
+            assert result.v_divergence == pytest.approx(reference.v_divergence, rel=1e-3)
+    else:
+        assert result.v_crit is None and result.unstable_at_lowest_speed
+        assert result.message.startswith(f"already unstable at {v_range[0]:g} m/s")
+        assert result.critical_mode is None
+
+
+def test_a_divergence_below_flutter_on_a_table_has_no_flutter_k(tmp_path, capsys):
+    """Torsional damping high enough to put the divergence first: p-k reports it (its
+    k = 0) and the note on the table's range names no flutter frequency instead of
+    dividing by zero (a ZeroDivisionError before), through the command too."""
+    from ersa.cli import main
+
+    exact, table = _span_446(tmp_path, zeta_torsion=(0.4,) * 4)
+    reference = critical_speed(ersa.build_model(ersa.load_config(exact)), (60.0, 200.0),
+                               tol=1e-4)
+    assert reference.kind == "divergence"
+    result = ersa.pk_critical_speed(ersa.load_config(table), v_range=(60.0, 200.0),
+                                    tol=1e-3)
+    assert result.kind == "divergence"
+    assert result.v_crit == pytest.approx(reference.v_crit, rel=1e-3)
+    assert result.details["k_crit"] == 0.0
+    assert main(["flutter", str(table), "--method", "pk", "--v-range", "60", "200"]) == 0
+    assert "static divergence at" in capsys.readouterr().out
