@@ -264,7 +264,8 @@ def test_every_range_edge_of_the_446_m_span(span_446, v_range):
     table, reference = span_446
     assert reference.kind == "flutter" and 135.0 < reference.v_crit < 145.0
     assert reference.v_divergence is not None and reference.v_divergence < 200.0
-    result = ersa.pk_critical_speed(ersa.load_config(table), v_range=v_range, tol=1e-3)
+    result = ersa.pk_critical_speed(ersa.load_config(table), v_range=v_range, v_step=1.0,
+                                    tol=1e-3)
     if v_range[0] < reference.v_crit:
         assert result.kind == "flutter"
         assert result.v_crit == pytest.approx(reference.v_crit, rel=1e-3)
@@ -281,16 +282,19 @@ def test_a_divergence_below_flutter_on_a_table_has_no_flutter_k(tmp_path, capsys
     """Torsional damping high enough to put the divergence first: p-k reports it (its
     k = 0) and the note on the table's range names no flutter frequency instead of
     dividing by zero (a ZeroDivisionError before), through the command too."""
+    import json
+
     from ersa.cli import main
 
     exact, table = _span_446(tmp_path, zeta_torsion=(0.4,) * 4)
     reference = critical_speed(ersa.build_model(ersa.load_config(exact)), (60.0, 200.0),
                                tol=1e-4)
-    assert reference.kind == "divergence"
-    result = ersa.pk_critical_speed(ersa.load_config(table), v_range=(60.0, 200.0),
-                                    tol=1e-3)
-    assert result.kind == "divergence"
-    assert result.v_crit == pytest.approx(reference.v_crit, rel=1e-3)
-    assert result.details["k_crit"] == 0.0
-    assert main(["flutter", str(table), "--method", "pk", "--v-range", "60", "200"]) == 0
-    assert "static divergence at" in capsys.readouterr().out
+    assert reference.kind == "divergence" and reference.v_flutter is None
+    assert main(["flutter", str(table), "--method", "pk", "--v-range", "60", "200",
+                 "--v-step", "1", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["kind"] == "divergence"
+    assert result["v_crit"] == pytest.approx(reference.v_crit, rel=1e-3)
+    assert result["k_crit"] == 0.0 and result["k_flutter"] is None
+    assert any("outside the data" in w and "flutter frequency" not in w
+               for w in result["warnings"])

@@ -403,7 +403,8 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
     matrix = _speed_polynomial(model, x0, keep, hi) or (
         lambda v: state_matrices(model, v, x0)[0][np.ix_(keep, keep)])
 
-    sets = {float(v): np.linalg.eig(matrix(v)) for v in speeds}
+    values, vectors = np.linalg.eig(np.array([matrix(v) for v in speeds]))  # one batch
+    sets = {float(v): (values[i], vectors[i]) for i, v in enumerate(speeds)}
     values, vectors = sets[float(speeds[0])]
     osc = np.flatnonzero(values.imag > 0)
     order = osc[np.argsort(values[osc].imag)]
