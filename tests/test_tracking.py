@@ -14,7 +14,14 @@ from scipy.special import hankel2
 
 import ersa
 from ersa.flutter import critical_speed
-from ersa.flutter.tracking import Modes, track_modes, track_sweep
+from ersa.flutter.tracking import (
+    Assignment,
+    Encounters,
+    Modes,
+    continue_modes,
+    track_modes,
+    track_sweep,
+)
 from ersa.io import toml_dumps
 
 SPAN, RHO, B_HALF, MASS, INERTIA = 1624.0, 1.25, 15.5, 17800.0, 2.10e6
@@ -152,6 +159,7 @@ def test_pk_on_modes_two_percent_apart_equals_an_independent_modal_pk(tmp_path, 
     gaps[:, np.arange(4), np.arange(4)] = np.inf
     assert np.min(gaps) > 1e-3 * np.min(np.abs(values))
     assert len(set(result.labels)) == 4
+    assert not any("come together" in w for w in result.warnings)  # told apart clearly
 
 
 @pytest.mark.parametrize("v_range", [(1.0, 150.0), (50.0, 150.0)])
@@ -194,6 +202,29 @@ def test_eigenvectors_keep_crossing_modes_apart():
     assert tracked[:, 0].imag == pytest.approx(1.0 + 0.1 * speeds, rel=1e-3)
     assert tracked[:, 1].imag == pytest.approx(2.0 - 0.1 * speeds, rel=1e-3)
     assert not encounters.seen
+
+
+def test_an_ambiguous_assignment_is_refined_to_the_floor_and_reported():
+    """A step whose assignment never clears: the speed step is halved down to the floor,
+    and the pair is reported once, at the first speed it was met, with its MAC."""
+    from types import SimpleNamespace
+
+    tried = []
+
+    def step(v, modes):
+        tried.append(v)
+        return modes, Assignment(False, (1, 0), 0.97)
+
+    encounters = Encounters()
+    start = Modes(np.array([1.0j, 1.01j]), None)
+    continue_modes(step, 0.0, start, 1.0, 0.25, encounters)
+    assert sorted(set(tried)) == [0.25, 0.5, 0.75, 1.0]
+    assert encounters.seen == {(0, 1): (0.25, 0.97)}
+    result = SimpleNamespace(v_crit=None, unstable_at_lowest_speed=False, speeds=[0.0])
+    (line,) = encounters.warnings(["VS1", "VA1"], "p-k", result)
+    assert line.startswith("modes VS1 and VA1 come together near 0.25 m/s (MAC 0.97)")
+    result = SimpleNamespace(v_crit=0.2, unstable_at_lowest_speed=False, speeds=[0.0])
+    assert encounters.warnings(["VS1", "VA1"], "p-k", result) == ()  # above v_crit
 
 
 def test_distance_only_tracking_is_one_to_one():

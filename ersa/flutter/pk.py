@@ -335,7 +335,7 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
     details["k_crit"], details["k_flutter"] = k_crit, k_flutter
     details["eigenproblems"] = solved[0]
     last = len(speeds) if result.v_crit is None else int(np.searchsorted(speeds, result.v_crit))
-    extra = list(encounters.warnings(tracker_labels, "p-k", result.v_crit))
+    extra = list(encounters.warnings(tracker_labels, "p-k", result))
     stuck = [(labels[j], speeds[:last][~converged[:last, j]]) for j in range(len(labels))
              if not converged[:last, j].all()]
     for label, where in stuck:

@@ -446,7 +446,7 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
         lambda v, i: oscillatory_growth(np.linalg.eigvals(matrix(v))),
         det_values, lambda v, i: float(np.prod(np.linalg.eigvals(matrix(v))).real), tol,
         critical_at, model.damper_name, details, [])
-    together = encounters.warnings(labels, "state-space", result.v_crit)
+    together = encounters.warnings(labels, "state-space", result)
     return dataclasses.replace(result, warnings=result.warnings + together) if together \
         else result
 

@@ -144,10 +144,13 @@ class Encounters:
         if key not in self.seen:
             self.seen[key] = (float(v), assignment.mac)
 
-    def warnings(self, labels: list[str], method: str, upto: float | None = None
-                 ) -> tuple[str, ...]:
-        """One line per pair of modes that came together at or below ``upto`` [m/s] (the
-        critical speed: above it the tracking changes no result), for the user."""
+    def warnings(self, labels: list[str], method: str, result) -> tuple[str, ...]:
+        """One line per pair of modes that came together up to the critical speed of
+        ``result`` (a :class:`~ersa.flutter.FlutterResult`; above it, or above the lowest
+        speed when that is already unstable, the tracking changes no result)."""
+        upto = result.v_crit
+        if result.unstable_at_lowest_speed:
+            upto = float(result.speeds[0])
         lines = []
         for (i, j), (v, mac) in sorted(self.seen.items(), key=lambda kv: kv[1][0]):
             if upto is not None and v > upto:
