@@ -55,12 +55,10 @@ class Assignment:
 def mac_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """MAC(a_i, b_j) = |a_iᴴ b_j|² / (|a_i|² |b_j|²) of the columns of ``a`` (N, n) and
     of ``b`` (..., N, m), shape (..., n, m)."""
-    cross = np.abs(np.einsum("ki,...kj->...ij", a.conj(), b)) ** 2
-    na = np.einsum("ki,ki->i", a.conj(), a).real
-    nb = np.einsum("...kj,...kj->...j", b.conj(), b).real
-    with np.errstate(divide="ignore", invalid="ignore"):
-        value = cross / (na[:, None] * nb[..., None, :])
-    return np.where(np.isfinite(value), value, 0.0)
+    cross = np.abs(a.conj().T @ b) ** 2
+    na = np.sum(a.real**2 + a.imag**2, axis=0)
+    nb = np.sum(b.real**2 + b.imag**2, axis=-2)
+    return cross / np.maximum(na[:, None] * nb[..., None, :], 1e-300)  # a zero vector: 0
 
 
 def assignment_cost(values: np.ndarray, vectors: np.ndarray | None, candidates: np.ndarray,
@@ -93,14 +91,14 @@ def assign(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     for q in np.flatnonzero(np.any(ordered[:, 1:] == ordered[:, :-1], axis=1)):
         rows, cols = linear_sum_assignment(cost[q])  # only where two modes want one root
         columns[q] = cols[np.argsort(rows)]
-    own = np.take_along_axis(cost, columns[..., None], axis=2)[..., 0]
+    stack, mode = np.arange(cost.shape[0])[:, None], np.arange(n)[None, :]
+    own = cost[stack, mode, columns]
     other = cost.copy()
-    np.put_along_axis(other, columns[..., None], np.inf, axis=2)
+    other[stack, mode, columns] = np.inf
     alternative = np.argmin(other, axis=2)
-    second = np.take_along_axis(other, alternative[..., None], axis=2)[..., 0]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = np.where(own <= 1e-9, 0.0, own / second)
-    ratio = np.where(np.isfinite(ratio), ratio, 0.0)
+    second = other[stack, mode, alternative]
+    # no other candidate (second = inf) or a perfect match: clear
+    ratio = np.where(own <= 1e-9, 0.0, own / np.maximum(second, 1e-300))
     taken = columns[:, None, :] == alternative[:, :, None]
     partner = np.where(taken.any(axis=2), np.argmax(taken, axis=2), np.arange(n))
     return tuple(a.reshape(shape[:-1]) for a in (columns, ratio, partner))
