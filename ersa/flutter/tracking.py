@@ -7,12 +7,15 @@ assignment problem (:func:`scipy.optimize.linear_sum_assignment`) on the cost
 
     c_ij = (1 − MAC(φ_i, ψ_j)) + |λ_j − p_i| / |p_i|,
 
-MAC the modal assurance criterion of the eigenvectors. So two modes can never take the
-same eigenvalue, and two modes close in frequency but of different shape (MAC ≈ 0) are
-told apart by their shapes. An assignment is *clear* when every mode's cost is at most
-:data:`CLEAR_RATIO` times that of its best alternative; where it is not, the speed step
-is halved (:func:`continue_modes`) down to a floor, and two modes that still cannot be
-told apart there are reported: they come together (docs/theory.md, flutter analysis).
+MAC the modal assurance criterion of the eigenvectors. The state space assigns the
+eigenvalues of its one matrix per speed (:func:`track_sweep`); p-k iterates each mode at
+its own k and, at every k, assigns all the modes to that matrix's eigenvalues and gives
+the mode its own (``ersa.flutter.pk``). So two modes can never take the same eigenvalue,
+and two modes close in frequency but of different shape (MAC ≈ 0) are told apart by their
+shapes. An assignment is *clear* when every mode's cost is at most :data:`CLEAR_RATIO`
+times that of its best alternative; where it is not, the speed step is halved
+(:func:`continue_modes`) down to a floor, and two modes that still cannot be told apart
+there are reported: they come together (docs/theory.md, p-k).
 """
 
 from __future__ import annotations
@@ -21,7 +24,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 CLEAR_RATIO = 0.5
 """An assignment is clear when each mode's cost is at most this fraction of the cost of
@@ -44,7 +46,8 @@ class Assignment:
         When not clear: the least clear mode and the mode that took its best alternative
         (the same index twice when no tracked mode took it).
     mac : float
-        The MAC between that mode's eigenvector and its alternative (nan without vectors).
+        The MAC between the new eigenvectors of that mode and its partner (nan without
+        vectors or without a partner).
     """
 
     clear: bool
@@ -89,7 +92,11 @@ def assign(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     columns = np.argmin(cost, axis=2)  # every mode at its own minimum: already optimal
     ordered = np.sort(columns, axis=1)
     for q in np.flatnonzero(np.any(ordered[:, 1:] == ordered[:, :-1], axis=1)):
-        rows, cols = linear_sum_assignment(cost[q])  # only where two modes want one root
+        # only where two modes want one root (scipy.optimize is slow to import: ersa flutter
+        # loads it only here)
+        from scipy.optimize import linear_sum_assignment
+
+        rows, cols = linear_sum_assignment(cost[q])
         columns[q] = cols[np.argsort(rows)]
     stack, mode = np.arange(cost.shape[0])[:, None], np.arange(n)[None, :]
     own = cost[stack, mode, columns]
