@@ -229,8 +229,10 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
 
         def identify(todo: np.ndarray, kk: np.ndarray) -> np.ndarray:
             values, vecs = np.linalg.eig(matrices(v, kk))
-            columns, ratios, partners = assign(
-                assignment_cost(previous.values, previous.vectors, values, vecs))
+            # A(k) is complex: its roots have no exact conjugates and fewer than n may lie
+            # in Im p ≥ 0, so all are candidates (a mirror root is 2|Im p| away)
+            columns, ratios, partners = assign(assignment_cost(
+                previous.values, previous.vectors, values, vecs, upper=False))
             rows = np.arange(todo.size)
             own = columns[rows, todo]
             vectors[:, todo] = vecs[rows, :, own].T
