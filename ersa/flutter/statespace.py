@@ -146,8 +146,8 @@ class FlutterResult:
     v_flutter, v_divergence : float or None
         The two speeds apart, each ``None`` when not found in the range [m/s].
     labels : tuple of str
-        Each mode by its dominant degree of freedom in still air, where the tracking
-        starts ("heave 1", …).
+        Each mode by its dominant degree of freedom where the tracking starts: at the
+        lowest speed (state space) or in still air (p-k) ("heave 1", …).
     critical_mode : str or None
         The label of the mode that goes unstable at v_crit.
     uncertain : bool
