@@ -9,6 +9,7 @@ crossing zero), each refined inside the first bracket of the sweep.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import weakref
 from collections.abc import Callable
@@ -24,10 +25,10 @@ from ersa.flutter.modes import (
     first_crossing,
     lag_participation,
     mass_matrix,
-    match_nearest,
     mode_labels,
     oscillatory_growth,
 )
+from ersa.flutter.tracking import Modes, track_sweep
 from ersa.models.system import BridgeModel
 
 if TYPE_CHECKING:
@@ -146,7 +147,8 @@ class FlutterResult:
     v_flutter, v_divergence : float or None
         The two speeds apart, each ``None`` when not found in the range [m/s].
     labels : tuple of str
-        Each mode by its dominant degree of freedom at the lowest speed ("heave 1", …).
+        Each mode by its dominant degree of freedom where the tracking starts: at the
+        lowest speed (state space) or in still air (p-k) ("heave 1", …).
     critical_mode : str or None
         The label of the mode that goes unstable at v_crit.
     uncertain : bool
@@ -245,14 +247,6 @@ class FlutterResult:
                           "frequency_hz": frequency[:, modes].T.tolist(),
                           "damping_ratio": damping[:, modes].T.tolist()},
                 **self.details}
-
-
-def track_modes(eigenvalue_sets: list[np.ndarray]) -> np.ndarray:
-    """Order each set of eigenvalues like the previous one (nearest-eigenvalue matching)."""
-    tracked = [np.asarray(eigenvalue_sets[0])]
-    for values in eigenvalue_sets[1:]:
-        tracked.append(match_nearest(tracked[-1], np.asarray(values)))
-    return np.array(tracked)
 
 
 def structural_labels(model: BridgeModel, x0: np.ndarray, keep: np.ndarray,
@@ -413,7 +407,9 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
     matrix = _speed_polynomial(model, x0, keep, hi) or (
         lambda v: state_matrices(model, v, x0)[0][np.ix_(keep, keep)])
 
-    values, vectors = np.linalg.eig(matrix(speeds[0]))
+    values, vectors = np.linalg.eig(np.array([matrix(v) for v in speeds]))  # one batch
+    sets = {float(v): (values[i], vectors[i]) for i, v in enumerate(speeds)}
+    values, vectors = sets[float(speeds[0])]
     osc = np.flatnonzero(values.imag > 0)
     order = osc[np.argsort(values[osc].imag)]
     try:  # the left eigenvectors, for the lag roots' labels
@@ -422,13 +418,10 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
         left = None
     labels = structural_labels(model, x0, keep, vectors[:, order], values[order].imag,
                                left) if order.size else []
-    sets = [values]
-    for v in speeds[1:]:
-        sets.append(np.linalg.eigvals(matrix(v)))
-    tracked = [values[order]]
-    for s in sets[1:]:
-        tracked.append(match_nearest(tracked[-1], s[s.imag >= 0]))
-    tracked = np.array(tracked).reshape(len(speeds), order.size)
+    tracked, encounters = track_sweep(
+        speeds, lambda v: sets.get(float(v)) or np.linalg.eig(matrix(v)),
+        Modes(values[order], vectors[:, order]))
+    sets = [sets[float(v)][0] for v in speeds]
     flutter_values = np.array([oscillatory_growth(s) for s in sets])
     det_values = np.array([np.prod(s).real for s in sets])
     details: dict = {"states": [model.state_names[i] for i in keep],
@@ -452,11 +445,14 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
             details.update(mode_shares=shares, flutter_modes=participating(shares))
         return complex(values[j]), _mode_shape(model, keep, vectors[:, j]), label
 
-    return analyse_sweep(
+    result = analyse_sweep(
         "statespace", speeds, tracked, labels, flutter_values,
         lambda v, i: oscillatory_growth(np.linalg.eigvals(matrix(v))),
         det_values, lambda v, i: float(np.prod(np.linalg.eigvals(matrix(v))).real), tol,
         critical_at, model.damper_name, details, [])
+    together = encounters.warnings(labels, "state-space", result)
+    return dataclasses.replace(result, warnings=result.warnings + together) if together \
+        else result
 
 
 def _speed_polynomial(model: BridgeModel, x0: np.ndarray, keep: np.ndarray, v_max: float
