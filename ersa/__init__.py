@@ -46,7 +46,7 @@ from ersa.controllers import (
 )
 from ersa.dampers import ERA, MEMD, RMD, Damper
 from ersa.errors import ConfigError, ErsaError, InputError, SimulationError, SolverError
-from ersa.models import BridgeModel, Coordinates, build_model, euler_lagrange
+from ersa.models import BridgeModel, Coordinates, euler_lagrange
 from ersa.paper import PAPER_GAINS
 from ersa.rfa.approximation import RationalFunctionApproximation
 from ersa.sim import SimulationResult, SimulationSettings, simulate, simulate_batch
@@ -76,6 +76,8 @@ _LAZY = {
     "classify_response": "ersa.analysis",
     **dict.fromkeys(("compute_margins", "MarginSettings"), "ersa.margins"),
     "Actuator": "ersa.actuator",
+    # the checked aerodynamics of a description, and the model built on them
+    **dict.fromkeys(("aero_model", "build_model"), "ersa.flutter.aeromodel"),
 }
 
 
@@ -96,7 +98,7 @@ __all__ = [
     "ErsaError", "GainScheduled", "InputError", "MEMD", "PAPER_GAINS", "ProportionalDerivative",
     "RMD", "RateFeedback", "RationalFunctionApproximation", "ScheduledStateFeedback", "Section",
     "SimulationError", "SolverError", "StateFeedback",
-    "SimulationResult", "SimulationSettings", "StaticCoefficients", "build_model",
+    "SimulationResult", "SimulationSettings", "StaticCoefficients", "aero_model", "build_model",
     "controller_types", "damper_types", "euler_lagrange", "example_path", "load_config",
     "load_controller", "param", "parse_config", "register_controller", "register_damper",
     "simulate", "simulate_batch", *_LAZY,

@@ -33,9 +33,9 @@ from ersa.analysis.envelope import ClassifierSettings, ResponseClass, classify_r
 from ersa.analysis.threshold import find_thresholds_batch
 from ersa.config import Config
 from ersa.errors import ConfigError, InputError
+from ersa.flutter.aeromodel import build_model
 from ersa.io import atomic_write_text
 from ersa.models.damper import Damper
-from ersa.models.system import build_model
 from ersa.paper import TABLE1  # also re-exported: ersa.boundary.TABLE1
 from ersa.sim.integrators import MAX_STEPS, SimulationSettings, simulate_batch
 from ersa.sim.result import SimulationResult
@@ -172,9 +172,9 @@ def _checkpoint_key(config: Config, damper: str | Damper | None, settings: Bound
     """A fingerprint of everything the results depend on: section, air, aerodynamics,
     damper and controller, and the sweep settings (not the file's name)."""
     damper_obj = config.resolve_damper(damper)
-    from ersa.models.aerodata import config_rfa
+    from ersa.flutter.aeromodel import aero_model
 
-    rfa = config_rfa(config)
+    rfa = aero_model(config).rfa
     payload = pickle.dumps((config.section, config.air, config.static_coefficients,
                             [getattr(rfa, n).tolist() for n in ("A0", "A1", "A2", "D", "E",
                                                                 "lags")],

@@ -202,31 +202,29 @@ def _fit_at_flutter(config, result) -> dict | None:
     frequency k = 2π f b / v_crit and at the data (``None``: the model is an RFA)."""
     import math
 
-    from ersa.models.aerodata import aero_fit
+    from ersa.flutter.aeromodel import aero_model, fit_quality
 
-    report = aero_fit(config.aero, config.section, config.air)
-    if report is None:
+    quality = fit_quality(config)
+    if quality is None:
         return None
-    k_range = [float(report.data.k[0]), float(report.data.k[-1])]
-    out = {"max_rel_error": report.max_rel_error, "k_range": k_range,
-           "warnings": list(report.warnings)}
+    k_range = quality["k_range"]
+    out = {"max_rel_error": quality["max_rel_error"], "k_range": k_range,
+           "record": aero_model(config).summary()}
     f, v = result.frequency_hz, result.v_crit
     if v is not None and f is not None and math.isfinite(f) and f > 0:
         k = 2 * math.pi * f * config.section.half_width / v
-        out |= {"k_flutter": k, "error_at_flutter": report.error_at(k),
+        out |= {"k_flutter": k, "error_at_flutter": quality["error_at"](k),
                 "inside_data": k_range[0] <= k <= k_range[1]}
     return out
 
 
 @command("flutter")
 def _flutter(args: argparse.Namespace) -> int:
-    import dataclasses
 
     import ersa
     from ersa.flutter import (
         critical_speed,
         derivative_check,
-        flutter_fit_aero,
         operating_point,
         pk_critical_speed,
     )
@@ -243,17 +241,14 @@ def _flutter(args: argparse.Namespace) -> int:
         result = pk_critical_speed(config, damper, v_range=(lo, hi), v_step=args.v_step,
                                    gamma=args.gamma)
     else:
-        # measured derivatives: the RFA is fitted for the flutter speed (weighted around
-        # p-k's flutter frequency on the raw data), then checked against that p-k
-        aero, raw_pk = flutter_fit_aero(config, damper, v_range=(lo, hi),
-                                        v_step=args.v_step, gamma=args.gamma)
-        fitted = config if aero is config.aero else dataclasses.replace(config, aero=aero)
-        model = ersa.build_model(fitted, damper)
+        # the description's one checked RFA (ersa.aero_model); a fit that failed its
+        # checks is shown with the warning, not refused: this is its check
+        model = ersa.build_model(config, damper, job=None)
         result = critical_speed(model, (lo, hi), args.v_step,
                                 operating_point(model, args.gamma))
         check = derivative_check(config, damper, result, v_step=args.v_step,
-                                 gamma=args.gamma, pk=raw_pk)
-    fit = _fit_at_flutter(fitted, result) if args.method == "statespace" else None
+                                 gamma=args.gamma)
+    fit = _fit_at_flutter(config, result) if args.method == "statespace" else None
     warnings = list(result.warnings)
     if check is not None:
         warnings += check["pk_warnings"] + ([check["warning"]] if check["warning"] else [])

@@ -702,6 +702,14 @@ class DerivativeAero:
     lags: int = 2
     method: str = "minimum-state"
     fit: FitConstraints = field(default_factory=FitConstraints)
+    lags_given: bool = False
+    """``[aero] lags`` was given: only that number of lags is tried
+    (:func:`ersa.aero_model`)."""
+    accept_fit: bool = False
+    """``[aero] accept_fit = true``: a fit that fails the checks of :func:`ersa.aero_model`
+    is used anyway for time-domain and design work (with a warning on every run)."""
+    fitted: RationalFunctionApproximation | None = None
+    """The checked RFA of :func:`ersa.aero_model`, once resolved (not read from a file)."""
 
     def derivatives(self) -> FlutterDerivatives:
         return self.data
@@ -831,7 +839,9 @@ def _read_aero(reader: TableReader) -> tuple[AeroModel, StaticCoefficients | Non
             raise reader.error("derivatives", f"{str(path)!r} is not a regular file")
         data = read_derivatives(path, min_points=unknowns_per_element(method, lags),
                                 extrapolation=extrapolation)
-        aero = DerivativeAero(data, str(path), lags, method, _read_fit_options(reader))
+        aero = DerivativeAero(data, str(path), lags, method, _read_fit_options(reader),
+                              lags_given=reader.has("lags"),
+                              accept_fit=reader.boolean("accept_fit", False))
     static_reader = reader.table("static", optional=True)
     static = None
     if static_reader is not None:

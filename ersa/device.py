@@ -97,8 +97,8 @@ def actuator_length(config: Config, damper: Damper) -> float:
     multiplied by (docs/span.md): ℓ of a device at a station, or ∫ ψ² dx of a damper
     distributed with the shape ψ (max |ψ| = 1), which is L/2 for a half sine over the
     span, Section 5's rule."""
+    from ersa.flutter.aeromodel import build_model
     from ersa.models.modal import _distributed_points
-    from ersa.models.system import build_model
     from ersa.structure import Placement
 
     info = build_model(config, damper, aerodynamics=False).modal

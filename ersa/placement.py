@@ -10,9 +10,9 @@ import numpy as np
 
 from ersa.config import Config
 from ersa.errors import InputError
+from ersa.flutter.aeromodel import build_model
 from ersa.flutter.statespace import critical_speed, sweep_speeds
 from ersa.models.damper import Damper
-from ersa.models.system import build_model
 from ersa.structure import Placement
 
 

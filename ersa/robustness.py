@@ -44,12 +44,12 @@ import numpy as np
 
 from ersa.config import Config, DerivativeAero
 from ersa.errors import ConfigError, InputError
+from ersa.flutter.aeromodel import build_model, with_aero_model
 from ersa.flutter.modes import first_crossing
 from ersa.flutter.statespace import coupled_states, operating_point, sweep_speeds
 from ersa.models.aero import aeroelastic_terms
-from ersa.models.aerodata import aero_derivatives, aero_rfa
+from ersa.models.aerodata import aero_derivatives, config_rfa
 from ersa.models.damper import Damper
-from ersa.models.system import build_model
 from ersa.rfa.approximation import RationalFunctionApproximation
 from ersa.rfa.derivatives import FlutterDerivatives
 from ersa.rfa.notation import SCANLAN_MAP
@@ -557,7 +557,8 @@ def prepare(config: Config, damper: str | Damper | None,
     if settings.from_data and not isinstance(config.aero, DerivativeAero):
         raise ConfigError(config.source, "aero.model", "--scatter-from-data needs measured "
                           "derivatives (model = \"derivatives\") with repeated rows")
-    rfa = aero_rfa(config.aero)
+    config = with_aero_model(config, "robustness")
+    rfa = config_rfa(config)
     derivatives = aero_derivatives(config.aero)
     sigma = standard_deviation(derivatives, settings)
     basis = perturbation_basis(derivatives.reduced_velocity, settings.functions)

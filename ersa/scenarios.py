@@ -16,9 +16,9 @@ import numpy as np
 
 from ersa.config import Config
 from ersa.errors import ErsaError, InputError
+from ersa.flutter.aeromodel import build_model
 from ersa.flutter.statespace import critical_speed
 from ersa.models.damper import Damper
-from ersa.models.system import build_model
 from ersa.paper import PAPER_TABLE2
 from ersa.performance import ACTUATOR_CRITERIA, critical_speed_gain, performance_criteria
 from ersa.sim.integrators import SimulationSettings, simulate

@@ -19,10 +19,10 @@ from ersa.config import Config, DerivativeAero
 from ersa.dampers.era import ERA
 from ersa.errors import ErsaError
 from ersa.flutter import FlutterResult, critical_speed, pk_critical_speed
+from ersa.flutter.aeromodel import build_model
 from ersa.flutter.pk import compare_with_pk
 from ersa.margins import MarginSettings, compute_margins
 from ersa.models.damper import Damper
-from ersa.models.system import build_model
 from ersa.paper import PAPER_GAINS, TABLE1, V_CRIT_ERA_K1, V_CRIT_UNCONTROLLED
 from ersa.robustness import RobustnessRequirements, robustness
 from ersa.scenarios import Scenario, paper_reference, run_scenario
@@ -326,18 +326,19 @@ def method_disagreement(statespace: FlutterResult, pk: FlutterResult,
 def _fit_note(config: Config, result: FlutterResult) -> str:
     """The RFA's fit error at the state space's critical reduced frequency (k → 0 for
     divergence), where the description is fitted (Theodorsen's plate, derivatives)."""
+    from ersa.flutter.aeromodel import fit_quality
     from ersa.flutter.pk import K_STATIC
-    from ersa.models.aerodata import aero_fit
 
-    report = aero_fit(config.aero, config.section, config.air)
-    if report is None or result.v_crit is None or result.frequency_hz is None:
+    quality = fit_quality(config)
+    if quality is None or result.v_crit is None or result.frequency_hz is None:
         return ""
     k = max(2 * math.pi * result.frequency_hz * config.section.half_width / result.v_crit,
             K_STATIC)
-    k_lo, k_hi = float(report.data.k[0]), float(report.data.k[-1])
+    k_lo, k_hi = quality["k_range"]
     where = "inside" if k_lo <= k <= k_hi else "OUTSIDE"
     return (f"; the RFA's fit error at the state space's k = {k:.3g} is "
-            f"{100 * report.error_at(k):.2f} % ({where} the fitted k = {k_lo:.3g}–{k_hi:.3g})")
+            f"{100 * quality['error_at'](k):.2f} % ({where} the fitted k = "
+            f"{k_lo:.3g}–{k_hi:.3g})")
 
 
 def robustness_checks(nominal: float, quantile: float, robust: RobustnessRequirements

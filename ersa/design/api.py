@@ -21,8 +21,8 @@ from ersa.design.model import LinearModel, design_models
 from ersa.design.requirements import DesignSettings, Requirements, requirements
 from ersa.errors import ErsaError
 from ersa.flutter import critical_speed, pk_critical_speed
+from ersa.flutter.aeromodel import build_model
 from ersa.lmi.multimodel import SynthesisInfeasible
-from ersa.models.system import build_model
 
 V_RANGE = (1.0, 150.0)  # m/s, the searched speeds of the critical-speed checks
 

@@ -24,10 +24,11 @@ import numpy as np
 
 from ersa.config import Config
 from ersa.errors import ErsaError
+from ersa.flutter.aeromodel import build_model
 from ersa.flutter.statespace import coupled_states
 from ersa.models.coordinates import Coordinates
 from ersa.models.feedback import measurement_problem, signal_names
-from ersa.models.system import BridgeModel, build_model
+from ersa.models.system import BridgeModel
 
 
 @dataclass(frozen=True, eq=False)

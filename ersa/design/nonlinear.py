@@ -41,7 +41,8 @@ from ersa.boundary import AMPLITUDES, BoundarySettings, flutter_boundary
 from ersa.config import Config
 from ersa.design.parameters import gain_parameters, symbolic_controller
 from ersa.errors import ErsaError
-from ersa.models.system import BridgeModel, build_model
+from ersa.flutter.aeromodel import build_model
+from ersa.models.system import BridgeModel
 from ersa.scenarios import Scenario, run_scenario
 from ersa.sim.integrators import SimulationSettings, simulate, simulate_batch
 

@@ -12,8 +12,8 @@ import math
 
 from ersa.config import Config
 from ersa.errors import ErsaError, InputError
+from ersa.flutter.aeromodel import build_model
 from ersa.flutter.statespace import MAX_SWEEP_POINTS, critical_speed
-from ersa.models.system import build_model
 from ersa.numerics import find_root
 
 CALIBRATABLE = ("frequency_torsional", "frequency_vertical", "inertia", "mass", "half_width",

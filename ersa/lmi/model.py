@@ -24,7 +24,7 @@ import numpy as np
 from ersa.config import Config
 from ersa.dampers.era import ERA, ERANormalisation
 from ersa.errors import ErsaError
-from ersa.models.system import build_model
+from ersa.flutter.aeromodel import build_model
 
 Z_NAMES = ("beta_alpha", "beta_tau_alpha_dot", "gamma", "tau_gamma_dot")
 

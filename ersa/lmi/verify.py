@@ -19,11 +19,11 @@ import numpy as np
 
 from ersa.config import Config
 from ersa.controllers import GainScheduled
+from ersa.flutter.aeromodel import build_model
 from ersa.flutter.statespace import critical_speed, operating_point
 from ersa.lmi.model import design_model, era_damper
 from ersa.lmi.synthesis import CommonLyapunov
 from ersa.models.damper import Damper
-from ersa.models.system import build_model
 from ersa.numerics import blend_gains, find_root
 
 

@@ -32,6 +32,7 @@ from ersa.config import (
     read_rfa_table,
     read_toml,
 )
+from ersa.errors import ErsaError
 from ersa.io import atomic_write_text, toml_dumps
 from ersa.rfa.approximation import RationalFunctionApproximation
 from ersa.rfa.constraints import FitConstraints, mass_ratio
@@ -95,8 +96,8 @@ def _key(data: FlutterDerivatives, lags: int, method: str, constraints: FitConst
 
 
 def fit_report(data: FlutterDerivatives, lags: int = 2, method: str = "minimum-state",
-               constraints: FitConstraints | None = None, use_cache: bool = True
-               ) -> FitReport:
+               constraints: FitConstraints | None = None, use_cache: bool = True,
+               quiet: bool = False) -> FitReport:
     """An RFA of ``data``, fitted once and then read from the cache; the fit's warnings go
     to stderr once per process.
 
@@ -111,6 +112,9 @@ def fit_report(data: FlutterDerivatives, lags: int = 2, method: str = "minimum-s
         The fit's options and mass bound (:func:`fit_constraints`); part of the cache key.
     use_cache : bool
         Read and write the memory and disk caches (:func:`cache_dir`).
+    quiet : bool
+        Keep the fit's warnings to the report (the candidates of :func:`ersa.aero_model`,
+        which are judged by their flutter check instead).
     """
     constraints = constraints or FitConstraints()
     key = _key(data, lags, method, constraints)
@@ -138,7 +142,7 @@ def fit_report(data: FlutterDerivatives, lags: int = 2, method: str = "minimum-s
                 atomic_write_text(path, toml_dumps(table))
             except OSError:  # a read-only cache only costs time
                 pass
-    for line in report.warnings:
+    for line in () if quiet else report.warnings:
         print(f"ersa: warning: RFA fit of {data.source or 'the derivatives'}: {line}",
               file=sys.stderr)
     _MEMORY[key] = report
@@ -216,7 +220,13 @@ def aero_fit(aero: AeroModel, section: Section | None = None, air: Air | None = 
 
 def aero_rfa(aero: AeroModel, section: Section | None = None, air: Air | None = None
              ) -> RationalFunctionApproximation:
-    """The time-domain RFA of an ``[aero]`` description, fitting it if needed.
+    """The time-domain RFA of an ``[aero]`` description.
+
+    Measured derivatives give the checked RFA of :func:`ersa.aero_model` once the
+    description has been resolved (:func:`ersa.flutter.aeromodel.with_aero_model`, which
+    every command and ``ersa.build_model`` do); an unresolved table is refused here, so
+    that no analysis can run on an unchecked fit. Theodorsen's plate is fitted (its
+    closed form is exact, see :func:`fit_constraints`).
 
     Parameters
     ----------
@@ -227,12 +237,21 @@ def aero_rfa(aero: AeroModel, section: Section | None = None, air: Air | None = 
     """
     if isinstance(aero, QuasiSteadyAero):
         return aero.rfa()  # exact, nothing to fit
+    if isinstance(aero, DerivativeAero):
+        if aero.fitted is None:
+            raise ErsaError(f"{aero.path}: aero: the derivatives have no checked RFA yet; "
+                            "resolve the description with ersa.aero_model / "
+                            "ersa.build_model (ersa.flutter.aeromodel.with_aero_model)")
+        return aero.fitted
     report = aero_fit(aero, section, air)
     return aero if report is None else report.rfa
 
 
 def config_rfa(config: Config) -> RationalFunctionApproximation:
-    """The RFA of a description, its mass bounded by the description's section.
+    """The RFA of a description: the checked one of :func:`ersa.aero_model` for
+    measured derivatives (the description resolved by
+    :func:`ersa.flutter.aeromodel.with_aero_model`), the exact one for quasi-steady
+    aerodynamics, the plate's fit, or the given RFA.
 
     Examples
     --------

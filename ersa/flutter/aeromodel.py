@@ -1,0 +1,513 @@
+"""One checked aerodynamic model per description: :func:`aero_model`.
+
+Every command and the Python API take the time-domain aerodynamics of a description from
+here. Measured (or sampled) derivatives are fitted by an RFA, and the fit is **accepted
+only when it reproduces p-k on the raw derivatives** (docs/derivatives.md, docs/theory.md
+§ "Acceptance of a fit"):
+
+* the bare deck with the fit is stable at every searched speed below p-k's first
+  instability (the sweep starts at 1 m/s, where the aerodynamic forces vanish);
+* its flutter and divergence speeds are within :data:`SPEED_TOLERANCE` (0.5 %) of p-k's,
+  its flutter frequency within :data:`FREQUENCY_TOLERANCE` (1 %);
+* for each damper of the description with a controller, the closed loop's critical speed
+  is within 0.5 % of p-k's with that damper too (skipped, and said so, where p-k cannot
+  follow the controller's own modes).
+
+The fit is chosen automatically: 1 to 4 lags (only the given number when ``[aero] lags``
+is set), each with a ladder of options — the table's interpolant sampled evenly in V* and
+densely around p-k's flutter k, that band weighted, the static limit A0 = Q(0) of the
+data (so divergence is p-k's by construction), the aerodynamic mass bounded by the
+section's; then a narrower, heavier band; then lag bounds around the flutter k — and the
+simplest candidate that passes is taken. The user's own ``weight_range`` and
+``lag_bounds`` are honoured and checked the same way.
+
+Why here, in the analysis layer: the check needs the p-k solver
+(:mod:`ersa.flutter.pk`), which builds the structural model of :mod:`ersa.models`; the
+models layer cannot import it. So the accepted RFA is assembled here and handed down in
+the description itself (:attr:`ersa.config.DerivativeAero.fitted`), which
+:func:`ersa.models.aerodata.config_rfa` then returns without fitting anything;
+:func:`build_model` is :func:`ersa.models.build_model` on the resolved description (the
+flat ``ersa.build_model``).
+
+The selection is cached in memory and on disk beside the fits (``$ERSA_CACHE_DIR``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ersa.config import Config, DerivativeAero, QuasiSteadyAero, TheodorsenAero
+from ersa.errors import ErsaError
+from ersa.flutter.pk import K_STATIC, aero_transfer, pk_critical_speed
+from ersa.flutter.statespace import FlutterResult, critical_speed
+from ersa.io import atomic_write_text
+from ersa.models.aerodata import cache_dir, fit_constraints, fit_report
+from ersa.models.system import BridgeModel
+from ersa.models.system import build_model as _build_model
+from ersa.rfa.approximation import MAX_LAGS, RationalFunctionApproximation
+from ersa.rfa.derivatives import ELEMENTS, FlutterDerivatives
+
+SPEED_TOLERANCE = 0.005
+"""Largest relative difference of the fit's flutter and divergence speeds from p-k's."""
+FREQUENCY_TOLERANCE = 0.01
+"""Largest relative difference of the fit's flutter frequency from p-k's."""
+V_RANGE = (1.0, 150.0)
+"""Speeds [m/s] of the acceptance check (p-k and the fit's state space)."""
+V_STEP = 0.5
+SELECTION_VERSION = "1"
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One set of fit options that :func:`aero_model` tries.
+
+    Attributes
+    ----------
+    lags : int
+    band : (float, float) or None
+        The weighted band of k as factors of each of p-k's flutter k, the bare deck's
+        and each controlled damper's (None: no weighting).
+    weight : float
+        The weight of the band's points.
+    lag_band : (float, float) or None
+        Lag bounds as factors of the lowest and highest flutter k (None: the fit's
+        default box).
+    """
+
+    lags: int
+    band: tuple[float, float] | None = (0.9, 1.11)
+    weight: float = 100.0
+    lag_band: tuple[float, float] | None = None
+
+    def describe(self) -> str:
+        parts = [f"{self.lags} lag{'s' if self.lags > 1 else ''}"]
+        if self.band:
+            parts.append(f"weight {self.weight:g} on {self.band[0]:g}-{self.band[1]:g} k_f")
+        if self.lag_band:
+            parts.append(f"lags in {self.lag_band[0]:g}-{self.lag_band[1]:g} k_f")
+        return ", ".join(parts)
+
+
+LADDER = ((0.9, 1.11), 100.0, None), ((0.9, 1.11), 1000.0, (0.2, 5.0))
+"""Per lag count, the options tried in order: (band, weight, lag band)."""
+
+
+@dataclass(frozen=True, eq=False)
+class AeroModelRecord:
+    """The time-domain aerodynamics of a description, with the record of its fit.
+
+    Attributes
+    ----------
+    rfa : RationalFunctionApproximation
+    kind : str
+        ``"fitted"`` (measured derivatives, checked), ``"theodorsen"`` (the exact plate,
+        fitted, not checked against p-k), ``"quasi-steady"`` (exact, no fit) or ``"rfa"``
+        (given).
+    accepted : bool
+        The fit passed every check (always true for the exact kinds).
+    user_accepted : bool
+        ``[aero] accept_fit = true`` on a fit that failed.
+    candidate : str
+        The options of the chosen fit (for a failed selection: of the closest one).
+    tried : tuple of str
+        Every candidate tried, with why it failed.
+    errors_at_flutter, max_errors : dict
+        Per element (``"hh"`` … ``"aa"``), |Q̂ − Q| / max|Q| at p-k's flutter k and the
+        largest over the data's points.
+    checks : dict
+        p-k's and the fit's speeds: ``pk`` and ``fit`` each with ``v_flutter``,
+        ``v_divergence``, ``frequency_hz``, ``v_crit``; ``closed_loop`` per damper.
+    message : str or None
+        The one line a command prints when the fit is not accepted.
+    """
+
+    rfa: RationalFunctionApproximation
+    kind: str
+    accepted: bool = True
+    user_accepted: bool = False
+    candidate: str = ""
+    tried: tuple[str, ...] = ()
+    errors_at_flutter: dict = field(default_factory=dict)
+    max_errors: dict = field(default_factory=dict)
+    checks: dict = field(default_factory=dict)
+    message: str | None = None
+    seconds: float = 0.0
+
+    @property
+    def lags(self) -> np.ndarray:
+        return self.rfa.lags
+
+    def summary(self) -> dict:
+        """The record as plain data (for ``--json``)."""
+        return {"kind": self.kind, "accepted": self.accepted,
+                "user_accepted": self.user_accepted, "lags": self.rfa.lags.tolist(),
+                "candidate": self.candidate, "tried": list(self.tried),
+                "errors_at_flutter": self.errors_at_flutter, "max_errors": self.max_errors,
+                "checks": self.checks, "message": self.message}
+
+
+_MEMORY: dict[str, AeroModelRecord] = {}
+
+
+def _summary(result: FlutterResult) -> dict:
+    return {"v_crit": result.v_crit, "kind": result.kind, "v_flutter": result.v_flutter,
+            "v_divergence": result.v_divergence,
+            "frequency_hz": result.frequency_hz if result.kind == "flutter" else None}
+
+
+def _differs(a: float | None, b: float | None, tol: float) -> bool:
+    if a is None or b is None:
+        return (a is None) != (b is None)
+    return abs(a - b) > tol * abs(b)
+
+
+def compare(fit: FlutterResult, pk: FlutterResult) -> str | None:
+    """Why a fit's state-space result fails to reproduce p-k's (None: it does)."""
+    def speed(v):
+        return "none" if v is None else f"{v:.2f} m/s"
+
+    if pk.v_crit is not None and fit.v_crit is not None and \
+            fit.v_crit < pk.v_crit * (1 - SPEED_TOLERANCE):
+        return (f"unstable from {fit.v_crit:.2f} m/s ({fit.kind}), below p-k's "
+                f"{pk.v_crit:.2f} m/s")
+    if _differs(fit.v_flutter, pk.v_flutter, SPEED_TOLERANCE):
+        return f"flutter at {speed(fit.v_flutter)} against p-k's {speed(pk.v_flutter)}"
+    if _differs(fit.v_divergence, pk.v_divergence, SPEED_TOLERANCE):
+        return f"divergence at {speed(fit.v_divergence)} against p-k's {speed(pk.v_divergence)}"
+    if pk.kind == "flutter" and fit.kind == "flutter" and \
+            _differs(fit.frequency_hz, pk.frequency_hz, FREQUENCY_TOLERANCE):
+        return (f"flutter frequency {fit.frequency_hz:.4f} Hz against p-k's "
+                f"{pk.frequency_hz:.4f} Hz")
+    return None
+
+
+def _dense_data(data: FlutterDerivatives, ks: list[float]) -> FlutterDerivatives:
+    """The table's interpolant at 31 points even in V* over the data, at the data's own
+    points, and at 15 more from 0.7 to 1.4 times each flutter k (within the data): dense
+    where the fit decides a critical speed."""
+    k = [math.pi / np.linspace(math.pi / data.k_max, math.pi / data.k_min, 31), data.k]
+    for k_f in ks:
+        near = np.geomspace(0.7 * k_f, 1.4 * k_f, 15)
+        k.append(near[(near > data.k_min) & (near < data.k_max)])
+    k = np.unique(np.concatenate(k))
+    return FlutterDerivatives.from_transfer_matrix(
+        k, data.interpolate(k), f"{data.source or 'derivatives'} (interpolated at "
+        f"{k.size} points)", extrapolation=data.extrapolation)
+
+
+def _fit(config: Config, candidate: Candidate, ks: list[float], q0: np.ndarray,
+         use_cache: bool):
+    """The candidate's fit: bands of ``candidate.band`` around every flutter k in ``ks``
+    weighted, A0 = Q(0), the section's mass bound (and the user's own options)."""
+    aero: DerivativeAero = config.aero
+    constraints = fit_constraints(aero, config.section, config.air)
+    data = _dense_data(aero.data, ks)
+    changes: dict = {}
+    if constraints.steady_state is None:
+        changes["steady_state"] = q0  # divergence depends on Q(0) alone: p-k's
+    if ks and constraints.weight_range is None and candidate.band:
+        inside = np.zeros(data.k.size, dtype=bool)
+        for k_f in ks:
+            inside |= (data.k >= candidate.band[0] * k_f) & (data.k <= candidate.band[1] * k_f)
+        changes["frequency_weights"] = np.where(inside, candidate.weight, 1.0)
+    if ks and constraints.lag_bounds is None and candidate.lag_band:
+        changes["lag_bounds"] = (candidate.lag_band[0] * min(ks),
+                                 candidate.lag_band[1] * max(ks))
+    constraints = dataclasses.replace(constraints, **changes)
+    return fit_report(data, candidate.lags, aero.method, constraints, use_cache, quiet=True)
+
+
+def element_errors(rfa: RationalFunctionApproximation, data: FlutterDerivatives,
+                   k: float | None) -> tuple[dict, dict]:
+    """Per element |Q̂ − Q| / max_k |Q| at k (the data's interpolant; {} without k) and
+    its largest value over the data's points."""
+    q = data.transfer_matrix()
+    scale = np.abs(q).max(axis=0)
+    scale[scale == 0] = 1.0
+    worst = (np.abs(rfa.evaluate(data.k) - q) / scale).max(axis=0)
+    at = {} if k is None else dict(zip(ELEMENTS, (np.abs(rfa.evaluate(k) - data.interpolate(
+        np.array([k]))[0]) / scale).ravel().tolist(), strict=True))
+    return at, dict(zip(ELEMENTS, worst.ravel().tolist(), strict=True))
+
+
+def _controlled(config: Config) -> list[str]:
+    return [name for name, damper in config.dampers.items()
+            if getattr(damper, "controller", None) is not None]
+
+
+def _closed_loop_pk(config: Config, v_range, v_step) -> dict:
+    """p-k on the raw derivatives for each damper with a controller, or why not."""
+    out = {}
+    for name in _controlled(config):
+        try:
+            pk = pk_critical_speed(config, config.damper(name), v_range=v_range,
+                                   v_step=v_step)
+        except ErsaError as exc:
+            out[name] = f"not checked: p-k fails ({exc})"
+            continue
+        if "untracked_unstable_from" in pk.details:
+            out[name] = ("not checked: p-k does not follow the controller's own modes (a "
+                         "root that is real in still air grows)")
+            continue
+        out[name] = pk
+    return out
+
+
+def _closed_loop(config: Config, fitted: Config, pks: dict, v_range, v_step) -> dict:
+    """Each controlled damper's p-k and fitted speeds, with ``problem`` (None: agree)."""
+    out = {}
+    for name, pk in pks.items():
+        if isinstance(pk, str):
+            out[name] = {"checked": False, "why": pk}
+            continue
+        fit = critical_speed(_build_model(fitted, config.damper(name)), v_range, v_step)
+        out[name] = {"checked": True, "pk": _summary(pk), "fit": _summary(fit),
+                     "problem": compare(fit, pk)}
+    return out
+
+
+def _key(config: Config, v_range, v_step) -> str:
+    aero: DerivativeAero = config.aero
+    digest = hashlib.sha256()
+    digest.update(np.ascontiguousarray(aero.data.reduced_frequency).tobytes())
+    digest.update(np.ascontiguousarray(aero.data.coefficients).tobytes())
+    s = config.section
+    digest.update(repr((aero.lags, aero.lags_given, aero.method, aero.fit.key(),
+                        aero.data.extrapolation, dataclasses.astuple(s), config.air.density,
+                        sorted((n, repr(d)) for n, d in config.dampers.items()),
+                        v_range, v_step, SELECTION_VERSION)).encode())
+    for module in ("aeromodel", "pk", "statespace"):
+        digest.update((Path(__file__).parent / f"{module}.py").read_bytes())
+    return digest.hexdigest()[:24]
+
+
+def aero_model(config: Config, *, v_range: tuple[float, float] = V_RANGE,
+               v_step: float = V_STEP, use_cache: bool = True) -> AeroModelRecord:
+    """The checked time-domain aerodynamics of a description (see the module's text).
+
+    Parameters
+    ----------
+    config : Config
+    v_range, v_step
+        Speeds [m/s] of the check of p-k against the fit.
+    use_cache : bool
+        Read and write the memory and disk caches.
+
+    Returns
+    -------
+    AeroModelRecord
+        For measured derivatives, ``accepted`` says whether a fit passed; the record
+        keeps the closest candidate otherwise (used only with ``[aero] accept_fit``).
+
+    Examples
+    --------
+    >>> import ersa
+    >>> record = ersa.aero_model(ersa.load_config(ersa.example_path()))
+    >>> record.kind, record.accepted, record.lags.tolist()
+    ('rfa', True, [0.2021, 0.584])
+    """
+    aero = config.aero
+    if isinstance(aero, DerivativeAero) and aero.fitted is not None:
+        aero = dataclasses.replace(aero, fitted=None)
+        config = dataclasses.replace(config, aero=aero)
+    if isinstance(aero, RationalFunctionApproximation):
+        return AeroModelRecord(aero, "rfa", candidate="given")
+    if isinstance(aero, QuasiSteadyAero):
+        return AeroModelRecord(aero.rfa(), "quasi-steady", candidate="exact (no lag)")
+    if isinstance(aero, TheodorsenAero):
+        from ersa.models.aerodata import aero_fit
+
+        report = aero_fit(aero, config.section, config.air, use_cache)
+        return AeroModelRecord(report.rfa, "theodorsen", candidate=f"{aero.lags} lags",
+                               max_errors={"max": report.max_rel_error})
+    if not isinstance(aero, DerivativeAero):
+        raise TypeError(f"unknown aerodynamic model {type(aero).__name__}")
+    key = _key(config, v_range, v_step)
+    if use_cache and key in _MEMORY:
+        return _MEMORY[key]
+    record = _load(config, key, v_range, v_step) if use_cache else None
+    if record is None:
+        record = _select(config, v_range, v_step, use_cache)
+        if use_cache:
+            _store(key, record)
+    _MEMORY[key] = record
+    return record
+
+
+def _select(config: Config, v_range, v_step, use_cache: bool,
+            only: Candidate | None = None) -> AeroModelRecord:
+    import time
+
+    start = time.perf_counter()
+    aero: DerivativeAero = config.aero
+    pk = pk_critical_speed(config, None, v_range=v_range, v_step=v_step)
+    k_f = pk.details.get("k_crit") if pk.kind == "flutter" else None
+    loops = _closed_loop_pk(config, v_range, v_step)
+    ks = [k_f] if k_f else []
+    ks += [r.details["k_crit"] for r in loops.values() if not isinstance(r, str)
+           and r.kind == "flutter" and r.details.get("k_crit")]
+    q0 = aero_transfer(aero).q(np.array([K_STATIC]))[0].real
+    counts = [aero.lags] if aero.lags_given else list(range(1, MAX_LAGS + 1))
+    ladder = [Candidate(n, *rung) for n in counts for rung in LADDER]
+    if only is not None:
+        ladder = [only]
+    tried: list[str] = []
+    best = None
+    for candidate in ladder:
+        try:
+            report = _fit(config, candidate, ks, q0, use_cache)
+        except ErsaError as exc:
+            tried.append(f"{candidate.describe()}: the fit fails ({exc})")
+            continue
+        fitted = dataclasses.replace(config, aero=report.rfa)
+        fit = critical_speed(_build_model(fitted, None), v_range, v_step)
+        problem = compare(fit, pk)
+        closed = {}
+        if problem is None:
+            closed = _closed_loop(config, fitted, loops, v_range, v_step)
+            bad = [f"{n}: {c['problem']}" for n, c in closed.items()
+                   if c.get("checked") and c["problem"]]
+            problem = "; ".join(f"closed loop {b}" for b in bad) or None
+        checks = {"pk": _summary(pk), "fit": _summary(fit), "closed_loop": closed}
+        if best is None or problem is None or _distance(fit, pk) < best[2]:
+            best = (candidate, report, _distance(fit, pk), checks, problem)
+        if problem is None:
+            break
+        tried.append(f"{candidate.describe()}: {problem}")
+    if best is None:
+        raise ErsaError(f"{aero.path}: aero: no RFA could be fitted: " + "; ".join(tried))
+    candidate, report, _, checks, problem = best
+    at, worst = element_errors(report.rfa, aero.data, k_f)
+    message = None
+    if problem is not None:
+        message = _refusal(aero, checks, tried)
+    return AeroModelRecord(report.rfa, "fitted", problem is None,
+                           problem is not None and aero.accept_fit, candidate.describe(),
+                           tuple(tried), at, worst, checks, message,
+                           time.perf_counter() - start)
+
+
+def _distance(fit: FlutterResult, pk: FlutterResult) -> float:
+    if fit.v_crit is None or pk.v_crit is None:
+        return math.inf if (fit.v_crit is None) != (pk.v_crit is None) else 0.0
+    return abs(fit.v_crit - pk.v_crit) / pk.v_crit
+
+
+def _refusal(aero: DerivativeAero, checks: dict, tried: list[str]) -> str:
+    def speed(v):
+        return "none" if v is None else f"{v:.2f} m/s"
+
+    pk, fit = checks["pk"], checks["fit"]
+    return (f"{aero.path}: aero: no RFA reproduces p-k on the raw derivatives (p-k "
+            f"{speed(pk['v_crit'])}, the closest fit {speed(fit['v_crit'])}; tried "
+            f"{len(tried)}: {'; '.join(tried)})")
+
+
+def _store(key: str, record: AeroModelRecord) -> None:
+    payload = record.summary() | {"rfa": {k: np.asarray(v).tolist() for k, v in
+                                          record.rfa.to_table().items() if k != "model"},
+                                  "seconds": record.seconds}
+    try:
+        atomic_write_text(cache_dir() / "aeromodel" / f"{key}.json", json.dumps(payload))
+    except OSError:  # a read-only cache only costs time
+        pass
+
+
+def _load(config: Config, key: str, v_range, v_step) -> AeroModelRecord | None:
+    path = cache_dir() / "aeromodel" / f"{key}.json"
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        table = data["rfa"]
+        rfa = RationalFunctionApproximation(
+            lags=np.array(table["R"], dtype=float), source=f"{config.aero.path} (fitted)",
+            **{name: np.array(table[name], dtype=float) for name in ("A0", "A1", "A2", "D",
+                                                                      "E")})
+        return AeroModelRecord(rfa, data["kind"], bool(data["accepted"]),
+                               bool(data["user_accepted"]), data["candidate"],
+                               tuple(data["tried"]), data["errors_at_flutter"],
+                               data["max_errors"], data["checks"], data["message"],
+                               float(data.get("seconds", 0.0)))
+    except Exception:  # a damaged cache entry is recomputed, never trusted
+        return None
+
+
+def with_aero_model(config: Config, job: str | None = None) -> Config:
+    """The description with its checked RFA in place (:attr:`DerivativeAero.fitted`), so
+    that :func:`ersa.models.build_model` and every analysis use it.
+
+    Parameters
+    ----------
+    config : Config
+    job : str, optional
+        Time-domain or design work (``"simulate"``, ``"design"`` …): a fit that failed
+        the checks is refused (:class:`~ersa.errors.ErsaError`, the one line of
+        :attr:`AeroModelRecord.message`) unless ``[aero] accept_fit = true``, which turns
+        the refusal into a warning on every run. ``None``: only the warning (frequency
+        domain: ``flutter`` prints both methods).
+    """
+    aero = config.aero
+    if not isinstance(aero, DerivativeAero) or aero.fitted is not None:
+        return config  # nothing to fit, or resolved (and said so) already
+    record = aero_model(config)
+    if not record.accepted:
+        if job is not None and not aero.accept_fit:
+            raise ErsaError(f"{record.message}; {job} refused: set [aero] accept_fit = true "
+                            "to use this fit anyway")
+        print(f"ersa: warning: {record.message}"
+              + ("; used because [aero] accept_fit = true" if aero.accept_fit else ""),
+              file=sys.stderr)
+    if aero.fitted is record.rfa:
+        return config
+    return dataclasses.replace(config, aero=dataclasses.replace(aero, fitted=record.rfa))
+
+
+def build_model(config: Config, damper=None, *, job: str | None = "the time-domain model",
+                **options) -> BridgeModel:
+    """:func:`ersa.models.build_model` on the description's checked aerodynamics
+    (:func:`with_aero_model`); the flat ``ersa.build_model``.
+
+    A fit that failed its checks is refused (``job``; None: a warning only) unless the
+    description accepts it. Keyword options are those of :func:`ersa.models.build_model`.
+
+    Examples
+    --------
+    >>> import ersa
+    >>> ersa.build_model(ersa.load_config(ersa.example_path()), "era").state_names[:2]
+    ('h', 'alpha')
+    """
+    if options.get("aerodynamics", True):
+        config = with_aero_model(config, job)
+    return _build_model(config, damper, **options)
+
+
+def fit_quality(config: Config) -> dict | None:
+    """How the description's RFA fits its own derivatives: ``error_at(k)`` (the largest
+    element error at k = ωb/U, against the closed form for Theodorsen's plate),
+    ``k_range`` of the data and ``max_rel_error`` over its points; None when nothing is
+    fitted (a given RFA, quasi-steady aerodynamics)."""
+    from ersa.rfa.fitting import fit_error_at
+
+    aero = config.aero
+    if isinstance(aero, DerivativeAero):
+        rfa, data, truth = aero_model(config).rfa, aero.data, None
+    elif isinstance(aero, TheodorsenAero):
+        from ersa.models.aerodata import aero_fit
+
+        report = aero_fit(aero, config.section, config.air)
+        rfa, data, truth = report.rfa, report.data, aero.transfer
+    else:
+        return None
+    worst = element_errors(rfa, data, None)[1]
+    return {"error_at": lambda k: fit_error_at(rfa, data, k, truth),
+            "k_range": [float(data.k[0]), float(data.k[-1])],
+            "max_rel_error": max(worst.values())}
