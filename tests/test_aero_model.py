@@ -60,6 +60,12 @@ density = {RHO}
 model = "derivatives"
 derivatives = "deck.csv"
 {extra}
+[aero.static]
+drag = 0.6
+lift = 0.07
+lift_slope = 4.4
+moment = 0.03
+moment_slope = 1.2
 """
     if damper:
         text += ('[dampers.rmd]\ntype = "rmd"\nmass = 340.0\nradius = 4.0\n'
@@ -136,22 +142,27 @@ def _json(capsys, argv) -> dict:
     return json.loads(capsys.readouterr().out)
 
 
-def test_flutter_both_methods_and_verify_agree_with_pk_on_the_deck(tmp_path, capsys):
+def test_flutter_both_methods_agree_with_pk_on_the_deck(tmp_path, capsys):
     path = write_deck(tmp_path)
     v_pk = deck_pk().v_crit
     for method in ("pk", "statespace"):
         out = _json(capsys, ["flutter", path, "--damper", "none", "--method", method,
                              "--v-range", "1", "150", "--json"])
         assert out["v_crit"] == pytest.approx(v_pk, rel=0.005), method
+    assert out["rfa_fit"]["record"]["accepted"] is True
+
+
+def test_verify_and_flutter_agree_on_the_controlled_deck(tmp_path, capsys):
+    """The issue's 'one RMD controller, verify 88.56 m/s and flutter 86.16': both now run
+    the one checked model, whose closed loop is within 0.5 % of p-k's."""
     from ersa.verification import verify_design
 
-    config = ersa.load_config(path)
-    report = verify_design(config, None)
-    text = json.dumps(report.summary() if hasattr(report, "summary") else report,
-                      default=str)
-    assert f"{v_pk:.1f}"[:3] in text  # the bare deck's speed is reported …
-    bare = critical_speed(ersa.build_model(config, None), (1.0, 150.0)).v_crit
-    assert bare == pytest.approx(v_pk, rel=0.005)  # … from the checked model
+    config = ersa.load_config(write_deck(tmp_path))
+    check = verify_design(config, "rmd", alpha0=[0.0349], duration=20.0)
+    assert check.v_crit_statespace == pytest.approx(check.v_crit_pk, rel=0.005)
+    out = _json(capsys, ["flutter", str(tmp_path / "deck.toml"), "--damper", "rmd",
+                         "--v-range", "1", "150", "--json"])
+    assert out["v_crit"] == pytest.approx(check.v_crit_statespace, rel=1e-6)
 
 
 @pytest.mark.parametrize("factor, grows", [(0.97, False), (1.03, True)])
@@ -164,14 +175,14 @@ def test_simulate_decays_below_and_grows_above_pk(tmp_path, capsys, factor, grow
 
 
 def test_a_bad_lag_bound_is_refused_unless_the_fit_is_accepted(tmp_path, capsys):
-    path = write_deck(tmp_path, "lags = 2\nlag_bounds = [0.0005, 0.001]")
+    path = write_deck(tmp_path, "lags = 2\nlag_bounds = [5.0, 10.0]")
     capsys.readouterr()
     assert main(["simulate", path, "--damper", "none", "--v", "30", "--duration", "5"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     line = [e for e in err if e.startswith("ersa: error:")]
     assert len(line) == 1 and "p-k" in line[0] and "tried" in line[0]
     assert "accept_fit" in line[0]
-    path = write_deck(tmp_path, "lags = 2\nlag_bounds = [0.0005, 0.001]\naccept_fit = true")
+    path = write_deck(tmp_path, "lags = 2\nlag_bounds = [5.0, 10.0]\naccept_fit = true")
     assert main(["simulate", path, "--damper", "none", "--v", "30", "--duration", "5"]) == 0
     assert "accept_fit = true" in capsys.readouterr().err
 

@@ -357,6 +357,10 @@ def _select(config: Config, v_range, v_step, use_cache: bool,
     q0 = aero_transfer(aero).q(np.array([K_STATIC]))[0].real
     counts = [aero.lags] if aero.lags_given else list(range(1, MAX_LAGS + 1))
     ladder = [Candidate(n, *rung) for n in counts for rung in LADDER]
+    # the user's own weights and lag bounds replace the ladder's
+    own = {"band": None} if aero.fit.weight_range is not None else {}
+    own |= {"lag_band": None} if aero.fit.lag_bounds is not None else {}
+    ladder = list(dict.fromkeys(dataclasses.replace(c, **own) for c in ladder))
     if only is not None:
         ladder = [only]
     tried: list[str] = []
