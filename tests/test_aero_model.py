@@ -91,10 +91,12 @@ def independent_flutter(table: FlutterDerivatives, guess: tuple[float, float]
         u, w = x
         d = {n: float(curve[n](2 * math.pi * u / (w * B))) for n in curve}  # V* = U/(fB)
         half = 0.5 * RHO * w**2
-        a = MASS * B * (-w**2 + 2j * ZETA * w_h * w + w_h**2) - half * B**3 * (d["H4"] + 1j * d["H1"])
+        a = MASS * B * (-w**2 + 2j * ZETA * w_h * w + w_h**2) \
+            - half * B**3 * (d["H4"] + 1j * d["H1"])
         b = -half * B**3 * (d["H3"] + 1j * d["H2"])
         c = -half * B**4 * (d["A4"] + 1j * d["A1"])
-        e = INERTIA * (-w**2 + 2j * ZETA * w_a * w + w_a**2) - half * B**4 * (d["A3"] + 1j * d["A2"])
+        e = INERTIA * (-w**2 + 2j * ZETA * w_a * w + w_a**2) \
+            - half * B**4 * (d["A3"] + 1j * d["A2"])
         det = (a * e - b * c) / (MASS * B * INERTIA * w_a**4)
         return [det.real, det.imag]
 

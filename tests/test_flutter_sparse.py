@@ -3,7 +3,7 @@
 The sparse tables (tests/sparse_tables.py) have 7 rows evenly spaced in V* = U/(fB) from 5
 to 35, from Theodorsen's plate and from a bluff-deck-like set whose A2* changes sign; each
 clean and with 3 % noise. p-k on the table, the state space on its 2-lag RFA fitted for
-flutter (``flutter_fit_aero``: the table's interpolant, weighted around p-k's flutter
+flutter (``ersa.aero_model``: the table's interpolant, weighted around p-k's flutter
 frequency, the aerodynamic mass bounded by the section's), and the dense answer (p-k on the
 closed form) must agree within 1 % (2 % with noise). A third set, whose A2* has its
 minimum between two samples, characterises what sampling misses.
@@ -26,7 +26,6 @@ from ersa.config import Air, Config, DerivativeAero, Section, TheodorsenAero
 from ersa.flutter import (
     critical_speed,
     derivative_check,
-    flutter_fit_aero,
     pk_critical_speed,
 )
 from ersa.flutter.modes import first_crossing
@@ -71,10 +70,10 @@ def test_pk_on_a_sparse_table_agrees_with_the_dense_answer(section, kind, noise)
 
 @pytest.mark.parametrize("section, kind, noise", CASES)
 def test_statespace_on_the_rfa_of_a_sparse_table_agrees(section, kind, noise):
-    """The RFA fitted for flutter (flutter_fit_aero: weighted around p-k's k_f)."""
-    aero, _ = flutter_fit_aero(config(section, DerivativeAero(table(kind, noise),
-                                                              "sparse.csv")), v_range=V_RANGE)
-    result = critical_speed(ersa.build_model(config(section, aero)), v_range=V_RANGE)
+    """The checked RFA of ersa.aero_model (weighted around p-k's k_f)."""
+    described = config(section, DerivativeAero(table(kind, noise), "sparse.csv"))
+    assert ersa.aero_model(described).accepted
+    result = critical_speed(ersa.build_model(described), v_range=V_RANGE)
     exact = dense(section, kind)
     assert result.kind == "flutter" and result.labels == exact.labels
     assert result.v_crit == pytest.approx(exact.v_crit, rel=0.02 if noise else 0.01)

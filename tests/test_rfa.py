@@ -209,10 +209,14 @@ def test_config_points_at_derivatives_and_theodorsen(example_data, write_config,
                             "derivatives": str(ersa.example_path("great_belt_derivatives.csv")),
                             "static": example_data["aero"]["static"]}
     config = ersa.load_config(write_config(example_data))
-    model = ersa.build_model(config, "era")
-    assert model.state_names[-2:] == ("ae1", "ae2")
-    assert len(list((tmp_path / "cache" / "rfa").glob("*.toml"))) == 1
-    rfa = aerodata.aero_rfa(config.aero)
+    model = ersa.build_model(config, "era")  # the checked model of ersa.aero_model
+    assert ersa.aero_model(config).accepted
+    assert model.state_names[-ersa.aero_model(config).rfa.n_lags:][0] == "ae1"
+    assert len(list((tmp_path / "cache" / "aeromodel").glob("*.json"))) == 1
+    # the fitting layer alone, with the description's options, recovers the sampled RFA
+    aero = config.aero
+    rfa = aerodata.fit_report(aero.data, aero.lags, aero.method,
+                              aerodata.fit_constraints(aero, config.section, config.air)).rfa
     np.testing.assert_allclose(rfa.lags, [0.2021, 0.5840], rtol=1e-6)
     example_data["aero"] = {"model": "theodorsen", "lags": 3}
     config = ersa.load_config(write_config(example_data, "plate.toml"))

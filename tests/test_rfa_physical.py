@@ -14,7 +14,7 @@ import ersa
 from ersa.cli import main
 from ersa.config import DerivativeAero
 from ersa.flutter import critical_speed, pk_critical_speed
-from ersa.models.aerodata import config_rfa, fit_constraints
+from ersa.models.aerodata import fit_constraints, fit_report
 from ersa.rfa import FitConstraints, FlutterDerivatives, fit_minimum_state, read_derivatives
 from ersa.rfa.constraints import mass_ratio
 from ersa.rfa.theodorsen import flat_plate_transfer
@@ -42,6 +42,14 @@ def total_mass_margin(config, rfa) -> float:
     return float(np.linalg.eigvalsh(root @ (M - added) @ root.T).min())
 
 
+def plain_fit(config):
+    """The fit with the description's own options: the fitting layer alone, without the
+    selection and check of ``ersa.aero_model``."""
+    aero = config.aero
+    return fit_report(aero.data, aero.lags, aero.method,
+                      fit_constraints(aero, config.section, config.air)).rfa
+
+
 def with_table(config, data, **options):
     return dataclasses.replace(config, aero=DerivativeAero(data, "table.csv", **options))
 
@@ -65,7 +73,7 @@ def test_mass_bound_keeps_the_mass_positive_definite_and_the_flutter_speed(examp
                                            None)).unstable_at_lowest_speed
     # with it: M − M_aero ⪰ margin · M
     config = with_table(example, sparse)
-    rfa = config_rfa(config)
+    rfa = plain_fit(config)
     margin = FitConstraints().mass_margin
     assert total_mass_margin(config, rfa) >= margin - 1e-6
     bounded = fit_minimum_state(sparse, 2, fit_constraints(config.aero, config.section,
@@ -82,7 +90,7 @@ def test_mass_bound_keeps_the_mass_positive_definite_and_the_flutter_speed(examp
     # weighting the table's interval around the flutter frequency brings it within 1 %
     lo, hi = sparse.k[sparse.k <= k_flutter][-1], sparse.k[sparse.k >= k_flutter][0]
     weighted = with_table(example, sparse, fit=FitConstraints(weight_range=(lo, hi)))
-    assert total_mass_margin(weighted, config_rfa(weighted)) >= margin - 1e-6
+    assert total_mass_margin(weighted, plain_fit(weighted)) >= margin - 1e-6
     result = critical_speed(ersa.build_model(weighted, None))
     assert result.v_crit == pytest.approx(dense.v_crit, rel=0.01)
 
@@ -158,7 +166,7 @@ def test_fit_options_from_a_description(example_data, write_config, tmp_path):
                             "mass_term": False, "static": static}
     config = ersa.load_config(write_config(example_data))
     assert config.aero.fit.no_mass_term
-    rfa = config_rfa(config)
+    rfa = plain_fit(config)
     assert np.all(rfa.A2 == 0.0)
     example_data["aero"].update(mass_term=True, weight_range=[0.2, 0.35], weight=5.0,
                                 mass_margin=0.3, lag_bounds=[0.01, 3.0])
@@ -166,7 +174,7 @@ def test_fit_options_from_a_description(example_data, write_config, tmp_path):
     fit = config.aero.fit
     assert (fit.weight_range, fit.weight, fit.mass_margin, fit.lag_bounds) == \
         ((0.2, 0.35), 5.0, 0.3, (0.01, 3.0))
-    rfa = config_rfa(config)
+    rfa = plain_fit(config)
     assert np.all(rfa.lags >= 0.01) and np.all(rfa.lags <= 3.0)
     assert total_mass_margin(config, rfa) >= 0.3 - 1e-6
     assert len(list((tmp_path / "cache" / "rfa").glob("*.toml"))) == 2  # two cache keys

@@ -3,10 +3,8 @@ modes, flutter told apart from static divergence."""
 
 from ersa.flutter.calibrate import CALIBRATABLE, calibrate
 from ersa.flutter.pk import (
-    FlutterFitSettings,
     aero_transfer,
     derivative_check,
-    flutter_fit_aero,
     pk_critical_speed,
     structural_matrices,
 )
@@ -20,7 +18,7 @@ from ersa.flutter.statespace import (
     track_modes,
 )
 
-__all__ = ["CALIBRATABLE", "FlutterFitSettings", "FlutterResult", "aero_transfer", "calibrate",
-           "coupled_states", "critical_speed", "derivative_check", "flutter_fit_aero",
+__all__ = ["CALIBRATABLE", "FlutterResult", "aero_transfer", "calibrate",
+           "coupled_states", "critical_speed", "derivative_check",
            "linearize", "operating_point", "pk_critical_speed", "state_matrices",
            "structural_matrices", "track_modes"]

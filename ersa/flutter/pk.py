@@ -464,8 +464,8 @@ def derivative_check(config: Config, damper, statespace: FlutterResult, *,
     Returns ``None`` unless ``config.aero`` holds derivatives; otherwise
     ``{"v_crit_pk": …, "kind_pk": …, "relative_difference": …, "warning": str or None}``
     with a warning when the two speeds differ by more than :data:`AGREEMENT`. ``pk``
-    passes a p-k result on the same derivatives and speeds already computed (e.g. by
-    :func:`flutter_fit_aero`), so that it is not solved twice.
+    passes a p-k result on the same derivatives and speeds already computed, so that it
+    is not solved twice.
     """
     if not isinstance(config.aero, DerivativeAero):
         return None
@@ -479,91 +479,3 @@ def derivative_check(config: Config, damper, statespace: FlutterResult, *,
     difference, warning = compare_with_pk(statespace.v_crit, pk.v_crit)
     return {"v_crit_pk": pk.v_crit, "kind_pk": pk.kind, "relative_difference": difference,
             "warning": warning, "pk_warnings": list(pk.warnings)}
-
-
-@dataclass(frozen=True)
-class FlutterFitSettings:
-    """How :func:`flutter_fit_aero` fits an RFA for the flutter speed (its defaults).
-
-    Attributes
-    ----------
-    points : int
-        Points, evenly spaced in V* over the data's range, at which the data's
-        interpolant is fitted (a 7-point table alone leaves the RFA free between its
-        points, where the flutter frequency usually lies).
-    band : (float, float)
-        The weighted range of reduced frequency, as factors of p-k's flutter k.
-    weight : float
-        The weight of the points in ``band`` (the others weigh 1).
-    """
-
-    points: int = 31
-    band: tuple[float, float] = (0.8, 1.25)
-    weight: float = 30.0
-
-
-def flutter_fit_aero(config: Config, damper=None, *, v_range: tuple[float, float] | None = None,
-                     v_step: float = 0.5, gamma: float | None = None,
-                     settings: FlutterFitSettings = FlutterFitSettings()
-                     ) -> tuple[DerivativeAero, FlutterResult | None]:
-    """Measured derivatives set up to be fitted for the flutter speed: p-k on the raw
-    derivatives first (cheap), then the RFA fitted to their interpolant with the range
-    around p-k's flutter frequency k_f weighted.
-
-    At a critical eigenvalue p = iω the state-space model reduces to the flutter
-    determinant with the RFA's Q(ik_f), so the state-space flutter speed depends on the
-    fit at k_f alone; a fit of a sparse table that changes sign in A2* misses it by 5–9 %
-    unweighted (docs/derivatives.md). The price is a larger error away from k_f (the
-    fit's warnings say so), which matters for time-domain runs far from flutter.
-
-    Parameters
-    ----------
-    config : Config
-        With ``[aero] model = "derivatives"``; any other aero is returned unchanged.
-    damper : optional
-        As for :func:`pk_critical_speed`.
-    v_range : (float, float), optional
-        Speeds [m/s] of the p-k search (default that of :func:`pk_critical_speed`).
-    v_step : float
-        Its speed step [m/s].
-    gamma : float, optional
-        The damper's arm angle, as for :func:`pk_critical_speed`.
-    settings : FlutterFitSettings
-
-    Returns
-    -------
-    aero : DerivativeAero
-        The densified data with ``weight_range`` = ``band`` · k_f (unchanged when the
-        description gives its own ``weight_range``, or p-k finds no flutter).
-    pk : FlutterResult or None
-        The p-k result on the raw derivatives (None when not computed).
-
-    Examples
-    --------
-    >>> import dataclasses, ersa
-    >>> from ersa.config import DerivativeAero
-    >>> from ersa.rfa.theodorsen import flat_plate_derivatives
-    >>> config = ersa.load_config(ersa.example_path())
-    >>> config = dataclasses.replace(config, aero=DerivativeAero(flat_plate_derivatives(),
-    ...                                                          "plate.csv"))
-    >>> aero, pk = flutter_fit_aero(config, v_range=(20.0, 60.0))
-    >>> aero.data.k.size, [round(k / pk.details["k_crit"], 2) for k in aero.fit.weight_range]
-    (31, [0.8, 1.25])
-    """
-    aero = config.aero
-    if not isinstance(aero, DerivativeAero) or aero.fit.weight_range is not None:
-        return aero, None
-    options = {} if v_range is None else {"v_range": v_range}
-    pk = pk_critical_speed(config, damper, v_step=v_step, gamma=gamma, **options)
-    if pk.kind != "flutter" or not pk.details.get("k_crit"):
-        return aero, pk
-    k_f = pk.details["k_crit"]
-    data = aero.data
-    k = math.pi / np.linspace(math.pi / data.k_max, math.pi / data.k_min, settings.points)
-    dense = FlutterDerivatives.from_transfer_matrix(
-        k, data.interpolate(k), f"{data.source or 'derivatives'} (interpolated at "
-        f"{settings.points} points)", extrapolation=data.extrapolation)
-    lo, hi = settings.band
-    fit = dataclasses.replace(aero.fit, weight_range=(lo * k_f, hi * k_f),
-                              weight=settings.weight)
-    return dataclasses.replace(aero, data=dense, fit=fit), pk
