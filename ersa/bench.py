@@ -272,6 +272,8 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
     say("(d) RFA fits with 2 lags, and a cold-cache flutter run on a 7-point table")
     _fit_benchmarks(config, read_derivatives(ersa.example_path("great_belt_derivatives.csv")),
                     results, repeats, subprocesses=not quick)
+    say("(d) the cold checked aerodynamic model (ersa.aero_model) of a 10-point table")
+    times.update(aero_model_times())
     say("(e) LMI synthesis")
     try:
         from ersa.lmi import design_gains
@@ -389,6 +391,7 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         "batch_speedup": ratios["batch_speedup"] >= 1.5,
         "critical_speed_under_0.2s": times["critical_speed"] < 0.2,
         "rfa_fit_under_3s": times["rfa_fit"] < 3.0,
+        "aero_model_cold_10_points_cpu_under_3s": times["aero_model_cold_10_points_cpu"] < 3.0,
         "cold_flutter_7_points_cpu_under_3s": None if times["flutter_cold_7_points_cpu"] is None
         else times["flutter_cold_7_points_cpu"] < 3.0,
         "lmi_under_2s": None if times["lmi_synthesis"] is None else
@@ -594,6 +597,41 @@ def seven_point_table() -> FlutterDerivatives:
     return flat_plate_derivatives(np.pi / np.arange(35.0, 4.0, -5.0))
 
 
+def ten_point_table() -> FlutterDerivatives:
+    """Issue 19's bluff table: Theodorsen's plate at 10 points V* = 2 … 20 with H1* × 0.9,
+    A1* × 0.8, A2* × (1 − V*/8) (positive above V* = 8) and 3 % seeded noise."""
+    from ersa.rfa.derivatives import SCANLAN_COLUMNS
+    from ersa.rfa.theodorsen import flat_plate_transfer
+
+    k = math.pi / np.linspace(2.0, 20.0, 10)
+    s = FlutterDerivatives.from_transfer_matrix(k, flat_plate_transfer(k)).to_scanlan()
+    v_star = 2 * math.pi / s["K"]
+    s["H1"], s["A1"], s["A2"] = 0.9 * s["H1"], 0.8 * s["A1"], s["A2"] * (1 - v_star / 8)
+    rng = np.random.default_rng(19)
+    return FlutterDerivatives.from_scanlan(s["K"], "ten-point bluff table", **{
+        n: s[n] * (1 + 0.03 * rng.uniform(-1, 1, k.size)) for n in SCANLAN_COLUMNS})
+
+
+def aero_model_times() -> dict[str, float]:
+    """Wall and CPU time [s] of a cold :func:`ersa.aero_model` (p-k on the raw table, the
+    candidate fits and their checks, no cache) on :func:`ten_point_table` for issue 19's
+    28 m deck (m 17 t/m, I 1.5e6 kg m²/m, f 0.18 / 0.42 Hz, ζ 0.5 %)."""
+    from ersa.config import Air, Section
+    from ersa.errors import ErsaError
+    from ersa.flutter.aeromodel import aero_model
+
+    section = Section(mass=17000.0, inertia=1.5e6, half_width=14.0, frequency_vertical=0.18,
+                      frequency_torsional=0.42, damping_ratio_vertical=0.005,
+                      damping_ratio_torsional=0.005)
+    config = Config(section, Air(1.25), DerivativeAero(ten_point_table(), "ten.csv"))
+    start, cpu = time.perf_counter(), time.process_time()
+    record = aero_model(config, use_cache=False)
+    if not record.accepted:
+        raise ErsaError(f"bench: the ten-point table's fit was not accepted: {record.message}")
+    return {"aero_model_cold_10_points": time.perf_counter() - start,
+            "aero_model_cold_10_points_cpu": time.process_time() - cpu}
+
+
 def _fit_benchmarks(config: Config, data: FlutterDerivatives, results: dict,
                     repeats: int, subprocesses: bool = True) -> None:
     """(d): the fit of the example's table and of a 7-point table (with the example's
@@ -685,6 +723,9 @@ def format_report(results: dict) -> str:
                   f" s, target < 3), warm {t['flutter_warm_7_points']:.2f} s (CPU "
                   f"{t['flutter_warm_7_points_cpu']:.2f} s), cold / warm CPU "
                   f"{r['flutter_cold_vs_warm_cpu']:.2f}x")]
+    lines.append(f"    cold ersa.aero_model, 10 points {t['aero_model_cold_10_points']:6.2f} s "
+                 f"(CPU {t['aero_model_cold_10_points_cpu']:.2f} s, target < 3; fit and "
+                 "checks against p-k)")
     lmi = t.get("lmi_synthesis")
     lines.append("(e) LMI synthesis           " + ("not available" if lmi is None else
                                                   f"{lmi:8.2f} s  (target < 2)"))
