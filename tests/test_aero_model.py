@@ -206,3 +206,45 @@ def test_an_unresolved_table_is_never_fitted_silently():
 
     with pytest.raises(ersa.ErsaError, match="no checked RFA"):
         build_model(deck_config(deck_table()))
+
+
+def _span(tmp_path, aero: str) -> str:
+    """The multimode span of ersa/data with its [aero] replaced."""
+    import shutil
+
+    text = ersa.example_path("multimode_span.toml").read_text()
+    start, end = text.index('[aero]\nmodel = "rfa"'), text.index("[aero.static]")
+    shutil.copy(ersa.example_path("multimode_span_modes.csv"), tmp_path)
+    path = tmp_path / "span.toml"
+    path.write_text(text[:start] + aero + "\n\n" + text[end:])
+    return str(path)
+
+
+def test_a_quasi_steady_span_agrees_with_pk_in_every_linear_command(tmp_path):
+    """Quasi-steady aerodynamics are exact without lags: nothing is fitted, and the state
+    space, placement's bare deck and p-k agree."""
+    from ersa.placement import placement_study
+
+    config = ersa.load_config(_span(tmp_path, '[aero]\nmodel = "quasi-steady"'))
+    record = ersa.aero_model(config)
+    assert record.kind == "quasi-steady" and record.accepted and record.rfa.n_lags == 0
+    pk = pk_critical_speed(config, None, v_range=V_RANGE)
+    assert critical_speed(ersa.build_model(config), V_RANGE).v_crit == \
+        pytest.approx(pk.v_crit, rel=0.005)
+    study = placement_study(config, "rmd", [812.0], v_range=V_RANGE)
+    assert study.bare == pytest.approx(pk.v_crit, rel=0.005)
+
+
+@pytest.mark.slow
+def test_a_span_on_measured_derivatives_agrees_with_pk(tmp_path):
+    """The deck table on the multimode span (five modes, RMD and MEMD with controllers:
+    the closed loops are checked too; about a minute of CPU)."""
+    from ersa.placement import placement_study
+
+    deck_table().to_csv(tmp_path / "deck.csv", notation="scanlan")
+    config = ersa.load_config(_span(tmp_path, '[aero]\nmodel = "derivatives"\n'
+                                               'derivatives = "deck.csv"'))
+    assert ersa.aero_model(config).accepted
+    pk = pk_critical_speed(config, None, v_range=V_RANGE)
+    study = placement_study(config, "rmd", [812.0], v_range=V_RANGE)
+    assert study.bare == pytest.approx(pk.v_crit, rel=0.005)
