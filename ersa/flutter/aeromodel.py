@@ -155,6 +155,7 @@ class AeroModelRecord:
 
 
 _MEMORY: dict[str, AeroModelRecord] = {}
+_WARNED: set[str] = set()
 
 
 def _summary(result: FlutterResult) -> dict:
@@ -467,9 +468,11 @@ def with_aero_model(config: Config, job: str | None = None) -> Config:
         if job is not None and not aero.accept_fit:
             raise ErsaError(f"{record.message}; {job} refused: set [aero] accept_fit = true "
                             "to use this fit anyway")
-        print(f"ersa: warning: {record.message}"
-              + ("; used because [aero] accept_fit = true" if aero.accept_fit else ""),
-              file=sys.stderr)
+        line = f"ersa: warning: {record.message}" + (
+            "; used because [aero] accept_fit = true" if aero.accept_fit else "")
+        if line not in _WARNED:  # once per run, on every run
+            _WARNED.add(line)
+            print(line, file=sys.stderr)
     if aero.fitted is record.rfa:
         return config
     return dataclasses.replace(config, aero=dataclasses.replace(aero, fitted=record.rfa))
