@@ -109,7 +109,7 @@ def test_bench_quick_reports_every_figure(capsys):
     for key in ("ersa_compiled", "ersa_uncompiled", "numpy_rk4", "solve_ivp_rk45",
                 "sequential_100", "batched_100", "critical_speed", "rfa_fit", "design_lmi",
                 "robustness_500", "tune_design", "span_scenario", "span_field_markov",
-                "span_field_cholesky"):
+                "span_field_cholesky", "aero_model_cold_10_points"):
         assert math.isfinite(times[key])
     # every ratio is formed from the times reported beside it, in the same run
     for ratio, (slow, fast) in {"scenario_vs_solve_ivp": ("solve_ivp_rk45", "ersa_compiled"),

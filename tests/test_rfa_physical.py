@@ -252,7 +252,8 @@ def test_flutter_reports_the_fit_at_the_flutter_frequency(example_data, write_co
         result["v_crit"]
     assert fit["k_flutter"] == pytest.approx(k) and fit["inside_data"]
     assert 0 < fit["error_at_flutter"] < fit["max_rel_error"]
-    # the fit's warnings (of the RFA fitted for flutter, weighted around p-k's k_f), once
-    lines = [line for line in captured.err.splitlines() if "RFA fit of" in line]
-    assert lines and len(set(lines)) == len(lines)
-    assert "interpolated at 31 points" in lines[0] and "largest error" in captured.err
+    # the record of the one checked fit (ersa.aero_model): accepted, p-k's speed beside
+    record = fit["record"]
+    assert record["accepted"] and record["kind"] == "fitted"
+    assert result["v_crit"] == pytest.approx(record["checks"]["pk"]["v_crit"], rel=0.005)
+    assert "RFA fit of" not in captured.err  # the candidates' own warnings stay in the record
