@@ -10,8 +10,9 @@ only when it reproduces p-k on the raw derivatives** (docs/derivatives.md, docs/
 * its flutter and divergence speeds are within :data:`SPEED_TOLERANCE` (0.5 %) of p-k's,
   its flutter frequency within :data:`FREQUENCY_TOLERANCE` (1 %);
 * for each damper of the description with a controller, the closed loop's critical speed
-  is within 0.5 % of p-k's with that damper too (skipped, and said so, where p-k cannot
-  follow the controller's own modes).
+  is compared with p-k's with that damper (0.5 %): a candidate that passes every loop is
+  preferred; else the first that passes the bare deck is used with a warning on every run
+  (skipped, and said so, where p-k cannot follow the controller's own modes).
 
 The fit is chosen automatically: 1 to 4 lags (only the given number when ``[aero] lags``
 is set), each with a ladder of options — the table's interpolant sampled evenly in V* and
@@ -365,7 +366,8 @@ def _select(config: Config, v_range, v_step, use_cache: bool,
     if only is not None:
         ladder = [only]
     tried: list[str] = []
-    best = None
+    best = None  # the closest candidate
+    bare_only = None  # the first that passes the bare deck's checks, not every loop's
     for candidate in ladder:
         try:
             report = _fit(config, candidate, ks, q0, use_cache)
@@ -376,24 +378,36 @@ def _select(config: Config, v_range, v_step, use_cache: bool,
         fit = critical_speed(_build_model(fitted, None), v_range, v_step)
         problem = compare(fit, pk)
         closed = {}
+        loop_problem = None
         if problem is None:
             closed = _closed_loop(config, fitted, loops, v_range, v_step)
             bad = [f"{n}: {c['problem']}" for n, c in closed.items()
                    if c.get("checked") and c["problem"]]
-            problem = "; ".join(f"closed loop {b}" for b in bad) or None
+            loop_problem = "; ".join(f"closed loop {b}" for b in bad) or None
         checks = {"pk": _summary(pk), "fit": _summary(fit), "closed_loop": closed}
-        if best is None or problem is None or _distance(fit, pk) < best[2]:
-            best = (candidate, report, _distance(fit, pk), checks, problem)
-        if problem is None:
+        entry = (candidate, report, _distance(fit, pk), checks, problem, loop_problem)
+        if problem is None and loop_problem is None:
+            best = entry
             break
-        tried.append(f"{candidate.describe()}: {problem}")
+        if problem is None and bare_only is None:
+            bare_only = entry
+        if best is None or _distance(fit, pk) < best[2]:
+            best = entry
+        tried.append(f"{candidate.describe()}: {problem or loop_problem}")
     if best is None:
         raise ErsaError(f"{aero.path}: aero: no RFA could be fitted: " + "; ".join(tried))
-    candidate, report, _, checks, problem = best
+    if best[4] is not None or best[5] is not None:
+        best = bare_only or best
+    candidate, report, _, checks, problem, loop_problem = best
     at, worst = element_errors(report.rfa, aero.data, k_f)
     message = None
     if problem is not None:
         message = _refusal(aero, checks, tried)
+    elif loop_problem is not None:
+        # the bare deck passes: used, and every run warns of the closed loop
+        checks["closed_loop_warning"] = (
+            f"{aero.path}: aero: the checked RFA ({candidate.describe()}) reproduces p-k for "
+            f"the bare deck but not every closed loop: {loop_problem}")
     return AeroModelRecord(report.rfa, "fitted", problem is None,
                            problem is not None and aero.accept_fit, candidate.describe(),
                            tuple(tried), at, worst, checks, message,
@@ -464,6 +478,10 @@ def with_aero_model(config: Config, job: str | None = None) -> Config:
     if not isinstance(aero, DerivativeAero) or aero.fitted is not None:
         return config  # nothing to fit, or resolved (and said so) already
     record = aero_model(config)
+    loop = record.checks.get("closed_loop_warning")
+    if loop and f"ersa: warning: {loop}" not in _WARNED:
+        _WARNED.add(f"ersa: warning: {loop}")
+        print(f"ersa: warning: {loop}", file=sys.stderr)
     if not record.accepted:
         if job is not None and not aero.accept_fit:
             raise ErsaError(f"{record.message}; {job} refused: set [aero] accept_fit = true "
