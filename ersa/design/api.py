@@ -21,8 +21,8 @@ from ersa.design.model import LinearModel, design_models
 from ersa.design.requirements import V_RANGE, DesignSettings, Requirements, requirements
 from ersa.errors import ErsaError, InputError
 from ersa.flutter import critical_speed, pk_critical_speed
+from ersa.flutter.aeromodel import build_model
 from ersa.lmi.multimodel import SynthesisInfeasible
-from ersa.models.system import build_model
 
 
 @dataclass(frozen=True, eq=False)
