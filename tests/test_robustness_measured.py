@@ -125,9 +125,6 @@ def test_statespace_sensitivities_match_finite_differences_of_the_rfa_model():
         assert by_relative[j] == pytest.approx(fd, rel=0.01, abs=0.01), DERIVATIVES[j]
 
 
-@pytest.mark.xfail(strict=True, reason="the state space runs on config_rfa's fit, which is "
-                   "not yet checked against p-k: issue 19 item 2 (branch aeromodel) makes "
-                   "it agree; remove this mark when that is merged")
 def test_statespace_robustness_nominal_is_pk_on_the_bluff_table():
     result = robustness(CONFIG, None, RobustnessSettings(samples=4, v_range=V_RANGE))
     assert result.v_crit_nominal == pytest.approx(determinant_speed(TABLE), rel=0.005)
