@@ -6,7 +6,9 @@
 * :func:`pchip_coefficients`: the shape-preserving cubic (PCHIP) of scipy's
   ``PchipInterpolator``, in numpy (scipy.interpolate costs a command 0.3–0.5 s to import);
 * :func:`blend_gains`: the gain-scheduled blend of Eq. (12), on numbers, numpy arrays or
-  CasADi expressions.
+  CasADi expressions;
+* :func:`solve_convex`, :func:`solved` and :func:`status_text`: every cvxpy solve of ersa
+  (the LMIs, the RFA's mass bound), with one feasibility rule: only ``"optimal"`` counts.
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["RootResult", "blend_gains", "find_root", "pchip_coefficients"]
+__all__ = ["RootResult", "blend_gains", "find_root", "pchip_coefficients", "solve_convex",
+           "solved", "status_text"]
 
 
 @dataclass(frozen=True)
@@ -246,3 +249,74 @@ def _array(value: Any) -> Any:
     import numpy as np
 
     return np.asarray(value, dtype=float)
+
+
+SOLVED = "optimal"
+"""The one cvxpy status ersa accepts as a solution: ``optimal_inaccurate`` is not a
+certificate (an LMI "solved" inaccurately may be infeasible), so it counts as a failure."""
+
+
+def solve_convex(problem: Any, options: dict | None = None,
+                 fallback: dict | None = None) -> str:
+    """Solve a cvxpy ``problem`` with Clarabel and return its status, never a warning.
+
+    cvxpy warns ("Solution may be inaccurate ...") on an inaccurate solve; that status is
+    returned like any other and reported in ersa's words (:func:`status_text`) by the
+    caller, so the warning is silenced here and never reaches the user.
+
+    Parameters
+    ----------
+    problem : cvxpy.Problem
+    options : dict, optional
+        Clarabel settings.
+    fallback : dict, optional
+        Settings to try again with when the solve with ``options`` stops with an error
+        (an older Clarabel refuses a newer setting).
+
+    Returns
+    -------
+    str
+        cvxpy's status (``"optimal"``, ``"optimal_inaccurate"``, ``"infeasible"``, ...), or
+        ``"solver error: <first line>"`` when the solver stopped with an exception.
+    """
+    import warnings
+
+    import cvxpy as cp
+
+    if fallback is not None:
+        try:
+            status = solve_convex(problem, options)
+        except (ValueError, TypeError):  # a setting this Clarabel does not know
+            status = "solver error"
+        if not status.startswith("solver error"):
+            return status
+        options = fallback
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            problem.solve(solver=cp.CLARABEL, **(options or {}))
+    except cp.error.SolverError as exc:  # never a bare solver exception to the user
+        return f"solver error: {(str(exc) or 'failed').splitlines()[0]}"
+    return str(problem.status)
+
+
+def solved(status: str) -> bool:
+    """Whether a :func:`solve_convex` status is a solution (``"optimal"`` only)."""
+    return status == SOLVED
+
+
+def status_text(status: str) -> str:
+    """A :func:`solve_convex` status in ersa's words, for messages.
+
+    Examples
+    --------
+    >>> status_text("optimal_inaccurate")
+    'the solver stopped short of its accuracy (optimal_inaccurate), so nothing is certified'
+    >>> status_text("infeasible")
+    'infeasible'
+    """
+    if status.endswith("_inaccurate"):
+        return f"the solver stopped short of its accuracy ({status}), so nothing is certified"
+    if status.startswith("solver error"):
+        return f"the solver stopped without a certificate ({status})"
+    return status

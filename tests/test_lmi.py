@@ -166,11 +166,12 @@ def test_tuning_scores_designs_by_the_nonlinear_boundary(example):
 
 def test_largest_decay_rate_is_the_edge_of_feasibility(example):
     """The search on one parametrised LMI against fresh problems on each side of its edge."""
-    from ersa.lmi.synthesis import _feasible, _problem, _solve, largest_decay_rate
+    from ersa.lmi.synthesis import _problem, largest_decay_rate
+    from ersa.numerics import solve_convex, solved
 
     model = design_model(example, "era", 1.0, 35.0)  # the heave mode caps the decay rate
     best = largest_decay_rate(model, 2.0, tol=1e-3)
     assert 0.0 < best < 2.0
     for rate, feasible in ((best - 2e-3, True), (best + 2e-3, False)):
         problem, _, _ = _problem(model, LMISettings(decay_rate=rate), ("decay",))
-        assert _feasible(_solve(problem)) is feasible
+        assert solved(solve_convex(problem)) is feasible

@@ -51,10 +51,9 @@ import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
 from ersa.errors import ErsaError
-from ersa.numerics import find_root
+from ersa.numerics import find_root, solve_convex, solved, status_text
 
 _EPS = 1e-7      # strictness margin of the LMIs (scaled units)
-_FEASIBLE = ("optimal",)
 MAX_WEIGHT = 1e6  # (u_max / u_ref)² at most (Clarabel is inaccurate from about 1e8)
 # A little more static regularisation than Clarabel's default (1e-8): without it tight
 # input bounds stop with "insufficient progress" a step from the optimum. The faer linear
@@ -228,16 +227,8 @@ class _Problem:
 
     @staticmethod
     def solve(problem: cp.Problem) -> str:
-        try:
-            problem.solve(solver=cp.CLARABEL, **_CLARABEL)
-        except (cp.error.SolverError, ValueError, TypeError) as exc:
-            if "direct_solve_method" not in _CLARABEL:
-                return f"solver error: {str(exc).splitlines()[0]}"
-            try:  # a Clarabel build without faer (before 0.9) fails on the setting itself
-                problem.solve(solver=cp.CLARABEL, static_regularization_constant=1e-7)
-            except cp.error.SolverError as again:
-                return f"solver error: {str(again).splitlines()[0]}"
-        return problem.status
+        # a Clarabel build without faer (before 0.9) fails on the setting itself
+        return solve_convex(problem, _CLARABEL, fallback={"static_regularization_constant": 1e-7})
 
 
 def synthesize_multimodel(models: Sequence[Any], *, decay_rate: float = 0.0,
@@ -325,11 +316,11 @@ def _solve_group(lmi: _Problem, decay_rate: float, min_damping: float,
         found = []
         for kappa in _KAPPAS:
             lmi.kappa.value = kappa
-            if lmi.solve(lmi.full) in _FEASIBLE:
+            if solved(lmi.solve(lmi.full)):
                 found.append((float(lmi.mu.value), kappa))
         lmi.kappa.value = min(found)[1] if found else 1.0
     status = lmi.solve(lmi.full)
-    if status not in _FEASIBLE:
+    if not solved(status):
         _diagnose(lmi, decay_rate, min_damping, h2_max, status)
     mu = float(lmi.mu.value) * lmi.shrink
     limited = np.isfinite(u_max)
@@ -338,7 +329,7 @@ def _solve_group(lmi: _Problem, decay_rate: float, min_damping: float,
     if limited.any() and mu > 1.0 + 1e-6:
         def within(z: float) -> bool:
             lmi.set(decay_rate, z, h2_max)
-            return lmi.solve(lmi.full) in _FEASIBLE and float(lmi.mu.value) * lmi.shrink <= 1.0
+            return solved(lmi.solve(lmi.full)) and float(lmi.mu.value) * lmi.shrink <= 1.0
         best = _largest_feasible(within, 0.0, min_damping, 1e-3) \
             if min_damping > 0 and within(0.0) else None
         extra = "" if best is None else (f"; within the input bound the largest minimum "
@@ -380,7 +371,7 @@ def _h2_infeasible(lmi: _Problem, h2_max: float) -> None:
     least = []
     for kappa in _KAPPAS:
         lmi.kappa.value = kappa
-        if lmi.solve(lmi.h2_least) in _FEASIBLE:
+        if solved(lmi.solve(lmi.h2_least)):
             least.append(math.sqrt(max(float(lmi.h2t.value), 0.0)))
     raise SynthesisInfeasible("h2_max", h2_max, min(least) if least else None,
                               "the least certified H2 bound with this pole region and "
@@ -391,14 +382,14 @@ def _diagnose(lmi: _Problem, sigma: float, zeta: float, h2_max: float | None,
               status: str) -> None:
     """Raise :class:`SynthesisInfeasible` for the first requirement that fails."""
     lmi.set(sigma, zeta, h2_max)
-    pole_ok = lmi.solve(lmi.pole_only) in _FEASIBLE
+    pole_ok = solved(lmi.solve(lmi.pole_only))
     if pole_ok and h2_max is not None:
         _h2_infeasible(lmi, h2_max)
     if pole_ok and np.isfinite(lmi.u_max).any():
         # the pole region alone holds: the input bound fails. With unit weights the least
         # certified peak is found without the bound's own (possibly extreme) scale.
         lmi.weight.value = np.ones(len(lmi.u_max))
-        if lmi.solve(lmi.full) in _FEASIBLE:
+        if solved(lmi.solve(lmi.full)):
             least = float(np.max(np.sqrt(lmi.mu.value) * lmi.u_ref))
             finite = lmi.u_max[np.isfinite(lmi.u_max)]
             raise SynthesisInfeasible("max_input", float(np.max(finite)), least,
@@ -406,13 +397,13 @@ def _diagnose(lmi: _Problem, sigma: float, zeta: float, h2_max: float | None,
                                       "initial states")
     if pole_ok:
         raise SynthesisInfeasible("pole region", zeta, None,
-                                  f"the solver did not converge ({status}) although the "
+                                  f"{status_text(status)}, although the "
                                   "pole region alone is feasible: relax a requirement "
                                   "slightly")
 
     def pole(s: float, z: float) -> bool:
         lmi.set(s, z, h2_max)
-        return lmi.solve(lmi.pole_only) in _FEASIBLE
+        return solved(lmi.solve(lmi.pole_only))
     if zeta > 0 and pole(sigma, 0.0):
         best = _largest_feasible(lambda z: pole(sigma, z), 0.0, zeta, 1e-3)
         raise SynthesisInfeasible("min_damping", zeta, best,

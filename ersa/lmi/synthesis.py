@@ -33,7 +33,7 @@ from ersa.controllers import GainScheduled
 from ersa.errors import ErsaError, InputError
 from ersa.lmi.model import DesignModel, design_model
 from ersa.models.damper import Damper
-from ersa.numerics import find_root
+from ersa.numerics import find_root, solve_convex, solved, status_text
 
 MAX_DESIGN_SPEED = 1000.0
 """Largest design wind speed [m/s]: far above any wind, below overflow of the model."""
@@ -171,14 +171,6 @@ def _problem(model: DesignModel, settings: LMISettings, constraints: tuple[str, 
     return cp.Problem(objective, cons), Q, Y
 
 
-def _solve(problem: cp.Problem) -> str:
-    try:
-        problem.solve(solver=cp.CLARABEL)
-    except cp.error.SolverError as exc:  # never a bare solver exception to the user
-        return f"solver error: {str(exc).splitlines()[0]}"
-    return problem.status
-
-
 # The decay and torque LMIs are homogeneous in (Q, Y): shrinking Q always meets the torque
 # bound, so only the decay alone, or all three with the ball, can be infeasible.
 _SETS = (("decay",), ("decay", "torque", "ball"))
@@ -190,10 +182,6 @@ _ADVICE = {
 }
 _REMEDY = {("decay",): ("decay_rate",), ("decay", "torque", "ball"): ("radius", "u_max",
                                                                      "decay_rate")}
-
-
-def _feasible(status: str) -> bool:
-    return status in ("optimal", "optimal_inaccurate")
 
 
 def largest_decay_rate(model: DesignModel, upper: float, tol: float = 1e-3) -> float:
@@ -215,7 +203,7 @@ def largest_decay_rate(model: DesignModel, upper: float, tol: float = 1e-3) -> f
 
     def infeasible(rate: float) -> float:  # ±1: the search narrows onto the switch
         sigma.value = rate
-        return -1.0 if _feasible(_solve(problem)) else 1.0
+        return -1.0 if solved(solve_convex(problem)) else 1.0
 
     found = find_root(infeasible, 0.0, upper, f_lo=-1.0, xtol=tol)
     return found.hi if found.uncertain else found.lo
@@ -225,22 +213,20 @@ def synthesize_vertex(model: DesignModel, settings: LMISettings) -> VertexCertif
     """Gain and certificate at one vertex; raises :class:`LMIInfeasible` with a diagnosis."""
     start = time.perf_counter()
     problem, Q, Y = _problem(model, settings, _SETS[-1])
-    status = _solve(problem)
-    if not _feasible(status):
+    status = solve_convex(problem)
+    if not solved(status):
         for subset in _SETS:  # the smallest constraint set that already fails
             sub, _, _ = _problem(model, settings, subset)
-            sub_status = _solve(sub)
-            if not _feasible(sub_status):
+            sub_status = solve_convex(sub)
+            if not solved(sub_status):
                 advice = _ADVICE[subset]
                 if subset == ("decay",):
                     best = largest_decay_rate(model, settings.decay_rate)
                     advice += f" (at most about {best:.3g} is feasible here)"
-                if sub_status.startswith("solver error"):
-                    sub_status = "the solver stopped without a certificate"
                 raise LMIInfeasible(model.rho, " + ".join(subset) + " constraints", advice,
-                                    sub_status, _REMEDY[subset])
-        raise LMIInfeasible(model.rho, "all constraints together", _ADVICE[_SETS[-1]], status,
-                            _REMEDY[_SETS[-1]])
+                                    status_text(sub_status), _REMEDY[subset])
+        raise LMIInfeasible(model.rho, "all constraints together", _ADVICE[_SETS[-1]],
+                            status_text(status), _REMEDY[_SETS[-1]])
     Qv = np.asarray(Q.value, dtype=float)
     Qv = 0.5 * (Qv + Qv.T)
     K = (np.asarray(Y.value, dtype=float) @ np.linalg.inv(Qv)).ravel()
@@ -344,7 +330,7 @@ class CommonLyapunov:
             raise ValueError(f"expected {len(self.matrices)} matrices, got {len(matrices)}")
         for parameter, a in zip(self.matrices, matrices, strict=True):
             parameter.value = np.asarray(a, dtype=float)
-        if not _feasible(_solve(self.problem)):
+        if not solved(solve_convex(self.problem)):
             return None
         value = np.asarray(self.P.value, dtype=float)
         return 0.5 * (value + value.T)

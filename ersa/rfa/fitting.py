@@ -30,7 +30,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ersa.errors import InputError, SolverError
+from ersa.errors import InputError
+from ersa.numerics import solve_convex, solved
 from ersa.rfa.approximation import MAX_LAGS, RationalFunctionApproximation
 from ersa.rfa.constraints import FitConstraints
 from ersa.rfa.derivatives import ELEMENTS, FlutterDerivatives
@@ -360,10 +361,8 @@ def _bounded_cvxpy(G: np.ndarray, y: np.ndarray, cols: list[int], bound: np.ndar
     constraints = [gap[0, 0] == bound[0, 0] - hh, gap[1, 1] == bound[1, 1] - aa,
                    gap[0, 1] == bound[0, 1] - 0.5 * (ha + ah)]
     problem = cp.Problem(cp.Minimize(cp.sum_squares(G @ x - y)), constraints)
-    problem.solve(solver=cp.CLARABEL)
-    if problem.status not in ("optimal", "optimal_inaccurate"):
-        raise SolverError(f"RFA least-squares subproblem with the mass bound: "
-                           f"{problem.status}")
+    if not solved(solve_convex(problem)):  # inaccurate or failed: the exact boundary solution
+        return _bounded_projection(G, y, cols, bound)
     return np.asarray(x.value, dtype=float)
 
 
