@@ -1,5 +1,13 @@
 """Benchmarks of ersa against the baselines a user would otherwise write.
 
+Run from a source checkout, as ``ersa bench [--quick] [--all] [--json]`` or as a script
+that keeps the figures::
+
+    python benchmarks/bench.py [results.json]
+
+They live outside the package (speed targets are not part of ersa), so a non-editable
+install has no ``ersa bench``.
+
 Every figure is measured in the same run, so ratios are meaningful on a shared, noisy
 machine: each contender is timed several times and the best time kept.
 
@@ -320,13 +328,18 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
     from ersa.design.tune import TuneSettings, structure, tune_controller
 
     def tune() -> object:
-        models = design_models(config, "era", speeds=[48.0] if quick else [35.0, 42.0, 48.0])
+        # the same problem in --quick: a lone design speed of 48 m/s, tried there before,
+        # ends IPOPT at its iteration limit and succeeds or not by the restart's luck
+        models = design_models(config, "era", speeds=[35.0, 42.0, 48.0])
         return tune_controller(models, TuneSettings(min_damping=0.03, max_alpha_rms=0.02),
                                structure(config.dampers["era"], config.section))
     start = time.perf_counter()
     tuned = tune()
     times["tune_design"] = time.perf_counter() - start
+    # reported as found: a failed tuning is a finding of the run, not a benchmark error
     results["tune_success"] = bool(tuned.success)
+    results["tune_status"] = str(tuned.status)
+    results["tune_min_damping"] = float(min(tuned.min_damping))
     ratios["tune_vs_critical_speed"] = times["tune_design"] / times["critical_speed"]
     if all_studies:
         say("(j) ERA nonlinear stage (about 2-3 minutes)")
@@ -398,7 +411,7 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         "pk_under_0.09s": times["pk_in_process"] < 0.09,
         "design_lmi_under_2s": times["design_lmi"] < 2.0,
         "robustness_500_under_10s": times["robustness_500"] < 10.0,
-        "tune_under_30s": times["tune_design"] < 30.0,
+        "tune_under_30s": times["tune_design"] < 30.0 and results["tune_success"],
         "nonlinear_stage_under_3min": times["nonlinear_stage"] < 180.0 if all_studies
         else None,
         "actuated_within_2x": ratios["actuated_vs_ideal"] <= 2.0,
@@ -706,8 +719,10 @@ def format_report(results: dict) -> str:
         lines.append(f"(mc) 500 Monte Carlo samples {t['robustness_500']:8.2f} s  (target < 10; "
                      f"{r['robustness_vs_critical_speed']:.1f}x faster than 500 x (c))")
     lines.append(f"(i) tune design, ERA       {t['tune_design']:8.2f} s  (target < 30), "
-                 f"{r['tune_vs_critical_speed']:.0f}x a critical speed, success "
-                 f"{results['tune_success']}")
+                 f"{r['tune_vs_critical_speed']:.0f}x a critical speed, "
+                 + ("requirements met" if results["tune_success"] else "FAILED")
+                 + f" (IPOPT {results['tune_status']}, least damping ratio "
+                 f"{results['tune_min_damping']:.4f} for 0.03)")
     if "nonlinear_stage" in t:
         stage = results["nonlinear_stage"]
         lines.append(f"(j) ERA nonlinear stage    {t['nonlinear_stage']:8.1f} s  (target < 180), "
@@ -733,3 +748,21 @@ def format_report(results: dict) -> str:
                   f"numpy Cholesky {1e3 * t['span_field_cholesky']:.1f} ms: "
                   f"{r['field_vs_cholesky']:.1f}x"]
     return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python benchmarks/bench.py [results.json]``: the report, and the figures as JSON."""
+    import json
+    import sys
+
+    from ersa.io import atomic_write_text
+
+    argv = sys.argv[1:] if argv is None else argv
+    results = run_benchmarks(progress=lambda text: print(text, file=sys.stderr))
+    print(format_report(results))
+    if argv:
+        atomic_write_text(argv[0], json.dumps(results, indent=2))
+
+
+if __name__ == "__main__":
+    main()

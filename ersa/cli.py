@@ -849,16 +849,34 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def load_benchmarks() -> Any:
+    """The module ``benchmarks/bench.py`` of a source checkout: beside the package's source
+    (an editable install), else in the current folder. The benchmarks are not part of the
+    package, so a non-editable install has none (an :class:`ErsaError` says so)."""
+    import importlib.util
+
+    for root in (Path(__file__).resolve().parent.parent, Path.cwd()):
+        path = root / "benchmarks" / "bench.py"
+        if path.is_file():
+            spec = importlib.util.spec_from_file_location("ersa_benchmarks", path)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[spec.name] = module
+            spec.loader.exec_module(module)
+            return module
+    raise ErsaError("bench runs the benchmarks of a source checkout (benchmarks/bench.py), "
+                    "which an installed ersa does not include: run it in a clone of ersa, "
+                    "after pip install -e .")
+
+
 @command("bench")
 def _bench(args: argparse.Namespace) -> int:
-    from ersa.bench import format_report, run_benchmarks
-
-    results = run_benchmarks(quick=args.quick, progress=None if args.json else message,
-                             all_studies=args.all)
+    bench = load_benchmarks()
+    results = bench.run_benchmarks(quick=args.quick, progress=None if args.json else message,
+                                   all_studies=args.all)
     if args.json:
         emit_json(results)
     else:
-        print(format_report(results))
+        print(bench.format_report(results))
     return 0
 
 

@@ -10,11 +10,13 @@ import numpy as np
 import pytest
 
 import ersa
-from ersa.bench import numpy_era_rhs, numpy_rk4
-from ersa.cli import main
+from ersa.cli import load_benchmarks, main
 from ersa.sim import SimulationSettings, simulate, simulate_batch
 from ersa.sim import compiled as jit
 from ersa.wind import generate_wind
+
+BENCH = load_benchmarks()  # benchmarks/bench.py, outside the package
+numpy_era_rhs, numpy_rk4 = BENCH.numpy_era_rhs, BENCH.numpy_rk4
 
 
 @pytest.fixture(scope="module")
@@ -118,6 +120,7 @@ def test_benchmark_baseline_uses_the_same_equations(example):
     np.testing.assert_allclose(loop, run.states, rtol=1e-8, atol=1e-10)
 
 
+@pytest.mark.slow  # about 1-2 min: every benchmark, shortened
 def test_bench_quick_reports_every_figure(capsys):
     assert main(["bench", "--quick", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
@@ -137,6 +140,23 @@ def test_bench_quick_reports_every_figure(capsys):
                                 "field_vs_cholesky": ("span_field_cholesky",
                                                       "span_field_markov")}.items():
         assert ratios[ratio] == pytest.approx(times[slow] / times[fast], rel=1e-12)
-    assert data["tune_success"] is True
+    # the tuning's outcome is reported as found (its success is tests/test_tune.py's job)
+    assert isinstance(data["tune_success"], bool) and data["tune_status"]
+    (line,) = [t for t in BENCH.format_report(data).splitlines() if t.startswith("(i)")]
+    assert data["tune_status"] in line
+    assert ("requirements met" if data["tune_success"] else "FAILED") in line
     assert data["ratios"]["scenario_vs_numpy_rk4"] > 1
     assert data["agreement_max_abs_alpha"] < 1e-8
+
+
+def test_bench_without_a_source_checkout_says_how_to_run_it(tmp_path, monkeypatch, capsys):
+    # as from a non-editable install: no benchmarks/ beside the package nor in the folder
+    import ersa.cli as cli
+
+    monkeypatch.setattr(cli, "__file__", str(tmp_path / "site-packages" / "ersa" / "cli.py"))
+    monkeypatch.chdir(tmp_path)
+    assert main(["bench", "--quick"]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and len(err.splitlines()) == 1, err
+    assert err.startswith("ersa: error: bench runs the benchmarks of a source checkout")
+    assert "benchmarks/bench.py" in err and "pip install -e ." in err
