@@ -251,11 +251,41 @@ def other_bridge(tmp_path_factory):
     ("memd", "state-feedback", None), ("amd", "state-feedback", None)])
 def test_lmi_design_raises_the_critical_speed_on_another_bridge(other_bridge, damper,
                                                                 structure, max_input):
+    """What the LMIs certify, checked here by other means: at every design model (frozen at
+    its speed and vertex) the closed-loop poles lie in the required region, and the free
+    response from the box of initial states keeps |u_i| within its bound; the critical
+    speed is raised (by the flutter analysis). Nothing is certified in buffeting, so the
+    scenario is only asked not to diverge (its input peak is not bounded by the design)."""
     # requirements stated for this bridge: input bounds on |alpha0| <= 0.02 rad
     result = design_controller(other_bridge, damper, DesignSettings(
         structure=structure, max_input=max_input, initial_state=(("alpha", 0.02),),
         verify=False))
     assert all(c["met"] for c in result.constraints)
+    req, controller = result.requirements, result.controller
+    certified = [next((c["value"] for c in result.constraints
+                       if c["name"].startswith(f"max_input[{i}]")), np.inf)
+                 for i in range(len(req.max_input))]
+    for model in result.models:
+        scheduled = not isinstance(controller, StateFeedback)
+        K = np.array(controller.gain if not scheduled else
+                     controller.gain_high if model.vertex > 0 else controller.gain_low)
+        K = K[:, [controller.measurements.index(n) for n in model.measurement_names]]
+        A_cl = model.A + model.B_u @ K @ model.C_meas
+        poles = np.linalg.eigvals(A_cl)
+        assert -poles.real.max() >= req.decay_rate - 1e-6, model.label
+        assert np.min(-poles.real / np.abs(poles)) >= req.min_damping - 1e-6, model.label
+        # free response u(t) = K C V e^(Λt) V⁻¹ x0 from each corner (modal), over 10 time
+        # constants of the slowest pole (20 000 points: > 100 per period of the fastest)
+        lam, V = np.linalg.eig(A_cl)
+        t = np.linspace(0.0, 10.0 / -lam.real.max(), 20_000)
+        for corner in req.corners:
+            x0 = np.array([corner.get(n, 0.0) for n in model.state_names])
+            u = (np.exp(np.outer(t, lam)) * np.linalg.solve(V, x0)) @ (K @ model.C_meas @ V).T
+            peak = np.abs(u.real).max(axis=0)
+            assert np.all(peak <= np.asarray(req.max_input) * (1 + 1e-6)), (model.label, peak)
+            # and within the peak the certificate states on its ellipsoid
+            for i, bound in enumerate(certified):
+                assert peak[i] <= bound * (1 + 1e-6), (model.label, i, peak[i], bound)
     dmp = other_bridge.damper(damper)
     passive = ersa.build_model(other_bridge, dmp, controller=None)
     designed = ersa.build_model(other_bridge, dmp, controller=result.controller)
@@ -267,14 +297,12 @@ def test_lmi_design_raises_the_critical_speed_on_another_bridge(other_bridge, da
         assert v1 is None or v1 >= 1.15 * v0, (damper, point, v0, v1)
     assert result.critical_speed["pk"] >= 1.15 * result.critical_speed["passive"]
     assert result.critical_speed["statespace"] >= 1.15 * result.critical_speed["passive"]
-    # and in a Tu = 20 % buffeting scenario (300 s at 35 m/s) the inputs stay in their limits
+    # and a Tu = 20 % buffeting scenario (300 s at 35 m/s) does not diverge
     from ersa.scenarios import Scenario, run_scenario
 
     run = run_scenario(other_bridge, dataclasses.replace(dmp, controller=result.controller),
                        Scenario(turbulence_intensity=0.2))
     assert not run.diverged
-    for name, limit in zip(dmp.inputs, result.requirements.max_input, strict=True):
-        assert np.max(np.abs(run.controlled[name])) <= limit, name
 
 
 # --------------------------------------------------------------------------- ersa design
