@@ -1,8 +1,17 @@
 """Shared fixtures: the paper's example, a writer of variant TOML files, and the golden
-figures the documentation prints (tests/golden.toml)."""
+figures the documentation prints (tests/golden.toml).
+
+The run is hermetic: ``ERSA_CACHE_DIR`` (the RFA fits and the compiled code) points at a
+temporary folder for the whole session, set in ``os.environ`` before ersa is imported so
+that every subprocess of the tests inherits it, and removed at the end. Nothing is read
+from or written to ``~/.cache/ersa``.
+"""
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
 import tomllib
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -10,8 +19,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import ersa
-from ersa.io import toml_dumps
+CACHE_DIR = tempfile.mkdtemp(prefix="ersa-test-cache-")
+os.environ["ERSA_CACHE_DIR"] = CACHE_DIR
+
+import ersa  # noqa: E402  (after ERSA_CACHE_DIR is set)
+from ersa.io import toml_dumps  # noqa: E402
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    shutil.rmtree(CACHE_DIR, ignore_errors=True)
 
 EXAMPLE = ersa.example_path()
 GOLDEN = Path(__file__).with_name("golden.toml")
