@@ -22,6 +22,7 @@ import math
 import os
 import signal
 import sys
+import time
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -840,9 +841,11 @@ def _margins(args: argparse.Namespace) -> int:
 def _reproduce(args: argparse.Namespace) -> int:
     from ersa.reproduce import reproduce
 
-    results = reproduce(args.out, quick=args.quick, progress=message)
+    results = reproduce(args.out, quick=args.quick, progress=message,
+                        command_start=args.command_start)
     if args.json:
         emit_json({"out": str(args.out), "seconds": results["seconds"],
+                   "wall_seconds": results["wall_seconds"],
                    "report": str(Path(args.out) / "report.md")})
     else:
         print(f"report: {Path(args.out) / 'report.md'}")
@@ -1390,6 +1393,17 @@ def _quiet_stdout() -> None:
         pass
 
 
+def _process_seconds() -> float:
+    """Wall time since this process started [s], from Linux's /proc (10 ms ticks); 0 where
+    that is unknown."""
+    try:
+        fields = Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+        return max(0.0, uptime - int(fields[19]) / os.sysconf("SC_CLK_TCK"))
+    except (OSError, ValueError, IndexError, AttributeError):
+        return 0.0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; returns the exit code (2 for bad input, 1 for internal errors,
     130/143 when interrupted by SIGINT/SIGTERM)."""
@@ -1398,6 +1412,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parse_args(parser, argv)
     except SystemExit as exc:  # argparse's usage errors (2) and --help (0)
         return exc.code if isinstance(exc.code, int) else 2
+    # a command in a process of its own (argv from the command line) starts with its process
+    args.command_start = time.perf_counter() - (_process_seconds() if argv is None else 0.0)
     previous = {}
     clear_interrupt()
     if threading_main():

@@ -96,7 +96,13 @@ class Reproduction:
     devices : dict
         Preliminary designs by "damper, source of J".
     seconds : float
-        Wall time of the computation [s].
+        Wall time of the stages [s].
+    startup_seconds : float, optional
+        Wall time from the start of the command to the first stage [s] (Python, the
+        imports), when the command's start is known (``started``).
+    wall_seconds : float, optional
+        Wall time from the start of the command until the report is written [s]: the
+        start-up, the stages and the figures.
     """
 
     config: ersa.Config
@@ -115,6 +121,8 @@ class Reproduction:
     scenario: ScenarioResult
     devices: dict[str, DeviceDesign]
     seconds: float
+    startup_seconds: float | None = None
+    wall_seconds: float | None = None
 
     @property
     def alpha0(self) -> list[float]:
@@ -130,15 +138,18 @@ class Reproduction:
                 "table1": {k: v.summary() for k, v in self.table1.items()},
                 "table2": self.comparison,
                 "design": {k: v.summary() for k, v in self.devices.items()},
-                "seconds": self.seconds}
+                "seconds": self.seconds, "startup_seconds": self.startup_seconds,
+                "wall_seconds": self.wall_seconds}
 
 
-def compute_reproduction(quick: bool = False, progress: Callable[[str], None] | None = None
-                         ) -> Reproduction:
-    """Run every stage on the paper's example; nothing is written."""
+def compute_reproduction(quick: bool = False, progress: Callable[[str], None] | None = None,
+                         command_start: float | None = None) -> Reproduction:
+    """Run every stage on the paper's example; nothing is written. ``command_start``: the
+    ``time.perf_counter()`` at which the command started, to report its start-up."""
     say = progress or (lambda _text: None)
     config = ersa.load_config(ersa.example_path())
     started = time.perf_counter()
+    startup = None if command_start is None else started - command_start
 
     def stage(i: int) -> None:
         say(f"[{i + 1}/{len(STAGES)}] {STAGES[i]} ({time.perf_counter() - started:.1f} s)")
@@ -182,7 +193,7 @@ def compute_reproduction(quick: bool = False, progress: Callable[[str], None] | 
                 duration=300.0 if not quick else duration)
     return Reproduction(config, quick, data, fit, v_refit, speeds, pk, design, checks, table1,
                         comparison, tus, duration, scenario, devices,
-                        time.perf_counter() - started)
+                        time.perf_counter() - started, startup)
 
 
 SPAN = 1624.0
@@ -284,12 +295,21 @@ def render_report(r: Reproduction) -> str:
             _row(f"{n} peak power, ersa's J10 [MW]", o.peak_power / 1e6, ref["peak_MW"],
                  "{:.3f}"),
             _row(f"{n} motors per actuator, ersa's J11", o.motors, ref["motors"], "{:.0f}")]
-    sections += ["", f"Run time: {r.seconds:.1f} s."]
+    if r.wall_seconds is None:
+        sections += ["", f"Run time: {r.seconds:.1f} s for the stages (the start-up of a "
+                     "new process and the figures not counted)."]
+    else:
+        startup = "" if r.startup_seconds is None else \
+            f"{r.startup_seconds:.1f} s of start-up (Python, the imports), "
+        sections += ["", f"Run time: {r.wall_seconds:.1f} s from the start of the command "
+                     f"to this report: {startup}{r.seconds:.1f} s for the stages, the rest "
+                     "for the figures."]
     return "\n".join(sections) + "\n"
 
 
 def reproduce(out_dir: str | Path = "ersa-out", quick: bool = False,
-              progress: Callable[[str], None] | None = None) -> dict:
+              progress: Callable[[str], None] | None = None,
+              command_start: float | None = None) -> dict:
     """Run every stage and write the report; returns the results written to JSON.
 
     Parameters
@@ -300,16 +320,22 @@ def reproduce(out_dir: str | Path = "ersa-out", quick: bool = False,
         Shortened scenarios and sweeps, for a smoke run.
     progress : callable, optional
         Called with one line per stage.
+    command_start : float, optional
+        ``time.perf_counter()`` at the start of the command (of its process, for
+        ``ersa reproduce``): the report's run time then counts from it, start-up included.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda _text: None)
-    r = compute_reproduction(quick, progress)
+    r = compute_reproduction(quick, progress, command_start)
     render_figures(r, out)
+    if command_start is not None:
+        r = dataclasses.replace(r, wall_seconds=time.perf_counter() - command_start)
     results = r.summary()
     atomic_write_text(out / "results.json", json_dumps(results, indent=1))
     atomic_write_text(out / "report.md", render_report(r))
-    say(f"wrote {out / 'report.md'} ({r.seconds:.1f} s)")
+    say(f"wrote {out / 'report.md'} ({r.seconds:.1f} s for the stages"
+        + ("" if r.wall_seconds is None else f", {r.wall_seconds:.1f} s in all") + ")")
     return results
 
 

@@ -63,3 +63,39 @@ def test_modules_import_nothing_heavy(name):
                            f"{HEAVY!r} if m in sys.modules))"], capture_output=True, text=True,
                           timeout=120)
     assert done.stdout.strip() == "[]", done.stdout + done.stderr
+
+
+def test_a_command_counts_its_time_from_the_process_start():
+    """The age a command reports against the parent's clock around the whole process:
+    never less than the time spent before the import, never more than the whole run."""
+    import time
+
+    script = ("import time; time.sleep(0.5)\n"
+              "from ersa.cli import _process_seconds\nprint(_process_seconds())")
+    start = time.perf_counter()
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120, check=True)
+    total = time.perf_counter() - start
+    age = float(done.stdout)
+    assert 0.5 <= age <= total + 0.02  # /proc's ticks are 10 ms
+
+
+@pytest.mark.slow  # a quick reproduction in a new process, 15-30 s
+def test_reproduce_reports_its_run_time_with_the_start_up(tmp_path):
+    import time
+
+    env = dict(os.environ, ERSA_CACHE_DIR=str(tmp_path / "cache"))
+    start = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "ersa.cli", "reproduce", "--quick", "--out",
+                           str(tmp_path / "out"), "--json"], env=env, capture_output=True,
+                          text=True, timeout=600)
+    total = time.perf_counter() - start
+    assert done.returncode == 0, done.stderr
+    data = json.loads(done.stdout)
+    # all but the exit (the report is written a moment before the process ends; on a
+    # loaded machine the interpreter's shutdown takes seconds)
+    assert total - max(2.0, 0.2 * total) <= data["wall_seconds"] <= total
+    assert data["seconds"] < data["wall_seconds"]
+    line = (tmp_path / "out" / "report.md").read_text().splitlines()[-1]
+    assert line.startswith(f"Run time: {data['wall_seconds']:.1f} s from the start of the "
+                           "command") and "start-up" in line, line
