@@ -175,3 +175,52 @@ def test_largest_decay_rate_is_the_edge_of_feasibility(example):
     for rate, feasible in ((best - 2e-3, True), (best + 2e-3, False)):
         problem, _, _ = _problem(model, LMISettings(decay_rate=rate), ("decay",))
         assert solved(solve_convex(problem)) is feasible
+
+
+class _InaccurateProblem:
+    """A cvxpy-like problem whose solve ends as newer cvxpy/Clarabel builds may: warning
+    "Solution may be inaccurate" with the status optimal_inaccurate."""
+
+    status = None
+
+    def solve(self, **options):
+        import warnings
+
+        warnings.warn("Solution may be inaccurate. Try another solver, adjusting the solver "
+                      "settings, or solve with verbose=True for more information.",
+                      UserWarning, stacklevel=2)
+        self.status = "optimal_inaccurate"
+
+
+def test_an_inaccurate_solve_is_no_solution_and_warns_nothing():
+    import warnings
+
+    from ersa.numerics import solve_convex, solved, status_text
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        status = solve_convex(_InaccurateProblem())
+    assert status == "optimal_inaccurate" and caught == []
+    assert not solved(status) and solved("optimal")
+    assert "stopped short of its accuracy" in status_text(status)
+
+
+def test_lmi_synthesis_refuses_an_inaccurate_certificate(example, monkeypatch):
+    import ersa.lmi.synthesis as synthesis
+
+    monkeypatch.setattr(synthesis, "solve_convex", lambda problem: "optimal_inaccurate")
+    with pytest.raises(synthesis.LMIInfeasible, match="stopped short of its accuracy"):
+        design_gains(example, "era")
+
+
+def test_multimodel_design_refuses_an_inaccurate_certificate(example, monkeypatch):
+    from ersa.design import DesignSettings, design_models, lmi_design, requirements
+    from ersa.lmi import multimodel
+
+    rmd = example.damper("rmd")
+    models = design_models(example, "rmd", speeds=[30.0])
+    req = requirements(DesignSettings(), rmd, example.section)
+    monkeypatch.setattr(multimodel._Problem, "solve",
+                        staticmethod(lambda problem: "optimal_inaccurate"))
+    with pytest.raises(multimodel.SynthesisInfeasible, match="stopped short of its accuracy"):
+        lmi_design(models, req, scheduled=False)

@@ -411,10 +411,12 @@ def _diagnose(lmi: _Problem, sigma: float, zeta: float, h2_max: float | None,
     if sigma > 0 and pole(0.0, 0.0):
         best = _largest_feasible(lambda s: pole(s, 0.0), 0.0, sigma, 1e-4)
         raise SynthesisInfeasible("decay_rate", sigma, best, "with no damping requirement")
+    solver = "" if status in ("infeasible", "infeasible_inaccurate") else \
+        f"; the solver: {status_text(status)}"
     raise SynthesisInfeasible("stability", 0.0, None,
                               "no gain on these measurements is certified stable at every "
                               "design model: lower the target or design speeds, or measure "
-                              "more signals")
+                              "more signals" + solver)
 
 
 def closed_loop_check(model: Any, K: np.ndarray) -> dict:
