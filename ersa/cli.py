@@ -22,6 +22,7 @@ import math
 import os
 import signal
 import sys
+import time
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -835,25 +836,45 @@ def _margins(args: argparse.Namespace) -> int:
 def _reproduce(args: argparse.Namespace) -> int:
     from ersa.reproduce import reproduce
 
-    results = reproduce(args.out, quick=args.quick, progress=message)
+    results = reproduce(args.out, quick=args.quick, progress=message,
+                        command_start=args.command_start)
     if args.json:
         emit_json({"out": str(args.out), "seconds": results["seconds"],
+                   "wall_seconds": results["wall_seconds"],
                    "report": str(Path(args.out) / "report.md")})
     else:
         print(f"report: {Path(args.out) / 'report.md'}")
     return 0
 
 
+def load_benchmarks() -> Any:
+    """The module ``benchmarks/bench.py`` of a source checkout: beside the package's source
+    (an editable install), else in the current folder. The benchmarks are not part of the
+    package, so a non-editable install has none (an :class:`ErsaError` says so)."""
+    import importlib.util
+
+    for root in (Path(__file__).resolve().parent.parent, Path.cwd()):
+        path = root / "benchmarks" / "bench.py"
+        if path.is_file():
+            spec = importlib.util.spec_from_file_location("ersa_benchmarks", path)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[spec.name] = module
+            spec.loader.exec_module(module)
+            return module
+    raise ErsaError("bench runs the benchmarks of a source checkout (benchmarks/bench.py), "
+                    "which an installed ersa does not include: run it in a clone of ersa, "
+                    "after pip install -e .")
+
+
 @command("bench")
 def _bench(args: argparse.Namespace) -> int:
-    from ersa.bench import format_report, run_benchmarks
-
-    results = run_benchmarks(quick=args.quick, progress=None if args.json else message,
-                             all_studies=args.all)
+    bench = load_benchmarks()
+    results = bench.run_benchmarks(quick=args.quick, progress=None if args.json else message,
+                                   all_studies=args.all)
     if args.json:
         emit_json(results)
     else:
-        print(format_report(results))
+        print(bench.format_report(results))
     return 0
 
 
@@ -1367,6 +1388,17 @@ def _quiet_stdout() -> None:
         pass
 
 
+def _process_seconds() -> float:
+    """Wall time since this process started [s], from Linux's /proc (10 ms ticks); 0 where
+    that is unknown."""
+    try:
+        fields = Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+        return max(0.0, uptime - int(fields[19]) / os.sysconf("SC_CLK_TCK"))
+    except (OSError, ValueError, IndexError, AttributeError):
+        return 0.0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; returns the exit code (2 for bad input, 1 for internal errors,
     130/143 when interrupted by SIGINT/SIGTERM)."""
@@ -1375,6 +1407,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parse_args(parser, argv)
     except SystemExit as exc:  # argparse's usage errors (2) and --help (0)
         return exc.code if isinstance(exc.code, int) else 2
+    # a command in a process of its own (argv from the command line) starts with its process
+    args.command_start = time.perf_counter() - (_process_seconds() if argv is None else 0.0)
     previous = {}
     clear_interrupt()
     if threading_main():
