@@ -45,7 +45,15 @@ from ersa.controllers import (
     StateFeedback,
 )
 from ersa.dampers import ERA, MEMD, RMD, Damper
-from ersa.errors import ConfigError, ErsaError, InputError, SimulationError, SolverError
+from ersa.errors import (
+    ConfigError,
+    ErsaError,
+    InputError,
+    LMIInfeasible,
+    SimulationError,
+    SolverError,
+    SynthesisInfeasible,
+)
 from ersa.models import BridgeModel, Coordinates, build_model, euler_lagrange
 from ersa.paper import PAPER_GAINS
 from ersa.rfa.approximation import RationalFunctionApproximation
@@ -67,8 +75,8 @@ _LAZY = {
     **dict.fromkeys(("run_scenario", "compare_dampers", "Scenario"), "ersa.scenarios"),
     **dict.fromkeys(("flutter_boundary", "BoundarySettings"), "ersa.boundary"),
     **dict.fromkeys(("robustness", "RobustnessSettings"), "ersa.robustness"),
-    **dict.fromkeys(("design_gains", "verify_gains", "design_model", "LMISettings",
-                     "LMIInfeasible"), "ersa.lmi"),
+    **dict.fromkeys(("design_gains", "LMISettings", "design_model"), "ersa.lmi"),
+    **dict.fromkeys(("verify_gains", "design_models", "LinearModel"), "ersa.design"),
     "tune_gains": "ersa.lmi.tune",
     "design_controller": "ersa.design",
     "design_and_verify": "ersa.workflows",
@@ -95,9 +103,10 @@ def __dir__() -> list[str]:
 
 __all__ = [
     "GRAVITY", "Air", "BridgeModel", "Config", "ConfigError", "Coordinates", "Damper", "ERA",
-    "ErsaError", "GainScheduled", "InputError", "MEMD", "PAPER_GAINS", "ProportionalDerivative",
+    "ErsaError", "GainScheduled", "InputError", "LMIInfeasible", "MEMD", "PAPER_GAINS",
+    "ProportionalDerivative",
     "RMD", "RateFeedback", "RationalFunctionApproximation", "ScheduledStateFeedback", "Section",
-    "SimulationError", "SolverError", "StateFeedback",
+    "SimulationError", "SolverError", "StateFeedback", "SynthesisInfeasible",
     "SimulationResult", "SimulationSettings", "StaticCoefficients", "build_model",
     "controller_types", "damper_types", "euler_lagrange", "example_path", "load_config",
     "load_controller", "param", "parse_config", "register_controller", "register_damper",

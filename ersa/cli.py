@@ -455,8 +455,9 @@ def _compare(args: argparse.Namespace) -> int:
 @command("design-lmi")
 def _design_lmi(args: argparse.Namespace) -> int:
     import ersa
+    from ersa.design.era import verify_gains
     from ersa.io import atomic_write_text, toml_dumps
-    from ersa.lmi import PRESETS, LMISettings, design_gains, verify_gains
+    from ersa.lmi import PRESETS, LMISettings, design_gains
 
     config = ersa.load_config(args.config)
     if args.preset:
@@ -570,9 +571,11 @@ def _design(args: argparse.Namespace) -> int:
         flag = met + (", active" if c["active"] else "")
         print(f"  {c['name']:<26} {c['model']:<26} {c['value']:12.5g}  bound "
               f"{c['bound']:.5g}  ({flag})")
-    show = {k: ("-" if x is None else f"{x:.2f}") for k, x in v.items()}
+    show = {k: ("-" if x is None else f"{x:.2f}") for k, x in v.items()
+            if not isinstance(x, str)}
     print(f"linear critical speed: {show['statespace']} m/s (state space), {show['pk']} m/s "
-          f"(p-k); uncontrolled {show['passive']} m/s, target {show['target']} m/s")
+          f"(p-k); uncontrolled {show['passive']} m/s, target {show['target']} m/s "
+          f"({v['target_bound']})")
     for row in (result.robust or {}).get("perturbations", []):
         shown = {k: "-" if row[k] is None else f"{row[k]:.2f}"
                  for k in ("v_crit_design", "v_crit_current")}
@@ -595,12 +598,14 @@ def _design_parser(sub) -> None:
     _damper_options(des, controller=False)
     des.add_argument("--method", choices=METHODS, default=d.method)
     des.add_argument("--structure", choices=STRUCTURES, default=d.structure,
-                     help="one gain, or the damper's own (ERA: a gain per vertex of rho)")
+                     help="one gain, or the damper's own (ERA: a gain per vertex of rho); "
+                          "auto (default): the damper's own if it schedules, else one gain")
     des.add_argument("--measurements", nargs="+", metavar="NAME",
                      help="measured coordinates and rates (default: all that feed back)")
     des.add_argument("--target-speed", type=float, default=d.target_speed,
-                     help=f"highest design speed [m/s] (default {d.target_factor:g} x the "
-                          "uncontrolled critical speed)")
+                     help=f"highest design speed [m/s] (default: the lower of "
+                          f"{d.target_factor:g} x the uncontrolled critical speed and 0.95 x "
+                          "its static divergence speed, unless the damper can raise it)")
     des.add_argument("--design-speeds", type=float, nargs="+", metavar="V",
                      help="design wind speeds [m/s] (default "
                           f"{', '.join(f'{f:g}' for f in d.speed_fractions)} x the target)")

@@ -10,6 +10,10 @@ option to a parameter (:attr:`InputError.parameter`).
     ``InputError``   an argument of an analysis is out of its range
         ``SimulationError``  a simulation's inputs cannot be run (dt, duration, wind)
     ``SolverError``  a numerical method failed on good input (an internal error)
+    ``SynthesisInfeasible``  a design cannot meet a requirement: ``proven`` says whether a
+                     certificate shows it impossible ("infeasible") or the method only
+                     found no certificate that it can be met
+        ``LMIInfeasible``  the ERA preset's vertex LMIs (:func:`ersa.lmi.design_gains`)
 
 :attr:`ErsaError.exit_code` is the command line's exit code: 2 for a problem with the
 input, 1 for an internal failure.
@@ -72,3 +76,48 @@ class SolverError(ErsaError, RuntimeError):
     """A numerical method (optimiser, root search, compiler) failed on valid input."""
 
     exit_code = 1
+
+
+class SynthesisInfeasible(ErsaError):
+    """A requirement the design cannot meet; names it and the best value found.
+
+    Parameters
+    ----------
+    requirement : str
+        ``"stability"``, ``"min_damping"``, ``"decay_rate"``, ``"max_input"``, ``"h2_max"``,
+        ``"pole region"``.
+    requested : float
+        The requested value.
+    feasible : float or None
+        The best value the method certified, if any.
+    detail : str
+        What was tried and the remedy.
+    proven : bool
+        True: a certificate proves the requirement impossible ("infeasible"); False: the
+        method found no certificate that it can be met ("no certificate").
+    """
+
+    def __init__(self, requirement: str, requested: float, feasible: float | None,
+                 detail: str, proven: bool = False) -> None:
+        self.requirement, self.requested, self.feasible = requirement, requested, feasible
+        self.detail, self.proven = detail, proven
+        best = "" if feasible is None else f"; the best certified value is about {feasible:.4g}"
+        head = ("design infeasible: " if proven
+                else "LMI design found no certificate that ")
+        verb = "cannot be met" if proven else "can be met"
+        super().__init__(f"{head}{requirement} = {requested:.4g} {verb}{best} ({detail})")
+
+
+class LMIInfeasible(SynthesisInfeasible):
+    """The ERA preset's vertex LMIs (:func:`ersa.lmi.design_gains`) have no solution; the
+    message names the constraint set at the vertex ρ and a remedy."""
+
+    def __init__(self, vertex: float, failed: str, suggestion: str, status: str,
+                 parameter: tuple[str, ...] | None = None) -> None:
+        self.vertex, self.failed, self.suggestion, self.status = vertex, failed, suggestion, \
+            status
+        self.parameter = parameter  # the settings a remedy changes
+        self.requirement, self.requested, self.feasible = failed, float("nan"), None
+        self.detail, self.proven = suggestion, False
+        ErsaError.__init__(self, f"LMI synthesis infeasible at rho = {vertex:+g}: {failed} "
+                                 f"({status}); {suggestion}")

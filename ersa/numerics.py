@@ -6,17 +6,20 @@
 * :func:`pchip_coefficients`: the shape-preserving cubic (PCHIP) of scipy's
   ``PchipInterpolator``, in numpy (scipy.interpolate costs a command 0.3–0.5 s to import);
 * :func:`blend_gains`: the gain-scheduled blend of Eq. (12), on numbers, numpy arrays or
-  CasADi expressions.
+  CasADi expressions;
+* :func:`balancing`: the diagonal units of states and inputs that balance a set of linear
+  design models (:class:`Scaling`), in which every SDP and NLP of the design is posed.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["RootResult", "blend_gains", "find_root", "pchip_coefficients"]
+__all__ = ["RootResult", "Scaling", "balancing", "blend_gains", "find_root",
+           "pchip_coefficients"]
 
 
 @dataclass(frozen=True)
@@ -246,3 +249,101 @@ def _array(value: Any) -> Any:
     import numpy as np
 
     return np.asarray(value, dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class Scaling:
+    """Diagonal scaling of the design models' states and inputs: x = diag(state) x̃,
+    u = diag(input) ũ (:func:`balancing`).
+
+    Attributes
+    ----------
+    state_names : tuple of str
+        The states of :attr:`state` (the union over the models).
+    state : numpy.ndarray
+        Unit of each state in its SI unit (rad, m, rad/s, m/s, the lag states' own).
+    input : numpy.ndarray
+        Unit of each input in its SI unit.
+    """
+
+    state_names: tuple[str, ...]
+    state: Any
+    input: Any
+
+    def of(self, names: Sequence[str]) -> Any:
+        """The state units of ``names`` (a model's states, in its order)."""
+        return self.state[[self.state_names.index(n) for n in names]]
+
+    def scaled(self, model: Any) -> tuple[Any, Any, Any]:
+        """(Ã, B̃_u, B̃_w) of ``model`` in the scaled units."""
+        d = self.of(model.state_names)
+        return (model.A * (1 / d)[:, None] * d[None, :],
+                model.B_u * (1 / d)[:, None] * self.input[None, :], model.B_w / d[:, None])
+
+    def unscale_gain(self, K_scaled: Any, names: Sequence[str]) -> Any:
+        """The gain K [SI] on the states ``names`` of ũ = K̃ x̃: K = diag(input) K̃ diag(1/d)."""
+        return self.input[:, None] * K_scaled / self.of(names)[None, :]
+
+
+_SPREAD = 1e6  # largest ratio of two units; beyond it a state is decoupled, not small
+
+
+def balancing(models: Sequence[Any],
+              typical: dict[str, float] | None = None) -> Scaling:
+    """Units of the states and inputs that balance the design models (before every SDP
+    and NLP of the design).
+
+    The matrix [[|A|, |B_u|], [|C|, 0]], summed over the models, is balanced by
+    :func:`scipy.linalg.matrix_balance` (powers of two, no permutation): the feedback
+    row |C| couples the measured states to the inputs, so a coordinate that feeds back
+    nowhere in the open loop (ERA's free arm angles, whose columns of A are zero) is
+    scaled by the way the inputs act on it rather than left arbitrary. The result is then
+    multiplied by one common factor (a similarity: it changes neither Ã nor B̃ C̃) so that
+    the largest ``typical`` magnitude is one scaled unit.
+
+    Parameters
+    ----------
+    models : sequence of LinearModel
+        Design models (:func:`ersa.design.design_models`): ``A``, ``B_u``, ``C_meas``,
+        ``state_names``.
+    typical : dict, optional
+        Typical magnitudes of states by name, e.g. the initial-state box {"alpha": 0.0349}.
+
+    Returns
+    -------
+    Scaling
+
+    Examples
+    --------
+    >>> import ersa
+    >>> from ersa.design import design_models
+    >>> from ersa.numerics import balancing
+    >>> models = design_models(ersa.load_config(ersa.example_path()), "rmd", speeds=[40.0])
+    >>> s = balancing(models, {"alpha": 0.0349})
+    >>> float(s.of(["alpha"])[0]) <= 0.0349  # the largest typical magnitude is one unit
+    True
+    """
+    import numpy as np
+    from scipy.linalg import matrix_balance  # here: scipy.linalg is slow to import
+
+    names: list[str] = []
+    for m in sorted(models, key=lambda m: -m.n_states):
+        names += [n for n in m.state_names if n not in names]
+    n, n_in = len(names), models[0].B_u.shape[1]
+    M = np.zeros((n + n_in, n + n_in))
+    for m in models:
+        ix = [names.index(s) for s in m.state_names]
+        M[np.ix_(ix, ix)] += np.abs(m.A)
+        M[np.ix_(ix, range(n, n + n_in))] += np.abs(m.B_u)
+        measured = (np.abs(m.C_meas).sum(axis=0) > 0).astype(float)  # u = K y reads these
+        M[np.ix_(range(n, n + n_in), ix)] += measured[None, :]
+    np.fill_diagonal(M, 0.0)  # balancing ignores the diagonal anyway
+    _, (s, _) = matrix_balance(M, permute=False, separate=True)
+    s = np.asarray(s, dtype=float)
+    centre = math.exp(float(np.median(np.log(s))))
+    s = np.clip(s, centre / _SPREAD, centre * _SPREAD)
+    if typical:
+        known = [(names.index(k), abs(v)) for k, v in typical.items() if k in names and v]
+        if known:
+            s = s * max(v / s[i] for i, v in known)
+    return Scaling(tuple(names), s[:n], s[n:])

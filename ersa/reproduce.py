@@ -21,10 +21,11 @@ import numpy as np
 
 import ersa
 from ersa.boundary import BoundaryResult, BoundarySettings, flutter_boundary
+from ersa.design.era import GainVerification, verify_gains
 from ersa.device import DeviceDesign, preliminary_design
 from ersa.flutter import critical_speed, pk_critical_speed
 from ersa.io import atomic_write_text, json_dumps
-from ersa.lmi import GainVerification, LMIDesign, design_gains, verify_gains
+from ersa.lmi import LMIDesign, design_gains
 from ersa.paper import (
     PAPER_GAINS,
     PAPER_TABLE2,

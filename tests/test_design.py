@@ -307,8 +307,9 @@ def test_cli_design_infeasible_exits_2_naming_the_requirement(capsys):
     assert main(["design", str(ersa.example_path()), "--damper", "memd", "--no-verify",
                  "--max-input", "0.01"]) == 2
     last = capsys.readouterr().err.strip().splitlines()[-1]  # after the progress lines
-    assert last.startswith("ersa: error: LMI design infeasible: max_input") and \
-        "best feasible value" in last
+    # an LMI that finds no solution proves nothing about other controllers: no certificate
+    assert last.startswith("ersa: error: LMI design found no certificate that max_input") \
+        and "best certified value" in last and "input limit" in last
 
 
 def test_cli_design_tune_without_the_tune_module_is_a_clear_error(capsys, monkeypatch):

@@ -10,15 +10,9 @@ from scipy.linalg import solve_continuous_lyapunov
 
 import ersa
 from ersa.cli import main
-from ersa.lmi import (
-    PRESETS,
-    LMIInfeasible,
-    LMISettings,
-    common_lyapunov,
-    design_gains,
-    design_model,
-    verify_gains,
-)
+from ersa.design import verify_gains
+from ersa.errors import LMIInfeasible
+from ersa.lmi import PRESETS, LMISettings, common_lyapunov, design_gains, design_model
 
 
 def test_design_model_is_the_normalised_tora_model(example):

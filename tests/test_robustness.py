@@ -132,7 +132,8 @@ def test_toml_values_of_the_wrong_kind(tmp_path, edit, problem):
 
 
 def test_lmi_reports_the_largest_feasible_decay_with_the_wind(example):
-    from ersa.lmi import LMIInfeasible, LMISettings, design_gains
+    from ersa.errors import LMIInfeasible
+    from ersa.lmi import LMISettings, design_gains
 
     with pytest.raises(LMIInfeasible, match=r"at most about [0-9.]+ is feasible"):
         design_gains(example, "era", LMISettings(decay_rate=0.2), design_speed=35.0)

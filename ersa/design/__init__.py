@@ -1,8 +1,11 @@
 """Controller design for any damper: design models, requirements, synthesis, ``ersa design``.
 
 :func:`design_models` linearises the open loop of any damper at its operating points and
-design wind speeds; :func:`design_controller` designs (``lmi``: certified multi-model LMIs;
-``tune``: :mod:`ersa.design.tune` when present) and verifies. The controller descriptions
+design wind speeds; :func:`design_controller` designs (``lmi``: certified multi-model LMIs
+of the one engine :mod:`ersa.lmi`; ``tune``: :mod:`ersa.design.tune` when present).
+:func:`balancing` is the scaling of states and inputs every SDP and NLP works in;
+:class:`SynthesisInfeasible` the one refusal; :mod:`ersa.design.era` ERA's own model and
+the checks of its scheduled law (the ERA preset of ``ersa design``). The controller descriptions
 are :class:`~ersa.controllers.StateFeedback` and
 :class:`~ersa.controllers.ScheduledStateFeedback` (docs/design.md).
 """
@@ -22,7 +25,12 @@ _LAZY.update({name: "ersa.design.lmi" for name in
               ("LMIResult", "check_requirements", "lmi_design", "model_gain")})
 _LAZY.update({name: "ersa.design.model" for name in
               ("LinearModel", "default_measurements", "design_models")})
-_LAZY["SynthesisInfeasible"] = "ersa.lmi.multimodel"
+_LAZY.update({name: "ersa.numerics" for name in ("Scaling", "balancing")})
+_LAZY.update({name: "ersa.errors" for name in ("LMIInfeasible", "SynthesisInfeasible")})
+_LAZY.update({name: "ersa.lmi.model" for name in ("DesignModel", "design_model", "era_damper")})
+_LAZY.update({name: "ersa.design.era" for name in
+              ("GainVerification", "blended_poles", "certified_range", "verify_gains")})
+_LAZY["closed_loop_check"] = "ersa.design.lmi"
 
 # light, and imported eagerly: the function `requirements` shares its submodule's name, and
 # a lazy lookup would return the submodule once anything imported ersa.design.requirements
@@ -34,8 +42,10 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'ersa.design' has no attribute {name!r}")
 
 
-__all__ = ["DesignResult", "DesignSettings", "LMIResult", "LinearModel", "Requirements",
-           "ScheduledStateFeedback", "StateFeedback", "SynthesisInfeasible", "box_corners",
-           "check_requirements", "default_measurements", "design_controller",
-           "design_models", "linear_critical_speeds", "lmi_design", "model_gain",
-           "requirements"]
+__all__ = ["DesignModel", "DesignResult", "DesignSettings", "GainVerification", "LMIInfeasible",
+           "LMIResult", "LinearModel", "Requirements", "Scaling", "ScheduledStateFeedback",
+           "StateFeedback", "SynthesisInfeasible", "balancing", "blended_poles", "box_corners",
+           "check_requirements", "closed_loop_check", "default_measurements",
+           "design_controller", "design_model", "design_models", "era_damper",
+           "certified_range", "linear_critical_speeds", "lmi_design", "model_gain", "requirements",
+           "verify_gains"]

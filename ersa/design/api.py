@@ -16,12 +16,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from ersa.config import Config
 from ersa.design.model import LinearModel, design_models
 from ersa.design.requirements import DesignSettings, Requirements, requirements
-from ersa.errors import ErsaError
+from ersa.errors import ErsaError, SynthesisInfeasible
 from ersa.flutter import critical_speed, pk_critical_speed
-from ersa.lmi.multimodel import SynthesisInfeasible
 from ersa.models.system import build_model
 
 V_RANGE = (1.0, 150.0)  # m/s, the searched speeds of the critical-speed checks
@@ -56,12 +57,15 @@ class DesignResult:
 
 def linear_critical_speeds(config: Config, damper, *, with_pk: bool = True) -> dict:
     """The least linear critical speed over the damper's operating points, by state space
-    (on the RFA) and by p-k (on the derivatives; ``with_pk=False``: None) [m/s]."""
+    (on the RFA) and by p-k (on the derivatives; ``with_pk=False``: None) [m/s], and the
+    least static divergence speed by state space (``"divergence"``, None if none below
+    the searched range's end)."""
     model = build_model(config, damper)
-    ss, pk = [], []
+    ss, pk, div = [], [], []
     for _, point in damper.operating_points():
         result = critical_speed(model, v_range=V_RANGE, state=model.initial_state(**point))
         ss.append(result.v_crit)
+        div.append(result.v_divergence)
         if not with_pk:
             continue
         gammas = [v for k, v in point.items() if k.startswith("gamma")]
@@ -70,7 +74,67 @@ def linear_critical_speeds(config: Config, damper, *, with_pk: bool = True) -> d
     def least(values):
         known = [v for v in values if v is not None]
         return min(known) if known else None
-    return {"statespace": least(ss), "pk": least(pk)}
+    return {"statespace": least(ss), "pk": least(pk), "divergence": least(div)}
+
+
+DIVERGENCE_FACTOR = 0.95
+"""Share of the static divergence speed the default target stays below (docs/design.md)."""
+
+
+def acts_on_divergence(config: Config, damper) -> bool:
+    """Whether the damper's inputs can hold a static rotation of the deck: a steady state
+    ẋ = A x + B u = 0 of the open loop without air, every coordinate of the damper at
+    rest, with α ≠ 0 (a moving mass whose weight is shifted, as MEMD's). A reaction-type
+    damper (ERA's arms, RMD's rotor, a tuned mass on a spring pushed by a force between
+    deck and mass) cannot: a steady torque spins its free coordinate up, so it cannot raise
+    the static divergence speed, only damp the oscillating modes around it."""
+    import casadi as ca
+    from scipy.linalg import null_space
+
+    model = build_model(config, dataclasses.replace(damper, controller=None),
+                        aerodynamics=False)
+    x = ca.SX.sym("x", model.n_states)
+    u = ca.SX.sym("u", len(model.input_names))
+    f = model.rhs_open(x, u, 0.0, 0.0)
+    jac = ca.Function("static", [x, u], [ca.jacobian(f, x), ca.jacobian(f, u)])
+    point = damper.operating_points()[0][1]
+    A, B = (np.array(m) for m in jac(model.initial_state(**point),
+                                     np.zeros(len(model.input_names))))
+    N = null_space(np.hstack([A, B]))
+    if not N.size:
+        return False
+    a = model.index("alpha")
+    return bool(np.max(np.abs(N[a]) / np.max(np.abs(N), axis=0)) > 1e-9)
+
+
+def default_target(config: Config, passive, settings: DesignSettings,
+                   uncontrolled: dict | None = None) -> tuple[float, str]:
+    """The target speed [m/s] of a design and the bound that set it.
+
+    ``settings.target_speed`` when given; else the lower of ``settings.target_factor`` ×
+    the uncontrolled critical speed and :data:`DIVERGENCE_FACTOR` × the static divergence
+    speed, the latter unless the damper can act on divergence
+    (:func:`acts_on_divergence`).
+
+    Returns
+    -------
+    (float, str)
+        The target and, in words, which bound was used.
+    """
+    if settings.target_speed is not None:
+        return settings.target_speed, "given"
+    uncontrolled = uncontrolled or linear_critical_speeds(config, passive)
+    v_crit, v_div = uncontrolled["statespace"], uncontrolled["divergence"]
+    if v_crit is None:
+        raise ErsaError(f"{passive.name}: the uncontrolled structure does not flutter "
+                        f"below {V_RANGE[1]:g} m/s; give --target-speed")
+    bounds = [(settings.target_factor * v_crit,
+               f"{settings.target_factor:g} x the uncontrolled critical speed {v_crit:.2f} m/s")]
+    if v_div is not None and not acts_on_divergence(config, passive):
+        bounds.append((DIVERGENCE_FACTOR * v_div,
+                       f"{DIVERGENCE_FACTOR:g} x the static divergence speed {v_div:.2f} m/s, "
+                       f"which {passive.name} cannot raise (no steady input holds a rotation)"))
+    return min(bounds)
 
 
 def design_controller(config: Config, damper: Any = None,
@@ -91,7 +155,7 @@ def design_controller(config: Config, damper: Any = None,
 
     Raises
     ------
-    ersa.lmi.multimodel.SynthesisInfeasible
+    ersa.design.SynthesisInfeasible
         Naming the requirement that failed and the best feasible value.
 
     Examples
@@ -109,13 +173,13 @@ def design_controller(config: Config, damper: Any = None,
     if damper_obj is None or not damper_obj.inputs:
         raise ErsaError(f"{config.source}: dampers: a design needs a damper with inputs")
     passive = dataclasses.replace(damper_obj, controller=None)
-    v_passive = linear_critical_speeds(config, passive)["statespace"]
-    target = settings.target_speed
-    if target is None:
-        if v_passive is None:
-            raise ErsaError(f"{damper_obj.name}: the uncontrolled structure does not flutter "
-                            f"below {V_RANGE[1]:g} m/s; give --target-speed")
-        target = settings.target_factor * v_passive
+    if settings.structure == "auto":  # the structure that works: ERA schedules over ρ
+        settings = dataclasses.replace(
+            settings, structure="native" if damper_obj.schedules() else "state-feedback")
+    uncontrolled = linear_critical_speeds(config, passive)
+    v_passive = uncontrolled["statespace"]
+    target, bound = default_target(config, passive, settings, uncontrolled)
+    say(f"target {target:.1f} m/s: {bound}")
     speeds = settings.design_speeds or tuple(f * target for f in settings.speed_fractions)
     # the native structure of a damper that schedules (ERA): one gain per vertex of ρ
     scheduled = settings.structure == "native" and damper_obj.schedules()
@@ -133,18 +197,29 @@ def design_controller(config: Config, damper: Any = None,
     req = requirements(settings, damper_obj, config.section)
     start = time.perf_counter()
     if settings.method == "lmi":
-        from ersa.design.lmi import lmi_design
+        from ersa.design.lmi import lmi_design, unreached_mode
 
         say(f"lmi: {len(models)} models, min damping {req.min_damping:g}, decay "
             f"{req.decay_rate:g} 1/s, |u| <= {', '.join(f'{u:g}' for u in req.max_input)}")
+        unreached_mode(models, req)  # a PBH certificate: no feedback can meet the request
         try:
             result = lmi_design(models, req, scheduled=scheduled)
         except SynthesisInfeasible as exc:
+            hint = exc.detail
             if exc.requirement == "stability" and damper_obj.schedules() and not scheduled:
-                raise SynthesisInfeasible(exc.requirement, exc.requested, exc.feasible,
-                                          "one gain for every vertex of rho: try "
-                                          "--structure native") from None
-            raise
+                hint = "one gain for every vertex of rho: try --structure native"
+            limit = uncontrolled["divergence"]
+            if limit is not None and max(speeds) >= DIVERGENCE_FACTOR * limit and \
+                    not acts_on_divergence(config, passive):
+                hint += (f"; the target {max(speeds):.1f} m/s lies beyond "
+                         f"{DIVERGENCE_FACTOR:g} x the static divergence speed "
+                         f"{limit:.2f} m/s, which {damper_obj.name} cannot raise")
+            if exc.requirement == "max_input":
+                hint += (f"; the input limit of {damper_obj.name} "
+                         f"({', '.join(f'{u:g}' for u in req.max_input)} "
+                         f"{req.input_units[0]}) is what limits this design")
+            raise SynthesisInfeasible(exc.requirement, exc.requested, exc.feasible, hint,
+                                      exc.proven) from None
         controller, constraints = result.controller, result.constraints
         status = result.synthesis.status
         objective = _objective(result.synthesis.input_peaks, req)
@@ -155,7 +230,8 @@ def design_controller(config: Config, damper: Any = None,
     designed = dataclasses.replace(damper_obj, controller=controller)
     say("linear critical speed: state space and p-k")
     speeds_found = linear_critical_speeds(config, designed)
-    speeds_found.update({"passive": v_passive, "target": target})
+    speeds_found.update({"passive": v_passive, "target": target, "target_bound": bound,
+                         "passive_divergence": uncontrolled["divergence"]})
     robust = None
     if settings.robust:
         robust = _robust_summary(config, designed, perturbed, settings, speeds_found)

@@ -7,20 +7,19 @@ design model: poles by numpy and python-control, the H2 norm by a Lyapunov solve
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from scipy.linalg import solve_continuous_lyapunov
 
 from ersa.controllers import ScheduledStateFeedback, StateFeedback
 from ersa.design.model import LinearModel
 from ersa.design.requirements import Requirements
-from ersa.lmi.multimodel import (
-    MultiModelResult,
-    SynthesisInfeasible,
-    closed_loop_check,
-    synthesize_multimodel,
-)
+from ersa.errors import SynthesisInfeasible
+from ersa.lmi.multimodel import MultiModelResult, synthesize_multimodel
 
 _ACTIVE = 0.02  # a requirement within 2 % of its bound is reported active
 
@@ -78,9 +77,48 @@ def check_requirements(controller, models: Sequence[LinearModel], req: Requireme
     return tuple(rows)
 
 
+def unreached_mode(models: Sequence[LinearModel], req: Requirements,
+                   tol: float = 1e-8) -> None:
+    """Raise a proven :class:`~ersa.errors.SynthesisInfeasible` when a mode of a design
+    model misses the pole region and the damper's inputs do not reach it, or its
+    measurements do not see it (the PBH test: w* B_u = 0 for a left eigenvector w, or
+    C v = 0 for a right one, in balanced units); no feedback u = K y moves such a pole. The
+    damper sits at a node of that mode."""
+    from ersa.numerics import balancing
+
+    scaling = balancing(models)
+    for model in models:
+        A, B, _ = scaling.scaled(model)
+        C = model.C_meas * scaling.of(model.state_names)[None, :]
+        lam, left, right = _eig(A)
+        for k, value in enumerate(lam):
+            zeta = -value.real / abs(value) if abs(value) > 0 else 1.0
+            if value.real <= -req.decay_rate and zeta >= req.min_damping:
+                continue
+            w, v = left[:, k], right[:, k]
+            reach = np.linalg.norm(w.conj() @ B) / (np.linalg.norm(w) * np.linalg.norm(B))
+            seen = np.linalg.norm(C @ v) / (np.linalg.norm(v) * max(np.linalg.norm(C), 1e-300))
+            if min(reach, seen) < tol:
+                what = "inputs do not reach it" if reach < tol else "measurements do not see it"
+                raise SynthesisInfeasible(
+                    "min_damping" if value.real < 0 else "stability",
+                    req.min_damping if value.real < 0 else 0.0, None,
+                    f"the mode at {abs(value.imag) / (2 * math.pi):.4g} Hz (eigenvalue "
+                    f"{value.real:+.4g}{value.imag:+.4g}j 1/s) at {model.label}: the damper's "
+                    f"{what}, a node of the mode at the damper", proven=True)
+
+
+def _eig(A: np.ndarray):
+    """Eigenvalues with left and right eigenvectors (w* A = λ w*)."""
+    from scipy.linalg import eig
+
+    lam, left, right = eig(A, left=True, right=True)
+    return lam, left, right
+
+
 def lmi_design(models: Sequence[LinearModel], req: Requirements, *, scheduled: bool
                ) -> LMIResult:
-    """Synthesise and check (raises :class:`~ersa.lmi.multimodel.SynthesisInfeasible`).
+    """Synthesise and check (raises :class:`~ersa.design.SynthesisInfeasible`).
 
     Examples
     --------
@@ -115,3 +153,24 @@ def lmi_design(models: Sequence[LinearModel], req: Requirements, *, scheduled: b
                                   f"the solver's gain gives {c['value']:.4g} at {c['model']} "
                                   "when checked by the eigenvalues; relax a requirement")
     return LMIResult(controller, synthesis, constraints)
+
+
+def closed_loop_check(model: Any, K: np.ndarray) -> dict:
+    """Independent figures of u = K y on one design model: poles (numpy and
+    python-control), the least damping ratio and decay rate, and the H2 norm w → α by a
+    Lyapunov solve (scipy)."""
+    import control
+
+    A_cl = model.A + model.B_u @ K @ model.C_meas
+    poles = np.linalg.eigvals(A_cl)
+    sys = control.ss(A_cl, model.B_w, np.eye(model.n_states), 0)
+    poles_control = np.asarray(sys.poles())
+    magnitude = np.abs(poles)
+    zeta = np.where(magnitude > 0, -poles.real / np.maximum(magnitude, 1e-300), 1.0)
+    out = {"poles": poles, "poles_control": poles_control,
+           "min_damping": float(zeta.min()), "decay_rate": float(-poles.real.max())}
+    if np.all(poles.real < 0):
+        P = solve_continuous_lyapunov(A_cl, -model.B_w @ model.B_w.T)
+        a = model.state_names.index("alpha")
+        out["h2_alpha"] = float(math.sqrt(max(P[a, a], 0.0)))
+    return out

@@ -263,3 +263,4 @@ def design_models(config: Config, damper, *, speeds: Sequence[float | None],
             speed=None if speed is None else float(speed), vertex=rho,
             operating_point=dict(point)))
     return models
+

@@ -14,7 +14,7 @@ from ersa.config import Section
 from ersa.errors import InputError
 
 METHODS = ("lmi", "tune")
-STRUCTURES = ("state-feedback", "native")
+STRUCTURES = ("auto", "state-feedback", "native")
 TABLE1_AMPLITUDES = (0.0035, 0.0175, 0.0349, 0.0873, 0.1745)  # rad, the boundary's α0
 
 
@@ -26,14 +26,17 @@ class DesignSettings:
     ----------
     method : {"lmi", "tune"}
         Certified multi-model LMIs, or the CasADi/IPOPT tuning (:mod:`ersa.design.tune`).
-    structure : {"state-feedback", "native"}
+    structure : {"auto", "state-feedback", "native"}
         One gain for every model, or the damper's own structure (for a damper that
-        schedules, e.g. ERA: one gain per vertex of ρ, blended as in Eq. 12).
+        schedules, e.g. ERA: one gain per vertex of ρ, blended as in Eq. 12); ``"auto"``
+        (the default) is ``"native"`` for a damper that schedules, else one gain.
     measurements : tuple of str, optional
         Measured signals; by default every coordinate and rate that feeds back.
     target_speed : float, optional
-        The highest design wind speed [m/s]; by default ``target_factor`` × the linear
-        critical speed of the uncontrolled structure.
+        The highest design wind speed [m/s]; by default the lower of ``target_factor`` ×
+        the linear critical speed of the uncontrolled structure and 0.95 × its static
+        divergence speed, unless the damper can act on divergence
+        (:func:`ersa.design.api.default_target`).
     design_speeds : tuple of float, optional
         Design wind speeds [m/s]; by default ``speed_fractions`` × the target speed.
     min_damping : float
@@ -71,7 +74,7 @@ class DesignSettings:
     """
 
     method: str = "lmi"
-    structure: str = "state-feedback"
+    structure: str = "auto"
     measurements: tuple[str, ...] | None = None
     target_speed: float | None = None
     target_factor: float = 1.25

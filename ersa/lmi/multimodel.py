@@ -42,35 +42,65 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import cvxpy as cp
 import numpy as np
-from scipy.linalg import solve_continuous_lyapunov
 
-from ersa.errors import ErsaError
-from ersa.numerics import find_root
+from ersa.errors import ErsaError, SynthesisInfeasible
+from ersa.numerics import Scaling, balancing, find_root
 
 _EPS = 1e-7      # strictness margin of the LMIs (scaled units)
-_FEASIBLE = ("optimal",)
+FEASIBLE = ("optimal",)
+"""The solver statuses that are a solution: ``optimal_inaccurate`` is never one."""
+_FEASIBLE = FEASIBLE
 # A little more static regularisation than Clarabel's default (1e-8): without it tight
 # input bounds stop with "insufficient progress" a step from the optimum. The faer linear
 # solver is about three times faster on these small dense SDPs than the default.
 _CLARABEL = {"static_regularization_constant": 1e-7, "direct_solve_method": "faer"}
+# the retry of a problem that stopped short: more regularisation, more iterations
+_ATTEMPTS = (_CLARABEL, {**_CLARABEL, "static_regularization_constant": 1e-5,
+                         "max_iter": 400})
 _KAPPAS = tuple(np.logspace(-6, 2, 9))  # scales of the H2 Lyapunov matrix against Q
 
 
-class SynthesisInfeasible(ErsaError):
-    """A requirement cannot be met; names it and the best feasible value."""
+def _attempt(problem: cp.Problem, options: dict) -> str:
+    with warnings.catch_warnings():  # cvxpy's own advice never reaches the user
+        warnings.simplefilter("ignore")
+        try:
+            problem.solve(solver=cp.CLARABEL, **options)
+        except (cp.error.SolverError, ValueError, TypeError) as exc:
+            return f"solver error: {str(exc).splitlines()[0]}"
+    return problem.status
 
-    def __init__(self, requirement: str, requested: float, feasible: float | None,
-                 detail: str) -> None:
-        self.requirement, self.requested, self.feasible = requirement, requested, feasible
-        best = "" if feasible is None else f"; the best feasible value is about {feasible:.4g}"
-        super().__init__(f"LMI design infeasible: {requirement} = {requested:.4g} cannot be "
-                         f"met{best} ({detail})")
+
+def solve_sdp(problem: cp.Problem) -> str:
+    """Solve with Clarabel; a status other than ``"optimal"`` is retried regularised.
+
+    The one feasibility rule of ersa's LMIs: only ``"optimal"`` is a solution
+    (:data:`FEASIBLE`); ``"optimal_inaccurate"`` and a stopped solver are not. No cvxpy
+    warning is passed on: the caller reports the status in ersa's words.
+
+    Returns
+    -------
+    str
+        The status of the last attempt.
+    """
+    status = "not solved"
+    for options in _ATTEMPTS:
+        status = _attempt(problem, options)
+        if status in FEASIBLE:
+            return status
+        if status.startswith("solver error") and "direct_solve_method" in options:
+            # a Clarabel build without faer (before 0.9) fails on the setting itself
+            status = _attempt(problem, {k: v for k, v in options.items()
+                                        if k != "direct_solve_method"})
+            if status in FEASIBLE:
+                return status
+    return status
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,35 +150,32 @@ class _Problem:
 
     def __init__(self, models: Sequence[Any], measured: Sequence[str], vertices: Sequence[Any],
                  u_max: np.ndarray, corners: Sequence[np.ndarray], h2: bool,
-                 h2_outputs: np.ndarray | None, h2_scale: np.ndarray) -> None:
+                 h2_outputs: np.ndarray | None, h2_scale: np.ndarray,
+                 scaling: Scaling | None = None) -> None:
         names: list[str] = []
         for m in sorted(models, key=lambda m: -m.n_states):
             names += [n for n in m.state_names if n not in names]
         order = [n for n in names if n in measured] + [n for n in names if n not in measured]
-        self.names, n_m, n = tuple(order), len(measured), len(order)
+        self.names, n_m = tuple(order), len(measured)
         self.measured_order = tuple(measured)
         idx = [[order.index(s) for s in m.state_names] for m in models]
-        A_mean = np.zeros((n, n))
-        for m, ix in zip(models, idx, strict=True):
-            A_mean[np.ix_(ix, ix)] += np.abs(m.A)
-        # the states keep their SI units (a diagonal balancing of A mis-scales the free
-        # arm angles, whose columns are zero); the inputs are scaled by u_max
-        self.D = np.ones(n)
-        # input unit: the input that accelerates like the initial states do (B u_ref ~ A x0),
-        # whatever the limit asked for; the limit enters by the weights w_i of μ, so a tiny
-        # or huge limit does not spoil the conditioning
+        # states and inputs in balanced units (ersa.numerics.balancing); the input
+        # limit enters by the weights w_i of μ, so a tiny or huge limit does not spoil the
+        # conditioning
+        typical = {}
+        for x0 in corners:
+            for k, name in enumerate(names):
+                typical[name] = max(typical.get(name, 0.0), abs(float(x0[k])))
+        self.scaling = scaling or balancing(models, typical)
+        self.D = self.scaling.of(order)
         u_max = np.asarray(u_max, dtype=float)
         self.u_max = u_max
-        self.u_ref = np.empty(len(u_max))
-        drive = max(float(np.max(np.abs(m.A @ x0[[names.index(n) for n in m.state_names]])))
-                    for m in models for x0 in corners) if corners else 0.0
-        drive = drive or np.linalg.norm(A_mean, 2)
-        for i in range(len(u_max)):
-            col = max(float(np.abs(m.B_u[:, i]).max()) for m in models)
-            self.u_ref[i] = drive / max(col, 1e-300)
+        self.u_ref = np.asarray(self.scaling.input, dtype=float)
         finite = np.isfinite(u_max)
-        self.weights = np.where(finite, (np.where(finite, u_max, 1.0) / self.u_ref) ** 2,
-                                1.0 if not finite.any() else 1e6)
+        # clipped, so that a limit far from the balanced unit does not spoil the
+        # conditioning; whether the limit holds is decided on the certified peaks
+        self.weights = np.clip(np.where(finite, (np.where(finite, u_max, 1.0) / self.u_ref)
+                                        ** 2, 1.0 if not finite.any() else 1e6), 1e-6, 1e6)
         self.weight = cp.Parameter(len(u_max), pos=True, value=self.weights)
         self.sigma = cp.Parameter(nonneg=True)
         self.sin, self.cos = cp.Parameter(nonneg=True), cp.Parameter(nonneg=True)
@@ -221,16 +248,7 @@ class _Problem:
 
     @staticmethod
     def solve(problem: cp.Problem) -> str:
-        try:
-            problem.solve(solver=cp.CLARABEL, **_CLARABEL)
-        except (cp.error.SolverError, ValueError, TypeError) as exc:
-            if "direct_solve_method" not in _CLARABEL:
-                return f"solver error: {str(exc).splitlines()[0]}"
-            try:  # a Clarabel build without faer (before 0.9) fails on the setting itself
-                problem.solve(solver=cp.CLARABEL, static_regularization_constant=1e-7)
-            except cp.error.SolverError as again:
-                return f"solver error: {str(again).splitlines()[0]}"
-        return problem.status
+        return solve_sdp(problem)
 
 
 def synthesize_multimodel(models: Sequence[Any], *, decay_rate: float = 0.0,
@@ -324,14 +342,16 @@ def _solve_group(lmi: _Problem, decay_rate: float, min_damping: float,
     status = lmi.solve(lmi.full)
     if status not in _FEASIBLE:
         _diagnose(lmi, decay_rate, min_damping, h2_max, status)
-    mu = float(lmi.mu.value)
     limited = np.isfinite(u_max)
+    K, peaks = _gain(lmi)
+    mu = _input_ratio(peaks, u_max) ** 2
     if limited.any() and mu > 1.0 + 1e-6 and lmi.has_h2:
         _h2_infeasible(lmi, h2_max)  # the H2 bound costs more input than allowed
     if limited.any() and mu > 1.0 + 1e-6:
         def within(z: float) -> bool:
             lmi.set(decay_rate, z, h2_max)
-            return lmi.solve(lmi.full) in _FEASIBLE and float(lmi.mu.value) <= 1.0
+            return lmi.solve(lmi.full) in _FEASIBLE and \
+                _input_ratio(_gain(lmi)[1], u_max) <= 1.0 + 1e-6
         best = _largest_feasible(within, 0.0, min_damping, 1e-3) \
             if min_damping > 0 and within(0.0) else None
         extra = "" if best is None else (f"; within the input bound the largest minimum "
@@ -339,7 +359,18 @@ def _solve_group(lmi: _Problem, decay_rate: float, min_damping: float,
         raise SynthesisInfeasible(
             "max_input", float(np.max(u_max[limited])),
             float(np.sqrt(mu) * np.max(u_max[limited])),
-            "the least input bound that holds on the box of initial states" + extra)
+            "the least input bound that holds on the box of initial states" + extra,
+            proven=False)
+    Q = [(m.label, tuple(lmi.names[g] for g in glob),
+          lmi.D[glob][:, None] * _sym(np.asarray(Qk.value)) * lmi.D[glob][None, :])
+         for m, glob, Qk in lmi.Qk]
+    h2 = None if not lmi.has_h2 else float(math.sqrt(max(float(lmi.h2t.value), 0.0)))
+    return K, Q, mu, peaks, h2, status
+
+
+def _gain(lmi: _Problem) -> tuple[np.ndarray, np.ndarray]:
+    """The solved gain K [SI] on the measurements (in their order) and the certified peak
+    |u_i| [SI] on the invariant ellipsoid."""
     n_m = lmi.n_measured
     Qm = _sym(np.asarray(lmi.Qm.value, dtype=float))
     (Y,) = lmi.Y.values()
@@ -347,12 +378,13 @@ def _solve_group(lmi: _Problem, decay_rate: float, min_damping: float,
     pick = [lmi.names.index(m) for m in lmi.measured_order]  # measured come first
     K = K[:, pick]
     Qm_phys = (lmi.D[:n_m, None] * Qm * lmi.D[None, :n_m])[np.ix_(pick, pick)]
-    peaks = np.sqrt(np.einsum("ij,jk,ik->i", K, Qm_phys, K))
-    Q = [(m.label, tuple(lmi.names[g] for g in glob),
-          lmi.D[glob][:, None] * _sym(np.asarray(Qk.value)) * lmi.D[glob][None, :])
-         for m, glob, Qk in lmi.Qk]
-    h2 = None if not lmi.has_h2 else float(math.sqrt(max(float(lmi.h2t.value), 0.0)))
-    return K, Q, mu, peaks, h2, status
+    return K, np.sqrt(np.einsum("ij,jk,ik->i", K, Qm_phys, K))
+
+
+def _input_ratio(peaks: np.ndarray, u_max: np.ndarray) -> float:
+    """max_i peak_i / u_max,i over the bounded inputs (0 when none is bounded)."""
+    finite = np.isfinite(u_max)
+    return float(np.max(peaks[finite] / u_max[finite])) if finite.any() else 0.0
 
 
 def _reorder(h2_outputs, names, measured):
@@ -417,24 +449,3 @@ def _diagnose(lmi: _Problem, sigma: float, zeta: float, h2_max: float | None,
                               "no gain on these measurements is certified stable at every "
                               "design model: lower the target or design speeds, or measure "
                               "more signals")
-
-
-def closed_loop_check(model: Any, K: np.ndarray) -> dict:
-    """Independent figures of u = K y on one design model: poles (numpy and
-    python-control), the least damping ratio and decay rate, and the H2 norm w → α by a
-    Lyapunov solve (scipy)."""
-    import control
-
-    A_cl = model.A + model.B_u @ K @ model.C_meas
-    poles = np.linalg.eigvals(A_cl)
-    sys = control.ss(A_cl, model.B_w, np.eye(model.n_states), 0)
-    poles_control = np.asarray(sys.poles())
-    magnitude = np.abs(poles)
-    zeta = np.where(magnitude > 0, -poles.real / np.maximum(magnitude, 1e-300), 1.0)
-    out = {"poles": poles, "poles_control": poles_control,
-           "min_damping": float(zeta.min()), "decay_rate": float(-poles.real.max())}
-    if np.all(poles.real < 0):
-        P = solve_continuous_lyapunov(A_cl, -model.B_w @ model.B_w.T)
-        a = model.state_names.index("alpha")
-        out["h2_alpha"] = float(math.sqrt(max(P[a, a], 0.0)))
-    return out

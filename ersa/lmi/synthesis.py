@@ -16,7 +16,7 @@ only through their reaction torque −u/β_c (1/β_c ≈ 0.026 for the example, 
 0.23 at the vertices), so with no structural damping no single quadratic Lyapunov function
 proves a useful decay over all of [−1, 1]. The blended law over ρ, the critical speed with
 aerodynamics and the nonlinear boundary are therefore *verified* afterwards
-(:mod:`ersa.lmi.verify`), not certified.
+(:func:`ersa.design.era.verify_gains`), not certified.
 """
 
 from __future__ import annotations
@@ -30,8 +30,9 @@ import numpy as np
 
 from ersa.config import Config
 from ersa.controllers import GainScheduled
-from ersa.errors import ErsaError, InputError
+from ersa.errors import InputError, LMIInfeasible
 from ersa.lmi.model import DesignModel, design_model
+from ersa.lmi.multimodel import FEASIBLE, solve_sdp
 from ersa.models.damper import Damper
 from ersa.numerics import find_root
 
@@ -75,18 +76,6 @@ class LMISettings:
             if getattr(self, name) > MAX_NORMALISED:  # squares would overflow the LMI data
                 raise InputError(f"{name} = {getattr(self, name):g} exceeds "
                                  f"{MAX_NORMALISED:g} (normalised units, of order 1)", name)
-
-
-class LMIInfeasible(ErsaError):
-    """The LMIs have no solution; the message names the constraint set and a remedy."""
-
-    def __init__(self, vertex: float, failed: str, suggestion: str, status: str,
-                 parameter: tuple[str, ...] | None = None) -> None:
-        self.vertex, self.failed, self.suggestion, self.status = vertex, failed, suggestion, \
-            status
-        self.parameter = parameter  # the settings a remedy changes
-        super().__init__(f"LMI synthesis infeasible at rho = {vertex:+g}: {failed} "
-                         f"({status}); {suggestion}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -172,11 +161,7 @@ def _problem(model: DesignModel, settings: LMISettings, constraints: tuple[str, 
 
 
 def _solve(problem: cp.Problem) -> str:
-    try:
-        problem.solve(solver=cp.CLARABEL)
-    except cp.error.SolverError as exc:  # never a bare solver exception to the user
-        return f"solver error: {str(exc).splitlines()[0]}"
-    return problem.status
+    return solve_sdp(problem)  # never a bare solver exception or cvxpy warning to the user
 
 
 # The decay and torque LMIs are homogeneous in (Q, Y): shrinking Q always meets the torque
@@ -193,7 +178,7 @@ _REMEDY = {("decay",): ("decay_rate",), ("decay", "torque", "ball"): ("radius", 
 
 
 def _feasible(status: str) -> bool:
-    return status in ("optimal", "optimal_inaccurate")
+    return status in FEASIBLE  # the one rule: "optimal_inaccurate" is no solution
 
 
 def largest_decay_rate(model: DesignModel, upper: float, tol: float = 1e-3) -> float:

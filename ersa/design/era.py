@@ -1,7 +1,9 @@
-"""Verification of an ERA gain set: what the vertex certificates do not prove.
+"""The checks of ERA's scheduled law K(ρ) on the ERA preset's design model
+(:mod:`ersa.lmi.model`): what the vertex certificates do not prove.
 
 * closed-loop poles of the blended law K(ρ) = ½[(1 + ρ) K1 + (1 − ρ) K2] on the design
-  model frozen at each ρ of a grid over [−1, 1] (python-control);
+  model frozen at each ρ of a grid over [−1, 1] (python-control), and the range of ρ over
+  which one quadratic Lyapunov function proves stability (:func:`certified_range`);
 * the linear critical wind speed with aerodynamics, with the arms at γ = 0 (K1) and γ = π
   (K2) (:mod:`ersa.flutter`).
 
@@ -102,7 +104,8 @@ def verify_gains(config: Config, gains: GainScheduled, damper: str | Damper | No
     Examples
     --------
     >>> import ersa
-    >>> from ersa.lmi import PRESETS, verify_gains
+    >>> from ersa.design.era import verify_gains
+    >>> from ersa.lmi import PRESETS
     >>> check = verify_gains(ersa.load_config(ersa.example_path()), PRESETS["paper"], "era")
     >>> round(check.v_crit_k1, 1)
     53.9
