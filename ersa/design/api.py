@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -197,29 +198,13 @@ def design_controller(config: Config, damper: Any = None,
     req = requirements(settings, damper_obj, config.section)
     start = time.perf_counter()
     if settings.method == "lmi":
-        from ersa.design.lmi import lmi_design, unreached_mode
+        from ersa.design.lmi import unreached_mode
 
         say(f"lmi: {len(models)} models, min damping {req.min_damping:g}, decay "
             f"{req.decay_rate:g} 1/s, |u| <= {', '.join(f'{u:g}' for u in req.max_input)}")
         unreached_mode(models, req)  # a PBH certificate: no feedback can meet the request
-        try:
-            result = lmi_design(models, req, scheduled=scheduled)
-        except SynthesisInfeasible as exc:
-            hint = exc.detail
-            if exc.requirement == "stability" and damper_obj.schedules() and not scheduled:
-                hint = "one gain for every vertex of rho: try --structure native"
-            limit = uncontrolled["divergence"]
-            if limit is not None and max(speeds) >= DIVERGENCE_FACTOR * limit and \
-                    not acts_on_divergence(config, passive):
-                hint += (f"; the target {max(speeds):.1f} m/s lies beyond "
-                         f"{DIVERGENCE_FACTOR:g} x the static divergence speed "
-                         f"{limit:.2f} m/s, which {damper_obj.name} cannot raise")
-            if exc.requirement == "max_input":
-                hint += (f"; the input limit of {damper_obj.name} "
-                         f"({', '.join(f'{u:g}' for u in req.max_input)} "
-                         f"{req.input_units[0]}) is what limits this design")
-            raise SynthesisInfeasible(exc.requirement, exc.requested, exc.feasible, hint,
-                                      exc.proven) from None
+        result, req = _lmi_stage(models, req, scheduled, settings, damper_obj, speeds,
+                                 uncontrolled["divergence"], config, passive, say)
         controller, constraints = result.controller, result.constraints
         status = result.synthesis.status
         objective = _objective(result.synthesis.input_peaks, req)
@@ -237,6 +222,58 @@ def design_controller(config: Config, damper: Any = None,
         robust = _robust_summary(config, designed, perturbed, settings, speeds_found)
     return DesignResult(damper_obj.name, controller, status, objective, tuple(constraints),
                         speeds_found, solve_seconds, req, settings, tuple(models), {}, robust)
+
+
+def _lmi_stage(models, req: Requirements, scheduled: bool, settings: DesignSettings,
+               damper_obj, speeds, v_divergence: float | None, config: Config, passive,
+               say: Callable[[str], None]):
+    """The LMI design, and the refusal in the words of the physics that limits it.
+
+    When the damper's own input limit (no ``max_input`` asked) cannot be certified on the
+    box of initial states, the design is certified on the largest box it allows instead:
+    the LMIs are linear, so the least certified peak scales with the box. That smaller box
+    is reported (progress line, ``requirements``); an asked ``max_input`` is never relaxed.
+    """
+    from ersa.design.lmi import lmi_design
+
+    try:
+        return lmi_design(models, req, scheduled=scheduled), req
+    except SynthesisInfeasible as exc:
+        first = exc
+    limits = [u for u in req.max_input if math.isfinite(u)]
+    if first.requirement == "max_input" and settings.max_input is None and \
+            first.feasible and limits and not first.proven:
+        factor, least = 1.0, first.feasible
+        asked = ", ".join(f"|{k}| <= {abs(v):.4g}" for k, v in req.corners[0].items())
+        for _ in range(4):  # the least peak scales with the box, up to the solver's margins
+            factor *= 0.98 * max(limits) / least
+            smaller = dataclasses.replace(req, corners=tuple(
+                {k: v * factor for k, v in c.items()} for c in req.corners))
+            allowed = ", ".join(f"|{k}| <= {abs(v):.4g}" for k, v in smaller.corners[0].items())
+            say(f"the input limit of {damper_obj.name} "
+                f"({', '.join(f'{u:g}' for u in limits)} {req.input_units[0]}) is not "
+                f"certified on the box {asked} (least certified peak {first.feasible:.4g}): "
+                f"trying {allowed}")
+            try:
+                return lmi_design(models, smaller, scheduled=scheduled), smaller
+            except SynthesisInfeasible as exc:
+                if exc.requirement != "max_input" or not exc.feasible:
+                    break
+                least = exc.feasible
+    hint = first.detail
+    if first.requirement == "stability" and damper_obj.schedules() and not scheduled:
+        hint = "one gain for every vertex of rho: try --structure native"
+    if v_divergence is not None and max(speeds) > DIVERGENCE_FACTOR * v_divergence * \
+            (1 + 1e-9) and not acts_on_divergence(config, passive):
+        hint += (f"; the target {max(speeds):.1f} m/s lies beyond {DIVERGENCE_FACTOR:g} x "
+                 f"the static divergence speed {v_divergence:.2f} m/s, which "
+                 f"{damper_obj.name} cannot raise")
+    if first.requirement == "max_input":
+        hint += (f"; the input limit of {damper_obj.name} "
+                 f"({', '.join(f'{u:g}' for u in req.max_input)} {req.input_units[0]}) "
+                 "is what limits this design")
+    raise SynthesisInfeasible(first.requirement, first.requested, first.feasible, hint,
+                              first.proven) from None
 
 
 def _perturbed_aero(config: Config, current, settings: DesignSettings,
