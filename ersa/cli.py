@@ -457,7 +457,7 @@ def _design_lmi(args: argparse.Namespace) -> int:
     import ersa
     from ersa.design.era import verify_gains
     from ersa.io import atomic_write_text, toml_dumps
-    from ersa.lmi import PRESETS, LMISettings, design_gains
+    from ersa.lmi import PRESETS, LMISettings, era_damper
 
     config = ersa.load_config(args.config)
     if args.preset:
@@ -480,20 +480,33 @@ def _design_lmi(args: argparse.Namespace) -> int:
         summary = tuned.best.design.summary()
         summary["tune"] = tuned.summary()
     else:
-        settings = LMISettings(decay_rate=args.decay, u_max=args.umax, radius=args.radius,
-                               gain_weight=args.gain_weight)
+        from ersa.design import DesignSettings, design_controller
+
+        LMISettings(decay_rate=args.decay, u_max=args.umax, radius=args.radius,
+                    gain_weight=args.gain_weight)  # its own checks, named by its options
+        era = era_damper(config, args.damper)
+        n = era.normalisation(config.section)
+        settings = DesignSettings(
+            structure="eq12", decay_rate=args.decay / n.tau,
+            max_input=args.umax * n.torque_scale,
+            initial_state=(("alpha", args.radius / n.beta_c),),
+            design_speeds=None if args.design_speed is None else (args.design_speed,),
+            gain_weight=args.gain_weight, verify=False)
+        message(f"note: ersa design-lmi is deprecated: it is the ERA preset of ersa design, "
+                f"`ersa design {args.config} --damper {era.name} --structure eq12 "
+                f"--decay-rate {settings.decay_rate:.6g} --max-input {settings.max_input:.6g} "
+                f"--alpha0-box {args.radius / n.beta_c:.6g}`")
         message(f"LMI synthesis: decay {args.decay:g}, |u| <= {args.umax:g} on the ball "
                 f"of radius {args.radius:g}"
                 + ("" if args.design_speed is None else f", wind at {args.design_speed:g} m/s"))
-        design = design_gains(config, args.damper, settings, args.design_speed)
-        gains, summary = design.controller, design.summary()
+        result = design_controller(config, era, settings)
+        gains, summary = result.controller, dict(result.objective["lmi"])
     check = verify_gains(config, gains, args.damper)
     summary["verification"] = check.summary()
     if not args.no_boundary:
         import dataclasses
 
         from ersa.boundary import AMPLITUDES, flutter_boundary
-        from ersa.lmi import era_damper
 
         message("verifying: nonlinear free-vibration boundary at Table 1's amplitudes")
         era = era_damper(config, args.damper)

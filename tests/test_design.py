@@ -267,14 +267,26 @@ def test_lmi_design_raises_the_critical_speed_on_another_bridge(other_bridge, da
         assert v1 is None or v1 >= 1.15 * v0, (damper, point, v0, v1)
     assert result.critical_speed["pk"] >= 1.15 * result.critical_speed["passive"]
     assert result.critical_speed["statespace"] >= 1.15 * result.critical_speed["passive"]
-    # and in a Tu = 20 % buffeting scenario (300 s at 35 m/s) the inputs stay in their limits
-    from ersa.scenarios import Scenario, run_scenario
+    # What the input bound certifies (and only that: not buffeting, which no LMI here
+    # bounds): free vibration of each linear design model from the box's corner keeps
+    # |u_i| within the certified peak, by a matrix exponential written here.
+    from scipy.linalg import expm
 
-    run = run_scenario(other_bridge, dataclasses.replace(dmp, controller=result.controller),
-                       Scenario(turbulence_intensity=0.2))
-    assert not run.diverged
-    for name, limit in zip(dmp.inputs, result.requirements.max_input, strict=True):
-        assert np.max(np.abs(run.controlled[name])) <= limit, name
+    peaks = {c["name"]: c["value"] for c in result.constraints
+             if c["name"].startswith("max_input")}
+    for model in result.models:
+        K = np.array(result.controller.gain if hasattr(result.controller, "gain") else
+                     (result.controller.gain_high if model.vertex > 0
+                      else result.controller.gain_low))
+        K = K[:, [result.controller.measurements.index(n) for n in model.measurement_names]]
+        A_cl = model.A + model.B_u @ K @ model.C_meas
+        step = expm(A_cl * 0.05)
+        x = np.array([result.requirements.corners[0].get(n, 0.0) for n in model.state_names])
+        for _ in range(2400):  # 120 s
+            u = K @ model.C_meas @ x
+            for i, name in enumerate(peaks):
+                assert abs(u[i]) <= peaks[name] * (1 + 1e-6), (damper, model.label, name)
+            x = step @ x
 
 
 # --------------------------------------------------------------------------- ersa design

@@ -189,15 +189,19 @@ def design_controller(config: Config, damper: Any = None,
                         "rho = +1 and -1")
     say(f"design models: {len(speeds)} speeds up to {max(speeds):.1f} m/s"
         + (", scheduled over rho = +1, -1" if scheduled else ""))
-    models = design_models(config, passive, speeds=list(speeds),
-                           measurements=settings.measurements)
+    # the ERA preset (eq12) poses its vertex LMIs on ERA's own normalised model
+    models = [] if settings.structure == "eq12" else design_models(
+        config, passive, speeds=list(speeds), measurements=settings.measurements)
     perturbed = []
     if settings.robust:
         perturbed = _perturbed_aero(config, damper_obj, settings, say)
         models += _perturbed_models(config, passive, perturbed, speeds, models)
     req = requirements(settings, damper_obj, config.section)
     start = time.perf_counter()
-    if settings.method == "lmi":
+    if settings.structure == "eq12":
+        controller, status, objective, constraints = _eq12(config, damper_obj, settings,
+                                                          req, say)
+    elif settings.method == "lmi":
         from ersa.design.lmi import unreached_mode
 
         say(f"lmi: {len(models)} models, min damping {req.min_damping:g}, decay "
@@ -322,6 +326,38 @@ def _robust_summary(config: Config, designed, perturbed, settings: DesignSetting
             "v_crit_nominal": nominal["statespace"],
             "v_crit_least_perturbed": min(found) if found else None,
             "perturbations": rows}
+
+
+def _eq12(config: Config, damper_obj, settings: DesignSettings, req: Requirements,
+          say: Callable[[str], None]):
+    """The ERA preset: K1, K2 of Eq. (12) by the vertex LMIs of :func:`ersa.lmi.design_gains`
+    on ERA's normalised model, the requirements converted to its units (σ τ, |M| / the
+    torque scale, the ball radius β_c α0 in z). Without ``design_speeds`` the model has no
+    air, as in the paper; with one, its aeroelastic terms at that speed."""
+    from ersa.dampers.era import ERA
+    from ersa.lmi import LMISettings, design_gains
+
+    if not isinstance(damper_obj, ERA) or settings.method != "lmi" or settings.robust:
+        raise ErsaError(f"{damper_obj.name}: --structure eq12 is the ERA preset (Eq. 12's K1, "
+                        "K2 by vertex LMIs): an ERA damper, --method lmi and no --robust")
+    n = damper_obj.normalisation(config.section)
+    limit = min(req.max_input)
+    alpha0 = max(abs(c.get("alpha", 0.0)) for c in req.corners)
+    lmi = LMISettings(decay_rate=req.decay_rate * n.tau,
+                      u_max=(limit / n.torque_scale) if math.isfinite(limit) else 1e6,
+                      radius=n.beta_c * alpha0, gain_weight=settings.gain_weight)
+    speed = settings.design_speeds[0] if settings.design_speeds else None
+    say(f"eq12: vertex LMIs of K1, K2 (normalised decay {lmi.decay_rate:g}, |u| <= "
+        f"{lmi.u_max:g}, radius {lmi.radius:g})"
+        + ("" if speed is None else f", wind at {speed:g} m/s"))
+    design = design_gains(config, damper_obj, lmi, speed)
+    rows = tuple({"name": "decay_rate [1/s]", "model": f"vertex rho = {v.rho:+g}",
+                  "value": v.decay_rate / n.tau, "bound": req.decay_rate,
+                  "met": v.decay_rate / n.tau >= req.decay_rate * (1 - 1e-6),
+                  "active": False} for v in design.vertices)
+    objective = {"name": "least vertex decay rate [1/s]", "value": design.decay_rate / n.tau,
+                 "lmi": design.summary()}
+    return design.controller, design.status, objective, rows
 
 
 def _objective(peaks, req: Requirements) -> dict:

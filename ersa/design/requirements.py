@@ -14,7 +14,7 @@ from ersa.config import Section
 from ersa.errors import InputError
 
 METHODS = ("lmi", "tune")
-STRUCTURES = ("auto", "state-feedback", "native")
+STRUCTURES = ("auto", "state-feedback", "native", "eq12")
 TABLE1_AMPLITUDES = (0.0035, 0.0175, 0.0349, 0.0873, 0.1745)  # rad, the boundary's α0
 
 
@@ -29,7 +29,9 @@ class DesignSettings:
     structure : {"auto", "state-feedback", "native"}
         One gain for every model, or the damper's own structure (for a damper that
         schedules, e.g. ERA: one gain per vertex of ρ, blended as in Eq. 12); ``"auto"``
-        (the default) is ``"native"`` for a damper that schedules, else one gain.
+        (the default) is ``"native"`` for a damper that schedules, else one gain;
+        ``"eq12"`` is the ERA preset: K1, K2 of Eq. (12) by the vertex LMIs of
+        :func:`ersa.lmi.design_gains` (what ``ersa design-lmi`` ran).
     measurements : tuple of str, optional
         Measured signals; by default every coordinate and rate that feeds back.
     target_speed : float, optional
@@ -71,6 +73,8 @@ class DesignSettings:
         Monte Carlo samples of that study.
     robust_models : int
         How many of the lowest samples to add (besides the worst case and the corner).
+    gain_weight : float
+        ``eq12`` only: weight of the gain-size penalty of the vertex LMIs (0: feasibility).
     """
 
     method: str = "lmi"
@@ -94,6 +98,7 @@ class DesignSettings:
     robust_from_data: bool = False
     robust_samples: int = 100
     robust_models: int = 3
+    gain_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:

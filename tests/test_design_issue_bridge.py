@@ -1,0 +1,182 @@
+"""ersa design with its defaults on a bridge that is not in the repository (issue 20).
+
+m 14.5 t/m, I 1.1e6 kg m²/m, B 26 m, f 0.14 / 0.33 Hz, ζ 0.5 %, Theodorsen's plate; ERA
+145 kg/m per arm at e = 11 m, RMD, MEMD and the example's active mass damper loaded through
+[plugins]. The flutter and divergence speeds are computed here, independently of ersa,
+from Theodorsen's flutter determinant (scipy.special's Hankel functions), and the designs'
+closed loops are checked here by numpy's eigenvalues and by ``ersa flutter --controller``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+from scipy.special import hankel2
+
+import ersa
+from ersa.cli import main
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+RHO_AIR = 1.25
+SECTION = {"mass": 14500.0, "inertia": 1.1e6, "half_width": 13.0,
+           "frequency_vertical": 0.14, "frequency_torsional": 0.33,
+           "damping_ratio_vertical": 0.005, "damping_ratio_torsional": 0.005}
+DAMPERS = {
+    "era": {"type": "era", "mass": 145.0, "arm_length": 2.0, "eccentricity": 11.0},
+    "rmd": {"type": "rmd", "mass": 290.0, "radius": 4.0},
+    "memd": {"type": "memd", "mass": 290.0},
+    "amd": {"type": "amd:ActiveMassDamper", "mass": 290.0, "lever_arm": 11.0,
+            "frequency": 0.33, "damping_ratio": 0.05, "force_limit": 5000.0},
+}
+
+
+@pytest.fixture(scope="module")
+def bridge(tmp_path_factory) -> Path:
+    from ersa.io import toml_dumps
+
+    folder = tmp_path_factory.mktemp("issue_bridge")
+    shutil.copy(EXAMPLES / "active_mass_damper.py", folder / "active_mass_damper.py")
+    path = folder / "bridge.toml"
+    path.write_text(toml_dumps({"section": SECTION, "air": {"density": RHO_AIR},
+                                "aero": {"model": "theodorsen"},
+                                "plugins": {"amd": "active_mass_damper.py"},
+                                "dampers": DAMPERS}))
+    return path
+
+
+def theodorsen(k: float) -> complex:
+    """C(k) = H1(k) / (H1(k) + i H0(k)), Hankel functions of the second kind."""
+    h1, h0 = hankel2(1, k), hankel2(0, k)
+    return h1 / (h1 + 1j * h0)
+
+
+def flutter_speed(heave_mass: float) -> float:
+    """Flutter speed [m/s] of the plate on springs (pitch axis at mid-chord) from the
+    flutter determinant, with viscous structural damping: the quartic in ω at each k."""
+    s = SECTION
+    b, m, inertia = s["half_width"], heave_mass, s["inertia"]
+    w_h, w_a = 2 * math.pi * s["frequency_vertical"], 2 * math.pi * s["frequency_torsional"]
+    c_h, c_a = 2 * m * s["damping_ratio_vertical"] * w_h, \
+        2 * inertia * s["damping_ratio_torsional"] * w_a
+    q = math.pi * RHO_AIR * b**2
+
+    def roots(k: float) -> np.ndarray:
+        C = theodorsen(k)
+        # polynomial coefficients in ω (highest first) of the four entries
+        a = [-m + q * (-1 + 2j * C / k), 1j * c_h, m * w_h**2]
+        bb = [q * b * (1j / k + 2 * C / k**2 + 1j * C / k), 0, 0]
+        c = [-q * b * 1j * C / k, 0, 0]
+        d = [-inertia - q * b**2 * (1 / 8 - 0.5j / k + C / k**2 + 0.5j * C / k),
+             1j * c_a, inertia * w_a**2]
+        det = np.polysub(np.polymul(a, d), np.polymul(bb, c))
+        r = np.roots(det)
+        return r[r.real > 0]
+
+    def growth(k: float) -> float:  # Im ω < 0: the motion e^{iωt} grows
+        return float(np.min(roots(k).imag))
+
+    ks = np.geomspace(3.0, 0.05, 400)
+    g = [growth(k) for k in ks]
+    speeds = []
+    for i in range(len(ks) - 1):
+        if g[i] > 0 >= g[i + 1]:
+            k = brentq(growth, ks[i + 1], ks[i], xtol=1e-10)
+            w = roots(k)[np.argmin(np.abs(roots(k).imag))].real
+            speeds.append(w * b / k)
+    return min(speeds)
+
+
+def divergence_speed() -> float:
+    """U_D² = k_α / (π ρ b²): the plate's quasi-steady moment slope about mid-chord."""
+    k_alpha = SECTION["inertia"] * (2 * math.pi * SECTION["frequency_torsional"]) ** 2
+    return math.sqrt(k_alpha / (math.pi * RHO_AIR * SECTION["half_width"] ** 2))
+
+
+def test_the_independent_determinant_reproduces_the_issue_figures():
+    """The issue's bare flutter 70.7 m/s and divergence 84.4 m/s, from the determinant."""
+    assert flutter_speed(SECTION["mass"]) == pytest.approx(70.7, abs=0.1)
+    assert divergence_speed() == pytest.approx(84.4, abs=0.1)
+
+
+@pytest.mark.parametrize("damper", ["era", "rmd", "amd"])
+def test_default_target_is_the_divergence_bound_for_reaction_dampers(bridge, damper):
+    """min(1.25 v_bare, 0.95 v_div) for dampers that hold no static rotation (ERA's arms,
+    RMD's rotor, a spring-mounted mass pushed against the deck), and the bound is named."""
+    from ersa.design import DesignSettings
+    from ersa.design.api import acts_on_divergence, default_target
+
+    config = ersa.load_config(bridge)
+    passive = config.damper(damper)
+    expected = min(1.25 * flutter_speed(SECTION["mass"]), 0.95 * divergence_speed())
+    target, bound = default_target(config, passive, DesignSettings())
+    assert not acts_on_divergence(config, passive)
+    assert target == pytest.approx(expected, rel=0.005)
+    assert "static divergence" in bound
+
+
+def test_default_target_of_a_damper_that_holds_a_rotation_is_the_flutter_bound(bridge):
+    """MEMD's moved mass shifts its weight and holds a static rotation: no divergence bound;
+    1.25 × the uncontrolled critical speed (the MEMD's mass adds to the heave mass)."""
+    from ersa.design import DesignSettings
+    from ersa.design.api import acts_on_divergence, default_target
+
+    config = ersa.load_config(bridge)
+    memd = config.damper("memd")
+    assert acts_on_divergence(config, memd)
+    target, bound = default_target(config, memd, DesignSettings())
+    expected = 1.25 * flutter_speed(SECTION["mass"] + DAMPERS["memd"]["mass"])
+    assert target == pytest.approx(expected, rel=0.005)
+    assert "critical speed" in bound and "divergence" not in bound
+
+
+def _closed_loop_abscissa(models, controller) -> float:
+    """Largest real part of eig(A + B_u K C) over the design models (numpy, here)."""
+    worst = -math.inf
+    for model in models:
+        K = np.array(controller.gain if hasattr(controller, "gain") else
+                     (controller.gain_high if (model.vertex or 1.0) > 0 else controller.gain_low))
+        cols = [controller.measurements.index(n) for n in model.measurement_names]
+        A_cl = model.A + model.B_u @ K[:, cols] @ model.C_meas
+        worst = max(worst, float(np.max(np.linalg.eigvals(A_cl).real)))
+    return worst
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("damper, target", [
+    ("era", None), ("rmd", None), ("memd", None), ("amd", None), ("era", 1.15 * 70.67)])
+def test_defaults_design_a_stable_loop_on_the_issue_bridge(bridge, tmp_path, capsys, damper,
+                                                           target):
+    out = tmp_path / "controller.toml"
+    args = ["design", str(bridge), "--damper", damper, "--no-verify", "--json", "--out",
+            str(out)] + ([] if target is None else ["--target-speed", f"{target:g}"])
+    assert main(args) == 0, capsys.readouterr().err
+    captured = capsys.readouterr()
+    data = json.loads(captured.out)
+    assert "cvxpy" not in captured.err and "inaccurate" not in captured.err.lower()
+    speeds = data["critical_speed"]
+    if target is None:  # the bound used is said, in the progress lines and in --json
+        assert speeds["target_bound"] in captured.err
+    from ersa.design import design_models
+
+    # the controller file, read back, stabilises every design model (eigenvalues by numpy)
+    config = ersa.load_config(bridge)
+    controller = ersa.load_controller(out)
+    models = design_models(config, damper, speeds=[0.5 * speeds["target"],
+                                                   0.75 * speeds["target"], speeds["target"]])
+    assert len(models) == (6 if damper == "era" else 3)
+    assert _closed_loop_abscissa(models, controller) < 0
+    # and the flutter analysis of the command line finds no instability below the target
+    gammas = ["0", str(math.pi)] if damper == "era" else [None]
+    for gamma in gammas:
+        flutter = ["flutter", str(bridge), "--damper", damper, "--controller", str(out),
+                   "--v-range", "1", "150", "--json"] + ([] if gamma is None else
+                                                         ["--gamma", gamma])
+        assert main(flutter) == 0
+        v_crit = json.loads(capsys.readouterr().out)["v_crit"]
+        assert v_crit is None or v_crit >= speeds["target"], (damper, gamma, v_crit)
