@@ -180,3 +180,52 @@ def test_defaults_design_a_stable_loop_on_the_issue_bridge(bridge, tmp_path, cap
         assert main(flutter) == 0
         v_crit = json.loads(capsys.readouterr().out)["v_crit"]
         assert v_crit is None or v_crit >= speeds["target"], (damper, gamma, v_crit)
+
+
+def test_a_mode_the_damper_cannot_reach_is_proven_infeasible(bridge):
+    """A mass damper at the deck's centre (lever arm 0) pushes heave only; in still air the
+    torsion (no static unbalance) is uncoupled from heave, so its 0.5 % damping cannot be
+    raised to 2 % by any feedback: a PBH certificate, reported as a node of the mode."""
+    import dataclasses
+
+    from ersa.design import DesignSettings, design_models, requirements
+    from ersa.design.lmi import unreached_mode
+    from ersa.errors import SynthesisInfeasible
+
+    config = ersa.load_config(bridge)
+    central = dataclasses.replace(config.damper("amd"), lever_arm=0.0, controller=None)
+    models = design_models(config, central, speeds=[None])
+    req = requirements(DesignSettings(min_damping=0.02), central, config.section)
+    with pytest.raises(SynthesisInfeasible) as info:
+        unreached_mode(models, req)
+    assert info.value.proven and "node of the mode" in str(info.value)
+    assert f"{SECTION['frequency_torsional']:.2f}" in str(info.value)  # the torsion, 0.33 Hz
+    assert str(info.value).startswith("design infeasible")
+    # with the lever arm of the example the same request is not refused by the certificate
+    models = design_models(config, "amd", speeds=[None])
+    unreached_mode(models, requirements(DesignSettings(min_damping=0.02),
+                                        config.damper("amd"), config.section))
+
+
+def test_an_inaccurate_solution_is_never_a_solution():
+    """The one feasibility rule of both LMI paths."""
+    from ersa.lmi import FEASIBLE
+    from ersa.lmi.synthesis import _feasible
+
+    assert FEASIBLE == ("optimal",)
+    assert not _feasible("optimal_inaccurate") and _feasible("optimal")
+
+
+def test_design_lmi_is_the_eq12_preset_of_ersa_design(capfd):
+    """Pins the alias: design-lmi's gains are those of ersa design --structure eq12 with the
+    requirements converted (σ/τ, u_max · k_α J_c/J, r/β_c), and it says it is deprecated."""
+    example = str(ersa.example_path())
+    assert main(["design-lmi", example, "--damper", "era", "--no-boundary", "--json"]) == 0
+    out, err = capfd.readouterr()
+    old = json.loads(out)
+    assert "deprecated" in err and "--structure eq12" in err
+    command = err[err.index("`ersa design ") + 1:].split("`")[0].split()[1:]
+    assert main(command + ["--no-verify", "--json"]) == 0
+    new = json.loads(capfd.readouterr()[0])
+    assert new["controller"]["K1"] == pytest.approx(old["K1"], rel=1e-4)
+    assert new["controller"]["K2"] == pytest.approx(old["K2"], rel=1e-4)
