@@ -85,7 +85,8 @@ DIVERGENCE_FACTOR = 0.95
 def acts_on_divergence(config: Config, damper) -> bool:
     """Whether the damper's inputs can hold a static rotation of the deck: a steady state
     ẋ = A x + B u = 0 of the open loop without air, every coordinate of the damper at
-    rest, with α ≠ 0 (a moving mass whose weight is shifted, as MEMD's). A reaction-type
+    rest, with a deck coordinate not zero (α or h on a section, a modal coordinate on a span
+    model: a moving mass whose weight is shifted, as MEMD's). A reaction-type
     damper (ERA's arms, RMD's rotor, a tuned mass on a spring pushed by a force between
     deck and mass) cannot: a steady torque spins its free coordinate up, so it cannot raise
     the static divergence speed, only damp the oscillating modes around it."""
@@ -104,8 +105,9 @@ def acts_on_divergence(config: Config, damper) -> bool:
     N = null_space(np.hstack([A, B]))
     if not N.size:
         return False
-    a = model.index("alpha")
-    return bool(np.max(np.abs(N[a]) / np.max(np.abs(N), axis=0)) > 1e-9)
+    # the deck's coordinates: h and α on a section, the modal coordinates on a span model
+    deck = [model.index(c) for c in model.coordinate_names if c not in damper.coordinates]
+    return bool(np.max(np.abs(N[deck]) / np.max(np.abs(N), axis=0)) > 1e-9)
 
 
 def default_target(config: Config, passive, settings: DesignSettings,
