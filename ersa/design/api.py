@@ -249,17 +249,16 @@ def _lmi_stage(models, req: Requirements, scheduled: bool, settings: DesignSetti
     limits = [u for u in req.max_input if math.isfinite(u)]
     if first.requirement == "max_input" and settings.max_input is None and \
             first.feasible and limits and not first.proven:
-        factor, least = 1.0, first.feasible
-        asked = ", ".join(f"|{k}| <= {abs(v):.4g}" for k, v in req.corners[0].items())
+        factor, least, current = 1.0, first.feasible, req
         for _ in range(4):  # the least peak scales with the box, up to the solver's margins
-            factor *= 0.98 * max(limits) / least
+            scale = 0.98 * max(limits) / least
             smaller = dataclasses.replace(req, corners=tuple(
-                {k: v * factor for k, v in c.items()} for c in req.corners))
-            allowed = ", ".join(f"|{k}| <= {abs(v):.4g}" for k, v in smaller.corners[0].items())
+                {k: v * factor * scale for k, v in c.items()} for c in req.corners))
             say(f"the input limit of {damper_obj.name} "
                 f"({', '.join(f'{u:g}' for u in limits)} {req.input_units[0]}) is not "
-                f"certified on the box {asked} (least certified peak {first.feasible:.4g}): "
-                f"trying {allowed}")
+                f"certified on {_box(current)} (least certified peak {least:.4g}): "
+                f"trying {_box(smaller)}")
+            factor, current = factor * scale, smaller
             try:
                 return lmi_design(models, smaller, scheduled=scheduled), smaller
             except SynthesisInfeasible as exc:
@@ -280,6 +279,11 @@ def _lmi_stage(models, req: Requirements, scheduled: bool, settings: DesignSetti
                  "is what limits this design")
     raise SynthesisInfeasible(first.requirement, first.requested, first.feasible, hint,
                               first.proven) from None
+
+
+def _box(req: Requirements) -> str:
+    """The box of initial states in words, e.g. ``|alpha| <= 0.0349``."""
+    return ", ".join(f"|{k}| <= {abs(v):.4g}" for k, v in req.corners[0].items())
 
 
 def _perturbed_aero(config: Config, current, settings: DesignSettings,

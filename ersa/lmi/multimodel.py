@@ -77,6 +77,20 @@ def _attempt(problem: cp.Problem, options: dict) -> str:
     return problem.status
 
 
+_WORDS = {"infeasible": "the LMIs are infeasible, by the solver's certificate",
+          "infeasible_inaccurate": "the solver stopped near a certificate of infeasibility",
+          "unbounded": "the solver found the problem unbounded",
+          "unbounded_inaccurate": "the solver stopped near an unbounded direction",
+          "optimal_inaccurate": "the solver stopped short of its tolerances, not a solution"}
+
+
+def describe_status(status: str) -> str:
+    """A solver status in ersa's words (never the solver's own advice)."""
+    if status.startswith("solver error"):
+        return "the solver stopped without a solution"
+    return _WORDS.get(status, status)
+
+
 def solve_sdp(problem: cp.Problem) -> str:
     """Solve with Clarabel; a status other than ``"optimal"`` is retried regularised.
 
@@ -431,9 +445,9 @@ def _diagnose(lmi: _Problem, sigma: float, zeta: float, h2_max: float | None,
                                       "initial states")
     if pole_ok:
         raise SynthesisInfeasible("pole region", zeta, None,
-                                  f"the solver did not converge ({status}) although the "
-                                  "pole region alone is feasible: relax a requirement "
-                                  "slightly")
+                                  f"the solver did not converge ({describe_status(status)}) "
+                                  "although the pole region alone is feasible: relax a "
+                                  "requirement slightly")
 
     def pole(s: float, z: float) -> bool:
         lmi.set(s, z, h2_max)

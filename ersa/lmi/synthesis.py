@@ -32,7 +32,7 @@ from ersa.config import Config
 from ersa.controllers import GainScheduled
 from ersa.errors import InputError, LMIInfeasible
 from ersa.lmi.model import DesignModel, design_model
-from ersa.lmi.multimodel import FEASIBLE, solve_sdp
+from ersa.lmi.multimodel import FEASIBLE, describe_status, solve_sdp
 from ersa.models.damper import Damper
 from ersa.numerics import find_root
 
@@ -220,12 +220,10 @@ def synthesize_vertex(model: DesignModel, settings: LMISettings) -> VertexCertif
                 if subset == ("decay",):
                     best = largest_decay_rate(model, settings.decay_rate)
                     advice += f" (at most about {best:.3g} is feasible here)"
-                if sub_status.startswith("solver error"):
-                    sub_status = "the solver stopped without a certificate"
                 raise LMIInfeasible(model.rho, " + ".join(subset) + " constraints", advice,
-                                    sub_status, _REMEDY[subset])
-        raise LMIInfeasible(model.rho, "all constraints together", _ADVICE[_SETS[-1]], status,
-                            _REMEDY[_SETS[-1]])
+                                    describe_status(sub_status), _REMEDY[subset])
+        raise LMIInfeasible(model.rho, "all constraints together", _ADVICE[_SETS[-1]],
+                            describe_status(status), _REMEDY[_SETS[-1]])
     Qv = np.asarray(Q.value, dtype=float)
     Qv = 0.5 * (Qv + Qv.T)
     K = (np.asarray(Y.value, dtype=float) @ np.linalg.inv(Qv)).ravel()
