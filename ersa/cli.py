@@ -486,12 +486,16 @@ def _design_lmi(args: argparse.Namespace) -> int:
                     gain_weight=args.gain_weight)  # its own checks, named by its options
         era = era_damper(config, args.damper)
         n = era.normalisation(config.section)
-        settings = DesignSettings(
-            structure="eq12", decay_rate=args.decay / n.tau,
-            max_input=args.umax * n.torque_scale,
-            initial_state=(("alpha", args.radius / n.beta_c),),
-            design_speeds=None if args.design_speed is None else (args.design_speed,),
-            gain_weight=args.gain_weight, verify=False)
+        try:
+            settings = DesignSettings(
+                structure="eq12", decay_rate=args.decay / n.tau,
+                max_input=args.umax * n.torque_scale,
+                initial_state=(("alpha", args.radius / n.beta_c),),
+                design_speeds=None if args.design_speed is None else (args.design_speed,),
+                gain_weight=args.gain_weight, verify=False)
+        except InputError as exc:  # this command's option is --design-speed (one)
+            raise InputError(str(exc), "design_speed" if exc.parameter == "design_speeds"
+                             else exc.parameter) from None
         message(f"note: ersa design-lmi is deprecated: it is the ERA preset of ersa design, "
                 f"`ersa design {args.config} --damper {era.name} --structure eq12 "
                 f"--decay-rate {settings.decay_rate:.6g} --max-input {settings.max_input:.6g} "

@@ -119,7 +119,8 @@ class DesignSettings:
                 raise InputError(f"{name} must be positive, got {value:g}")
         if self.design_speeds is not None and not all(
                 v > 0 and math.isfinite(v) for v in self.design_speeds):
-            raise InputError(f"design speeds must be positive, got {list(self.design_speeds)}")
+            raise InputError(f"design speeds must be positive, got {list(self.design_speeds)}",
+                             "design_speeds")
         if not self.initial_state or any(not (v > 0 and math.isfinite(v))
                                          for _, v in self.initial_state):
             raise InputError("the box of initial states needs positive half-widths")
