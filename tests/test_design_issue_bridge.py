@@ -147,9 +147,10 @@ def _closed_loop_abscissa(models, controller) -> float:
     return worst
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("damper, target", [
-    ("era", None), ("rmd", None), ("memd", None), ("amd", None), ("era", 1.15 * 70.67)])
+    ("era", None),
+    *(pytest.param(d, t, marks=pytest.mark.slow)
+      for d, t in (("rmd", None), ("memd", None), ("amd", None), ("era", 1.15 * 70.67)))])
 def test_defaults_design_a_stable_loop_on_the_issue_bridge(bridge, tmp_path, capsys, damper,
                                                            target):
     out = tmp_path / "controller.toml"

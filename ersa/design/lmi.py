@@ -1,8 +1,10 @@
 """The ``lmi`` method of ``ersa design``: certified multi-model state feedback.
 
-The synthesis is :func:`ersa.lmi.multimodel.synthesize_multimodel`; this module turns its
-gains into a controller description and checks every requirement independently at every
-design model: poles by numpy and python-control, the H2 norm by a Lyapunov solve (scipy).
+The synthesis is the LMI engine's :func:`ersa.lmi.synthesize_multimodel`; this module turns
+its gains into a controller description and checks every requirement independently at
+every design model (:func:`closed_loop_check`: poles by numpy and python-control, the H2
+norm by a Lyapunov solve, scipy), and, before any LMI, proves a request impossible where
+the PBH test shows a mode the damper cannot move (:func:`unreached_mode`).
 """
 
 from __future__ import annotations

@@ -32,10 +32,14 @@ the design speeds and vertices, nor with a scheduled gain blended between vertic
 poles are then checked independently (numpy, python-control) and the critical speed by
 the flutter analyses.
 
-Numerics: the states keep their SI units (m, rad, m/s, rad/s and the dimensionless lag
-states, all of order one for a bridge deck) and each input is scaled by a unit u_ref that
-balances B against A; a diagonal balancing of A was tried and mis-scales the free arm
-angles of ERA, whose columns of A are zero.
+Numerics: the LMIs are posed in balanced units, x = diag(d) x̃ and u = diag(u_ref) ũ from
+:func:`ersa.numerics.balancing` (a balancing of [[|A|, |B|], [|C|, 0]], so that ERA's free
+arm angles, whose columns of A are zero, are scaled by how the inputs act on them; a
+balancing of A alone gave them units of 10¹²), and the gains are unscaled. In SI units the
+same problems stopped at ``optimal_inaccurate`` on a deck of 14.5 t/m at 81 m/s. The input
+limits enter only by the clipped weights of μ; whether they hold is decided on the
+certified peaks. Only ``optimal`` is a solution (:func:`solve_sdp`), and a problem that
+stops short is retried with more regularisation before it is reported.
 """
 
 from __future__ import annotations
