@@ -190,10 +190,13 @@ class _Problem:
         self.u_max = u_max
         self.u_ref = np.asarray(self.scaling.input, dtype=float)
         finite = np.isfinite(u_max)
-        # clipped, so that a limit far from the balanced unit does not spoil the
-        # conditioning; whether the limit holds is decided on the certified peaks
-        self.weights = np.clip(np.where(finite, (np.where(finite, u_max, 1.0) / self.u_ref)
-                                        ** 2, 1.0 if not finite.any() else 1e6), 1e-6, 1e6)
+        # normalised by the largest (μ is then of order one whatever the limits: a limit far
+        # from the balanced unit spoilt the conditioning) and clipped; μ ≤ mu_within is the
+        # limit, and whether it holds is decided on the certified peaks
+        w = (np.where(finite, u_max, 1.0) / self.u_ref) ** 2
+        self.mu_within = float(np.max(w[finite])) if finite.any() else 1.0
+        self.weights = np.where(finite, np.clip(w / self.mu_within, 1e-6, 1.0),
+                                1.0 if not finite.any() else 1e3)
         self.weight = cp.Parameter(len(u_max), pos=True, value=self.weights)
         self.sigma = cp.Parameter(nonneg=True)
         self.sin, self.cos = cp.Parameter(nonneg=True), cp.Parameter(nonneg=True)
@@ -251,7 +254,7 @@ class _Problem:
         self.Qm = Qm
         self.full = cp.Problem(cp.Minimize(self.mu), cons + pole + h2_cons + (
             [self.h2t <= self.h2sq] if h2 else []))
-        within = [self.mu <= 1.0] if np.isfinite(u_max).any() else []
+        within = [self.mu <= self.mu_within] if np.isfinite(u_max).any() else []
         self.h2_least = cp.Problem(cp.Minimize(self.h2t), cons + pole + h2_cons + within) \
             if h2 else None
         # the pole region alone: its LMIs are homogeneous in (Q, Y), so Q ≻ 0 is enough
@@ -358,6 +361,11 @@ def _solve_group(lmi: _Problem, decay_rate: float, min_damping: float,
                 found.append((float(lmi.mu.value), kappa))
         lmi.kappa.value = min(found)[1] if found else 1.0
     status = lmi.solve(lmi.full)
+    if status not in _FEASIBLE and not np.all(lmi.weights == 1.0):
+        # the same LMIs with unit weights: whether the peaks meet the limits is judged below
+        lmi.weight.value = np.ones(len(lmi.weights))
+        status = lmi.solve(lmi.full)
+        lmi.weight.value = lmi.weights
     if status not in _FEASIBLE:
         _diagnose(lmi, decay_rate, min_damping, h2_max, status)
     limited = np.isfinite(u_max)
