@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
 from dataclasses import dataclass, field, replace
 
 import casadi as ca
@@ -53,6 +53,7 @@ from ersa.models.system import build_model
 from ersa.rfa.approximation import RationalFunctionApproximation
 from ersa.rfa.derivatives import FlutterDerivatives
 from ersa.rfa.notation import SCANLAN_MAP
+from ersa.workers import check_workers, process_pool, stop_pool
 
 __all__ = ["DERIVATIVES", "METHODS", "PerturbedAero", "RobustnessProblem",
            "RobustnessRequirements", "RobustnessResult",
@@ -63,6 +64,16 @@ __all__ = ["DERIVATIVES", "METHODS", "PerturbedAero", "RobustnessProblem",
 DERIVATIVES = ("H1", "H2", "H3", "H4", "A1", "A2", "A3", "A4")
 """The in-plane Scanlan derivatives perturbed, in this order."""
 METHODS = ("statespace", "pk")
+MAX_SAMPLES = 100_000
+"""Most Monte Carlo samples (each is a critical-speed search: about 10⁵ take an hour)."""
+MAX_TRUNCATION = 8.0
+"""Largest truncation of the normal coefficients ξ (in standard deviations)."""
+MAX_SCATTER = 10.0
+"""Largest relative scatter of a derivative (1000 %: the sign of every derivative already
+flips in most samples)."""
+MAX_FUNCTIONS = 101
+"""Most random functions per derivative (the sensitivities and the worst-case search take
+8 × functions parameters)."""
 BELOW_RANGE = math.nan
 """The critical speed of a sample already unstable at the lowest searched speed: it lies
 below the range and has no value; such samples are counted apart
@@ -125,18 +136,24 @@ class RobustnessSettings:
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise InputError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
-        if self.samples < 1:
-            raise InputError(f"samples must be at least 1, got {self.samples}")
-        if self.functions < 1 or self.functions % 2 == 0:
-            raise InputError(f"functions must be odd (1, 3, 5, …), got {self.functions}")
-        if not (self.truncation > 0 and math.isfinite(self.truncation)):
-            raise InputError(f"truncation must be positive, got {self.truncation}")
+        if not 1 <= self.samples <= MAX_SAMPLES:
+            raise InputError(f"samples must be 1 to {MAX_SAMPLES}, got {self.samples}",
+                             "samples")
+        if self.functions < 1 or self.functions % 2 == 0 or self.functions > MAX_FUNCTIONS:
+            raise InputError(f"functions must be odd (1, 3, 5, …) and at most {MAX_FUNCTIONS}, "
+                             f"got {self.functions}", "functions")
+        if not (isinstance(self.seed, int | np.integer) and self.seed >= 0):
+            raise InputError(f"seed must be a whole number ≥ 0, got {self.seed!r}", "seed")
+        if not 0 < self.truncation <= MAX_TRUNCATION:
+            raise InputError(f"truncation must be positive and at most {MAX_TRUNCATION:g} "
+                             f"(beyond, the normal distribution's tails hold < 1e-15), got "
+                             f"{self.truncation}", "truncation")
         if not (self.tol > 0):
             raise InputError(f"tol must be positive, got {self.tol}")
         for name, value in self.relative_scatter().items():
-            if not (value >= 0 and math.isfinite(value)):
-                raise InputError(f"scatter of {name}* must be finite and not negative, "
-                                 f"got {value}")
+            if not 0 <= value <= MAX_SCATTER:
+                raise InputError(f"scatter of {name}* must be 0 to {MAX_SCATTER:g} (relative), "
+                                 f"got {value}", "scatter")
 
     def relative_scatter(self) -> dict[str, float]:
         """The relative scatter of each of :data:`DERIVATIVES`."""
@@ -175,7 +192,11 @@ class RobustnessRequirements:
         if not 0 < self.quantile < 100:
             raise InputError(f"the quantile must lie between 0 and 100 %, got {self.quantile}")
         if not 0 <= self.max_loss < 1:
-            raise InputError(f"max_loss must lie in [0, 1), got {self.max_loss}")
+            raise InputError(f"max_loss must lie in [0, 1), got {self.max_loss}", "max_loss")
+        if self.v_required is not None and not (self.v_required > 0
+                                                and math.isfinite(self.v_required)):
+            raise InputError(f"v_required must be a positive, finite speed [m/s], got "
+                             f"{self.v_required}", "v_required")
 
 
 def perturbation_basis(reduced_velocity: np.ndarray, functions: int = 3) -> np.ndarray:
@@ -641,21 +662,26 @@ def run_samples(problem: RobustnessProblem, coefficients: np.ndarray, *,
                 executor: Executor | None = None, workers: int | None = None) -> np.ndarray:
     """The critical speed of each sample, through ``executor`` (or a pool of ``workers``
     processes; one worker runs here). Contiguous chunks keep the order."""
-    if workers is not None and workers < 1:
-        raise InputError(f"workers must be at least 1, got {workers}")
+    if executor is None:
+        check_workers(workers)
+    elif workers is not None and workers < 1:
+        raise InputError(f"workers must be at least 1, got {workers}", "workers")
     n = len(coefficients)
     workers = workers or (1 if executor is None else min(n, os.cpu_count() or 1))
     chunks = [c for c in np.array_split(coefficients, min(workers, n)) if len(c)]
     if executor is None and len(chunks) == 1:
         return _sample_task(problem, chunks[0])
     own = executor is None
-    pool = ProcessPoolExecutor(len(chunks)) if own else executor
+    pool = process_pool(len(chunks)) if own else executor
+    finished = False
     try:
         futures = [pool.submit(_sample_task, problem, chunk) for chunk in chunks]
-        return np.concatenate([future.result() for future in futures])
+        samples = np.concatenate([future.result() for future in futures])
+        finished = True
+        return samples
     finally:
-        if own:
-            pool.shutdown(cancel_futures=True)
+        if own:  # on a signal or an error the workers are ended, not waited for
+            stop_pool(pool, finished)
 
 
 # --------------------------------------------------------------------------- result
@@ -914,8 +940,8 @@ def robustness(config: Config, damper: str | Damper | None,
     >>> bool(result.worst_case.v_crit <= result.samples.min())
     True
     """
-    if workers is not None and workers < 1:
-        raise InputError(f"workers must be at least 1, got {workers}")
+    if executor is None:  # before any work
+        check_workers(workers)
     problem = problem or prepare(config, damper, settings)
     settings = problem.settings
     zero = np.zeros((len(DERIVATIVES), settings.functions))

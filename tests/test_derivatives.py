@@ -197,7 +197,7 @@ def test_bad_file_gives_one_line_naming_file_row_and_column(tmp_path, content, k
 def test_files_too_large_or_not_files(tmp_path):
     big = tmp_path / "big.csv"
     big.write_bytes(b"V*,H1\n" + b"5,1 # padding padding padding\n" * (MAX_BYTES // 20))
-    with pytest.raises(ersa.ConfigError, match="larger than 5 MB"):
+    with pytest.raises(ersa.ConfigError, match="larger than 16.8 MB"):  # 16 MiB
         read_derivatives(big)
     long = tmp_path / "long.csv"
     long.write_text("V*,H1\n" + "".join(f"{5 + i * 1e-3:.4f},1\n" for i in range(MAX_ROWS + 1)))
@@ -307,7 +307,16 @@ def test_extrapolation_policies_beyond_the_data():
                                        fd.transfer(edge * (1 + 1e-10)), rtol=1e-8, atol=1e-12)
     # the quasi-steady forms keep the plate's aerodynamic stiffness (within the change of
     # F(k) from V* = 35 to 70); hold loses most of it, linear half of what it misses
-    assert error["quasi-steady"] < 0.1 and error["hold"] > 0.7
+    # Theodorsen's C(k) = H1(k) / (H1(k) + i H0(k)) (Hankel functions of the second kind,
+    # scipy.special): the quasi-steady error is |C(π/35) − C(π/70)| (measured 0.0837
+    # against 0.0839)
+    from scipy.special import hankel2
+
+    def theodorsen(k: float) -> complex:
+        return hankel2(1, k) / (hankel2(1, k) + 1j * hankel2(0, k))
+    change = abs(theodorsen(k_data.min()) - theodorsen(k_far))
+    assert error["quasi-steady"] == pytest.approx(change, rel=0.01)
+    assert error["hold"] > 0.7
     assert error["quasi-steady"] < error["linear"] / 3
     qs = plate.with_extrapolation("quasi-steady")
     q_end = plate.transfer_matrix()[0]
