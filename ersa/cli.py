@@ -476,8 +476,9 @@ def _compare(args: argparse.Namespace) -> int:
 @command("design-lmi")
 def _design_lmi(args: argparse.Namespace) -> int:
     import ersa
+    from ersa.design.era import verify_gains
     from ersa.io import atomic_write_text, toml_dumps
-    from ersa.lmi import PRESETS, LMISettings, design_gains, verify_gains
+    from ersa.lmi import PRESETS, LMISettings, era_damper
 
     config = ersa.load_config(args.config)
     if args.preset:
@@ -500,20 +501,37 @@ def _design_lmi(args: argparse.Namespace) -> int:
         summary = tuned.best.design.summary()
         summary["tune"] = tuned.summary()
     else:
-        settings = LMISettings(decay_rate=args.decay, u_max=args.umax, radius=args.radius,
-                               gain_weight=args.gain_weight)
+        from ersa.design import DesignSettings, design_controller
+
+        LMISettings(decay_rate=args.decay, u_max=args.umax, radius=args.radius,
+                    gain_weight=args.gain_weight)  # its own checks, named by its options
+        era = era_damper(config, args.damper)
+        n = era.normalisation(config.section)
+        try:
+            settings = DesignSettings(
+                structure="eq12", decay_rate=args.decay / n.tau,
+                max_input=args.umax * n.torque_scale,
+                initial_state=(("alpha", args.radius / n.beta_c),),
+                design_speeds=None if args.design_speed is None else (args.design_speed,),
+                gain_weight=args.gain_weight, verify=False)
+        except InputError as exc:  # this command's option is --design-speed (one)
+            raise InputError(str(exc), "design_speed" if exc.parameter == "design_speeds"
+                             else exc.parameter) from None
+        message(f"note: ersa design-lmi is deprecated: it is the ERA preset of ersa design, "
+                f"`ersa design {args.config} --damper {era.name} --structure eq12 "
+                f"--decay-rate {settings.decay_rate:.6g} --max-input {settings.max_input:.6g} "
+                f"--alpha0-box {args.radius / n.beta_c:.6g}`")
         message(f"LMI synthesis: decay {args.decay:g}, |u| <= {args.umax:g} on the ball "
                 f"of radius {args.radius:g}"
                 + ("" if args.design_speed is None else f", wind at {args.design_speed:g} m/s"))
-        design = design_gains(config, args.damper, settings, args.design_speed)
-        gains, summary = design.controller, design.summary()
+        result = design_controller(config, era, settings)
+        gains, summary = result.controller, dict(result.objective["lmi"])
     check = verify_gains(config, gains, args.damper)
     summary["verification"] = check.summary()
     if not args.no_boundary:
         import dataclasses
 
         from ersa.boundary import AMPLITUDES, flutter_boundary
-        from ersa.lmi import era_damper
 
         message("verifying: nonlinear free-vibration boundary at Table 1's amplitudes")
         era = era_damper(config, args.damper)
@@ -591,9 +609,11 @@ def _design(args: argparse.Namespace) -> int:
         flag = met + (", active" if c["active"] else "")
         print(f"  {c['name']:<26} {c['model']:<26} {c['value']:12.5g}  bound "
               f"{c['bound']:.5g}  ({flag})")
-    show = {k: ("-" if x is None else f"{x:.2f}") for k, x in v.items()}
+    show = {k: ("-" if x is None else f"{x:.2f}") for k, x in v.items()
+            if not isinstance(x, str)}
     print(f"linear critical speed: {show['statespace']} m/s (state space), {show['pk']} m/s "
-          f"(p-k); uncontrolled {show['passive']} m/s, target {show['target']} m/s")
+          f"(p-k); uncontrolled {show['passive']} m/s, target {show['target']} m/s "
+          f"({v['target_bound']})")
     for row in (result.robust or {}).get("perturbations", []):
         shown = {k: "-" if row[k] is None else f"{row[k]:.2f}"
                  for k in ("v_crit_design", "v_crit_current")}
@@ -616,12 +636,14 @@ def _design_parser(sub) -> None:
     _damper_options(des, controller=False)
     des.add_argument("--method", choices=METHODS, default=d.method)
     des.add_argument("--structure", choices=STRUCTURES, default=d.structure,
-                     help="one gain, or the damper's own (ERA: a gain per vertex of rho)")
+                     help="one gain, or the damper's own (ERA: a gain per vertex of rho); "
+                          "auto (default): the damper's own if it schedules, else one gain")
     des.add_argument("--measurements", nargs="+", metavar="NAME",
                      help="measured coordinates and rates (default: all that feed back)")
     des.add_argument("--target-speed", type=float, default=d.target_speed,
-                     help=f"highest design speed [m/s] (default {d.target_factor:g} x the "
-                          "uncontrolled critical speed)")
+                     help=f"highest design speed [m/s] (default: the lower of "
+                          f"{d.target_factor:g} x the uncontrolled critical speed and 0.95 x "
+                          "its static divergence speed, unless the damper can raise it)")
     des.add_argument("--design-speeds", type=float, nargs="+", metavar="V",
                      help="design wind speeds [m/s] (default "
                           f"{', '.join(f'{f:g}' for f in d.speed_fractions)} x the target)")

@@ -11,15 +11,9 @@ from scipy.linalg import solve_continuous_lyapunov
 
 import ersa
 from ersa.cli import main
-from ersa.lmi import (
-    PRESETS,
-    LMIInfeasible,
-    LMISettings,
-    common_lyapunov,
-    design_gains,
-    design_model,
-    verify_gains,
-)
+from ersa.design import verify_gains
+from ersa.errors import LMIInfeasible
+from ersa.lmi import PRESETS, LMISettings, common_lyapunov, design_gains, design_model
 from ersa.paper import TABLE1
 
 

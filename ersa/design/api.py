@@ -11,18 +11,20 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from ersa.config import Config
 from ersa.design.model import LinearModel, design_models
 from ersa.design.requirements import V_RANGE, DesignSettings, Requirements, requirements
-from ersa.errors import ErsaError, InputError
+from ersa.errors import ErsaError, InputError, SynthesisInfeasible
 from ersa.flutter import critical_speed, pk_critical_speed
 from ersa.flutter.aeromodel import build_model
-from ersa.lmi.multimodel import SynthesisInfeasible
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,12 +56,15 @@ class DesignResult:
 
 def linear_critical_speeds(config: Config, damper, *, with_pk: bool = True) -> dict:
     """The least linear critical speed over the damper's operating points, by state space
-    (on the RFA) and by p-k (on the derivatives; ``with_pk=False``: None) [m/s]."""
+    (on the RFA) and by p-k (on the derivatives; ``with_pk=False``: None) [m/s], and the
+    least static divergence speed by state space (``"divergence"``, None if none below
+    the searched range's end)."""
     model = build_model(config, damper)
-    ss, pk = [], []
+    ss, pk, div = [], [], []
     for _, point in damper.operating_points():
         result = critical_speed(model, v_range=V_RANGE, state=model.initial_state(**point))
         ss.append(result.v_crit)
+        div.append(result.v_divergence)
         if not with_pk:
             continue
         gammas = [v for k, v in point.items() if k.startswith("gamma")]
@@ -68,7 +73,69 @@ def linear_critical_speeds(config: Config, damper, *, with_pk: bool = True) -> d
     def least(values):
         known = [v for v in values if v is not None]
         return min(known) if known else None
-    return {"statespace": least(ss), "pk": least(pk)}
+    return {"statespace": least(ss), "pk": least(pk), "divergence": least(div)}
+
+
+DIVERGENCE_FACTOR = 0.95
+"""Share of the static divergence speed the default target stays below (docs/design.md)."""
+
+
+def acts_on_divergence(config: Config, damper) -> bool:
+    """Whether the damper's inputs can hold a static rotation of the deck: a steady state
+    ẋ = A x + B u = 0 of the open loop without air, every coordinate of the damper at
+    rest, with a deck coordinate not zero (α or h on a section, a modal coordinate on a span
+    model: a moving mass whose weight is shifted, as MEMD's). A reaction-type
+    damper (ERA's arms, RMD's rotor, a tuned mass on a spring pushed by a force between
+    deck and mass) cannot: a steady torque spins its free coordinate up, so it cannot raise
+    the static divergence speed, only damp the oscillating modes around it."""
+    import casadi as ca
+    from scipy.linalg import null_space
+
+    model = build_model(config, dataclasses.replace(damper, controller=None),
+                        aerodynamics=False)
+    x = ca.SX.sym("x", model.n_states)
+    u = ca.SX.sym("u", len(model.input_names))
+    f = model.rhs_open(x, u, 0.0, 0.0)
+    jac = ca.Function("static", [x, u], [ca.jacobian(f, x), ca.jacobian(f, u)])
+    point = damper.operating_points()[0][1]
+    A, B = (np.array(m) for m in jac(model.initial_state(**point),
+                                     np.zeros(len(model.input_names))))
+    N = null_space(np.hstack([A, B]))
+    if not N.size:
+        return False
+    # the deck's coordinates: h and α on a section, the modal coordinates on a span model
+    deck = [model.index(c) for c in model.coordinate_names if c not in damper.coordinates]
+    return bool(np.max(np.abs(N[deck]) / np.max(np.abs(N), axis=0)) > 1e-9)
+
+
+def default_target(config: Config, passive, settings: DesignSettings,
+                   uncontrolled: dict | None = None) -> tuple[float, str]:
+    """The target speed [m/s] of a design and the bound that set it.
+
+    ``settings.target_speed`` when given; else the lower of ``settings.target_factor`` ×
+    the uncontrolled critical speed and :data:`DIVERGENCE_FACTOR` × the static divergence
+    speed, the latter unless the damper can act on divergence
+    (:func:`acts_on_divergence`).
+
+    Returns
+    -------
+    (float, str)
+        The target and, in words, which bound was used.
+    """
+    if settings.target_speed is not None:
+        return settings.target_speed, "given"
+    uncontrolled = uncontrolled or linear_critical_speeds(config, passive)
+    v_crit, v_div = uncontrolled["statespace"], uncontrolled["divergence"]
+    if v_crit is None:
+        raise ErsaError(f"{passive.name}: the uncontrolled structure does not flutter "
+                        f"below {V_RANGE[1]:g} m/s; give --target-speed")
+    bounds = [(settings.target_factor * v_crit,
+               f"{settings.target_factor:g} x the uncontrolled critical speed {v_crit:.2f} m/s")]
+    if v_div is not None and not acts_on_divergence(config, passive):
+        bounds.append((DIVERGENCE_FACTOR * v_div,
+                       f"{DIVERGENCE_FACTOR:g} x the static divergence speed {v_div:.2f} m/s, "
+                       f"which {passive.name} cannot raise (no steady input holds a rotation)"))
+    return min(bounds)
 
 
 def design_controller(config: Config, damper: Any = None,
@@ -89,7 +156,7 @@ def design_controller(config: Config, damper: Any = None,
 
     Raises
     ------
-    ersa.lmi.multimodel.SynthesisInfeasible
+    ersa.design.SynthesisInfeasible
         Naming the requirement that failed and the best feasible value.
 
     Examples
@@ -107,13 +174,13 @@ def design_controller(config: Config, damper: Any = None,
     if damper_obj is None or not damper_obj.inputs:
         raise ErsaError(f"{config.source}: dampers: a design needs a damper with inputs")
     passive = dataclasses.replace(damper_obj, controller=None)
-    v_passive = linear_critical_speeds(config, passive)["statespace"]
-    target = settings.target_speed
-    if target is None:
-        if v_passive is None:
-            raise ErsaError(f"{damper_obj.name}: the uncontrolled structure does not flutter "
-                            f"below {V_RANGE[1]:g} m/s; give --target-speed")
-        target = settings.target_factor * v_passive
+    if settings.structure == "auto":  # the structure that works: ERA schedules over ρ
+        settings = dataclasses.replace(
+            settings, structure="native" if damper_obj.schedules() else "state-feedback")
+    uncontrolled = linear_critical_speeds(config, passive)
+    v_passive = uncontrolled["statespace"]
+    target, bound = default_target(config, passive, settings, uncontrolled)
+    say(f"target {target:.1f} m/s: {bound}")
     speeds = settings.design_speeds or tuple(f * target for f in settings.speed_fractions)
     if max(speeds) > V_RANGE[1]:  # the default target, from the uncontrolled speed
         raise InputError(f"the design speeds reach {max(speeds):g} m/s, beyond the searched "
@@ -125,27 +192,26 @@ def design_controller(config: Config, damper: Any = None,
                         "rho = +1 and -1")
     say(f"design models: {len(speeds)} speeds up to {max(speeds):.1f} m/s"
         + (", scheduled over rho = +1, -1" if scheduled else ""))
-    models = design_models(config, passive, speeds=list(speeds),
-                           measurements=settings.measurements)
+    # the ERA preset (eq12) poses its vertex LMIs on ERA's own normalised model
+    models = [] if settings.structure == "eq12" else design_models(
+        config, passive, speeds=list(speeds), measurements=settings.measurements)
     perturbed = []
     if settings.robust:
         perturbed = _perturbed_aero(config, damper_obj, settings, say)
         models += _perturbed_models(config, passive, perturbed, speeds, models)
     req = requirements(settings, damper_obj, config.section)
     start = time.perf_counter()
-    if settings.method == "lmi":
-        from ersa.design.lmi import lmi_design
+    if settings.structure == "eq12":
+        controller, status, objective, constraints = _eq12(config, damper_obj, settings,
+                                                          req, say)
+    elif settings.method == "lmi":
+        from ersa.design.lmi import unreached_mode
 
         say(f"lmi: {len(models)} models, min damping {req.min_damping:g}, decay "
             f"{req.decay_rate:g} 1/s, |u| <= {', '.join(f'{u:g}' for u in req.max_input)}")
-        try:
-            result = lmi_design(models, req, scheduled=scheduled)
-        except SynthesisInfeasible as exc:
-            if exc.requirement == "stability" and damper_obj.schedules() and not scheduled:
-                raise SynthesisInfeasible(exc.requirement, exc.requested, exc.feasible,
-                                          "one gain for every vertex of rho: try "
-                                          "--structure native") from None
-            raise
+        unreached_mode(models, req)  # a PBH certificate: no feedback can meet the request
+        result, req = _lmi_stage(models, req, scheduled, settings, damper_obj, speeds,
+                                 uncontrolled["divergence"], config, passive, say)
         controller, constraints = result.controller, result.constraints
         status = result.synthesis.status
         objective = _objective(result.synthesis.input_peaks, req)
@@ -156,12 +222,69 @@ def design_controller(config: Config, damper: Any = None,
     designed = dataclasses.replace(damper_obj, controller=controller)
     say("linear critical speed: state space and p-k")
     speeds_found = linear_critical_speeds(config, designed)
-    speeds_found.update({"passive": v_passive, "target": target})
+    speeds_found.update({"passive": v_passive, "target": target, "target_bound": bound,
+                         "passive_divergence": uncontrolled["divergence"]})
     robust = None
     if settings.robust:
         robust = _robust_summary(config, designed, perturbed, settings, speeds_found)
     return DesignResult(damper_obj.name, controller, status, objective, tuple(constraints),
                         speeds_found, solve_seconds, req, settings, tuple(models), {}, robust)
+
+
+def _lmi_stage(models, req: Requirements, scheduled: bool, settings: DesignSettings,
+               damper_obj, speeds, v_divergence: float | None, config: Config, passive,
+               say: Callable[[str], None]):
+    """The LMI design, and the refusal in the words of the physics that limits it.
+
+    When the damper's own input limit (no ``max_input`` asked) cannot be certified on the
+    box of initial states, the design is certified on the largest box it allows instead:
+    the LMIs are linear, so the least certified peak scales with the box. That smaller box
+    is reported (progress line, ``requirements``); an asked ``max_input`` is never relaxed.
+    """
+    from ersa.design.lmi import lmi_design
+
+    try:
+        return lmi_design(models, req, scheduled=scheduled), req
+    except SynthesisInfeasible as exc:
+        first = exc
+    limits = [u for u in req.max_input if math.isfinite(u)]
+    if first.requirement == "max_input" and settings.max_input is None and \
+            first.feasible and limits and not first.proven:
+        factor, least, current = 1.0, first.feasible, req
+        for _ in range(4):  # the least peak scales with the box, up to the solver's margins
+            scale = 0.98 * max(limits) / least
+            smaller = dataclasses.replace(req, corners=tuple(
+                {k: v * factor * scale for k, v in c.items()} for c in req.corners))
+            say(f"the input limit of {damper_obj.name} "
+                f"({', '.join(f'{u:g}' for u in limits)} {req.input_units[0]}) is not "
+                f"certified on {_box(current)} (least certified peak {least:.4g}): "
+                f"trying {_box(smaller)}")
+            factor, current = factor * scale, smaller
+            try:
+                return lmi_design(models, smaller, scheduled=scheduled), smaller
+            except SynthesisInfeasible as exc:
+                if exc.requirement != "max_input" or not exc.feasible:
+                    break
+                least = exc.feasible
+    hint = first.detail
+    if first.requirement == "stability" and damper_obj.schedules() and not scheduled:
+        hint = "one gain for every vertex of rho: try --structure native"
+    if v_divergence is not None and max(speeds) > DIVERGENCE_FACTOR * v_divergence * \
+            (1 + 1e-9) and not acts_on_divergence(config, passive):
+        hint += (f"; the target {max(speeds):.1f} m/s lies beyond {DIVERGENCE_FACTOR:g} x "
+                 f"the static divergence speed {v_divergence:.2f} m/s, which "
+                 f"{damper_obj.name} cannot raise")
+    if first.requirement == "max_input":
+        hint += (f"; the input limit of {damper_obj.name} "
+                 f"({', '.join(f'{u:g}' for u in req.max_input)} {req.input_units[0]}) "
+                 "is what limits this design")
+    raise SynthesisInfeasible(first.requirement, first.requested, first.feasible, hint,
+                              first.proven) from None
+
+
+def _box(req: Requirements) -> str:
+    """The box of initial states in words, e.g. ``|alpha| <= 0.0349``."""
+    return ", ".join(f"|{k}| <= {abs(v):.4g}" for k, v in req.corners[0].items())
 
 
 def _perturbed_aero(config: Config, current, settings: DesignSettings,
@@ -210,6 +333,38 @@ def _robust_summary(config: Config, designed, perturbed, settings: DesignSetting
             "v_crit_nominal": nominal["statespace"],
             "v_crit_least_perturbed": min(found) if found else None,
             "perturbations": rows}
+
+
+def _eq12(config: Config, damper_obj, settings: DesignSettings, req: Requirements,
+          say: Callable[[str], None]):
+    """The ERA preset: K1, K2 of Eq. (12) by the vertex LMIs of :func:`ersa.lmi.design_gains`
+    on ERA's normalised model, the requirements converted to its units (σ τ, |M| / the
+    torque scale, the ball radius β_c α0 in z). Without ``design_speeds`` the model has no
+    air, as in the paper; with one, its aeroelastic terms at that speed."""
+    from ersa.dampers.era import ERA
+    from ersa.lmi import LMISettings, design_gains
+
+    if not isinstance(damper_obj, ERA) or settings.method != "lmi" or settings.robust:
+        raise ErsaError(f"{damper_obj.name}: --structure eq12 is the ERA preset (Eq. 12's K1, "
+                        "K2 by vertex LMIs): an ERA damper, --method lmi and no --robust")
+    n = damper_obj.normalisation(config.section)
+    limit = min(req.max_input)
+    alpha0 = max(abs(c.get("alpha", 0.0)) for c in req.corners)
+    lmi = LMISettings(decay_rate=req.decay_rate * n.tau,
+                      u_max=(limit / n.torque_scale) if math.isfinite(limit) else 1e6,
+                      radius=n.beta_c * alpha0, gain_weight=settings.gain_weight)
+    speed = settings.design_speeds[0] if settings.design_speeds else None
+    say(f"eq12: vertex LMIs of K1, K2 (normalised decay {lmi.decay_rate:g}, |u| <= "
+        f"{lmi.u_max:g}, radius {lmi.radius:g})"
+        + ("" if speed is None else f", wind at {speed:g} m/s"))
+    design = design_gains(config, damper_obj, lmi, speed)
+    rows = tuple({"name": "decay_rate [1/s]", "model": f"vertex rho = {v.rho:+g}",
+                  "value": v.decay_rate / n.tau, "bound": req.decay_rate,
+                  "met": v.decay_rate / n.tau >= req.decay_rate * (1 - 1e-6),
+                  "active": False} for v in design.vertices)
+    objective = {"name": "least vertex decay rate [1/s]", "value": design.decay_rate / n.tau,
+                 "lmi": design.summary()}
+    return design.controller, design.status, objective, rows
 
 
 def _objective(peaks, req: Requirements) -> dict:

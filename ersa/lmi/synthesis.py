@@ -16,7 +16,7 @@ only through their reaction torque −u/β_c (1/β_c ≈ 0.026 for the example, 
 0.23 at the vertices), so with no structural damping no single quadratic Lyapunov function
 proves a useful decay over all of [−1, 1]. The blended law over ρ, the critical speed with
 aerodynamics and the nonlinear boundary are therefore *verified* afterwards
-(:mod:`ersa.lmi.verify`), not certified.
+(:func:`ersa.design.era.verify_gains`), not certified.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ import numpy as np
 
 from ersa.config import Config
 from ersa.controllers import GainScheduled
-from ersa.errors import ErsaError, InputError
+from ersa.errors import InputError, LMIInfeasible
 from ersa.lmi.model import DesignModel, design_model
 from ersa.models.damper import Damper
 from ersa.numerics import find_root, solve_convex, solved, status_text
@@ -75,18 +75,6 @@ class LMISettings:
             if getattr(self, name) > MAX_NORMALISED:  # squares would overflow the LMI data
                 raise InputError(f"{name} = {getattr(self, name):g} exceeds "
                                  f"{MAX_NORMALISED:g} (normalised units, of order 1)", name)
-
-
-class LMIInfeasible(ErsaError):
-    """The LMIs have no solution; the message names the constraint set and a remedy."""
-
-    def __init__(self, vertex: float, failed: str, suggestion: str, status: str,
-                 parameter: tuple[str, ...] | None = None) -> None:
-        self.vertex, self.failed, self.suggestion, self.status = vertex, failed, suggestion, \
-            status
-        self.parameter = parameter  # the settings a remedy changes
-        super().__init__(f"LMI synthesis infeasible at rho = {vertex:+g}: {failed} "
-                         f"({status}); {suggestion}")
 
 
 @dataclass(frozen=True, eq=False)
