@@ -211,10 +211,10 @@ def test_a_mode_the_damper_cannot_reach_is_proven_infeasible(bridge):
 def test_an_inaccurate_solution_is_never_a_solution():
     """The one feasibility rule of both LMI paths."""
     from ersa.lmi import FEASIBLE
-    from ersa.lmi.synthesis import _feasible
+    from ersa.numerics import solved
 
     assert FEASIBLE == ("optimal",)
-    assert not _feasible("optimal_inaccurate") and _feasible("optimal")
+    assert not solved("optimal_inaccurate") and solved("optimal")
 
 
 def test_design_lmi_is_the_eq12_preset_of_ersa_design(capfd):
