@@ -69,7 +69,7 @@ _LAZY = {
     **dict.fromkeys(("robustness", "RobustnessSettings"), "ersa.robustness"),
     **dict.fromkeys(("design_gains", "verify_gains", "design_model", "LMISettings",
                      "LMIInfeasible"), "ersa.lmi"),
-    "tune_gains": "ersa.lmi.tune",
+    "tune_gains": "ersa.design.nonlinear",
     "design_controller": "ersa.design",
     "design_and_verify": "ersa.workflows",
     "verify_design": "ersa.verification",

@@ -483,22 +483,20 @@ def _design_lmi(args: argparse.Namespace) -> int:
     if args.preset:
         gains, summary = PRESETS[args.preset], {"preset": args.preset, "status": "preset"}
         summary.update({"K1": list(gains.K1), "K2": list(gains.K2)})
-    elif args.tune:
-        from ersa.lmi.tune import tune_gains
+    elif args.tune:  # the ERA preset of the nonlinear stage (ersa.design.nonlinear)
+        from ersa.design.nonlinear import NonlinearSettings, nonlinear_stage
 
-        message("tuning: LMI designs scored by their nonlinear boundary at Table 1's "
-                "amplitudes, against "
-                + ("the paper's gains" if config.paper_example else "the default LMI design"))
-        tuned = tune_gains(config, args.damper, progress=message)
-        gains = tuned.best.design.controller
-        best = tuned.best
-        message(f"best: decay {best.settings.decay_rate:g}, |u| <= {best.settings.u_max:g}, "
-                f"r = {best.settings.radius:g}: worst ratio to the reference boundary "
-                f"{best.score:.3f}, J9 {best.energy_ratio:.2f} x the reference's"
-                + ("" if tuned.energy_met else " (no candidate used less energy)")
-                + ("; target met" if tuned.target_met else "; target not met"))
-        summary = tuned.best.design.summary()
-        summary["tune"] = tuned.summary()
+        message("tuning: the nonlinear stage from the current gains, on the boundary at "
+                "Table 1's amplitudes and J9 (ersa design --method tune tunes the linear "
+                "models)")
+        tuned = nonlinear_stage(config, args.damper, NonlinearSettings(energy_budget=1.0),
+                                workers=1, progress=message)
+        gains = tuned.controller
+        message(f"best: worst ratio to the start's boundary {tuned.score:.3f}, J9 "
+                f"{tuned.energy_ratio:.2f} x the start's"
+                + ("; at least as good everywhere" if tuned.improved else ""))
+        summary = {"status": "tuned", "K1": list(gains.K1), "K2": list(gains.K2),
+                   "tune": tuned.summary()}
     else:
         settings = LMISettings(decay_rate=args.decay, u_max=args.umax, radius=args.radius,
                                gain_weight=args.gain_weight)
@@ -565,6 +563,8 @@ def _design(args: argparse.Namespace) -> int:
         target_speed=args.target_speed,
         design_speeds=tuple(args.design_speeds) if args.design_speeds else None,
         min_damping=args.min_damping, decay_rate=args.decay_rate, max_input=args.max_input,
+        objective=args.objective, max_stroke=args.max_stroke, max_drift=args.max_drift,
+        starts=args.starts, seed=args.seed,
         initial_state=(("alpha", args.alpha0_box),), h2_max=args.h2_max, tu=args.tu,
         duration=args.duration, verify=not args.no_verify, robust=args.robust,
         robust_scatter=args.scatter if args.scatter is not None else d.robust_scatter,
@@ -582,9 +582,12 @@ def _design(args: argparse.Namespace) -> int:
         return 0
     print(toml_dumps({"controller": summary["controller"]}).strip())
     v = result.critical_speed
+    value = result.objective.get("value")
     print(f"status {result.status}; {result.objective.get('name', 'objective')}: "
-          f"{result.objective.get('value', float('nan')):.4g}; solved in "
-          f"{result.solve_seconds:.2f} s")
+          f"{'-' if value is None else format(value, '.4g')}; solved in "
+          f"{result.solve_seconds:.2f} s"
+          + (f" (best of {result.objective['starts']} starts, from the "
+             f"{result.objective['start']})" if "starts" in result.objective else ""))
     for c in result.constraints:
         # tune's rows carry no "met" (its solver's status says whether they hold)
         met = {True: "met", False: "NOT MET", None: c.get("kind", "")}[c.get("met")]
@@ -605,11 +608,21 @@ def _design(args: argparse.Namespace) -> int:
               f"{'not worse' if ver['linear_not_worse'] else 'WORSE'}, boundary "
               f"{'not worse' if ver['boundary_not_worse'] else 'worse somewhere'}, J9 ratio "
               f"{'-' if ver['J9_ratio'] is None else format(ver['J9_ratio'], '.3g')}")
+        for row in ver.get("limits", []):
+            print(f"  scenario {row['name']:<30} {row['value']:12.5g}  limit "
+                  f"{'-' if row['limit'] is None else format(row['limit'], '.5g')}"
+                  + ("  EXCEEDED" if row["exceeded"] else ""))
     return 0
 
 
 def _design_parser(sub) -> None:
-    from ersa.design.requirements import METHODS, STRUCTURES, DesignSettings
+    from ersa.design.requirements import (
+        METHODS,
+        OBJECTIVES,
+        REQUIREMENT_DEFAULTS,
+        STRUCTURES,
+        DesignSettings,
+    )
 
     d = DesignSettings()
     des = sub.add_parser("design", help="design a controller for any damper (lmi or tune)")
@@ -625,10 +638,26 @@ def _design_parser(sub) -> None:
     des.add_argument("--design-speeds", type=float, nargs="+", metavar="V",
                      help="design wind speeds [m/s] (default "
                           f"{', '.join(f'{f:g}' for f in d.speed_fractions)} x the target)")
-    des.add_argument("--min-damping", type=float, default=d.min_damping,
-                     help=f"least damping ratio of every pole ({d.min_damping:g})")
-    des.add_argument("--decay-rate", type=float, default=d.decay_rate,
-                     help=f"least decay rate of every pole [1/s] ({d.decay_rate:g})")
+    des.add_argument("--objective", choices=OBJECTIVES, default=d.objective,
+                     help="what to optimise under the requirements (default min-input; "
+                          "max-speed and min-energy with --method tune)")
+    defaults = ", ".join(f"{k} {v[0]:g}" for k, v in REQUIREMENT_DEFAULTS.items())
+    des.add_argument("--min-damping", type=float, default=None,
+                     help=f"least damping ratio of every pole (by objective: {defaults})")
+    des.add_argument("--decay-rate", type=float, default=None,
+                     help="least decay rate of every pole [1/s] (by objective: "
+                          + ", ".join(f"{k} {v[1]:g}" for k, v in REQUIREMENT_DEFAULTS.items())
+                          + ")")
+    des.add_argument("--max-stroke", type=float, default=d.max_stroke,
+                     help="with --method tune: bound of the expected peak of each damper "
+                          "coordinate in the scenario (m or rad)")
+    des.add_argument("--max-drift", type=float, default=d.max_drift,
+                     help="with --method tune: bound of the expected drift of each free "
+                          "damper coordinate (the RMD rotor angle) over --duration [rad]")
+    des.add_argument("--starts", type=int, default=d.starts,
+                     help=f"with --method tune: seeded random starts ({d.starts})")
+    des.add_argument("--seed", type=int, default=d.seed,
+                     help=f"with --method tune: seed of the random starts ({d.seed})")
     des.add_argument("--max-input", type=float, default=d.max_input,
                      help="bound of |u| in the input's SI unit (default: the damper's)")
     des.add_argument("--alpha0-box", type=float, default=dict(d.initial_state)["alpha"],

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from ersa.boundary import AMPLITUDES, BoundarySettings, flutter_boundary
@@ -141,6 +141,8 @@ class Verification:
     margins: dict | None = None
     """:meth:`ersa.margins.Margins.summary` (without its curve) when computed."""
     actuator: dict | None = None
+    peaks: dict = field(default_factory=dict)
+    """Peak |value| of each damper input and coordinate in the controlled scenario run."""
 
     @property
     def passed(self) -> bool:
@@ -154,7 +156,7 @@ class Verification:
                 "checks": [c.summary() for c in self.checks], "passed": self.passed,
                 "warnings": list(self.warnings),
                 "robustness": self.robustness, "margins": self.margins,
-                "actuator": self.actuator}
+                "actuator": self.actuator, "peaks": self.peaks}
 
     def markdown(self) -> str:
         def show(value):
@@ -251,8 +253,12 @@ def verify_design(config: Config, damper: str | Damper | None, *,
     boundary = flutter_boundary(config, damper_obj, alpha0,
                                 BoundarySettings(duration=duration), workers=1)
     say(f"buffeting scenario at Tu = {100 * turbulence_intensity:g} %")
-    criteria = run_scenario(config, damper_obj, Scenario(
-        turbulence_intensity=turbulence_intensity, duration=duration)).criteria
+    run = run_scenario(config, damper_obj, Scenario(
+        turbulence_intensity=turbulence_intensity, duration=duration))
+    criteria = run.criteria
+    peaks = {name: run.controlled.peak(name) for name in
+             tuple(damper_obj.inputs) + tuple(damper_obj.coordinates)
+             if name in run.controlled.names}
     checks = [Check("p-k against state space [m/s]", pk, ss, 0.005, "two methods")] \
         if ss is not None else []
     disagreement = method_disagreement(ss_result, pk_result)
@@ -282,7 +288,7 @@ def verify_design(config: Config, damper: str | Damper | None, *,
     checks += margin_checks(requirements, margins, boundary.v_crit)
     return Verification(damper_obj.name, ss, pk, boundary.alpha0, boundary.v_crit,
                         criteria, turbulence_intensity, tuple(checks), warnings, figures,
-                        margins, None if actuator is None else actuator.summary())
+                        margins, None if actuator is None else actuator.summary(), peaks)
 
 
 def margin_checks(stated: MarginRequirements, margins: dict | None,
@@ -411,16 +417,30 @@ def _paper_checks(config: Config, damper: Damper, v_linear: float | None,
 def verify_against_current(config: Config, current: Damper, designed: Damper, *,
                            alpha0: Sequence[float] = AMPLITUDES,
                            turbulence_intensity: float = 0.05, duration: float = 300.0,
+                           limits: Mapping[str, float | None] | None = None,
+                           j9_at_most_current: bool = False,
                            progress: Callable[[str], None] | None = None) -> dict:
     """:func:`verify_design` of a designed controller and of the damper's current one (or
-    the uncontrolled damper), side by side, with whether the design is no worse.
+    the uncontrolled damper), side by side, with whether the design is no worse, and the
+    design's scenario figures beside its limits.
+
+    Parameters
+    ----------
+    limits : mapping, optional
+        Bound of the peak |value| in the scenario of a damper input or coordinate (its SI
+        unit) by name; None: reported without a bound. Every input and coordinate is
+        reported either way.
+    j9_at_most_current : bool
+        J9 is bounded by the current controller's (a min-energy design).
 
     Returns
     -------
     dict
         ``design`` and ``current`` (each :meth:`Verification.summary`), ``against`` (what
         the design is judged against), ``linear_not_worse``, ``boundary_not_worse`` (every
-        amplitude) and ``J9_ratio`` (design / current, None without a current J9).
+        amplitude), ``J9_ratio`` (design / current, None without a current J9), ``limits``
+        (rows of name, value, limit, exceeded: J9 and each peak) and ``flags`` (one line
+        per excess).
     """
     say = progress or (lambda _text: None)
     label = "current controller" if current.controller is not None else "uncontrolled damper"
@@ -440,4 +460,18 @@ def verify_against_current(config: Config, current: Damper, designed: Damper, *,
         at_least(a, b) for a, b in zip(d["v_crit_boundary"], c["v_crit_boundary"], strict=True))
     j9d, j9c = d["criteria"].get("J9"), c["criteria"].get("J9")
     results["J9_ratio"] = None if not j9c or j9d is None else j9d / j9c
+    rows = [{"name": "J9 [J/m]", "value": j9d,
+             "limit": j9c if j9_at_most_current and j9c else None}]
+    limits = dict(limits or {})
+    for name, value in d.get("peaks", {}).items():
+        rows.append({"name": f"peak |{name}|", "value": value, "limit": limits.get(name)})
+    flags = []
+    for row in rows:
+        value, limit = row["value"], row["limit"]
+        row["exceeded"] = bool(limit is not None and math.isfinite(limit) and (
+            value is None or not math.isfinite(value) or value > limit))
+        if row["exceeded"]:
+            flags.append(f"{row['name']} = {value:.5g} exceeds its limit {limit:.5g} in the "
+                         f"Tu = {100 * turbulence_intensity:g} % scenario")
+    results["limits"], results["flags"] = rows, flags
     return results

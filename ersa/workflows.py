@@ -16,7 +16,7 @@ from ersa.design.api import DesignResult, design_controller
 from ersa.design.requirements import DesignSettings
 from ersa.verification import verify_against_current
 
-__all__ = ["design_and_verify"]
+__all__ = ["design_and_verify", "scenario_limits"]
 
 
 def design_and_verify(config: Config, damper: Any = None,
@@ -51,5 +51,26 @@ def design_and_verify(config: Config, damper: Any = None,
     designed = dataclasses.replace(current, controller=result.controller)
     verification = verify_against_current(
         config, current, designed, alpha0=settings.alpha0,
-        turbulence_intensity=settings.tu, duration=settings.duration, progress=progress)
+        turbulence_intensity=settings.tu, duration=settings.duration,
+        limits=scenario_limits(result), j9_at_most_current=settings.objective == "min-energy",
+        progress=progress)
     return dataclasses.replace(result, verification=verification)
+
+
+def scenario_limits(result: DesignResult) -> dict[str, float | None]:
+    """The bounds of a design's verification scenario by signal: each input's limit, the
+    stroke bound on the damper coordinates its design models keep, the drift bound on the
+    free ones (the RMD rotor angle); None where no bound is stated."""
+    import math
+
+    settings, req = result.settings, result.requirements
+    names = result.models[0].state_names if result.models else ()
+    limits: dict[str, float | None] = {
+        name: (u if math.isfinite(u) else None)
+        for name, u in zip(result.models[0].input_names if result.models else (),
+                           req.max_input, strict=False)}
+    coordinates = {n for n in names if f"{n}_dot" in names} | {
+        n[:-4] for n in names if n.endswith("_dot")}
+    for c in sorted(coordinates - {"h", "alpha"}):
+        limits[c] = settings.max_stroke if c in names else settings.max_drift
+    return limits

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import numpy as np
@@ -131,37 +130,23 @@ def test_cli_design_lmi_writes_a_controller_the_other_commands_accept(tmp_path, 
     assert main(["design-lmi", example, "--damper", "rmd"]) == 2
 
 
-def test_tuning_scores_designs_by_the_nonlinear_boundary(example):
-    from ersa.boundary import BoundarySettings
-    from ersa.lmi.tune import tune_gains
+def test_tune_gains_is_a_deprecated_preset_of_the_nonlinear_stage(example, monkeypatch):
+    """ersa.tune_gains (the grid of LMI designs scored by the boundary, removed) is the ERA
+    preset of the one nonlinear stage: J9 at most the current controller's, its amplitudes
+    and scenario passed through."""
+    import ersa.design.nonlinear as nonlinear
+    from ersa.scenarios import Scenario
 
-    result = tune_gains(example, "era", decay_rates=(0.12, 0.2), u_maxes=(6.0,), radii=(1.0,),
-                        alpha0=(0.0035, 0.1745),
-                        boundary=BoundarySettings(duration=150.0, tol=0.3))
-    assert len(result.candidates) == 2 and result.best.design is not None
-    # the reference boundary is the paper's Table 1 (53.9 and 41.8 m/s): measured 0.1 %
-    # and 0.7 % apart (docs/theory.md: Table 1 within 0.9 % on the reconstructed section)
-    assert result.reference_v_crit == pytest.approx([TABLE1["v_crit"][0],
-                                                     TABLE1["v_crit"][-1]], rel=0.01)
-    for c in result.candidates:  # the score is the worst ratio to the reference boundary
-        expected = min(v / r for v, r in zip(c.v_crit, result.reference_v_crit, strict=True))
-        assert c.score == pytest.approx(expected)
-        # each boundary speed brackets free vibrations simulated here for 300 s (twice the
-        # sweep's duration): 1 m/s below, α decays below a tenth of α0; 1 m/s above, it
-        # grows past 5 α0 (measured below 0.08 and above 5.7)
-        model = ersa.build_model(example, dataclasses.replace(example.dampers["era"],
-                                                              controller=c.design.controller))
-        for alpha0, v in zip(result.alpha0, c.v_crit, strict=True):
-            below = ersa.simulate(model, v - 1.0, 300.0, {"alpha": alpha0})
-            above = ersa.simulate(model, v + 1.0, 300.0, {"alpha": alpha0})
-            assert not below.diverged and below.max_abs(0.1)["alpha"] < 0.1 * alpha0
-            assert above.diverged or above.max_abs(0.1)["alpha"] > 5 * alpha0
-    scored = [c for c in result.candidates if c.design is not None and np.isfinite(c.score)]
-    frugal = [c for c in scored if c.energy_ratio <= 1]
-    pool = frugal or scored  # the energy constraint when it can be met, else the best score
-    assert result.energy_met == bool(frugal)
-    assert result.best in pool and result.best.score == max(c.score for c in pool)
-    assert result.summary()["target_met"] == (result.energy_met and result.best.score >= 1)
+    seen = {}
+    monkeypatch.setattr(nonlinear, "nonlinear_stage",
+                        lambda config, damper, settings, **kw: seen.update(
+                            damper=damper, settings=settings) or "stage")
+    with pytest.warns(DeprecationWarning, match="nonlinear_stage"):
+        out = ersa.tune_gains(example, "era", alpha0=(0.0035,), decay_rates=(0.1,),
+                              energy_scenario=Scenario(turbulence_intensity=0.2))
+    assert out == "stage" and seen["damper"] == "era"
+    assert seen["settings"].alpha0 == (0.0035,) and seen["settings"].energy_budget == 1.0
+    assert seen["settings"].scenario.turbulence_intensity == 0.2
 
 
 def test_largest_decay_rate_is_the_edge_of_feasibility(example):

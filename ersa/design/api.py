@@ -151,7 +151,7 @@ def design_controller(config: Config, damper: Any = None,
         objective = _objective(result.synthesis.input_peaks, req)
     else:
         controller, status, objective, constraints = _tune(models, settings, damper_obj, req,
-                                                           config.section)
+                                                           config, say)
     solve_seconds = time.perf_counter() - start
     designed = dataclasses.replace(damper_obj, controller=controller)
     say("linear critical speed: state space and p-k")
@@ -225,12 +225,12 @@ def _objective(peaks, req: Requirements) -> dict:
             "value": float(np.max(peaks))}
 
 
-def _tune(models, settings: DesignSettings, damper_obj, req: Requirements, section):
+def _tune(models, settings: DesignSettings, damper_obj, req: Requirements, config, say):
     if importlib.util.find_spec("ersa.design.tune") is None:
         raise ErsaError("--method tune needs ersa.design.tune, which this installation does "
                         "not have; use --method lmi")
     from ersa.design.tune import design_tune
 
-    outcome = design_tune(models, settings, damper_obj, section, req)
+    outcome = design_tune(models, settings, damper_obj, config.section, req, config, say)
     return (outcome["controller"], outcome["status"], outcome["objective"],
             outcome["constraints"])

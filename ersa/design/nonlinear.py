@@ -34,12 +34,12 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-from scipy import optimize
 
 from ersa.analysis import classify_response, find_thresholds_batch
 from ersa.boundary import AMPLITUDES, BoundarySettings, flutter_boundary
 from ersa.config import Config
 from ersa.design.parameters import gain_parameters, symbolic_controller
+from ersa.design.tune import restarted_search
 from ersa.errors import ErsaError
 from ersa.flutter.aeromodel import build_model
 from ersa.models.system import BridgeModel
@@ -315,23 +315,13 @@ def nonlinear_stage(config: Config, damper=None, settings: NonlinearSettings | N
                 f"{evaluation.energy_ratio:.3f}")
         return evaluation.objective
 
-    n = problem.parameters.start.size
-    step = settings.initial_step
-    while len(problem.history) < settings.max_evaluations:
-        # restarts from the best point with a smaller simplex: the plateaus of the
-        # bisection's resolution stall a single Nelder–Mead run
-        budget = settings.max_evaluations - len(problem.history)
-        start_theta = best[0].theta
-        if settings.method == "nelder-mead":
-            simplex = np.vstack([start_theta] + [start_theta + step * np.eye(n)[k]
-                                                 for k in range(n)])
-            optimize.minimize(objective, start_theta, method="Nelder-Mead",
-                              options={"maxfev": budget, "initial_simplex": simplex,
-                                       "xatol": 2e-3, "fatol": 1e-4})
-        else:
-            optimize.minimize(objective, start_theta, method="Powell",
-                              options={"maxfev": budget, "xtol": 1e-3, "ftol": 1e-4})
-        step *= 0.5
+    # the tuner's derivative-free search (ersa.design.tune.restarted_search): restarts
+    # from the best point with a smaller simplex, since the plateaus of the bisection's
+    # resolution stall a single Nelder–Mead run
+    restarted_search(objective, lambda: best[0].theta,
+                     max_evaluations=settings.max_evaluations,
+                     initial_step=settings.initial_step, method=settings.method,
+                     count=lambda: len(problem.history))
     p0 = problem.parameters.start
     start = problem.damper.controller
     alpha0 = settings.alpha0
@@ -371,3 +361,24 @@ def nonlinear_stage(config: Config, damper=None, settings: NonlinearSettings | N
     return NonlinearResult(tuned, start, alpha0, boundaries["tuned"], boundaries["start"],
                            energies["tuned"], energies["start"], len(problem.history),
                            time.perf_counter() - started, settings)
+
+
+def tune_gains(config: Config, damper=None, *, alpha0: Sequence[float] = AMPLITUDES,
+               boundary: BoundarySettings | None = None,
+               energy_scenario: Scenario | None = None,
+               progress: Callable[[str], None] | None = None, **_grid) -> NonlinearResult:
+    """Deprecated: the ERA preset of the nonlinear stage (:func:`nonlinear_stage` from the
+    damper's current controller, J9 at most the current's), which replaces the grid of
+    LMI designs scored by their boundary that ``ersa.tune_gains`` was. The grid's
+    arguments (``decay_rates``, ``u_maxes``, ``radii``) are accepted and ignored."""
+    import warnings
+
+    warnings.warn("ersa.tune_gains is deprecated: use ersa.design.nonlinear.nonlinear_stage "
+                  "(ersa design --method tune for the linear tuning)", DeprecationWarning,
+                  stacklevel=2)
+    defaults = NonlinearSettings()
+    settings = NonlinearSettings(
+        alpha0=tuple(alpha0), energy_budget=1.0,
+        boundary=boundary or defaults.boundary,
+        scenario=energy_scenario or defaults.scenario)
+    return nonlinear_stage(config, damper, settings, workers=1, progress=progress)

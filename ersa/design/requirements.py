@@ -15,6 +15,11 @@ from ersa.errors import InputError
 
 METHODS = ("lmi", "tune")
 STRUCTURES = ("state-feedback", "native")
+OBJECTIVES = ("max-speed", "min-energy", "min-input")
+REQUIREMENT_DEFAULTS = {"max-speed": (0.02, 0.02), "min-input": (0.02, 0.02),
+                        "min-energy": (0.001, 0.001)}
+"""(ζ_min, σ_min [1/s]) of each objective when not given: min-energy's target speed is its
+requirement (the loop stable there, with a 0.1 % margin), since any margin costs energy."""
 TABLE1_AMPLITUDES = (0.0035, 0.0175, 0.0349, 0.0873, 0.1745)  # rad, the boundary's α0
 
 V_RANGE = (1.0, 150.0)
@@ -46,10 +51,13 @@ class DesignSettings:
         critical speed of the uncontrolled structure.
     design_speeds : tuple of float, optional
         Design wind speeds [m/s]; by default ``speed_fractions`` × the target speed.
-    min_damping : float
-        ζ_min, least damping ratio of every closed-loop pole at every design model.
-    decay_rate : float
-        σ [1/s], least decay rate −Re λ of every pole (holds the free arm angles).
+    min_damping : float, optional
+        ζ_min, least damping ratio of every closed-loop pole at every design model; by
+        default the objective's (:data:`REQUIREMENT_DEFAULTS`: 0.02, and 0.001 for
+        ``min-energy``, whose target speed is the requirement: every margin costs energy).
+    decay_rate : float, optional
+        σ [1/s], least decay rate −Re λ of every pole (holds the free arm angles); by
+        default the objective's, as ``min_damping``.
     max_input : float, optional
         Bound of |u_i| in the input's SI unit; by default the damper's own limits.
     initial_state : tuple of (str, float)
@@ -78,6 +86,26 @@ class DesignSettings:
         Monte Carlo samples of that study.
     robust_models : int
         How many of the lowest samples to add (besides the worst case and the corner).
+    objective : {"max-speed", "min-energy", "min-input"}, optional
+        What the design optimises under the requirements (docs/design.md, "Objectives"):
+        the damping and decay margin (a higher critical speed), the H2 proxy of J9 (the
+        control energy of the verification scenario, at ``tu`` and the scenario's speed),
+        or the input. None: ``min-input`` (the lmi method minimises its certified input
+        peak; max-speed and min-energy need ``method="tune"``).
+    max_stroke : float, optional
+        Bound of the expected peak (3.5 σ, H2 at the scenario) of each damper coordinate
+        the design models keep (MEMD's mass position [m], ERA's arm angles [rad]).
+    max_drift : float, optional
+        Bound of the expected drift (3.5 × the RMS of its excursion over ``duration``) of
+        each free damper coordinate (the RMD rotor angle [rad]).
+    starts : int
+        Seeded random starts of the tuner (besides zero gain, the current controller and
+        the LMI design).
+    seed : int
+        Seed of those starts.
+    lmi_start : bool
+        Also start the tuner from the LMI design (where feasible): one SDP, which on a
+        problem the LMI cannot solve may take longer than the tuning itself.
     """
 
     method: str = "lmi"
@@ -87,8 +115,8 @@ class DesignSettings:
     target_factor: float = 1.25
     design_speeds: tuple[float, ...] | None = None
     speed_fractions: tuple[float, ...] = (0.5, 0.75, 1.0)
-    min_damping: float = 0.02
-    decay_rate: float = 0.02
+    min_damping: float | None = None
+    decay_rate: float | None = None
     max_input: float | None = None
     initial_state: tuple[tuple[str, float], ...] = (("alpha", 0.0349),)
     h2_max: float | None = None
@@ -101,10 +129,31 @@ class DesignSettings:
     robust_from_data: bool = False
     robust_samples: int = 100
     robust_models: int = 3
+    objective: str | None = None
+    max_stroke: float | None = None
+    max_drift: float | None = None
+    starts: int = 8
+    seed: int = 0
+    lmi_start: bool = True
 
     def __post_init__(self) -> None:
+        damping, decay = REQUIREMENT_DEFAULTS[self.objective or "min-input"] \
+            if (self.objective or "min-input") in REQUIREMENT_DEFAULTS else (0.02, 0.02)
+        if self.min_damping is None:
+            object.__setattr__(self, "min_damping", damping)
+        if self.decay_rate is None:
+            object.__setattr__(self, "decay_rate", decay)
         if self.method not in METHODS:
             raise InputError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.objective is not None and self.objective not in OBJECTIVES:
+            raise InputError(f"objective must be one of {', '.join(OBJECTIVES)}, got "
+                             f"{self.objective!r}", "objective")
+        if self.method == "lmi" and self.objective not in (None, "min-input"):
+            raise InputError(f"the lmi method minimises its certified input peak "
+                             f"(min-input); objective {self.objective} needs method tune",
+                             "objective")
+        if self.starts < 0:
+            raise InputError(f"starts must not be negative, got {self.starts}", "starts")
         if self.structure not in STRUCTURES:
             raise InputError(f"structure must be one of {', '.join(STRUCTURES)}, "
                              f"got {self.structure!r}")
@@ -115,7 +164,7 @@ class DesignSettings:
             value = getattr(self, name)
             if not (value >= 0 and math.isfinite(value)):
                 raise InputError(f"{name} must be finite and not negative, got {value:g}", name)
-        for name in ("target_speed", "max_input", "h2_max"):
+        for name in ("target_speed", "max_input", "h2_max", "max_stroke", "max_drift"):
             value = getattr(self, name)
             if value is not None and not (value > 0 and math.isfinite(value)):
                 raise InputError(f"{name} must be positive, got {value:g}", name)

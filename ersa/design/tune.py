@@ -37,7 +37,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -617,52 +617,550 @@ def verify_h2(models: Sequence[LinearModel], settings: TuneSettings, start: Stru
 
 
 
-def design_tune(models: Sequence[LinearModel], settings, damper, section, req) -> dict:
-    """The ``tune`` method of :func:`ersa.design.design_controller` (``ersa design``).
+# ------------------------------------------------------------------ multi-start tuning
+# The one tuner of ``ersa design --method tune`` (docs/design.md, "Tuning"): no start is
+# needed. As HIFOO and MATLAB's systune/hinfstruct do, the requirement violation
+#
+#     phi(theta) = max over models and poles of max(Re l + sigma_min, Re l + zeta_min |l|)
+#
+# (nonsmooth: a max of eigenvalue functions; phi <= 0 is every damping and decay
+# requirement met) is minimised by BFGS from seeded random and structured starts (zero
+# gain, the current controller, the LMI design projected on the structure), with its
+# gradient from the eigenvalue sensitivities dl/dtheta_k = w^H D_k v / w^H v (left and
+# right eigenvectors). BFGS with a weak Wolfe line search is the method of Lewis and
+# Overton for such functions. From every start that meets the requirements, the objective
+# is minimised under them (exact penalty, the same BFGS): the H2 proxy of J9, the input
+# RMS, or phi itself (max-speed), with the input, stroke and drift bounds of the
+# verification scenario as constraints.
 
-    The start is the damper's current controller when it has the requested structure
-    (``native``: its own type; ``state-feedback``: a general controller on the models'
-    measurements), else the LMI design of the same models and requirements. The
-    objective is the least input RMS under turbulence (Tu = ``settings.tu``) for the
-    damping and decay requirements at every model; a stated input bound u_max is required
-    of the expected peak, σ_u ≤ u_max / 3.5 (a Gaussian peak factor for some hundred
-    response cycles), at every model.
+PENALTY = 20.0
+"""Weight of a violated requirement (relative) against the objective (exact penalty)."""
 
-    Returns
-    -------
-    dict
-        ``controller``, ``status``, ``objective`` ({name, value}), ``constraints`` (dicts
-        with value, bound, active) and ``result`` (the :class:`TuneResult`).
+REFINED = 3
+"""The best distinct starts that meet the requirements are refined on the objective."""
+
+POWER_SAMPLES = 1500
+"""Gaussian samples (fixed seed: a smooth function of the gains) of E|W_c|, the J9 proxy."""
+
+
+class NoGainFound(ErsaError):
+    """The tuner found no gain meeting the requirements from any of its starts. This is not
+    a proof that none exists (only an LMI certificate proves infeasibility)."""
+
+
+@dataclass(frozen=True, eq=False)
+class _Loop:
+    """A design model's closed loop, linear in θ: A(θ) = A + Σ θ_k D_k, K(θ) = Σ θ_k G_k."""
+
+    model: LinearModel
+    D: np.ndarray  # (n_p, n, n)
+    G: np.ndarray  # (n_p, m, n)
+
+    def matrix(self, theta: np.ndarray) -> np.ndarray:
+        return self.model.A + np.tensordot(theta, self.D, 1)
+
+    def gain(self, theta: np.ndarray) -> np.ndarray:
+        return np.tensordot(theta, self.G, 1)
+
+
+def _loops(models: Sequence[LinearModel], struct: Structure, scale: np.ndarray) -> list[_Loop]:
+    n_p = scale.size
+    out = []
+    for model in models:
+        G = np.stack([np.array(struct.gain_for(model, np.eye(n_p)[k] * scale[k]))
+                      for k in range(n_p)])
+        out.append(_Loop(model, np.einsum("ij,kjl->kil", model.B_u, G), G))
+    return out
+
+
+def violation(loops: Sequence[_Loop], theta: np.ndarray, min_damping: float,
+              decay_rate: float) -> tuple[float, np.ndarray]:
+    """φ(θ) [1/s] and a (sub)gradient: the largest of Re λ + σ_min and Re λ + ζ_min |λ|
+    over every pole of every loop; φ ≤ 0 is every damping and decay requirement met."""
+    worst, grad = -math.inf, np.zeros(theta.size)
+    for loop in loops:
+        lam, left, right = linalg.eig(loop.matrix(theta), left=True, right=True)
+        g_decay = lam.real + decay_rate
+        g_damp = lam.real + min_damping * np.abs(lam)
+        g = np.maximum(g_decay, g_damp)
+        i = int(np.argmax(g))
+        if g[i] <= worst:
+            continue
+        worst = float(g[i])
+        w, v = left[:, i], right[:, i]
+        dlam = np.einsum("i,kij,j->k", w.conj(), loop.D, v) / (w.conj() @ v)
+        grad = dlam.real
+        if g_damp[i] > g_decay[i] and abs(lam[i]) > 0:
+            grad = grad + min_damping * np.real(np.conj(lam[i]) * dlam) / abs(lam[i])
+    return worst, grad
+
+
+def bfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], x0: np.ndarray, *,
+         max_iter: int = 200, stop: Callable[[float], bool] | None = None,
+         xtol: float = 1e-9) -> tuple[np.ndarray, float, int]:
+    """BFGS with a weak Wolfe line search on a nonsmooth function (Lewis & Overton,
+    "Nonsmooth optimization via quasi-Newton methods", 2013): the method of HIFOO's
+    search. Returns (x, f(x), evaluations); stops early when ``stop(f)`` holds."""
+    x = np.asarray(x0, dtype=float).copy()
+    f, g = fun(x)
+    evaluations = 1
+    H = np.eye(x.size)
+    for _ in range(max_iter):
+        if not math.isfinite(f) or (stop is not None and stop(f)):
+            break
+        d = -H @ g
+        if not g @ d < 0:
+            H = np.eye(x.size)
+            d = -g
+        if not np.linalg.norm(d) > 0:
+            break
+        # weak Wolfe: f(x + t d) <= f + c1 t g.d and g(x + t d).d >= c2 g.d
+        lo, hi, t = 0.0, math.inf, 1.0
+        found = None
+        for _ in range(40):
+            xt = x + t * d
+            ft, gt = fun(xt)
+            evaluations += 1
+            if not (math.isfinite(ft) and ft <= f + 1e-4 * t * (g @ d)):
+                hi = t
+            elif gt @ d < 0.9 * (g @ d):
+                lo = t
+                found = (xt, ft, gt)  # sufficient decrease, curvature not yet
+            else:
+                found = (xt, ft, gt)
+                lo = hi = t
+                break
+            t = 2 * lo if math.isinf(hi) else 0.5 * (lo + hi)
+            if hi - lo < 1e-12 * max(1.0, lo):
+                break
+        if found is None:
+            break
+        xn, fn, gn = found
+        s, y = xn - x, gn - g
+        x, f, g = xn, fn, gn
+        if np.linalg.norm(s) <= xtol * max(1.0, np.linalg.norm(x)):
+            break
+        sy = s @ y
+        if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(y):
+            rho = 1.0 / sy
+            V = np.eye(x.size) - rho * np.outer(s, y)
+            H = V @ H @ V.T + rho * np.outer(s, s)
+    return x, f, evaluations
+
+
+def restarted_search(objective: Callable[[np.ndarray], float],
+                     x0: Callable[[], np.ndarray] | np.ndarray, *,
+                     max_evaluations: int, initial_step: float,
+                     method: str = "nelder-mead", count: Callable[[], int]) -> None:
+    """The derivative-free search of objectives that bisection makes piecewise constant
+    (the nonlinear boundary stage, :mod:`ersa.design.nonlinear`): Nelder–Mead (or Powell)
+    restarted with a halved simplex until ``count()`` evaluations are spent. ``x0`` is
+    the start, or a callable giving the best point so far (read at each restart: the
+    objective keeps its own record of the best)."""
+    from scipy import optimize
+
+    step = initial_step
+    while count() < max_evaluations:
+        budget = max_evaluations - count()
+        start = np.asarray(x0() if callable(x0) else x0, dtype=float)
+        n = start.size
+        if method == "nelder-mead":
+            simplex = np.vstack([start] + [start + step * np.eye(n)[k] for k in range(n)])
+            optimize.minimize(objective, start, method="Nelder-Mead",
+                              options={"maxfev": budget, "initial_simplex": simplex,
+                                       "xatol": 2e-3, "fatol": 1e-4})
+        else:
+            optimize.minimize(objective, start, method="Powell",
+                              options={"maxfev": budget, "xtol": 1e-3, "ftol": 1e-4})
+        step *= 0.5
+
+
+def integral_variance(A: np.ndarray, P: np.ndarray, index: int, duration: float) -> float:
+    """Var ∫₀ᵀ x_i dt of the stationary response of ẋ = A x + noise with covariance P:
+    2 [A⁻²(e^{AT} − I) − T A⁻¹] P at (i, i), from E[x(t+τ) x(t)ᵀ] = e^{Aτ} P. The drift
+    of a free coordinate (the RMD rotor angle) over a scenario, whose rate x_i is stationary.
+
+    Examples
+    --------
+    ẋ = −x + ξ (P = ½): Var = 2 · ½ (T − 1 + e^{−T}) = 9.00005 at T = 10.
+
+    >>> round(integral_variance(np.array([[-1.0]]), np.array([[0.5]]), 0, 10.0), 5)
+    9.00005
     """
-    from ersa.controllers import GENERAL_CONTROLLERS
+    M = np.linalg.inv(A)
+    X = M @ (M @ (linalg.expm(A * duration) - np.eye(A.shape[0]))) - duration * M
+    return max(2.0 * float((X @ P)[index, index]), 0.0)
+
+
+class _ScenarioFigures:
+    """H2 figures of the verification scenario's linear model at θ: σ of the inputs, of
+    the damper's kept coordinates (stroke), the RMS drift over the scenario of its free
+    coordinates (the RMD rotor angle: the integral of its rate), and E|W_c| (J9 proxy)."""
+
+    def __init__(self, config, damper, template, loop: _Loop, scale: np.ndarray,
+                 tu: float, duration: float, spectrum: str, need_power: bool,
+                 with_drift: bool) -> None:
+        self.loop, self.scale, self.duration = loop, scale, duration
+        model = loop.model
+        self.shaping = _shaping(float(model.speed), tu, spectrum)
+        names = model.state_names
+        coords = tuple(damper.coordinates)
+        self.stroke = [(c, names.index(c)) for c in coords if c in names]
+        self.drift = [(c, names.index(f"{c}_dot")) for c in coords
+                      if c not in names and f"{c}_dot" in names]
+        self.power = None
+        self.with_drift = with_drift
+        if need_power:
+            self._power_model(config, damper, template)
+
+    def _power_model(self, config, damper, template) -> None:
+        from ersa.design.parameters import symbolic_controller
+        from ersa.models.system import build_model
+
+        if config.structure is not None:
+            raise ErsaError("min-energy needs a section model (the J9 proxy reads the "
+                            "damper's power on the section's states)")
+        params = gain_parameters(template)
+        p = ca.SX.sym("p", params.start.size)
+        controlled = dataclasses.replace(
+            damper, controller=symbolic_controller(dataclasses.replace(
+                damper, controller=template), config.section, params, p))
+        full = build_model(config, controlled, parameters=p)
+        self.full = full
+        self.x0 = np.array(full.initial_state(**self.loop.model.operating_point), dtype=float)
+        self.index = [full.index(n) for n in self.loop.model.state_names]
+        self.row = full.output_names.index("power")
+        n = self.loop.model.n_states + 2  # x, w, ẇ
+        self.xi = np.random.default_rng(0).standard_normal((n, POWER_SAMPLES))
+        self.power = full.outputs.map(POWER_SAMPLES)
+
+    def __call__(self, theta: np.ndarray, final: bool = False) -> dict | None:
+        """The figures, or None where the loop is unstable at the scenario's speed."""
+        from ersa.design.h2 import augment, leaky, stationary_covariance
+
+        model, loop = self.loop.model, self.loop
+        A = loop.matrix(theta)
+        try:
+            P = stationary_covariance(A, model.B_w, self.shaping)
+        except ErsaError:
+            return None
+        n = model.n_states
+        K = loop.gain(theta)
+        out = {"input_rms": np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", K, P[:n, :n], K), 0)),
+               "stroke_rms": {c: math.sqrt(max(P[i, i], 0)) for c, i in self.stroke},
+               "drift_rms": {}}
+        if self.drift and (self.with_drift or final):
+            A_a = augment(leaky(A, self.shaping), model.B_w, self.shaping)[0]
+            for c, i in self.drift:  # the free coordinate is the integral of its rate x_i
+                out["drift_rms"][c] = math.sqrt(integral_variance(A_a, P, i, self.duration))
+        if self.power is not None:
+            # sample (x, w, ẇ) from their own covariance: the filter's states span
+            # decades and w is a cancelling sum of them
+            nf = self.shaping.A.shape[0]
+            Ty = np.block([[np.eye(n), np.zeros((n, nf))],
+                           [np.zeros((1, n)), self.shaping.C],
+                           [np.zeros((1, n)), self.shaping.C @ self.shaping.A]])
+            S = Ty @ P @ Ty.T
+            d = np.sqrt(np.maximum(np.diag(S), 1e-300))
+            L = d[:, None] * np.linalg.cholesky(S / np.outer(d, d) + 1e-12 * np.eye(d.size))
+            z = L @ self.xi
+            states = np.repeat(self.x0[:, None], POWER_SAMPLES, axis=1)
+            states[self.index] += z[:n]
+            states[-theta.size:] = (theta * self.scale)[:, None]
+            w, wdot = z[n], z[n + 1]
+            y = np.array(self.power(states, w, wdot, float(model.speed)))
+            out["power"] = float(np.mean(np.abs(y[self.row])))
+            out["J9_proxy"] = out["power"] * self.duration
+        return out
+
+
+def _template(damper, settings, models: Sequence[LinearModel]):
+    """The controller structure (all its free numbers 1) and the current controller's
+    parameters in it (None if the current controller has another structure)."""
+    from ersa.controllers import GENERAL_CONTROLLERS, ScheduledStateFeedback, StateFeedback
 
     current = damper.controller
+    measurements = tuple(models[0].measurement_names)
+    m = len(models[0].input_names)
     general = isinstance(current, GENERAL_CONTROLLERS)
-    usable = current is not None and (
-        (settings.structure == "native" and not general) or
-        (settings.structure == "state-feedback" and general and
-         tuple(current.measurements) == tuple(models[0].measurement_names)))
-    if not usable:
+    if current is not None and settings.structure == "native" and not general:
+        params = gain_parameters(current)
+        return params.build(np.ones(params.start.size)), params.start
+    ones = tuple(tuple(1.0 for _ in measurements) for _ in range(m))
+    scheduled = settings.structure == "native" and damper.schedules()
+    template = ScheduledStateFeedback(measurements, ones, ones) if scheduled \
+        else StateFeedback(measurements, ones)
+    start = None
+    if current is not None and type(current) is type(template) and \
+            tuple(current.measurements) == measurements:
+        start = gain_parameters(current).start
+        if start.size != gain_parameters(template).start.size:  # zero entries
+            start = None
+    return template, start
+
+
+def _project(loops: Sequence[_Loop], controller) -> np.ndarray:
+    """θ whose K(θ) is nearest (least squares, each column scaled by the target's) to a
+    controller's gain at every model: how an LMI design becomes a start of any structure."""
+    from ersa.design.lmi import model_gain
+
+    rows, rhs = [], []
+    for loop in loops:
+        K = model_gain(controller, loop.model) @ loop.model.C_meas  # on the states
+        w = 1.0 / np.maximum(np.abs(K).max(axis=0), 1e-300)
+        rows.append((loop.G * w).reshape(loop.G.shape[0], -1).T)
+        rhs.append((K * w).ravel())
+    return np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
+
+
+def _restore(good: np.ndarray, better: np.ndarray, check: Callable, steps: int = 30):
+    """The point nearest ``better`` on the segment from ``good`` where ``check`` holds
+    (bisection): an exact penalty's optimum may lie just outside the constraints.
+    Returns (θ, check(θ)), or (``good``, None) where even ``good`` fails."""
+    fig = check(better)
+    if fig is not None:
+        return better, fig
+    best = (good, check(good))
+    if best[1] is None:
+        return best
+    lo, hi = 0.0, 1.0
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        theta = good + mid * (better - good)
+        f = check(theta)
+        if f is not None:
+            lo, best = mid, (theta, f)
+        else:
+            hi = mid
+    return best
+
+
+def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
+                config=None, progress: Callable[[str], None] | None = None) -> dict:
+    """The ``tune`` method of :func:`ersa.design.design_controller` (``ersa design``).
+
+    Multi-start nonsmooth tuning (see the comment above :data:`PENALTY`): no
+    stabilising start is needed. The requirements: every pole of every design model (and
+    of the scenario's model) with damping ζ ≥ ``req.min_damping`` and decay −Re λ ≥
+    ``req.decay_rate``; at the verification scenario's speed and ``settings.tu``, the
+    expected peak 3.5 σ of each input within its limit, of each kept damper coordinate
+    within ``settings.max_stroke``, and of the drift of each free coordinate over
+    ``settings.duration`` within ``settings.max_drift``. The objective
+    (``settings.objective``): ``min-energy`` the J9 proxy T E|W_c| at the scenario,
+    ``min-input`` the largest σ_u,i / u_max,i, ``max-speed`` the requirement margin φ
+    (the most damping and decay: a higher critical speed).
+
+    Raises
+    ------
+    NoGainFound
+        No start reached the requirements: a different statement from infeasible.
+    """
+    from ersa.scenarios import Scenario
+
+    say = progress or (lambda _text: None)
+    objective = settings.objective or "min-input"
+    template, current = _template(damper, settings, models)
+    struct = structure(damper, section, template,
+                       points=[dict(p) for p in {tuple(sorted(m.operating_point.items()))
+                                                 for m in models}])
+    n_p = struct.parameters.start.size
+    # diagonal scaling: θ_k = 1 moves the loop by the open loop's largest |λ|
+    radius = max(float(np.max(np.abs(np.linalg.eigvals(m.A)))) for m in models)
+    size = np.zeros(n_p)
+    for model in models:
+        for k in range(n_p):
+            G = np.array(struct.gain_for(model, np.eye(n_p)[k]))
+            size[k] = max(size[k], float(np.linalg.norm(model.B_u @ G, 2)))
+    scale = np.where(size > 0, radius / np.maximum(size, 1e-300), 1.0)
+    scenario = Scenario(turbulence_intensity=settings.tu, duration=settings.duration)
+    from ersa.design.model import design_models as _models
+
+    if config is not None:
+        # the scenario's model keeps the damper's free rates (the RMD rotor's, which its
+        # power and its drift need) besides the design models' states
+        first = models[0]
+        extra = tuple(f"{c}_dot" for c in damper.coordinates
+                      if f"{c}_dot" not in first.state_names)
+        at = [m for m in _models(config, dataclasses.replace(damper, controller=None),
+                                 speeds=[scenario.wind_speed],
+                                 measurements=first.measurement_names + extra)
+              if m.operating_point == first.operating_point][0]
+    else:
+        at = min((m for m in models if m.speed), key=lambda m: abs(m.speed - 35.0))
+    loops = _loops(models, struct, scale)
+    scen_loop = _loops([at], struct, scale)[0]
+    figures = _ScenarioFigures(config, damper, template, scen_loop, scale, settings.tu,
+                               settings.duration, scenario.spectrum,
+                               objective == "min-energy" and config is not None,
+                               settings.max_drift is not None)
+    all_loops = loops  # stability on the design models; the scenario's loop must be
+    # stable for its figures (else they are None), free states aside (h2.leaky)
+    unit = 0.01 * float(np.median([np.median(np.abs(np.linalg.eigvals(m.A))) for m in models]))
+    u_max = np.asarray(req.max_input, dtype=float)
+    max_stroke, max_drift = settings.max_stroke, settings.max_drift
+
+    def phi(theta):
+        return violation(all_loops, theta, req.min_damping, req.decay_rate)
+
+    def bounds(fig) -> list[tuple[str, float, float]]:
+        """(name, value, limit) of each bound of the scenario."""
+        rows = [(f"peak {n} [{u}]", PEAK_FACTOR * s, lim) for n, u, s, lim in zip(
+            damper.inputs, req.input_units, fig["input_rms"], u_max, strict=False)
+            if math.isfinite(lim)]
+        if max_stroke is not None:
+            rows += [(f"peak {c}", PEAK_FACTOR * s, max_stroke)
+                     for c, s in fig["stroke_rms"].items()]
+        if max_drift is not None:
+            rows += [(f"drift of {c} in {settings.duration:g} s", PEAK_FACTOR * s, max_drift)
+                     for c, s in fig["drift_rms"].items()]
+        return rows
+
+    starts: list[tuple[str, np.ndarray]] = [("zero gain", np.zeros(n_p))]
+    if current is not None:
+        starts.append(("current controller", current / scale))
+    if settings.lmi_start:  # the LMI design, where feasible, is one start among others
         from ersa.design.lmi import lmi_design
 
-        current = lmi_design(models, req, scheduled=settings.structure == "native"
+        try:
+            lmi = lmi_design(models, req, scheduled=settings.structure == "native"
                              and damper.schedules()).controller
-    limits = [u / PEAK_FACTOR if math.isfinite(u) else None for u in req.max_input]
-    tune_settings = TuneSettings(
-        min_damping=req.min_damping, min_decay=max(req.decay_rate, 1e-6),
-        turbulence_intensity=settings.tu,
-        max_input_rms=None if all(v is None for v in limits) else
-        tuple(v if v is not None else math.inf for v in limits))
-    result = tune_controller(models, tune_settings, structure(damper, section, current))
-    if not result.success:
-        raise ErsaError(f"tune: {result.status}; the requirements do not hold at the "
-                        f"design (least damping ratio {min(result.min_damping):.4g}, "
-                        f"required {req.min_damping:g}); relax --min-damping or --max-input")
-    return {"controller": result.controller, "status": result.status,
-            "objective": {"name": "mean (sigma_u / sigma_u,start)^2 at the design models",
-                          "value": result.objective},
-            "constraints": tuple(c.summary() for c in result.constraints),
-            "result": result}
+            starts.append(("LMI design", _project(loops, lmi)))
+        except ErsaError as exc:  # SynthesisInfeasible among them
+            say(f"tune: no LMI start ({str(exc).splitlines()[0][:100]})")
+    rng = np.random.default_rng(settings.seed)
+    radii = (0.01, 0.03, 0.1, 0.3, 1.0)
+    for j in range(settings.starts):
+        starts.append((f"random {j + 1}", radii[j % len(radii)] * rng.standard_normal(n_p)))
+    say(f"tune: {len(starts)} starts, {n_p} parameters, objective {objective}")
+    reference = None
+    if current is not None:
+        reference = figures(current / scale)
+
+    def objective_value(theta, fig=None) -> float:
+        if objective == "max-speed":
+            return phi(theta)[0] / unit
+        fig = figures(theta) if fig is None else fig
+        if fig is None:
+            return math.inf
+        if objective == "min-energy":
+            return fig["J9_proxy"] / j9_unit
+        limits = np.where(np.isfinite(u_max), u_max, u_unit)
+        return float(np.max(PEAK_FACTOR * fig["input_rms"] / limits))
+
+    def penalised(theta) -> tuple[float, np.ndarray]:
+        def value(th):
+            v, _ = phi(th)
+            pen = max(0.0, v / unit)
+            fig = figures(th)
+            if fig is None:
+                return math.inf
+            pen += sum(max(0.0, val / lim - 1) for _, val, lim in bounds(fig))
+            return objective_value(th, fig) + PENALTY * pen
+        f0 = value(theta)
+        if not math.isfinite(f0):
+            return f0, np.zeros(n_p)
+        grad = np.zeros(n_p)
+        for k in range(n_p):  # forward differences: the H2 terms are smooth
+            h = 1e-6 * max(1.0, abs(theta[k]))
+            e = np.zeros(n_p)
+            e[k] = h
+            fk = value(theta + e)
+            grad[k] = (fk - f0) / h if math.isfinite(fk) else 0.0
+        return f0, grad
+
+    def ok(theta):
+        """The figures where every requirement holds at θ (None otherwise)."""
+        if phi(theta)[0] > 0:
+            return None
+        fig = figures(theta)
+        if fig is None or any(val > lim * (1 + 1e-6) for _, val, lim in bounds(fig)):
+            return None
+        return fig
+
+    results = []
+    feasible = []
+    best_phi = (math.inf, None, "")
+    for label, theta0 in starts:
+        theta, value, _ = bfgs(lambda th: phi(th), theta0, max_iter=150,
+                               stop=lambda f: f < -0.5 * unit)
+        if value < best_phi[0]:
+            best_phi = (value, theta, label)
+        if value <= 0 and figures(theta) is not None:
+            feasible.append((label, theta))
+    if not feasible:
+        worst = best_phi[0]
+        raise NoGainFound(
+            f"tune: no gain found after {len(starts)} starts ("
+            + ", ".join(label for label, _ in starts if not label.startswith("random"))
+            + f", {settings.starts} random) that meets damping {req.min_damping:g} and decay "
+            f"{req.decay_rate:g} 1/s at every design model: the best, from the "
+            f"{best_phi[2]}, leaves max(Re l + decay, Re l + zeta |l|) = {worst:+.4g} 1/s. "
+            "This is not a proof that no gain exists; try more --starts, another "
+            "--structure or lower requirements")
+    say(f"tune: {len(feasible)} of {len(starts)} starts meet the damping and decay "
+        "requirements")
+    first_fig = figures(feasible[0][1])
+    j9_unit = ((reference or {}).get("J9_proxy") or (first_fig or {}).get("J9_proxy") or 1.0)
+    u_unit = np.where(np.isfinite(u_max), u_max, PEAK_FACTOR * np.maximum(
+        (reference or first_fig)["input_rms"], 1e-300))
+    distinct: list[tuple[float, str, np.ndarray]] = []
+    for label, theta in feasible:  # starts that ended at one point count once
+        if not any(np.allclose(theta, t, rtol=1e-3, atol=1e-6) for _, _, t in distinct):
+            distinct.append((objective_value(theta), label, theta))
+    distinct.sort(key=lambda r: r[0])
+    for _, label, theta0 in distinct[:REFINED]:
+        theta, value, _ = bfgs(penalised, theta0, max_iter=40)
+        theta, fig = _restore(theta0, theta, ok)
+        if fig is None:  # the start meets the damping, not a bound of the scenario
+            theta, fig = theta0, figures(theta0)
+        met = all(val <= lim * (1 + 1e-6) for _, val, lim in bounds(fig))
+        results.append((not met, objective_value(theta, fig), label, theta, fig))
+        say(f"tune: from the {label}: objective {results[-1][1]:.5g}"
+            + ("" if met else " (a bound of the scenario not met)"))
+    results.sort(key=lambda r: (r[0], r[1]))
+    unmet, obj, label, theta, fig = results[0]
+    fig = figures(theta, final=True)
+    if unmet:
+        rows = "; ".join(f"{n} {v:.4g} > {lim:.4g}" for n, v, lim in bounds(fig)
+                         if v > lim * (1 + 1e-6))
+        raise NoGainFound(f"tune: no gain found after {len(starts)} starts that meets the "
+                          f"scenario's bounds as well ({rows}); this is not a proof that "
+                          "none exists: relax the bound or try more --starts")
+    p = theta * scale
+    controller = struct.parameters.build([float(v) for v in p])
+    constraints = []
+    for loop in all_loops:  # numpy's poles of the result, independently of phi's scipy
+        lam = np.linalg.eigvals(loop.matrix(theta))
+        zeta = float(np.min(damping_ratios(lam)))
+        decay = float(-np.max(lam.real))
+        label_m = loop.model.label
+        constraints.append({"name": "min_damping", "model": label_m, "value": zeta,
+                            "bound": req.min_damping, "kind": "lower", "active":
+                            bool(abs(zeta - req.min_damping) < 1e-3),
+                            "met": bool(zeta >= req.min_damping - 1e-9)})
+        constraints.append({"name": "decay_rate", "model": label_m, "value": decay,
+                            "bound": req.decay_rate, "kind": "lower", "active":
+                            bool(abs(decay - req.decay_rate) < 1e-3),
+                            "met": bool(decay >= req.decay_rate - 1e-9)})
+    for name, value, limit in bounds(fig):
+        constraints.append({"name": name, "model": scen_loop.model.label + " (scenario, H2)",
+                            "value": value, "bound": limit, "kind": "upper",
+                            "active": bool(value > 0.999 * limit),
+                            "met": bool(value <= limit * (1 + 1e-6))})
+    names = {"max-speed": "requirement margin max(Re l + decay, Re l + zeta |l|) [1/s]",
+             "min-energy": f"J9 proxy T E|W_c| at {at.speed:g} m/s [J/m]",
+             "min-input": "largest peak |u_i| / u_max,i (3.5 sigma, H2) at the scenario"}
+    value = {"max-speed": phi(theta)[0], "min-energy": (fig or {}).get("J9_proxy"),
+             "min-input": objective_value(theta) if objective == "min-input" else None}
+    summary = {"name": names[objective], "value": value[objective], "start": label,
+               "starts": len(starts), "starts_meeting_requirements": len(feasible),
+               "scenario": {"speed": at.speed, "input_rms": fig["input_rms"].tolist(),
+                            "stroke_rms": fig["stroke_rms"], "drift_rms": fig["drift_rms"],
+                            "J9_proxy": fig.get("J9_proxy")},
+               "current_J9_proxy": (reference or {}).get("J9_proxy")}
+    say(f"tune: best from the {label}; {names[objective]} {summary['value']}")
+    return {"controller": controller, "status": "tuned (not certified)",
+            "objective": summary, "constraints": tuple(constraints)}
 
 
 PEAK_FACTOR = 3.5
