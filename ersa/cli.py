@@ -573,7 +573,8 @@ def _design(args: argparse.Namespace) -> int:
     result = design_and_verify(config, damper, settings, progress=message)
     summary = result.summary()
     if args.out:
-        comment = (f"# {result.damper} controller of ersa design --method {args.method} "
+        comment = (f"# {result.damper} controller of ersa design --method "
+                   f"{result.settings.method} "
                    f"({result.status}) for {args.config}\n")
         atomic_write_text(args.out, comment + toml_dumps({"controller": summary["controller"]}))
         message(f"wrote {args.out}")
@@ -627,7 +628,9 @@ def _design_parser(sub) -> None:
     d = DesignSettings()
     des = sub.add_parser("design", help="design a controller for any damper (lmi or tune)")
     _damper_options(des, controller=False)
-    des.add_argument("--method", choices=METHODS, default=d.method)
+    des.add_argument("--method", choices=METHODS, default=None,
+                     help="lmi (certified) or tune (default: tune for --objective max-speed "
+                          "or min-energy, else lmi)")
     des.add_argument("--structure", choices=STRUCTURES, default=d.structure,
                      help="one gain, or the damper's own (ERA: a gain per vertex of rho)")
     des.add_argument("--measurements", nargs="+", metavar="NAME",

@@ -36,14 +36,9 @@ def test_tuning_study(capsys):
     assert main(["design-lmi", example, "--damper", "era", "--tune", "--json",
                  "--no-boundary"]) == 0
     tune = json.loads(capsys.readouterr().out)["tune"]
-    assert len(tune["candidates"]) == 36
-    # the reference is the paper's gains' boundary: Table 1 within 1 % (measured 0.9 %)
+    # the nonlinear stage from the paper's gains (the preset that replaced the LMI grid):
+    # its figures are the exact boundary and J9 of both, so the result is never worse
+    assert tune["score"] >= 1.0 and tune["energy_ratio"] <= 1.0
+    assert len(tune["v_crit"]) == len(tune["reference_v_crit"]) == 5
+    # the start's boundary is the paper's gains': Table 1 within 1 % (measured 0.9 %)
     assert tune["reference_v_crit"] == pytest.approx(TABLE1["v_crit"], rel=0.01)
-    # docs/cli.md: on the example no candidate is at least as good everywhere at no more
-    # energy (the target, score >= 1, is not met); the best frugal design is 4 % worse at
-    # the smallest amplitude (score 0.957) and one with 1.19x the energy is within 1 %
-    best = tune["best"]
-    assert tune["energy_constraint_met"] and not tune["target_met"]
-    assert best["energy_ratio"] <= 1.0 and 0.95 <= best["score"] < 1.0
-    assert (best["decay_rate"], best["u_max"], best["radius"]) == (0.15, 8.0, 0.5)
-    assert max(c["score"] for c in tune["candidates"] if c["score"] is not None) >= 0.99

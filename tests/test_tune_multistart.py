@@ -179,8 +179,10 @@ def test_objectives_and_their_default_requirements():
     assert DesignSettings().min_damping == 0.02 and DesignSettings().decay_rate == 0.02
     assert DesignSettings(objective="min-energy", method="tune",
                           min_damping=0.01).min_damping == 0.01
+    assert DesignSettings(objective="min-energy").method == "tune"
+    assert DesignSettings(objective="min-input").method == "lmi"
     with pytest.raises(InputError, match="needs method tune"):
-        DesignSettings(objective="min-energy")
+        DesignSettings(method="lmi", objective="max-speed")
     with pytest.raises(InputError, match="objective must be one of"):
         DesignSettings(method="tune", objective="fastest")
 
@@ -226,3 +228,12 @@ def test_min_energy_reaches_the_target_with_no_more_j9_than_the_papers(example, 
     scenario = Scenario(turbulence_intensity=0.05)
     assert run_scenario(example, tuned, scenario).criteria["J9"] <= \
         run_scenario(example, name, scenario).criteria["J9"]
+
+
+def test_cli_objective_the_lmi_cannot_take_is_a_clear_error(capsys):
+    from ersa.cli import main
+
+    code = main(["design", str(ersa.example_path()), "--damper", "rmd", "--method", "lmi",
+                 "--objective", "min-energy", "--no-verify"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("ersa: error:") and "needs method tune" in err

@@ -2,8 +2,8 @@
 
 :func:`design_models` linearises the open loop of any damper at its operating points and
 design wind speeds; :func:`design_controller` designs (``lmi``: certified multi-model LMIs;
-``tune``: :mod:`ersa.design.tune` when present) and verifies. The controller descriptions
-are :class:`~ersa.controllers.StateFeedback` and
+``tune``: the multi-start tuner of :mod:`ersa.design.tune`, which needs no start). The
+controller descriptions are :class:`~ersa.controllers.StateFeedback` and
 :class:`~ersa.controllers.ScheduledStateFeedback` (docs/design.md).
 """
 
@@ -23,6 +23,7 @@ _LAZY.update({name: "ersa.design.lmi" for name in
 _LAZY.update({name: "ersa.design.model" for name in
               ("LinearModel", "default_measurements", "design_models")})
 _LAZY["SynthesisInfeasible"] = "ersa.lmi.multimodel"
+_LAZY["NoGainFound"] = "ersa.design.tune"
 
 # light, and imported eagerly: the function `requirements` shares its submodule's name, and
 # a lazy lookup would return the submodule once anything imported ersa.design.requirements
@@ -34,7 +35,8 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'ersa.design' has no attribute {name!r}")
 
 
-__all__ = ["DesignResult", "DesignSettings", "LMIResult", "LinearModel", "Requirements",
+__all__ = ["DesignResult", "DesignSettings", "LMIResult", "LinearModel", "NoGainFound",
+           "Requirements",
            "ScheduledStateFeedback", "StateFeedback", "SynthesisInfeasible", "box_corners",
            "check_requirements", "default_measurements", "design_controller",
            "design_models", "linear_critical_speeds", "lmi_design", "model_gain",

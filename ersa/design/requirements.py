@@ -39,8 +39,10 @@ class DesignSettings:
 
     Parameters
     ----------
-    method : {"lmi", "tune"}
-        Certified multi-model LMIs, or the CasADi/IPOPT tuning (:mod:`ersa.design.tune`).
+    method : {"lmi", "tune"}, optional
+        Certified multi-model LMIs, or the multi-start tuning (:mod:`ersa.design.tune`);
+        by default ``tune`` for the objectives only it has (max-speed, min-energy), else
+        ``lmi``.
     structure : {"state-feedback", "native"}
         One gain for every model, or the damper's own structure (for a damper that
         schedules, e.g. ERA: one gain per vertex of ρ, blended as in Eq. 12).
@@ -108,7 +110,7 @@ class DesignSettings:
         problem the LMI cannot solve may take longer than the tuning itself.
     """
 
-    method: str = "lmi"
+    method: str | None = None
     structure: str = "state-feedback"
     measurements: tuple[str, ...] | None = None
     target_speed: float | None = None
@@ -137,6 +139,9 @@ class DesignSettings:
     lmi_start: bool = True
 
     def __post_init__(self) -> None:
+        if self.method is None:
+            object.__setattr__(self, "method", "tune" if self.objective in (
+                "max-speed", "min-energy") else "lmi")
         damping, decay = REQUIREMENT_DEFAULTS[self.objective or "min-input"] \
             if (self.objective or "min-input") in REQUIREMENT_DEFAULTS else (0.02, 0.02)
         if self.min_damping is None:
