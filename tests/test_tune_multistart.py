@@ -148,13 +148,14 @@ def test_tune_finds_a_stabilising_era_gain_on_another_bridge(issue_bridge):
     """The issue's bridge at 81.3 m/s (1.15 × its 70.7 m/s), ζ ≥ 0.5 %, σ ≥ 0.005 1/s:
     one static ERA gain from no LMI start. Checked by numpy's poles of the closed loop of
     the description with the tuned controller, linearised by ersa.flutter, at the design
-    speeds and both arm vertices (γ = 0, π)."""
+    speeds, at 1 m/s and a quarter of the target (the tuner's guard models: near still
+    air) and both arm vertices (γ = 0, π)."""
     result = design_controller(issue_bridge, "era", DesignSettings(
         method="tune", structure="state-feedback", target_speed=81.3, min_damping=0.005,
         decay_rate=0.005, starts=3, lmi_start=False, verify=False))
     era = dataclasses.replace(issue_bridge.dampers["era"], controller=result.controller)
     model = ersa.build_model(issue_bridge, era)
-    for speed in (0.5 * 81.3, 0.75 * 81.3, 81.3):
+    for speed in (1.0, 0.25 * 81.3, 0.5 * 81.3, 0.75 * 81.3, 81.3):
         for gamma in (0.0, math.pi):
             x0 = model.initial_state(gamma1=gamma, gamma2=gamma)
             A, _, _ = state_matrices(model, speed, x0)

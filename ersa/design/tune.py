@@ -1,4 +1,14 @@
-"""Structured controller tuning by nonlinear programming: CasADi ``nlpsol`` with IPOPT.
+"""The one tuner of controller structures (``ersa design --method tune``; docs/design.md,
+"Tuning").
+
+:func:`design_tune` needs no start: a multi-start nonsmooth search (seeded random and
+structured starts: zero gain, the current controller, the LMI design) minimises the
+violation of the damping and decay requirements by BFGS with eigenvalue sensitivities
+(:func:`violation`, :func:`bfgs`), then the objective (``max-speed``, ``min-energy``: the H2
+proxy of J9, ``min-input``) under the requirements and the scenario's input, stroke and
+drift bounds. :func:`restarted_search` is the derivative-free search of the nonlinear
+boundary stage (:mod:`ersa.design.nonlinear`). :func:`tune_controller` refines a
+stabilising start locally by IPOPT, as follows.
 
 The parameters are the free numbers of any controller structure (:class:`Structure`): a
 (scheduled) state-feedback gain on chosen measurements, the RMD rate gain, the MEMD P and
@@ -940,9 +950,10 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
     """The ``tune`` method of :func:`ersa.design.design_controller` (``ersa design``).
 
     Multi-start nonsmooth tuning (see the comment above :data:`PENALTY`): no
-    stabilising start is needed. The requirements: every pole of every design model (and
-    of the scenario's model) with damping ζ ≥ ``req.min_damping`` and decay −Re λ ≥
-    ``req.decay_rate``; at the verification scenario's speed and ``settings.tu``, the
+    stabilising start is needed. The requirements: every pole of every design model, and
+    of the models at still air and at a quarter of the highest design speed, with
+    damping ζ ≥ ``req.min_damping`` and decay −Re λ ≥ ``req.decay_rate``, and a stable
+    loop at the verification scenario's speed; there, at ``settings.tu``, the
     expected peak 3.5 σ of each input within its limit, of each kept damper coordinate
     within ``settings.max_stroke``, and of the drift of each free coordinate over
     ``settings.duration`` within ``settings.max_drift``. The objective
@@ -993,8 +1004,16 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
                                settings.duration, scenario.spectrum,
                                objective == "min-energy" and config is not None,
                                settings.max_drift is not None)
-    all_loops = loops  # stability on the design models; the scenario's loop must be
-    # stable for its figures (else they are None), free states aside (h2.leaky)
+    # the requirements hold at the design models and at still air and a quarter of the
+    # highest design speed (a loop tuned only near the target may leave still air
+    # unstable); the scenario's loop must be stable for its figures (else they are None)
+    guards = []
+    if config is not None:
+        top = max((m.speed for m in models if m.speed), default=None)
+        guards = _models(config, dataclasses.replace(damper, controller=None),
+                         speeds=[None] + ([0.25 * top] if top else []),
+                         measurements=models[0].measurement_names)
+    all_loops = loops + _loops(guards, struct, scale)
     unit = 0.01 * float(np.median([np.median(np.abs(np.linalg.eigvals(m.A))) for m in models]))
     u_max = np.asarray(req.max_input, dtype=float)
     max_stroke, max_drift = settings.max_stroke, settings.max_drift
