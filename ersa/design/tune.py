@@ -1004,22 +1004,43 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
                                settings.duration, scenario.spectrum,
                                objective == "min-energy" and config is not None,
                                settings.max_drift is not None)
-    # the requirements hold at the design models and at still air and a quarter of the
-    # highest design speed (a loop tuned only near the target may leave still air
-    # unstable); the scenario's loop must be stable for its figures (else they are None)
+    # guards: still air and a quarter of the highest design speed, where a loop tuned
+    # near the target may be unstable. There the decay is required up to the open loop's
+    # own (a mode no damper reaches, the undamped heave of a deck in still air, stays as
+    # it is), never below 0; the scenario's loop must be stable for its figures.
     guards = []
     if config is not None:
         top = max((m.speed for m in models if m.speed), default=None)
         guards = _models(config, dataclasses.replace(damper, controller=None),
                          speeds=[None] + ([0.25 * top] if top else []),
                          measurements=models[0].measurement_names)
-    all_loops = loops + _loops(guards, struct, scale)
+    guard_loops = _loops(guards, struct, scale)
+    guard_decay = [min(req.decay_rate, max(-float(np.max(np.linalg.eigvals(g.A).real)), 0.0))
+                   for g in guards]
+    slack = 1e-9 * radius  # a marginal mode of the open loop stays marginal
     unit = 0.01 * float(np.median([np.median(np.abs(np.linalg.eigvals(m.A))) for m in models]))
     u_max = np.asarray(req.max_input, dtype=float)
     max_stroke, max_drift = settings.max_stroke, settings.max_drift
 
+    def parts(theta):
+        """φ of the design models and of the guards (≤ 0: met), with gradients."""
+        v, g = violation(loops, theta, req.min_damping, req.decay_rate)
+        vg, gg = -math.inf, np.zeros(n_p)
+        for loop, decay in zip(guard_loops, guard_decay, strict=True):
+            a, b = violation([loop], theta, 0.0, decay)
+            if a > vg:
+                vg, gg = a, b
+        return v, g, vg - slack, gg
+
     def phi(theta):
-        return violation(all_loops, theta, req.min_damping, req.decay_rate)
+        """The search's φ: below −½ unit when the design models are below it and the
+        guards below 0."""
+        v, g, vg, gg = parts(theta)
+        return (vg - 0.5 * unit, gg) if vg - 0.5 * unit > v else (v, g)
+
+    def meets(theta) -> bool:
+        v, _, vg, _ = parts(theta)
+        return v <= 0 and vg <= 0
 
     def bounds(fig) -> list[tuple[str, float, float]]:
         """(name, value, limit) of each bound of the scenario."""
@@ -1057,7 +1078,7 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
 
     def objective_value(theta, fig=None) -> float:
         if objective == "max-speed":
-            return phi(theta)[0] / unit
+            return parts(theta)[0] / unit
         fig = figures(theta) if fig is None else fig
         if fig is None:
             return math.inf
@@ -1068,8 +1089,8 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
 
     def penalised(theta) -> tuple[float, np.ndarray]:
         def value(th):
-            v, _ = phi(th)
-            pen = max(0.0, v / unit)
+            v, _, vg, _ = parts(th)
+            pen = max(0.0, v / unit) + max(0.0, vg / unit)
             fig = figures(th)
             if fig is None:
                 return math.inf
@@ -1089,7 +1110,7 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
 
     def ok(theta):
         """The figures where every requirement holds at θ (None otherwise)."""
-        if phi(theta)[0] > 0:
+        if not meets(theta):
             return None
         fig = figures(theta)
         if fig is None or any(val > lim * (1 + 1e-6) for _, val, lim in bounds(fig)):
@@ -1104,7 +1125,7 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
                                stop=lambda f: f < -0.5 * unit)
         if value < best_phi[0]:
             best_phi = (value, theta, label)
-        if value <= 0 and figures(theta) is not None:
+        if meets(theta) and figures(theta) is not None:
             feasible.append((label, theta))
     if not feasible:
         worst = best_phi[0]
@@ -1148,7 +1169,14 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
     p = theta * scale
     controller = struct.parameters.build([float(v) for v in p])
     constraints = []
-    for loop in all_loops:  # numpy's poles of the result, independently of phi's scipy
+    for loop, decay in zip(guard_loops, guard_decay, strict=True):
+        lam = np.linalg.eigvals(loop.matrix(theta))
+        value = float(-np.max(lam.real))
+        constraints.append({"name": "decay_rate (guard)", "model": loop.model.label,
+                            "value": value, "bound": decay, "kind": "lower",
+                            "active": bool(abs(value - decay) < 1e-3),
+                            "met": bool(value >= decay - 1e-9 - slack)})
+    for loop in loops:  # numpy's poles of the result, independently of phi's scipy
         lam = np.linalg.eigvals(loop.matrix(theta))
         zeta = float(np.min(damping_ratios(lam)))
         decay = float(-np.max(lam.real))
@@ -1169,7 +1197,7 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
     names = {"max-speed": "requirement margin max(Re l + decay, Re l + zeta |l|) [1/s]",
              "min-energy": f"J9 proxy T E|W_c| at {at.speed:g} m/s [J/m]",
              "min-input": "largest peak |u_i| / u_max,i (3.5 sigma, H2) at the scenario"}
-    value = {"max-speed": phi(theta)[0], "min-energy": (fig or {}).get("J9_proxy"),
+    value = {"max-speed": parts(theta)[0], "min-energy": (fig or {}).get("J9_proxy"),
              "min-input": objective_value(theta) if objective == "min-input" else None}
     summary = {"name": names[objective], "value": value[objective], "start": label,
                "starts": len(starts), "starts_meeting_requirements": len(feasible),
