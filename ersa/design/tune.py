@@ -1016,7 +1016,7 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
                          measurements=models[0].measurement_names)
     guard_loops = _loops(guards, struct, scale)
     guard_decay = [min(req.decay_rate, max(-float(np.max(np.linalg.eigvals(g.A).real)), 0.0))
-                   for g in guards]
+                   + 0.0 for g in guards]  # + 0.0: no −0
     slack = 1e-9 * radius  # a marginal mode of the open loop stays marginal
     unit = 0.01 * float(np.median([np.median(np.abs(np.linalg.eigvals(m.A))) for m in models]))
     u_max = np.asarray(req.max_input, dtype=float)
