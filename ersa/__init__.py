@@ -77,7 +77,7 @@ _LAZY = {
     **dict.fromkeys(("robustness", "RobustnessSettings"), "ersa.robustness"),
     **dict.fromkeys(("design_gains", "LMISettings", "design_model"), "ersa.lmi"),
     **dict.fromkeys(("verify_gains", "design_models", "LinearModel"), "ersa.design"),
-    "tune_gains": "ersa.lmi.tune",
+    "tune_gains": "ersa.design.nonlinear",
     "design_controller": "ersa.design",
     "design_and_verify": "ersa.workflows",
     "verify_design": "ersa.verification",

@@ -2,7 +2,7 @@
 
 :func:`design_models` linearises the open loop of any damper at its operating points and
 design wind speeds; :func:`design_controller` designs (``lmi``: certified multi-model LMIs
-of the one engine :mod:`ersa.lmi`; ``tune``: :mod:`ersa.design.tune` when present).
+of the one engine :mod:`ersa.lmi`; ``tune``: the multi-start tuner of :mod:`ersa.design.tune`, which needs no start).
 :func:`balancing` is the scaling of states and inputs every SDP and NLP works in;
 :class:`SynthesisInfeasible` the one refusal; :mod:`ersa.design.era` ERA's own model and
 the checks of its scheduled law (the ERA preset of ``ersa design``). The controller descriptions
@@ -31,6 +31,7 @@ _LAZY.update({name: "ersa.lmi.model" for name in ("DesignModel", "design_model",
 _LAZY.update({name: "ersa.design.era" for name in
               ("GainVerification", "blended_poles", "certified_range", "verify_gains")})
 _LAZY["closed_loop_check"] = "ersa.design.lmi"
+_LAZY["NoGainFound"] = "ersa.design.tune"
 
 # light, and imported eagerly: the function `requirements` shares its submodule's name, and
 # a lazy lookup would return the submodule once anything imported ersa.design.requirements
@@ -43,7 +44,7 @@ def __getattr__(name: str):
 
 
 __all__ = ["DesignModel", "DesignResult", "DesignSettings", "GainVerification", "LMIInfeasible",
-           "LMIResult", "LinearModel", "Requirements", "Scaling", "ScheduledStateFeedback",
+           "LMIResult", "LinearModel", "NoGainFound", "Requirements", "Scaling", "ScheduledStateFeedback",
            "StateFeedback", "SynthesisInfeasible", "balancing", "blended_poles", "box_corners",
            "check_requirements", "closed_loop_check", "default_measurements",
            "design_controller", "design_model", "design_models", "era_damper",
