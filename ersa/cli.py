@@ -562,11 +562,13 @@ def _design(args: argparse.Namespace) -> int:
         duration=args.duration, verify=not args.no_verify, robust=args.robust,
         robust_scatter=args.scatter if args.scatter is not None else d.robust_scatter,
         robust_from_data=args.scatter_from_data, robust_samples=args.robust_samples,
-        robust_models=args.robust_models)
+        robust_models=args.robust_models, start=args.start, energy_budget=args.budget,
+        evaluations=args.evaluations, alpha0=tuple(args.alpha0))
     result = design_and_verify(config, damper, settings, progress=message)
     summary = result.summary()
     if args.out:
-        comment = (f"# {result.damper} controller of ersa design --method {args.method} "
+        comment = (f"# {result.damper} controller of ersa design --method "
+                   f"{result.settings.method} "
                    f"({result.status}) for {args.config}\n")
         atomic_write_text(args.out, comment + toml_dumps({"controller": summary["controller"]}))
         message(f"wrote {args.out}")
@@ -587,6 +589,7 @@ def _design(args: argparse.Namespace) -> int:
     show = {k: ("-" if x is None else f"{x:.2f}") for k, x in v.items()}
     print(f"linear critical speed: {show['statespace']} m/s (state space), {show['pk']} m/s "
           f"(p-k); uncontrolled {show['passive']} m/s, target {show['target']} m/s")
+    _print_boundary_stage(result.boundary)
     for row in (result.robust or {}).get("perturbations", []):
         shown = {k: "-" if row[k] is None else f"{row[k]:.2f}"
                  for k in ("v_crit_design", "v_crit_current")}
@@ -601,13 +604,42 @@ def _design(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_boundary_stage(table: dict | None) -> None:
+    """The boundary stage's Table 1 beside its start's, and the J9 ratio."""
+    if not table:
+        return
+    print(f"boundary stage ({table['evaluations']} evaluations, {table['seconds']:.0f} s), "
+          f"against the {table['start']}:")
+    print(f"{'alpha0 [rad]':>12} {'v_crit, design':>15} {'v_crit, start':>14} {'ratio':>7}")
+    for a, v, r in zip(table["alpha0"], table["v_crit"], table["reference_v_crit"],
+                       strict=True):
+        shown = ["-" if x is None else f"{x:.2f}" for x in (v, r)]
+        ratio = "-" if v is None or not r else f"{v / r:.4f}"
+        print(f"{a:12.4f} {shown[0]:>15} {shown[1]:>14} {ratio:>7}")
+    print(f"J9 {table['J9']:.4g} J/m, {table['energy_ratio']:.3f} x the start's (budget "
+          f"{table['energy_budget']:g})")
+
+
 def _design_parser(sub) -> None:
-    from ersa.design.requirements import METHODS, STRUCTURES, DesignSettings
+    from ersa.design.requirements import METHODS, STARTS, STRUCTURES, DesignSettings
 
     d = DesignSettings()
-    des = sub.add_parser("design", help="design a controller for any damper (lmi or tune)")
+    des = sub.add_parser("design", help="design a controller for any damper (lmi, tune, or "
+                                        "the nonlinear stage on the boundary)")
     _damper_options(des, controller=False)
-    des.add_argument("--method", choices=METHODS, default=d.method)
+    des.add_argument("--method", choices=METHODS, default=d.method,
+                     help="auto: lmi; for a damper whose boundary depends on the amplitude "
+                          "(ERA) lmi, then boundary")
+    des.add_argument("--start", choices=STARTS, default=d.start,
+                     help="boundary: start from the current controller, the linear design, "
+                          "or the better of both (auto)")
+    des.add_argument("--budget", type=float, default=d.energy_budget,
+                     help=f"boundary: J9 at most this x the start's ({d.energy_budget:g})")
+    des.add_argument("--evaluations", type=int, default=d.evaluations,
+                     help="boundary: most evaluations of the search (the stage's default)")
+    des.add_argument("--alpha0", type=float, nargs="+", default=list(d.alpha0),
+                     help="amplitudes [rad] of the boundary of the stage and the verification "
+                          "(Table 1's)")
     des.add_argument("--structure", choices=STRUCTURES, default=d.structure,
                      help="one gain, or the damper's own (ERA: a gain per vertex of rho)")
     des.add_argument("--measurements", nargs="+", metavar="NAME",

@@ -44,10 +44,14 @@ def design_and_verify(config: Config, damper: Any = None,
         or empty when ``settings.verify`` is False.
     """
     settings = settings or DesignSettings()
+    current = config.resolve_damper(damper, default=True)
+    if settings.method == "auto" and current is not None and current.schedules():
+        # a boundary that depends on the amplitude (ERA): the linear design, then the
+        # nonlinear stage on the boundary and J9 (docs/design.md)
+        settings = dataclasses.replace(settings, method="boundary")
     result = design_controller(config, damper, settings, progress)
     if not settings.verify:
         return result
-    current = config.resolve_damper(damper, default=True)
     designed = dataclasses.replace(current, controller=result.controller)
     verification = verify_against_current(
         config, current, designed, alpha0=settings.alpha0,

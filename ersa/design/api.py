@@ -43,6 +43,7 @@ class DesignResult:
     models: tuple[LinearModel, ...]
     verification: dict = field(default_factory=dict)
     robust: dict | None = None
+    boundary: dict | None = None
 
     def summary(self) -> dict:
         return {"damper": self.damper, "controller": self.controller.to_table(),
@@ -51,7 +52,8 @@ class DesignResult:
                 "solve_seconds": self.solve_seconds,
                 "requirements": self.requirements.summary(),
                 "design_models": [m.label for m in self.models],
-                "verification": self.verification, "robust": self.robust}
+                "verification": self.verification, "robust": self.robust,
+                "boundary": self.boundary}
 
 
 def linear_critical_speeds(config: Config, damper, *, with_pk: bool = True) -> dict:
@@ -104,6 +106,10 @@ def design_controller(config: Config, damper: Any = None,
     ('optimal', True)
     """
     settings = settings or DesignSettings()
+    if settings.method == "boundary":
+        from ersa.design.nonlinear import boundary_design
+
+        return boundary_design(config, damper, settings, progress)
     say = progress or (lambda _text: None)
     damper_obj = config.resolve_damper(damper, default=True)
     if damper_obj is None or not damper_obj.inputs:
@@ -132,7 +138,7 @@ def design_controller(config: Config, damper: Any = None,
         models += _perturbed_models(config, passive, perturbed, speeds, models)
     req = requirements(settings, damper_obj, config.section)
     start = time.perf_counter()
-    if settings.method == "lmi":
+    if settings.method in ("lmi", "auto"):
         from ersa.design.lmi import lmi_design
 
         say(f"lmi: {len(models)} models, min damping {req.min_damping:g}, decay "

@@ -100,10 +100,15 @@ class NonlinearSettings:
     tie_weight: float = 0.0
     interpolate: bool = False
     finalists: int = 4
+    objective: str = "rate"
+    rate_margin: float = 0.03
+    rate_evaluations: int = 80
 
     def __post_init__(self) -> None:
         if self.method not in ("nelder-mead", "powell"):
             raise ErsaError(f"method must be nelder-mead or powell, got {self.method!r}")
+        if self.objective not in ("rate", "boundary"):
+            raise ErsaError(f"objective must be rate or boundary, got {self.objective!r}")
         if not (self.energy_budget > 0 and self.search_tol > 0 and self.max_evaluations >= 1):
             raise ErsaError("energy_budget, search_tol and max_evaluations must be positive")
         if not self.alpha0:
@@ -185,6 +190,26 @@ class StageProblem:
                 value = t.lo + (t.hi - t.lo) * (-r_lo) / (r_hi - r_lo)
             out.append(None if value is None else float(value))
         return tuple(out)
+
+    def rates(self, theta: np.ndarray, speeds: Sequence[float]) -> np.ndarray:
+        """The envelope's growth rate [1/s] of the free vibration from each α0 at its speed
+        (a diverged run: the rate of its samples before it left its bounds, else 1/s; no
+        oscillation: ±0.05 1/s by the classifier's verdict)."""
+        b = self.settings.boundary
+        theta = np.asarray(theta, dtype=float)
+        x0s = [self._state(theta, alpha=a) for a in self.settings.alpha0]
+        runs = simulate_batch(self.model, np.asarray(speeds, dtype=float), b.duration, x0s,
+                              settings=self.sim)
+        out = []
+        for run in runs:
+            response = classify_response(run.time, run["alpha"], run.diverged, b.classifier)
+            if math.isfinite(response.growth_rate):
+                out.append(response.growth_rate)
+            elif run.diverged:
+                out.append(1.0)
+            else:
+                out.append(0.05 if response.unstable else -0.05)
+        return np.array(out)
 
     def energy(self, theta: np.ndarray) -> float:
         """J9 [J/m] of the scenario (the controlled run only)."""
@@ -316,6 +341,8 @@ def nonlinear_stage(config: Config, damper=None, settings: NonlinearSettings | N
 
     n = problem.parameters.start.size
     step = settings.initial_step
+    if settings.objective == "rate":
+        _rate_phase(problem, best, say)
     while len(problem.history) < settings.max_evaluations:
         # restarts from the best point with a smaller simplex: the plateaus of the
         # bisection's resolution stall a single Nelder–Mead run
@@ -370,3 +397,168 @@ def nonlinear_stage(config: Config, damper=None, settings: NonlinearSettings | N
     return NonlinearResult(tuned, start, alpha0, boundaries["tuned"], boundaries["start"],
                            energies["tuned"], energies["start"], len(problem.history),
                            time.perf_counter() - started, settings)
+
+
+def _rate_phase(problem: StageProblem, best: list, say: Callable[[str], None]) -> None:
+    """Nelder–Mead on the largest envelope growth rate at (1 + margin) × the start's
+    boundary at every amplitude, with J9's excess over the budget as an exact penalty:
+    continuous in θ, where the bisected boundary is a staircase of its tolerance, and one
+    batch of runs per evaluation instead of a bisection's rounds. Its best points are
+    then scored on the bisected boundary (``best[0]`` and ``problem.history``)."""
+    s = problem.settings
+    targets = (1.0 + s.rate_margin) * problem.reference_v
+    seen: list[tuple[float, np.ndarray]] = []
+
+    def objective(theta: np.ndarray) -> float:
+        ratio = problem.energy(theta) / problem.reference_j9
+        if not math.isfinite(ratio):
+            value = 10.0
+        else:
+            value = float(problem.rates(theta, targets).max()) \
+                + s.penalty * 0.1 * max(0.0, ratio - s.energy_budget)
+        seen.append((value, np.asarray(theta, dtype=float).copy()))
+        return value
+
+    n = problem.parameters.start.size
+    theta0 = np.ones(n)
+    simplex = np.vstack([theta0] + [theta0 + s.initial_step * np.eye(n)[k] for k in range(n)])
+    optimize.minimize(objective, theta0, method="Nelder-Mead",
+                      options={"maxfev": s.rate_evaluations, "initial_simplex": simplex,
+                               "xatol": 1e-3, "fatol": 1e-5})
+    seen.sort(key=lambda item: item[0])
+    say(f"rate phase: {len(seen)} evaluations, least growth rate {seen[0][0]:.4g} 1/s at "
+        f"{100 * s.rate_margin:g} % above the start's boundary")
+    for value, theta in seen[:3]:  # the best few on the boundary itself
+        if any(np.allclose(theta, e.theta) for e in problem.history):
+            continue
+        evaluation = problem.evaluate(theta)
+        if evaluation.objective < best[0].objective:
+            best[0] = evaluation
+            say(f"{len(problem.history)}: min ratio {evaluation.score:.4f}, J9 ratio "
+                f"{evaluation.energy_ratio:.3f} (rate {value:.4g} 1/s)")
+
+
+# ----------------------------------------------------------------- ersa design --method boundary
+def boundary_design(config: Config, damper=None, settings=None,
+                    progress: Callable[[str], None] | None = None, *,
+                    workers: int | None = None):
+    """``ersa design --method boundary``: the nonlinear stage from the current controller
+    or the linear design, as a :class:`~ersa.design.DesignResult`.
+
+    The start is ``settings.start``: the damper's current controller, the linear design
+    (``lmi`` in the damper's own structure, one gain per vertex of ρ for ERA), or
+    (``"auto"``) both, the linear design kept as the start only when its J9 is no higher
+    than the current controller's and its boundary is higher at every amplitude (on the
+    stage's own figures). The stage (:func:`nonlinear_stage`) then maximises the least
+    ratio of the free-vibration boundary to the start's at ``settings.alpha0`` with J9 of
+    the scenario (``settings.tu``, ``settings.duration``) at most ``settings.energy_budget``
+    times the start's.
+
+    Parameters
+    ----------
+    config : Config
+    damper : str or Damper, optional
+    settings : DesignSettings, optional
+        ``method="boundary"`` by default.
+    progress : callable, optional
+    workers : int, optional
+        Processes of the exact boundaries.
+
+    Returns
+    -------
+    DesignResult
+        ``boundary`` holds the Table of the result beside the start's (exact figures),
+        ``constraints`` the J9 budget and the boundary ratios, ``critical_speed`` the
+        linear critical speeds of the result.
+    """
+    from ersa.design.api import DesignResult, design_controller, linear_critical_speeds
+    from ersa.design.requirements import DesignSettings, requirements
+    from ersa.lmi.multimodel import SynthesisInfeasible
+
+    settings = settings or DesignSettings(method="boundary")
+    say = progress or (lambda _text: None)
+    damper_obj = config.resolve_damper(damper, default=True)
+    if damper_obj is None or not damper_obj.inputs:
+        raise ErsaError(f"{config.source}: dampers: a design needs a damper with inputs")
+    d = NonlinearSettings()
+    stage = NonlinearSettings(
+        alpha0=tuple(settings.alpha0), energy_budget=settings.energy_budget,
+        boundary=dataclasses.replace(d.boundary, duration=settings.duration),
+        scenario=Scenario(turbulence_intensity=settings.tu, duration=settings.duration),
+        max_evaluations=settings.evaluations or d.max_evaluations,
+        rate_evaluations=settings.evaluations or d.rate_evaluations)
+    candidates: dict[str, object] = {}
+    if damper_obj.controller is not None and settings.start in ("auto", "current"):
+        candidates["current controller"] = damper_obj.controller
+    elif settings.start == "current":
+        raise ErsaError(f"{config.source}: dampers.{damper_obj.name}: --start current needs "
+                        "a controller of the damper")
+    linear = None
+    if settings.start in ("auto", "linear") or not candidates:
+        structure = "native" if damper_obj.schedules() else settings.structure
+        say(f"linear design (lmi, structure {structure}) as a start of the boundary stage")
+        try:
+            linear = design_controller(config, damper_obj, dataclasses.replace(
+                settings, method="lmi", structure=structure, verify=False), progress)
+        except (SynthesisInfeasible, ErsaError) as exc:
+            if not candidates:
+                raise
+            say(f"no linear design ({exc}); the stage starts from the current controller")
+        else:
+            candidates["linear design"] = linear.controller
+    label = next(iter(candidates))
+    if len(candidates) == 2:
+        label = _better_start(config, damper_obj, candidates, stage, say)
+    start = dataclasses.replace(damper_obj, controller=candidates[label])
+    say(f"boundary stage from the {label}: {stage.max_evaluations} evaluations, "
+        f"J9 <= {stage.energy_budget:g} x the start's")
+    result = nonlinear_stage(config, start, stage, workers=workers, progress=say)
+    designed = dataclasses.replace(damper_obj, controller=result.controller)
+    speeds = linear_critical_speeds(config, designed)
+    speeds.update({"passive": linear_critical_speeds(
+        config, dataclasses.replace(damper_obj, controller=None), with_pk=False)["statespace"],
+        "target": None})
+    constraints = [_row(f"J9 / J9 of the start ({stage.scenario.turbulence_intensity:g} Tu, "
+                        f"{stage.scenario.duration:g} s)", result.energy_ratio,
+                        stage.energy_budget, lower=False)]
+    constraints += [_row(f"boundary / start's at alpha0 = {a:g}", r, 1.0, lower=True)
+                    for a, r in zip(result.alpha0, result.ratios, strict=True)]
+    kept = result.controller is result.start
+    table = {**result.summary(), "start": label}
+    del table["controller"]
+    return DesignResult(
+        damper_obj.name, result.controller, "start kept" if kept else "improved",
+        {"name": "least ratio of the free-vibration boundary to the start's",
+         "value": result.score}, tuple(constraints), speeds, result.seconds,
+        requirements(settings, damper_obj, config.section), settings,
+        linear.models if linear is not None else (), {}, None, table)
+
+
+def _row(name: str, value: float, bound: float, lower: bool) -> dict:
+    met = value >= bound if lower else value <= bound
+    return {"name": name, "model": "nonlinear", "value": float(value), "bound": float(bound),
+            "met": bool(met), "active": bool(abs(value - bound) <= 1e-3 * abs(bound))}
+
+
+def _better_start(config: Config, damper, candidates: dict, stage: NonlinearSettings,
+                  say: Callable[[str], None]) -> str:
+    """The current controller, unless the linear design has no more J9 and a higher
+    boundary at every amplitude (at the search's tolerance)."""
+    figures = {}
+    for label, controller in candidates.items():
+        d = dataclasses.replace(damper, controller=controller)
+        j9 = run_scenario(config, d, stage.scenario).criteria["J9"]
+        figures[label] = [j9, None]
+    (cur, lin) = ("current controller", "linear design")
+    if not figures[lin][0] <= figures[cur][0]:
+        say(f"start: the current controller (the linear design's J9 is "
+            f"{figures[lin][0] / figures[cur][0]:.3g} x its)")
+        return cur
+    coarse = dataclasses.replace(stage.boundary, tol=stage.search_tol)
+    v = {label: flutter_boundary(config, dataclasses.replace(damper, controller=c),
+                                 stage.alpha0, coarse).v_crit
+         for label, c in candidates.items()}
+    better = all(a is not None and (b is None or a > b)
+                 for a, b in zip(v[lin], v[cur], strict=True))
+    say(f"start: the {lin if better else cur} (boundary {v[lin]} against {v[cur]} m/s)")
+    return lin if better else cur

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 from ersa.config import Section
 from ersa.errors import InputError
 
-METHODS = ("lmi", "tune")
+METHODS = ("auto", "lmi", "tune", "boundary")
+STARTS = ("auto", "current", "linear")
 STRUCTURES = ("state-feedback", "native")
 TABLE1_AMPLITUDES = (0.0035, 0.0175, 0.0349, 0.0873, 0.1745)  # rad, the boundary's α0
 
@@ -24,8 +25,21 @@ class DesignSettings:
 
     Parameters
     ----------
-    method : {"lmi", "tune"}
-        Certified multi-model LMIs, or the CasADi/IPOPT tuning (:mod:`ersa.design.tune`).
+    method : {"auto", "lmi", "tune", "boundary"}
+        Certified multi-model LMIs, the CasADi/IPOPT tuning (:mod:`ersa.design.tune`), or
+        the nonlinear stage on the free-vibration boundary and J9
+        (:func:`ersa.design.nonlinear.boundary_design`). ``"auto"``: ``lmi`` for
+        :func:`~ersa.design.design_controller`; in ``ersa design``
+        (:func:`ersa.workflows.design_and_verify`) for a damper whose boundary depends on
+        the amplitude (one that schedules, ERA) the linear design and then ``boundary``.
+    start : {"auto", "current", "linear"}
+        Start of the ``boundary`` stage: the damper's current controller, the linear
+        design (``lmi``, the damper's own structure), or (``auto``) the better of the two
+        on the stage's objective (the linear design alone when there is no controller).
+    energy_budget : float
+        ``boundary``: J9 may be at most this multiple of the start's.
+    evaluations : int, optional
+        ``boundary``: most objective evaluations of the search (the stage's default).
     structure : {"state-feedback", "native"}
         One gain for every model, or the damper's own structure (for a damper that
         schedules, e.g. ERA: one gain per vertex of ρ, blended as in Eq. 12).
@@ -70,7 +84,10 @@ class DesignSettings:
         How many of the lowest samples to add (besides the worst case and the corner).
     """
 
-    method: str = "lmi"
+    method: str = "auto"
+    start: str = "auto"
+    energy_budget: float = 0.9
+    evaluations: int | None = None
     structure: str = "state-feedback"
     measurements: tuple[str, ...] | None = None
     target_speed: float | None = None
@@ -95,6 +112,12 @@ class DesignSettings:
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise InputError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.start not in STARTS:
+            raise InputError(f"start must be one of {', '.join(STARTS)}, got {self.start!r}")
+        if not (self.energy_budget > 0 and math.isfinite(self.energy_budget)):
+            raise InputError(f"energy_budget must be positive, got {self.energy_budget:g}")
+        if self.evaluations is not None and self.evaluations < 1:
+            raise InputError(f"evaluations must be at least 1, got {self.evaluations}")
         if self.structure not in STRUCTURES:
             raise InputError(f"structure must be one of {', '.join(STRUCTURES)}, "
                              f"got {self.structure!r}")
