@@ -7,6 +7,9 @@ at most 0.9 times the start's, writes ``examples/era_tuned_controller.toml`` (a
 
     python examples/era_nonlinear_stage.py [--evaluations 150] [--search-tol 0.2]
                                            [--budget 0.9] [--out FILE.toml]
+
+The command does the same: ``ersa design examples/great_belt_erection.toml --damper era
+--method boundary --start current --out FILE.toml`` (docs/design.md).
 """
 
 from __future__ import annotations

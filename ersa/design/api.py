@@ -107,9 +107,7 @@ def design_controller(config: Config, damper: Any = None,
     """
     settings = settings or DesignSettings()
     if settings.method == "boundary":
-        from ersa.design.nonlinear import boundary_design
-
-        return boundary_design(config, damper, settings, progress)
+        return _boundary_design(config, damper, settings, progress)
     say = progress or (lambda _text: None)
     damper_obj = config.resolve_damper(damper, default=True)
     if damper_obj is None or not damper_obj.inputs:
@@ -167,6 +165,51 @@ def design_controller(config: Config, damper: Any = None,
         robust = _robust_summary(config, designed, perturbed, settings, speeds_found)
     return DesignResult(damper_obj.name, controller, status, objective, tuple(constraints),
                         speeds_found, solve_seconds, req, settings, tuple(models), {}, robust)
+
+
+def _boundary_design(config: Config, damper: Any, settings: DesignSettings,
+                     progress: Callable[[str], None] | None) -> DesignResult:
+    """``--method boundary``: the nonlinear stage (:func:`ersa.design.nonlinear.boundary_stage`)
+    from ``settings.start``: the current controller, the linear design (``lmi`` in the
+    damper's own structure: one gain per vertex of ρ for a damper that schedules), or
+    (``"auto"``) the better of the two; the linear design alone without a controller."""
+    from ersa.design.nonlinear import boundary_stage, stage_settings
+
+    say = progress or (lambda _text: None)
+    damper_obj = config.resolve_damper(damper, default=True)
+    if damper_obj is None or not damper_obj.inputs:
+        raise ErsaError(f"{config.source}: dampers: a design needs a damper with inputs")
+    if settings.start == "current" and damper_obj.controller is None:
+        raise ErsaError(f"{config.source}: dampers.{damper_obj.name}: --start current needs "
+                        "a controller of the damper")
+    candidates: dict[str, Any] = {}
+    if damper_obj.controller is not None and settings.start != "linear":
+        candidates["current controller"] = damper_obj.controller
+    linear = None
+    if settings.start != "current":
+        structure = "native" if damper_obj.schedules() else settings.structure
+        say(f"linear design (lmi, structure {structure}) as a start of the boundary stage")
+        try:
+            linear = design_controller(config, damper_obj, dataclasses.replace(
+                settings, method="lmi", structure=structure, verify=False), progress)
+        except ErsaError as exc:  # SynthesisInfeasible too
+            if not candidates:
+                raise
+            say(f"no linear design ({exc}); the stage starts from the current controller")
+        else:
+            candidates["linear design"] = linear.controller
+    _, result, account = boundary_stage(config, damper_obj, candidates,
+                                        stage_settings(settings), say)
+    designed = dataclasses.replace(damper_obj, controller=result.controller)
+    speeds = linear_critical_speeds(config, designed)
+    speeds.update({"passive": linear_critical_speeds(
+        config, dataclasses.replace(damper_obj, controller=None), with_pk=False)["statespace"],
+        "target": None})
+    return DesignResult(damper_obj.name, result.controller, account["status"],
+                        account["objective"], account["constraints"], speeds, result.seconds,
+                        requirements(settings, damper_obj, config.section), settings,
+                        linear.models if linear is not None else (), {}, None,
+                        account["table"])
 
 
 def _perturbed_aero(config: Config, current, settings: DesignSettings,

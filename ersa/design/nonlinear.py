@@ -439,99 +439,50 @@ def _rate_phase(problem: StageProblem, best: list, say: Callable[[str], None]) -
 
 
 # ----------------------------------------------------------------- ersa design --method boundary
-def boundary_design(config: Config, damper=None, settings=None,
-                    progress: Callable[[str], None] | None = None, *,
-                    workers: int | None = None):
-    """``ersa design --method boundary``: the nonlinear stage from the current controller
-    or the linear design, as a :class:`~ersa.design.DesignResult`.
-
-    The start is ``settings.start``: the damper's current controller, the linear design
-    (``lmi`` in the damper's own structure, one gain per vertex of ρ for ERA), or
-    (``"auto"``) both, the linear design kept as the start only when its J9 is no higher
-    than the current controller's and its boundary is higher at every amplitude (on the
-    stage's own figures). The stage (:func:`nonlinear_stage`) then maximises the least
-    ratio of the free-vibration boundary to the start's at ``settings.alpha0`` with J9 of
-    the scenario (``settings.tu``, ``settings.duration``) at most ``settings.energy_budget``
-    times the start's.
-
-    Parameters
-    ----------
-    config : Config
-    damper : str or Damper, optional
-    settings : DesignSettings, optional
-        ``method="boundary"`` by default.
-    progress : callable, optional
-    workers : int, optional
-        Processes of the exact boundaries.
-
-    Returns
-    -------
-    DesignResult
-        ``boundary`` holds the Table of the result beside the start's (exact figures),
-        ``constraints`` the J9 budget and the boundary ratios, ``critical_speed`` the
-        linear critical speeds of the result.
-    """
-    from ersa.design.api import DesignResult, design_controller, linear_critical_speeds
-    from ersa.design.requirements import DesignSettings, requirements
-    from ersa.lmi.multimodel import SynthesisInfeasible
-
-    settings = settings or DesignSettings(method="boundary")
-    say = progress or (lambda _text: None)
-    damper_obj = config.resolve_damper(damper, default=True)
-    if damper_obj is None or not damper_obj.inputs:
-        raise ErsaError(f"{config.source}: dampers: a design needs a damper with inputs")
+def stage_settings(settings) -> NonlinearSettings:
+    """The stage's settings from a :class:`~ersa.design.DesignSettings`: its amplitudes,
+    budget, evaluations and the scenario and run length of its verification."""
     d = NonlinearSettings()
-    stage = NonlinearSettings(
+    return NonlinearSettings(
         alpha0=tuple(settings.alpha0), energy_budget=settings.energy_budget,
         boundary=dataclasses.replace(d.boundary, duration=settings.duration),
         scenario=Scenario(turbulence_intensity=settings.tu, duration=settings.duration),
         max_evaluations=settings.evaluations or d.max_evaluations,
         rate_evaluations=settings.evaluations or d.rate_evaluations)
-    candidates: dict[str, object] = {}
-    if damper_obj.controller is not None and settings.start in ("auto", "current"):
-        candidates["current controller"] = damper_obj.controller
-    elif settings.start == "current":
-        raise ErsaError(f"{config.source}: dampers.{damper_obj.name}: --start current needs "
-                        "a controller of the damper")
-    linear = None
-    if settings.start in ("auto", "linear") or not candidates:
-        structure = "native" if damper_obj.schedules() else settings.structure
-        say(f"linear design (lmi, structure {structure}) as a start of the boundary stage")
-        try:
-            linear = design_controller(config, damper_obj, dataclasses.replace(
-                settings, method="lmi", structure=structure, verify=False), progress)
-        except (SynthesisInfeasible, ErsaError) as exc:
-            if not candidates:
-                raise
-            say(f"no linear design ({exc}); the stage starts from the current controller")
-        else:
-            candidates["linear design"] = linear.controller
+
+
+def boundary_stage(config: Config, damper, candidates: dict, stage: NonlinearSettings,
+                   progress: Callable[[str], None] | None = None, *,
+                   workers: int | None = None) -> tuple[str, NonlinearResult, dict]:
+    """The stage of ``ersa design --method boundary`` from the better of ``candidates``
+    (label → controller: ``"current controller"``, ``"linear design"``).
+
+    The linear design is the start only when its J9 is no higher than the current
+    controller's and its boundary is higher at every amplitude (at the search's
+    tolerance). Returns the start's label, the stage's result and its account
+    (``status``, ``objective``, ``constraints`` and ``table``, the Table of the result
+    beside the start's).
+    """
+    say = progress or (lambda _text: None)
     label = next(iter(candidates))
     if len(candidates) == 2:
-        label = _better_start(config, damper_obj, candidates, stage, say)
-    start = dataclasses.replace(damper_obj, controller=candidates[label])
-    say(f"boundary stage from the {label}: {stage.max_evaluations} evaluations, "
-        f"J9 <= {stage.energy_budget:g} x the start's")
+        label = _better_start(config, damper, candidates, stage, say)
+    start = dataclasses.replace(damper, controller=candidates[label])
+    say(f"boundary stage from the {label}: {stage.rate_evaluations} + "
+        f"{stage.max_evaluations} evaluations, J9 <= {stage.energy_budget:g} x the start's")
     result = nonlinear_stage(config, start, stage, workers=workers, progress=say)
-    designed = dataclasses.replace(damper_obj, controller=result.controller)
-    speeds = linear_critical_speeds(config, designed)
-    speeds.update({"passive": linear_critical_speeds(
-        config, dataclasses.replace(damper_obj, controller=None), with_pk=False)["statespace"],
-        "target": None})
-    constraints = [_row(f"J9 / J9 of the start ({stage.scenario.turbulence_intensity:g} Tu, "
+    constraints = [_row(f"J9 / J9 of the start (Tu {stage.scenario.turbulence_intensity:g}, "
                         f"{stage.scenario.duration:g} s)", result.energy_ratio,
                         stage.energy_budget, lower=False)]
     constraints += [_row(f"boundary / start's at alpha0 = {a:g}", r, 1.0, lower=True)
                     for a, r in zip(result.alpha0, result.ratios, strict=True)]
-    kept = result.controller is result.start
     table = {**result.summary(), "start": label}
     del table["controller"]
-    return DesignResult(
-        damper_obj.name, result.controller, "start kept" if kept else "improved",
-        {"name": "least ratio of the free-vibration boundary to the start's",
-         "value": result.score}, tuple(constraints), speeds, result.seconds,
-        requirements(settings, damper_obj, config.section), settings,
-        linear.models if linear is not None else (), {}, None, table)
+    account = {"status": "start kept" if result.controller is result.start else "improved",
+               "objective": {"name": "least ratio of the free-vibration boundary to the "
+                                     "start's", "value": result.score},
+               "constraints": tuple(constraints), "table": table}
+    return label, result, account
 
 
 def _row(name: str, value: float, bound: float, lower: bool) -> dict:
