@@ -14,7 +14,10 @@ both computed with the compiled engine, and judged against the current controlle
     maximise min_i v_i / v_ref,i   subject to   J9 ≤ budget · J9_ref,
 
 with the constraint as an exact penalty. The bisection makes the objective piecewise
-constant on the scale of its tolerance, so the search is derivative-free (Nelder–Mead or
+constant on the scale of its tolerance, so a first phase (``objective="rate"``) minimises
+instead the largest growth rate of the free vibrations' envelope at a speed a margin above
+the start's boundary at each amplitude, which is continuous in the gains and costs one
+batch of runs. Then the search is derivative-free on the bisected boundary (Nelder–Mead or
 Powell, bounded evaluations), with a coarser bisection during the search and the exact
 tolerance for the final figures, which come from :func:`ersa.boundary.flutter_boundary`
 and :func:`ersa.scenarios.run_scenario` on the plain model (an independent check).
@@ -67,7 +70,7 @@ class NonlinearSettings:
         The buffeting scenario of J9 (300 s at 35 m/s, Tu = 5 %).
     method : {"nelder-mead", "powell"}
     max_evaluations : int
-        Most objective evaluations of the search.
+        Most evaluations of the search on the bisected boundary (after the rate phase).
     initial_step : float
         Relative size of the first simplex (Nelder–Mead) around the start (20 %: on the
         example it found more than 10 %); each restart from the best point halves it.
@@ -86,6 +89,18 @@ class NonlinearSettings:
         The best distinct points of the search that are scored again on the exact
         figures (the search's hold only to its tolerance); the best within the budget
         wins.
+    objective : {"rate", "boundary"}
+        ``"rate"``: first a Nelder–Mead phase on the largest envelope growth rate of the
+        free vibrations at ``1 + rate_margin`` times the start's boundary (one batch of
+        runs per evaluation and continuous in θ), then the search on the bisected
+        boundary from its best points; ``"boundary"``: that search alone (before issue
+        20: +1.3 % at 0.83 J9 in 150 evaluations on the example; the rate phase reached
+        +1.5 % at 0.90 J9 with 80 + 30).
+    rate_margin : float
+        How far above the start's boundary the rate phase asks the vibrations to decay
+        (3.5 %: of 2.5, 3.5 and 4.5 % on the example the best).
+    rate_evaluations : int
+        Most evaluations of the rate phase.
     """
 
     alpha0: tuple[float, ...] = AMPLITUDES
@@ -95,13 +110,13 @@ class NonlinearSettings:
     boundary: BoundarySettings = field(default_factory=BoundarySettings)
     scenario: Scenario = field(default_factory=lambda: Scenario(turbulence_intensity=0.05))
     method: str = "nelder-mead"
-    max_evaluations: int = 150
+    max_evaluations: int = 60
     initial_step: float = 0.2
     tie_weight: float = 0.0
     interpolate: bool = False
     finalists: int = 4
     objective: str = "rate"
-    rate_margin: float = 0.03
+    rate_margin: float = 0.035
     rate_evaluations: int = 80
 
     def __post_init__(self) -> None:
