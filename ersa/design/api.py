@@ -198,8 +198,16 @@ def _boundary_design(config: Config, damper: Any, settings: DesignSettings,
             say(f"no linear design ({exc}); the stage starts from the current controller")
         else:
             candidates["linear design"] = linear.controller
-    _, result, account = boundary_stage(config, damper_obj, candidates,
-                                        stage_settings(settings), say)
+    try:
+        _, result, account = boundary_stage(config, damper_obj, candidates,
+                                            stage_settings(settings), say)
+    except ErsaError as exc:
+        if linear is None or len(candidates) > 1 or settings.start != "auto":
+            raise
+        # nothing to compare with and the stage cannot run: the linear design stands
+        say(f"boundary stage not run ({exc}); the result is the linear design")
+        return dataclasses.replace(linear, status=f"{linear.status}; boundary stage not "
+                                                  f"run: {exc}")
     designed = dataclasses.replace(damper_obj, controller=result.controller)
     speeds = linear_critical_speeds(config, designed)
     speeds.update({"passive": linear_critical_speeds(
