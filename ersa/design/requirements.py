@@ -28,7 +28,7 @@ class DesignSettings:
     method : {"auto", "lmi", "tune", "boundary"}
         Certified multi-model LMIs, the CasADi/IPOPT tuning (:mod:`ersa.design.tune`), or
         the nonlinear stage on the free-vibration boundary and J9
-        (:func:`ersa.design.nonlinear.boundary_design`). ``"auto"``: ``lmi`` for
+        (:func:`ersa.design.nonlinear.boundary_stage`). ``"auto"``: ``lmi`` for
         :func:`~ersa.design.design_controller`; in ``ersa design``
         (:func:`ersa.workflows.design_and_verify`) for a damper whose boundary depends on
         the amplitude (one that schedules, ERA) the linear design and then ``boundary``.
