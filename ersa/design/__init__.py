@@ -2,7 +2,8 @@
 
 :func:`design_models` linearises the open loop of any damper at its operating points and
 design wind speeds; :func:`design_controller` designs (``lmi``: certified multi-model LMIs
-of the one engine :mod:`ersa.lmi`; ``tune``: the multi-start tuner of :mod:`ersa.design.tune`, which needs no start).
+of the one engine :mod:`ersa.lmi`; ``tune``: the multi-start tuner of
+:mod:`ersa.design.tune`, which needs no start; ``boundary``: the nonlinear stage).
 :func:`balancing` is the scaling of states and inputs every SDP and NLP works in;
 :class:`SynthesisInfeasible` the one refusal; :mod:`ersa.design.era` ERA's own model and
 the checks of its scheduled law (the ERA preset of ``ersa design``). The controller descriptions
@@ -44,7 +45,8 @@ def __getattr__(name: str):
 
 
 __all__ = ["DesignModel", "DesignResult", "DesignSettings", "GainVerification", "LMIInfeasible",
-           "LMIResult", "LinearModel", "NoGainFound", "Requirements", "Scaling", "ScheduledStateFeedback",
+           "LMIResult", "LinearModel", "NoGainFound", "Requirements", "Scaling",
+           "ScheduledStateFeedback",
            "StateFeedback", "SynthesisInfeasible", "balancing", "blended_poles", "box_corners",
            "check_requirements", "closed_loop_check", "default_measurements",
            "design_controller", "design_model", "design_models", "era_damper",

@@ -43,6 +43,7 @@ class DesignResult:
     models: tuple[LinearModel, ...]
     verification: dict = field(default_factory=dict)
     robust: dict | None = None
+    boundary: dict | None = None
 
     def summary(self) -> dict:
         return {"damper": self.damper, "controller": self.controller.to_table(),
@@ -51,7 +52,8 @@ class DesignResult:
                 "solve_seconds": self.solve_seconds,
                 "requirements": self.requirements.summary(),
                 "design_models": [m.label for m in self.models],
-                "verification": self.verification, "robust": self.robust}
+                "verification": self.verification, "robust": self.robust,
+                "boundary": self.boundary}
 
 
 def linear_critical_speeds(config: Config, damper, *, with_pk: bool = True) -> dict:
@@ -169,6 +171,8 @@ def design_controller(config: Config, damper: Any = None,
     ('optimal', True)
     """
     settings = settings or DesignSettings()
+    if settings.method == "boundary":
+        return _boundary_design(config, damper, settings, progress)
     say = progress or (lambda _text: None)
     damper_obj = config.resolve_damper(damper, default=True)
     if damper_obj is None or not damper_obj.inputs:
@@ -204,7 +208,7 @@ def design_controller(config: Config, damper: Any = None,
     if settings.structure == "eq12":
         controller, status, objective, constraints = _eq12(config, damper_obj, settings,
                                                           req, say)
-    elif settings.method == "lmi":
+    elif settings.method in ("lmi", "auto"):
         from ersa.design.lmi import unreached_mode
 
         say(f"lmi: {len(models)} models, min damping {req.min_damping:g}, decay "
@@ -285,6 +289,59 @@ def _lmi_stage(models, req: Requirements, scheduled: bool, settings: DesignSetti
 def _box(req: Requirements) -> str:
     """The box of initial states in words, e.g. ``|alpha| <= 0.0349``."""
     return ", ".join(f"|{k}| <= {abs(v):.4g}" for k, v in req.corners[0].items())
+
+
+def _boundary_design(config: Config, damper: Any, settings: DesignSettings,
+                     progress: Callable[[str], None] | None) -> DesignResult:
+    """``--method boundary``: the nonlinear stage (:func:`ersa.design.nonlinear.boundary_stage`)
+    from ``settings.start``: the current controller, the linear design (``lmi`` in the
+    damper's own structure: one gain per vertex of ρ for a damper that schedules), or
+    (``"auto"``) the better of the two; the linear design alone without a controller."""
+    from ersa.design.nonlinear import boundary_stage, stage_settings
+
+    say = progress or (lambda _text: None)
+    damper_obj = config.resolve_damper(damper, default=True)
+    if damper_obj is None or not damper_obj.inputs:
+        raise ErsaError(f"{config.source}: dampers: a design needs a damper with inputs")
+    if settings.start == "current" and damper_obj.controller is None:
+        raise ErsaError(f"{config.source}: dampers.{damper_obj.name}: --start current needs "
+                        "a controller of the damper")
+    candidates: dict[str, Any] = {}
+    if damper_obj.controller is not None and settings.start != "linear":
+        candidates["current controller"] = damper_obj.controller
+    linear = None
+    if settings.start != "current":
+        structure = "native" if damper_obj.schedules() else settings.structure
+        say(f"linear design (lmi, structure {structure}) as a start of the boundary stage")
+        try:
+            linear = design_controller(config, damper_obj, dataclasses.replace(
+                settings, method="lmi", structure=structure, verify=False), progress)
+        except ErsaError as exc:  # SynthesisInfeasible too
+            if not candidates:
+                raise
+            say(f"no linear design ({exc}); the stage starts from the current controller")
+        else:
+            candidates["linear design"] = linear.controller
+    try:
+        _, result, account = boundary_stage(config, damper_obj, candidates,
+                                            stage_settings(settings), say)
+    except ErsaError as exc:
+        if linear is None or len(candidates) > 1 or settings.start != "auto":
+            raise
+        # nothing to compare with and the stage cannot run: the linear design stands
+        say(f"boundary stage not run ({exc}); the result is the linear design")
+        return dataclasses.replace(linear, status=f"{linear.status}; boundary stage not "
+                                                  f"run: {exc}")
+    designed = dataclasses.replace(damper_obj, controller=result.controller)
+    speeds = linear_critical_speeds(config, designed)
+    speeds.update({"passive": linear_critical_speeds(
+        config, dataclasses.replace(damper_obj, controller=None), with_pk=False)["statespace"],
+        "target": None})
+    return DesignResult(damper_obj.name, result.controller, account["status"],
+                        account["objective"], account["constraints"], speeds, result.seconds,
+                        requirements(settings, damper_obj, config.section), settings,
+                        linear.models if linear is not None else (), {}, None,
+                        account["table"])
 
 
 def _perturbed_aero(config: Config, current, settings: DesignSettings,

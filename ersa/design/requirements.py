@@ -13,7 +13,8 @@ from dataclasses import dataclass
 from ersa.config import Section
 from ersa.errors import InputError
 
-METHODS = ("lmi", "tune")
+METHODS = ("auto", "lmi", "tune", "boundary")
+STARTS = ("auto", "current", "linear")
 STRUCTURES = ("auto", "state-feedback", "native", "eq12")
 OBJECTIVES = ("max-speed", "min-energy", "min-input")
 REQUIREMENT_DEFAULTS = {"max-speed": (0.02, 0.02), "min-input": (0.02, 0.02),
@@ -39,10 +40,22 @@ class DesignSettings:
 
     Parameters
     ----------
-    method : {"lmi", "tune"}, optional
-        Certified multi-model LMIs, or the multi-start tuning (:mod:`ersa.design.tune`);
-        by default ``tune`` for the objectives only it has (max-speed, min-energy), else
-        ``lmi``.
+    method : {"auto", "lmi", "tune", "boundary"}, optional
+        Certified multi-model LMIs, the multi-start tuning (:mod:`ersa.design.tune`), or
+        the nonlinear stage on the free-vibration boundary and J9
+        (:func:`ersa.design.nonlinear.boundary_stage`). By default ``tune`` for the
+        objectives only it has (max-speed, min-energy), else ``"auto"``: ``lmi`` for
+        :func:`~ersa.design.design_controller`; in ``ersa design``
+        (:func:`ersa.workflows.design_and_verify`) for a damper whose boundary depends on
+        the amplitude (one that schedules, ERA) the linear design and then ``boundary``.
+    start : {"auto", "current", "linear"}
+        Start of the ``boundary`` stage: the damper's current controller, the linear
+        design (``lmi``, the damper's own structure), or (``auto``) the better of the two
+        on the stage's objective (the linear design alone when there is no controller).
+    energy_budget : float
+        ``boundary``: J9 may be at most this multiple of the start's.
+    evaluations : int, optional
+        ``boundary``: most objective evaluations of the search (the stage's default).
     structure : {"auto", "state-feedback", "native", "eq12"}
         One gain for every model, or the damper's own structure (for a damper that
         schedules, e.g. ERA: one gain per vertex of ρ, blended as in Eq. 12); ``"auto"``
@@ -118,6 +131,9 @@ class DesignSettings:
     """
 
     method: str | None = None
+    start: str = "auto"
+    energy_budget: float = 0.9
+    evaluations: int | None = None
     structure: str = "auto"
     measurements: tuple[str, ...] | None = None
     target_speed: float | None = None
@@ -149,7 +165,7 @@ class DesignSettings:
     def __post_init__(self) -> None:
         if self.method is None:
             object.__setattr__(self, "method", "tune" if self.objective in (
-                "max-speed", "min-energy") else "lmi")
+                "max-speed", "min-energy") else "auto")
         damping, decay = REQUIREMENT_DEFAULTS[self.objective or "min-input"] \
             if (self.objective or "min-input") in REQUIREMENT_DEFAULTS else (0.02, 0.02)
         if self.min_damping is None:
@@ -161,12 +177,18 @@ class DesignSettings:
         if self.objective is not None and self.objective not in OBJECTIVES:
             raise InputError(f"objective must be one of {', '.join(OBJECTIVES)}, got "
                              f"{self.objective!r}", "objective")
-        if self.method == "lmi" and self.objective not in (None, "min-input"):
+        if self.method in ("lmi", "auto") and self.objective not in (None, "min-input"):
             raise InputError(f"the lmi method minimises its certified input peak "
                              f"(min-input); objective {self.objective} needs method tune",
                              "objective")
         if self.starts < 0:
             raise InputError(f"starts must not be negative, got {self.starts}", "starts")
+        if self.start not in STARTS:
+            raise InputError(f"start must be one of {', '.join(STARTS)}, got {self.start!r}")
+        if not (self.energy_budget > 0 and math.isfinite(self.energy_budget)):
+            raise InputError(f"energy_budget must be positive, got {self.energy_budget:g}")
+        if self.evaluations is not None and self.evaluations < 1:
+            raise InputError(f"evaluations must be at least 1, got {self.evaluations}")
         if self.structure not in STRUCTURES:
             raise InputError(f"structure must be one of {', '.join(STRUCTURES)}, "
                              f"got {self.structure!r}")
