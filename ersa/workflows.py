@@ -45,7 +45,8 @@ def design_and_verify(config: Config, damper: Any = None,
     """
     settings = settings or DesignSettings()
     current = config.resolve_damper(damper, default=True)
-    if settings.method == "auto" and current is not None and current.schedules():
+    if settings.method == "auto" and settings.structure != "eq12" and current is not None \
+            and current.schedules():
         # a boundary that depends on the amplitude (ERA): the linear design, then the
         # nonlinear stage on the boundary and J9 (docs/design.md)
         settings = dataclasses.replace(settings, method="boundary")

@@ -181,7 +181,8 @@ def test_objectives_and_their_default_requirements():
     assert DesignSettings(objective="min-energy", method="tune",
                           min_damping=0.01).min_damping == 0.01
     assert DesignSettings(objective="min-energy").method == "tune"
-    assert DesignSettings(objective="min-input").method == "lmi"
+    # auto: the LMI (and, in ersa design, the boundary stage for a damper that schedules)
+    assert DesignSettings(objective="min-input").method == "auto"
     with pytest.raises(InputError, match="needs method tune"):
         DesignSettings(method="lmi", objective="max-speed")
     with pytest.raises(InputError, match="objective must be one of"):

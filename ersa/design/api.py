@@ -401,7 +401,8 @@ def _eq12(config: Config, damper_obj, settings: DesignSettings, req: Requirement
     from ersa.dampers.era import ERA
     from ersa.lmi import LMISettings, design_gains
 
-    if not isinstance(damper_obj, ERA) or settings.method != "lmi" or settings.robust:
+    if not isinstance(damper_obj, ERA) or settings.method not in ("lmi", "auto") \
+            or settings.robust:
         raise ErsaError(f"{damper_obj.name}: --structure eq12 is the ERA preset (Eq. 12's K1, "
                         "K2 by vertex LMIs): an ERA damper, --method lmi and no --robust")
     n = damper_obj.normalisation(config.section)
