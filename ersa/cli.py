@@ -985,7 +985,9 @@ def _check_outputs(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
     from ersa.io import check_outputs
 
     if args.command == "reproduce":
-        check_outputs({"--out": Path(args.out) / "report.md"})
+        from ersa.reproduce import OUTPUTS as written
+
+        check_outputs({f"--out ({name})": Path(args.out) / name for name in written})
         return
     labels = {a.dest: a.option_strings[0] for a in _subparser(parser, args.command)._actions
               if a.option_strings}
@@ -1337,7 +1339,7 @@ _PARAMETERS = {"wind_speed": "v", "mean_speed": "v", "turbulence_intensity": "tu
                "target_speed": "critical_speed", "x0": "alpha0", "alpha0s": "alpha0",
                "decay_rate": "decay", "u_max": "umax", "turbulence_intensities": "tu",
                "initial_state": "alpha0_box", "max_gain_margin_low": "gain_margin",
-               "min_gain_margin_high": "gain_margin"}
+               "min_gain_margin_high": "gain_margin", "robust_scatter": "scatter"}
 """Library parameters whose option has another name (the rest share theirs)."""
 
 

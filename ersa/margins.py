@@ -86,7 +86,8 @@ class MarginSettings:
 
     def __post_init__(self) -> None:
         if not (isinstance(self.pade_order, int) and 1 <= self.pade_order <= 20):
-            raise InputError(f"the Padé order must be a whole number 1-20, got {self.pade_order}")
+            raise InputError(f"the Padé order must be a whole number 1-20, got {self.pade_order}",
+                             "pade_order")
         if self.v is not None and not 0 < self.v <= MAX_WIND_SPEED:
             raise InputError(f"the speed of the margins must be positive and at most "
                              f"{MAX_WIND_SPEED:g} m/s, got {self.v}", "v")

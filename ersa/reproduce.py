@@ -189,13 +189,17 @@ SPAN = 1624.0
 """Main span of the Great Belt East Bridge [m], for the preliminary design."""
 
 
+FIGURES = ("fig3_derivatives.png", "table1_boundary.png", "fig4_scenario.png")
+OUTPUTS = (*FIGURES, "results.json", "report.md")
+"""The files :func:`reproduce` writes in its folder (checked before any work)."""
+
+
 def render_figures(r: Reproduction, out: str | Path) -> list[Path]:
     """Fig. 3, Table 1 and Fig. 4 as PNG files in ``out``; returns their paths."""
     from ersa.plots import plot_boundary, plot_derivatives, plot_scenario
 
     out = Path(out)
-    paths = [out / "fig3_derivatives.png", out / "table1_boundary.png",
-             out / "fig4_scenario.png"]
+    paths = [out / name for name in FIGURES]
     plot_derivatives(r.derivatives, r.fit.rfa, flat_plate_derivatives(), paths[0],
                      title="Flutter derivatives (o), 2-lag RFA (line), flat plate (--)")
     plot_boundary({k: (v.alpha0, v.v_crit) for k, v in r.table1.items()}, paths[1], TABLE1)

@@ -1319,3 +1319,53 @@ def test_sigkill_during_a_write_leaves_nothing_that_lasts(tmp_path):
     _, err = check.communicate(timeout=TIMEOUT)
     assert check.returncode == 0, err
     assert [p.name for p in tmp_path.iterdir()] == ["wind.csv"]
+
+
+# Classes found by a second, unseen corpus (issue 18's acceptance): one test per class.
+
+def test_an_out_of_scale_coefficient_is_a_bad_input_not_an_internal_error(tmp_path):
+    """A controller gain of 1e300 makes every other coupling of the state matrix round-off:
+    the eigenvalue analyses refuse it in one line (exit 2), not with a ValueError (exit 1)."""
+    data = _one_damper()
+    data["dampers"]["rmd"]["controller"]["gain"] = 1e300
+    path = tmp_path / "huge_gain.toml"
+    path.write_text(toml_dumps(data))
+    for command in ("flutter", "margins"):
+        code, out, err = run([command, str(path), "--json"])
+        assert code == 2 and out == "", (command, err)
+        assert err.count("ersa: error:") == 1 and "out of scale" in err, err
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["fit-rfa", str(DERIVATIVES), "--lag-values", "0", "0.5"], "--lag-values"),
+    (["fit-rfa", str(DERIVATIVES), "--weight-range", "1", "0"], "--weight-range"),
+    (["fit-rfa", str(DERIVATIVES), "--lag-bounds", "1", "0"], "--lag-bounds"),
+    (["fit-rfa", str(DERIVATIVES), "--weight", "-1"], "--weight"),
+    (["fit-rfa", str(DERIVATIVES), "--section", str(EXAMPLE), "--mass-margin", "2"],
+     "--mass-margin"),
+    (["margins", str(EXAMPLE), "--damper", "rmd", "--pade-order", "0"], "--pade-order"),
+    (["wind", "--duration", "5", "--span", "100", "--decay-u", "-1", "--out", "w.csv"],
+     "--decay-u"),
+    (["wind", "--duration", "5", "--components", "w", "--vertical-ratio", "-1", "--out",
+      "w.csv"], "--vertical-ratio"),
+    (["design", str(EXAMPLE), "--damper", "rmd", "--no-verify", "--min-damping", "2"],
+     "--min-damping"),
+])
+def test_a_refused_option_value_names_the_option(tmp_path, monkeypatch, argv, option):
+    """A value the library refuses is reported under the command's own option name."""
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run(argv)
+    errors = [line for line in err.splitlines() if line.startswith("ersa: error:")]
+    assert code == 2 and len(errors) == 1 and errors[0].startswith(f"ersa: error: {option}: "), err
+    assert not (tmp_path / "w.csv").exists()
+
+
+def test_reproduce_checks_every_file_it_writes_before_the_work(tmp_path):
+    """A folder where one of reproduce's files would go (not only report.md) is refused at
+    once, naming that file, instead of after the whole reproduction."""
+    (tmp_path / "results.json").mkdir()
+    started = time.perf_counter()
+    code, _, err = run(["reproduce", "--quick", "--out", str(tmp_path)])
+    assert code == 2 and err.count("ersa: error:") == 1 and "results.json" in err, err
+    assert time.perf_counter() - started < 10
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.json"]

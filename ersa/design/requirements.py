@@ -110,7 +110,7 @@ class DesignSettings:
                              f"got {self.structure!r}")
         if not 0.0 <= self.min_damping < 1.0:
             raise InputError(f"the minimum damping ratio must lie in [0, 1), got "
-                             f"{self.min_damping:g}")
+                             f"{self.min_damping:g}", "min_damping")
         for name in ("decay_rate", "tu"):
             value = getattr(self, name)
             if not (value >= 0 and math.isfinite(value)):
@@ -142,7 +142,7 @@ class DesignSettings:
                              "initial_state")
         if not (self.robust_scatter >= 0 and math.isfinite(self.robust_scatter)):
             raise InputError(f"robust_scatter must be finite and not negative, got "
-                             f"{self.robust_scatter:g}")
+                             f"{self.robust_scatter:g}", "robust_scatter")
         if self.robust_samples < 1 or self.robust_models < 0:
             raise InputError(f"robust_samples must be at least 1 and robust_models not "
                              f"negative, got {self.robust_samples} and {self.robust_models}",

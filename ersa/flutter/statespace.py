@@ -117,6 +117,11 @@ def coupled_states(A: np.ndarray, protect: tuple[int, ...] | list[int] = ()) -> 
             if np.all(np.abs(A[others, i]) <= tiny):
                 keep.remove(i)
                 changed = True
+    if not keep:  # every coupling is below round-off of the largest entry
+        raise InputError(
+            f"the state matrix spans more than 12 decades (largest entry "
+            f"{np.max(np.abs(A)):.3g}): a gain, mass, stiffness or damping of the description "
+            "is out of scale, and its eigenvalues cannot be computed in double precision")
     return np.array(keep, dtype=int)
 
 

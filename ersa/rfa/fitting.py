@@ -261,11 +261,11 @@ class _Problem:
         if c.weight_range is not None and not (
                 len(c.weight_range) == 2 and 0 <= c.weight_range[0] < c.weight_range[1]):
             raise InputError(f"weight_range must be [k_lo, k_hi] with 0 <= k_lo < k_hi, "
-                             f"got {list(c.weight_range)}")
+                             f"got {list(c.weight_range)}", "weight_range")
         if not (np.isfinite(c.weight) and c.weight > 0):
-            raise InputError(f"the range weight must be positive, got {c.weight}")
+            raise InputError(f"the range weight must be positive, got {c.weight}", "weight")
         if not 0.0 <= c.mass_margin < 1.0:
-            raise InputError(f"mass_margin must be in [0, 1), got {c.mass_margin}")
+            raise InputError(f"mass_margin must be in [0, 1), got {c.mass_margin}", "mass_margin")
         fixed: dict[int, float] = {}
         if c.steady_state is not None:
             steady = np.asarray(c.steady_state, dtype=float)
@@ -282,7 +282,7 @@ class _Problem:
             bound = 0.5 * (bound + bound.T)
         box = lag_bounds(data.k) if c.lag_bounds is None else tuple(map(float, c.lag_bounds))
         if not 0 < box[0] < box[1]:
-            raise InputError(f"lag bounds must be 0 < lo < hi, got {list(box)}")
+            raise InputError(f"lag bounds must be 0 < lo < hi, got {list(box)}", "lag_bounds")
         q = data.transfer_matrix()
         scale = np.abs(q).max(axis=0)
         scale[scale == 0] = 1.0
@@ -463,7 +463,7 @@ def _check_lags(lags: Sequence[float]) -> np.ndarray:
     if values.ndim != 1 or values.size == 0 or not np.all(np.isfinite(values)) or \
             np.any(values <= 0):
         raise InputError(f"lag values must be a non-empty list of positive numbers, "
-                         f"got {np.ravel(values).tolist()}")
+                         f"got {np.ravel(values).tolist()}", "lag_values")
     return values
 
 

@@ -108,9 +108,9 @@ class FieldSettings:
         object.__setattr__(self, "components", components)
         for name in ("decay_u", "decay_w"):
             if _finite(getattr(self, name), name) < 0:
-                raise SimulationError(f"{name} must not be negative")
+                raise SimulationError(f"{name} must not be negative", name)
         if _finite(self.vertical_ratio, "vertical_ratio") < 0:
-            raise SimulationError("vertical_ratio must not be negative")
+            raise SimulationError("vertical_ratio must not be negative", "vertical_ratio")
         if self.method not in ("markov", "cholesky"):
             raise SimulationError(f"method must be markov or cholesky, got {self.method!r}")
 
