@@ -1369,3 +1369,16 @@ def test_reproduce_checks_every_file_it_writes_before_the_work(tmp_path):
     assert code == 2 and err.count("ersa: error:") == 1 and "results.json" in err, err
     assert time.perf_counter() - started < 10
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results.json"]
+
+
+@pytest.mark.parametrize("argv", [
+    ["wind", "--duration", "5", "--tu", "1.5", "--out", "w.csv"],
+    ["scenario", str(EXAMPLE), "--damper", "rmd", "--duration", "5", "--tu", "1000"],
+])
+def test_a_turbulence_intensity_above_one_is_refused(tmp_path, monkeypatch, argv):
+    """sigma_u above the mean speed reverses the wind: refused (exit 2, naming --tu), where
+    it used to write a record or end a scenario in NaN criteria with exit 0."""
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run(argv)
+    assert code == 2 and out == "" and "ersa: error: --tu: " in err, err
+    assert not (tmp_path / "w.csv").exists()

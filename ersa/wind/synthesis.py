@@ -68,13 +68,19 @@ def _positive(value: float, what: str, unit: str = "", parameter: str | None = N
     return value
 
 
+MAX_TURBULENCE_INTENSITY = 1.0
+"""Largest turbulence intensity sigma_u / v: beyond it the gusts reverse the mean wind, where
+the quasi-steady buffeting load (Eq. 21) and Taylor's frozen turbulence mean nothing."""
+
+
 def _record_grid(mean_speed: float, turbulence_intensity: float, duration: float,
                  dt: float) -> tuple[float, float, np.ndarray]:
     """Checked (v, σ, t): t = 0, dt, …, round(T / dt) dt, the grid of ``ersa.simulate``."""
     v = _positive(mean_speed, "mean speed", " m/s", "mean_speed")
     tu = _finite(turbulence_intensity, "turbulence intensity", "turbulence_intensity")
-    if tu < 0:
-        raise SimulationError(f"turbulence intensity must not be negative, got {tu:g}",
+    if not 0 <= tu <= MAX_TURBULENCE_INTENSITY:  # beyond, sigma exceeds the mean speed
+        raise SimulationError(f"turbulence intensity must lie in 0 to "
+                              f"{MAX_TURBULENCE_INTENSITY:g} (sigma/v), got {tu:g}",
                               "turbulence_intensity")
     duration = _positive(duration, "duration", " s", "duration")
     dt = _positive(dt, "dt", " s", "dt")
