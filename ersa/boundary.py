@@ -257,9 +257,10 @@ def flutter_boundary(config: Config, damper: str | Damper | None,
     alpha0s = [float(a) for a in alpha0s]
     if not alpha0s:
         raise InputError("give at least one initial amplitude alpha0", "alpha0s")
-    if not all(math.isfinite(a) and abs(a) <= math.pi / 2 for a in alpha0s):
-        raise InputError(f"the initial amplitudes must be finite rotations up to pi/2 rad, got "
-                         f"{alpha0s}", "alpha0s")
+    # a deck released at rest (alpha0 = 0) never moves: no amplitude to grow or decay
+    if not all(math.isfinite(a) and 0 < abs(a) <= math.pi / 2 for a in alpha0s):
+        raise InputError(f"the initial amplitudes must be non-zero finite rotations up to "
+                         f"pi/2 rad, got {alpha0s}", "alpha0s")
     if len(alpha0s) > MAX_AMPLITUDES:
         raise InputError(f"{len(alpha0s)} initial amplitudes; the limit is {MAX_AMPLITUDES}",
                          "alpha0s")

@@ -1382,3 +1382,11 @@ def test_a_turbulence_intensity_above_one_is_refused(tmp_path, monkeypatch, argv
     code, out, err = run(argv)
     assert code == 2 and out == "" and "ersa: error: --tu: " in err, err
     assert not (tmp_path / "w.csv").exists()
+
+
+def test_a_boundary_from_rest_is_refused():
+    """alpha0 = 0 releases the deck at rest, which never moves: refused naming --alpha0,
+    where it used to print a boundary of '–' with exit 0."""
+    code, out, err = run(["boundary", str(EXAMPLE), "--damper", "era", "--alpha0", "0",
+                          "0.01", "--duration", "5", "--quiet", "--json"])
+    assert code == 2 and out == "" and "ersa: error: --alpha0: " in err, err
