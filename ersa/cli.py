@@ -209,6 +209,11 @@ def _fit_rfa(args: argparse.Namespace) -> int:
                                f"{100 * fit.max_rel_error:.2f} %")
         message(f"wrote {args.plot}")
     summary = fit.summary(args.error_at or ())
+    if args.section:
+        from ersa.flutter.aeromodel import check_fit
+
+        message("flutter check of the fit: state space on it against p-k on the data")
+        summary["flutter_check"] = check_fit(config, fit.rfa, data)
     if args.json:
         emit_json(summary)
         return 0
@@ -224,6 +229,14 @@ def _fit_rfa(args: argparse.Namespace) -> int:
               f"(k = {item['k']:.4g})")
     for item in summary["error_at"]:
         print(f"  at k = {item['k']:.4g}: {100 * item['error']:.4f} %")
+    check = summary.get("flutter_check")
+    if check is not None:
+        def speed(v):
+            return "none" if v is None else f"{v:.2f} m/s"
+        print(f"  flutter check on {args.section}: the fit {speed(check['fit']['v_crit'])} "
+              f"({check['fit']['kind']}), p-k on the data {speed(check['pk']['v_crit'])} "
+              f"({check['pk']['kind']}): "
+              + ("accepted" if check["accepted"] else f"REJECTED, {check['problem']}"))
     return 0
 
 
@@ -1200,7 +1213,7 @@ def build_parser() -> argparse.ArgumentParser:
     from ersa.rfa.constraints import FitConstraints
 
     fit_defaults = FitConstraints()  # the one source of the fit's defaults
-    fit.add_argument("--section", metavar="CONFIG.toml",
+    fit.add_argument("--section", metavar="CONFIG.toml",  # also the fit's flutter check
                      help="bound the aerodynamic mass by this description's section and air")
     fit.add_argument("--mass-margin", type=float, default=fit_defaults.mass_margin,
                      help="share of the section's mass the aerodynamic mass must leave "

@@ -1229,7 +1229,8 @@ def test_cache_problems_only_cost_time(tmp_path, monkeypatch, derivative_descrip
         cache.write_text("not a folder\n")
     if damage == "entry_is_a_folder":
         entries = [e.relative_to(good) for e in good.rglob("*") if e.is_file()]
-        assert any(e.parts[0] == "rfa" for e in entries)
+        # the fitted RFA (rfa/) and the checked aerodynamic model (aeromodel/)
+        assert any(e.parts[0] in ("rfa", "aeromodel") for e in entries)
         for entry in entries:
             (cache / entry).mkdir(parents=True)  # a folder where the file would be
     assert _results_with_cache(monkeypatch, cache, derivative_description) == expected

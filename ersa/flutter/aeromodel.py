@@ -49,7 +49,7 @@ from ersa.config import Config, DerivativeAero, QuasiSteadyAero, TheodorsenAero
 from ersa.errors import ErsaError
 from ersa.flutter.pk import K_STATIC, aero_transfer, pk_critical_speed
 from ersa.flutter.statespace import FlutterResult, critical_speed
-from ersa.io import atomic_write_text
+from ersa.io import atomic_write_text, warn_once
 from ersa.models.aerodata import cache_dir, fit_constraints, fit_report
 from ersa.models.system import BridgeModel
 from ersa.models.system import build_model as _build_model
@@ -189,6 +189,28 @@ def compare(fit: FlutterResult, pk: FlutterResult) -> str | None:
         return (f"flutter frequency {fit.frequency_hz:.4f} Hz against p-k's "
                 f"{pk.frequency_hz:.4f} Hz")
     return None
+
+
+def check_fit(config: Config, rfa: RationalFunctionApproximation, data: FlutterDerivatives,
+              *, v_range: tuple[float, float] = V_RANGE, v_step: float = V_STEP) -> dict:
+    """The acceptance check of one given RFA (``ersa fit-rfa --section``): the bare deck of
+    ``config`` by state space on ``rfa`` against p-k on the raw derivatives ``data``.
+
+    Returns
+    -------
+    dict
+        ``pk`` and ``fit`` (critical, flutter and divergence speeds [m/s], flutter
+        frequency [Hz]), ``problem`` (why the fit fails the rule of :func:`aero_model`:
+        stable below p-k's first instability, speeds within 0.5 %, frequency within 1 %;
+        None when it passes) and ``accepted``.
+    """
+    raw = dataclasses.replace(config, aero=DerivativeAero(data, data.source or "the table"))
+    pk = pk_critical_speed(raw, None, v_range=v_range, v_step=v_step)
+    fit = critical_speed(_build_model(dataclasses.replace(config, aero=rfa), None),
+                         v_range, v_step)
+    problem = compare(fit, pk)
+    return {"pk": _summary(pk), "fit": _summary(fit), "problem": problem,
+            "accepted": problem is None}
 
 
 def _dense_data(data: FlutterDerivatives, ks: list[float]) -> FlutterDerivatives:
@@ -436,8 +458,9 @@ def _store(key: str, record: AeroModelRecord) -> None:
                                   "seconds": record.seconds}
     try:
         atomic_write_text(cache_dir() / "aeromodel" / f"{key}.json", json.dumps(payload))
-    except OSError:  # a read-only cache only costs time
-        pass
+    except (OSError, ErsaError) as exc:  # a cache that cannot be written only costs time
+        warn_once("aeromodel-cache", f"the aerodynamic model's cache was not written ({exc}); "
+                                     "the fit is checked again in the next run")
 
 
 def _load(config: Config, key: str, v_range, v_step) -> AeroModelRecord | None:
