@@ -1499,6 +1499,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.command_start = time.perf_counter() - (_process_seconds() if argv is None else 0.0)
     previous = {}
     clear_interrupt()
+    from ersa.flutter.aeromodel import start_run
+
+    start_run()  # the fit's warnings repeat on every run, in one process too
     if threading_main():
         previous = {n: signal.signal(n, _on_signal) for n in _SIGNAL_EXIT}
     debug = os.environ.get("ERSA_DEBUG", "") not in ("", "0")

@@ -157,6 +157,12 @@ class AeroModelRecord:
 
 _MEMORY: dict[str, AeroModelRecord] = {}
 _WARNED: set[str] = set()
+"""The fit's warnings printed in this run (each once per run, and on every run)."""
+
+
+def start_run() -> None:
+    """Begin a new run (one command): the fit's warnings are printed again."""
+    _WARNED.clear()
 
 
 def _summary(result: FlutterResult) -> dict:
@@ -240,39 +246,46 @@ def element_errors(rfa: RationalFunctionApproximation, data: FlutterDerivatives,
     return at, dict(zip(ELEMENTS, worst.ravel().tolist(), strict=True))
 
 
-def _controlled(config: Config) -> list[str]:
-    return [name for name, damper in config.dampers.items()
-            if getattr(damper, "controller", None) is not None]
+def _structures(config: Config) -> dict:
+    """The structures with dampers whose p-k the fit must reproduce beside the bare deck:
+    each damper of the file as given (a controller: its closed loop) and each controlled
+    one without its controller (design's "uncontrolled" structure), by label."""
+    out = {}
+    for name, damper in config.dampers.items():
+        out[name] = damper
+        if getattr(damper, "controller", None) is not None:
+            out[f"{name} uncontrolled"] = dataclasses.replace(damper, controller=None)
+    return out
 
 
 def _closed_loop_pk(config: Config, v_range, v_step) -> dict:
-    """p-k on the raw derivatives for each damper with a controller, or why not."""
+    """p-k on the raw derivatives for each structure of :func:`_structures`, or why not."""
     out = {}
-    for name in _controlled(config):
+    for label, damper in _structures(config).items():
         try:
-            pk = pk_critical_speed(config, config.damper(name), v_range=v_range,
-                                   v_step=v_step)
+            pk = pk_critical_speed(config, damper, v_range=v_range, v_step=v_step)
         except ErsaError as exc:
-            out[name] = f"not checked: p-k fails ({exc})"
+            out[label] = f"not checked: p-k fails ({exc})"
             continue
         if "untracked_unstable_from" in pk.details:
-            out[name] = ("not checked: p-k does not follow the controller's own modes (a "
-                         "root that is real in still air grows)")
+            out[label] = ("not checked: p-k does not follow the damper's own modes (a "
+                          "root that is real in still air grows)")
             continue
-        out[name] = pk
+        out[label] = pk
     return out
 
 
 def _closed_loop(config: Config, fitted: Config, pks: dict, v_range, v_step) -> dict:
-    """Each controlled damper's p-k and fitted speeds, with ``problem`` (None: agree)."""
+    """Each structure's p-k and fitted speeds, with ``problem`` (None: agree)."""
     out = {}
-    for name, pk in pks.items():
+    structures = _structures(config)
+    for label, pk in pks.items():
         if isinstance(pk, str):
-            out[name] = {"checked": False, "why": pk}
+            out[label] = {"checked": False, "why": pk}
             continue
-        fit = critical_speed(_build_model(fitted, config.damper(name)), v_range, v_step)
-        out[name] = {"checked": True, "pk": _summary(pk), "fit": _summary(fit),
-                     "problem": compare(fit, pk)}
+        fit = critical_speed(_build_model(fitted, structures[label]), v_range, v_step)
+        out[label] = {"checked": True, "pk": _summary(pk), "fit": _summary(fit),
+                      "problem": compare(fit, pk)}
     return out
 
 
@@ -334,14 +347,25 @@ def aero_model(config: Config, *, v_range: tuple[float, float] = V_RANGE,
         raise TypeError(f"unknown aerodynamic model {type(aero).__name__}")
     key = _key(config, v_range, v_step)
     if use_cache and key in _MEMORY:
-        return _MEMORY[key]
+        return _told_for(_MEMORY[key], aero)
     record = _load(config, key, v_range, v_step) if use_cache else None
     if record is None:
         record = _select(config, v_range, v_step, use_cache)
         if use_cache:
             _store(key, record)
     _MEMORY[key] = record
-    return record
+    return _told_for(record, aero)
+
+
+def _told_for(record: AeroModelRecord, aero: DerivativeAero) -> AeroModelRecord:
+    """The cached record in this description's words: the cache is keyed by the data, not
+    by the file or ``accept_fit``, so the messages are stored without the file's name."""
+    loop = record.checks.get("closed_loop_warning")
+    checks = record.checks if loop is None else (
+        record.checks | {"closed_loop_warning": f"{aero.path}: {loop}"})
+    return dataclasses.replace(
+        record, user_accepted=not record.accepted and aero.accept_fit, checks=checks,
+        message=None if record.message is None else f"{aero.path}: {record.message}")
 
 
 def _select(config: Config, v_range, v_step, use_cache: bool,
@@ -402,14 +426,13 @@ def _select(config: Config, v_range, v_step, use_cache: bool,
     at, worst = element_errors(report.rfa, aero.data, k_f)
     message = None
     if problem is not None:
-        message = _refusal(aero, checks, tried)
+        message = _refusal(checks, tried, v_range)
     elif loop_problem is not None:
         # the bare deck passes: used, and every run warns of the closed loop
         checks["closed_loop_warning"] = (
-            f"{aero.path}: aero: the checked RFA ({candidate.describe()}) reproduces p-k for "
+            f"aero: the checked RFA ({candidate.describe()}) reproduces p-k for "
             f"the bare deck but not every closed loop: {loop_problem}")
-    return AeroModelRecord(report.rfa, "fitted", problem is None,
-                           problem is not None and aero.accept_fit, candidate.describe(),
+    return AeroModelRecord(report.rfa, "fitted", problem is None, False, candidate.describe(),
                            tuple(tried), at, worst, checks, message,
                            time.perf_counter() - start)
 
@@ -420,13 +443,14 @@ def _distance(fit: FlutterResult, pk: FlutterResult) -> float:
     return abs(fit.v_crit - pk.v_crit) / pk.v_crit
 
 
-def _refusal(aero: DerivativeAero, checks: dict, tried: list[str]) -> str:
+def _refusal(checks: dict, tried: list[str], v_range) -> str:
     def speed(v):
-        return "none" if v is None else f"{v:.2f} m/s"
+        return f"no instability in {v_range[0]:g}-{v_range[1]:g} m/s" if v is None \
+            else f"{v:.2f} m/s"
 
     pk, fit = checks["pk"], checks["fit"]
-    return (f"{aero.path}: aero: no RFA reproduces p-k on the raw derivatives (p-k "
-            f"{speed(pk['v_crit'])}, the closest fit {speed(fit['v_crit'])}; tried "
+    return (f"aero: no RFA reproduces p-k on the raw derivatives (p-k "
+            f"{speed(pk['v_crit'])}, the closest fit: {speed(fit['v_crit'])}; tried "
             f"{len(tried)}: {'; '.join(tried)})")
 
 
