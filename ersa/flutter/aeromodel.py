@@ -125,7 +125,8 @@ class AeroModelRecord:
         largest over the data's points.
     checks : dict
         p-k's and the fit's speeds: ``pk`` and ``fit`` each with ``v_flutter``,
-        ``v_divergence``, ``frequency_hz``, ``v_crit``; ``closed_loop`` per damper.
+        ``v_divergence``, ``frequency_hz``, ``v_crit``; ``closed_loop`` per damper as given
+        and per controlled damper without its controller (``"rmd uncontrolled"``).
     message : str or None
         The one line a command prints when the fit is not accepted.
     """
