@@ -79,10 +79,13 @@ def test_every_command_runs_an_accepted_fit_and_warns(decks, bad_record, command
 
 
 def test_design_verify_and_python_agree_with_pk_on_the_accepted_deck(tmp_path, capsys):
-    """Design's "uncontrolled" speed (the passive RMD, state space on the fit) against p-k
-    of the same structure on the raw derivatives; the bare deck's state-space speed
-    against p-k and the independent determinant of tests/test_aero_model.py."""
+    """Design's "uncontrolled" speed and verify's on the uncontrolled damper (the RMD
+    without its controller, state space on the fit) against p-k of the same structure on
+    the raw derivatives; the bare deck's state-space speed (the Python API) against p-k
+    and the independent determinant of tests/test_aero_model.py. (verify has no bare-deck
+    figure of its own: it needs a damper.)"""
     from ersa.design.api import linear_critical_speeds
+    from ersa.verification import verify_design
 
     path = write_deck(tmp_path)
     config = ersa.load_config(path)
@@ -97,6 +100,9 @@ def test_design_verify_and_python_agree_with_pk_on_the_accepted_deck(tmp_path, c
     speeds = linear_critical_speeds(config, passive)
     assert speeds["statespace"] == pytest.approx(pk_passive, rel=0.005)
     assert speeds["pk"] == pytest.approx(pk_passive, rel=1e-9)
+    check = verify_design(config, passive, alpha0=[0.02], duration=5.0)
+    assert check.v_crit_statespace == pytest.approx(pk_passive, rel=0.005)
+    assert check.v_crit_pk == pytest.approx(pk_passive, rel=1e-9)
     capsys.readouterr()
     # loose requirements: this asks for the uncontrolled speed, not a demanding design
     assert main(["design", path, *COMMANDS["design"], "--min-damping", "0.005",
