@@ -53,7 +53,7 @@ from ersa.io import atomic_write_text, warn_once
 from ersa.models.aerodata import cache_dir, fit_constraints, fit_report
 from ersa.models.system import BridgeModel
 from ersa.models.system import build_model as _build_model
-from ersa.rfa.approximation import MAX_LAGS, RationalFunctionApproximation
+from ersa.rfa.approximation import RationalFunctionApproximation
 from ersa.rfa.derivatives import ELEMENTS, FlutterDerivatives
 
 SPEED_TOLERANCE = 0.005
@@ -97,6 +97,8 @@ class Candidate:
         return ", ".join(parts)
 
 
+TRIED_LAGS = 4
+"""Lag counts tried, 1 to this, when ``[aero] lags`` is not given (the simplest that passes)."""
 LADDER = ((0.9, 1.11), 100.0, None), ((0.9, 1.11), 1000.0, (0.2, 5.0))
 """Per lag count, the options tried in order: (band, weight, lag band)."""
 
@@ -404,7 +406,7 @@ def _select(config: Config, v_range, v_step, use_cache: bool,
     ks += [r.details["k_crit"] for r in loops.values() if not isinstance(r, str)
            and r.kind == "flutter" and r.details.get("k_crit")]
     q0 = aero_transfer(aero).q(np.array([K_STATIC]))[0].real
-    counts = [aero.lags] if aero.lags_given else list(range(1, MAX_LAGS + 1))
+    counts = [aero.lags] if aero.lags_given else list(range(1, TRIED_LAGS + 1))
     ladder = [Candidate(n, *rung) for n in counts for rung in LADDER]
     # the user's own weights and lag bounds replace the ladder's
     own = {"band": None} if aero.fit.weight_range is not None else {}
