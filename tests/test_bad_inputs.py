@@ -21,6 +21,7 @@ import contextlib
 import io
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -1199,6 +1200,7 @@ def derivative_description(tmp_path) -> Path:
 def _results_with_cache(monkeypatch, cache: Path, description: Path) -> dict:
     """flutter on a derivative table (the RFA cache) and simulate (the JIT cache) with the
     cache at ``cache``, each from a fresh process's caches in memory."""
+    from ersa.flutter import aeromodel
     from ersa.models import aerodata
     from ersa.sim import compiled
 
@@ -1207,11 +1209,15 @@ def _results_with_cache(monkeypatch, cache: Path, description: Path) -> dict:
     for argv, key in ((["flutter", description, "--damper", "rmd"], "v_crit"),
                       (["simulate", EXAMPLE, "--damper", "rmd", "--duration", "1"], "max_abs")):
         monkeypatch.setattr(aerodata, "_MEMORY", {})
+        monkeypatch.setattr(aeromodel, "_MEMORY", {})
         monkeypatch.setattr(compiled, "_LOADED", {})
         monkeypatch.setattr(ersa.io, "_WARNED_ONCE", set())
         code, out, err = run([*argv, "--json"])
         assert code == 0 and "ersa: error" not in err and "Traceback" not in err, err
-        assert len([line for line in err.splitlines() if "cache" in line]) <= 2, err
+        # a warning at most per cache (the RFA, the checked aerodynamic model, the JIT),
+        # paths left out: the test's own folder is named after "cache"
+        said = [re.sub(r"/\S+", "", line) for line in err.splitlines()]
+        assert len([line for line in said if "cache" in line]) <= 3, err
         results[argv[0]] = json.loads(out)[key]
     return results
 
