@@ -87,7 +87,7 @@ def test_the_4_lag_fit_of_a_deck_labels_its_lag_root_apart(damper):
     its root near 0 Hz is the lag pair, and heave and torsion keep their numbers."""
     config = ersa.load_config(ersa.example_path())
     config = dataclasses.replace(config, aero=DerivativeAero(deck_table(), "deck.csv",
-                                                             lags=4))
+                                                             lags=4, lags_given=True))
     result = critical_speed(ersa.build_model(config, damper), v_range=(1.0, 150.0))
     frequencies = result.eigenvalues[0].imag / (2 * math.pi)
     labels = dict(zip(result.labels, frequencies, strict=True))

@@ -73,8 +73,9 @@ def test_a_signal_a_solver_swallowed_still_ends_the_command(tmp_path, monkeypatc
 
 
 _IPOPT_SIGNAL = textwrap.dedent("""
-    # ersa design --method tune, with the signal sent by another thread while IPOPT
-    # iterates (at its third iteration), as a user's kill would reach it
+    # ersa design --method tune, with the signal sent by another thread while it works:
+    # at IPOPT's third iteration where an NLP is solved, else 4 s in (the multi-start
+    # tuner's own BFGS), as a user's kill would reach it
     import os, signal, sys, threading
     import casadi as ca
 
@@ -108,7 +109,7 @@ _IPOPT_SIGNAL = textwrap.dedent("""
         return real(name, plugin, problem, {**options, "iteration_callback": kept[-1]})
     ca.nlpsol = nlpsol
     signum = getattr(signal, sys.argv[1])
-    threading.Thread(target=lambda: started.wait() and os.kill(os.getpid(), signum),
+    threading.Thread(target=lambda: (started.wait(4.0), os.kill(os.getpid(), signum)),
                      daemon=True).start()
     from ersa import cli
     sys.exit(cli.main(sys.argv[2:]))
@@ -116,7 +117,7 @@ _IPOPT_SIGNAL = textwrap.dedent("""
 
 
 @pytest.mark.parametrize(("name", "code"), [("SIGTERM", 143), ("SIGINT", 130)])
-def test_signal_during_ipopt_ends_tune_without_output(tmp_path, name, code):
+def test_signal_during_tune_ends_it_without_output(tmp_path, name, code):
     import subprocess
 
     script = tmp_path / "tune_signal.py"
