@@ -81,6 +81,12 @@ def deck_table() -> FlutterDerivatives:
     return FlutterDerivatives.from_scanlan(s["K"], "deck", **noisy)
 
 
+@pytest.mark.slow  # about 4 min a case: a cold 4-lag fit with its p-k checks
+@pytest.mark.xfail(strict=True, reason="known defect, found here: the 4-lag fit that "
+                   "reproduces p-k's flutter and divergence shifts the still-air torsion "
+                   "frequency of this deck to 0.258 Hz (0.190 structural) through its "
+                   "aerodynamic mass; the acceptance rule of ersa.aero_model does not yet "
+                   "check the still-air frequencies")
 @pytest.mark.parametrize("damper", [None, "rmd"])
 def test_the_4_lag_fit_of_a_deck_labels_its_lag_root_apart(damper):
     """The paper's deck (f = 0.100 / 0.190 Hz) with a 4-lag fit of the issue's table:

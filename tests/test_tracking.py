@@ -234,6 +234,9 @@ def test_distance_only_tracking_is_one_to_one():
     assert tracked[1].tolist() == [1.011j, 1.5j]
 
 
+SLOW = pytest.mark.slow
+
+
 # ------------------------------------------------- a 12-mode quasi-steady span of 446 m
 def _span_446(tmp_path, zeta_torsion=(0.0895, 0.02, 0.02, 0.02)):
     """12 sine modes (4 vertical, 4 torsional with a little lateral motion, 4 lateral)
@@ -284,8 +287,11 @@ def span_446(tmp_path_factory):
     return table, reference
 
 
-@pytest.mark.parametrize("v_range", [(60.0, 200.0), (100.0, 200.0), (130.0, 150.0),
-                                     (139.0, 200.0), (150.0, 200.0)])
+# two edges in the default suite (the widest range, and one starting above the flutter
+# speed); the other three, about 25 s each, with -m slow
+@pytest.mark.parametrize("v_range", [(60.0, 200.0), pytest.param((100.0, 200.0), marks=SLOW),
+                                     pytest.param((130.0, 150.0), marks=SLOW),
+                                     pytest.param((139.0, 200.0), marks=SLOW), (150.0, 200.0)])
 def test_every_range_edge_of_the_446_m_span(span_446, v_range):
     """p-k on the tabulated quasi-steady derivatives from every start speed: the flutter
     speed of the exact (lag-free) quasi-steady state space to 0.1 %, with the divergence
