@@ -63,6 +63,7 @@ def _cache(tmp_path, monkeypatch):
     monkeypatch.setattr(aerodata, "_MEMORY", {})
 
 
+@pytest.mark.slow  # about 2.5 min: several cold fits with their p-k checks
 def test_mass_bound_keeps_the_mass_positive_definite_and_the_flutter_speed(example):
     sparse = humped_plate(SEVEN)
     # without the section (as before): negative heave mass, unstable at every speed
@@ -86,7 +87,9 @@ def test_mass_bound_keeps_the_mass_positive_definite_and_the_flutter_speed(examp
     k_flutter = 2 * np.pi * dense.frequency_hz * example.section.half_width / dense.v_crit
     assert sparse.k[0] < k_flutter < sparse.k[-1]
     plain = critical_speed(ersa.build_model(config, None))
-    assert 0.005 < abs(plain.v_crit / dense.v_crit - 1) < 0.02  # measured 1.2 % low
+    # the description's model is the checked one (ersa.aero_model): within the 0.5 % of its
+    # acceptance rule of p-k on the dense table (the unchecked fit was 1.2 % low)
+    assert abs(plain.v_crit / dense.v_crit - 1) < 0.005
     # weighting the table's interval around the flutter frequency brings it within 0.5 %
     # (measured 0.13 %)
     lo, hi = sparse.k[sparse.k <= k_flutter][-1], sparse.k[sparse.k >= k_flutter][0]

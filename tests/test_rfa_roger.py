@@ -17,7 +17,6 @@ from sparse_tables import sparse_table
 from ersa.cli import main
 from ersa.config import Air, Config, DerivativeAero, Section
 from ersa.errors import InputError
-from ersa.models.aerodata import aero_rfa
 from ersa.rfa import (
     FitConstraints,
     FlutterDerivatives,
@@ -56,7 +55,9 @@ def test_roger_honours_an_explicit_lag_bound_through_the_description():
                       frequency_vertical=0.18, frequency_torsional=0.42)
     aero = DerivativeAero(TABLES["bluff"], "bluff.csv", lags=2, method="roger",
                           fit=FitConstraints(lag_bounds=box))
-    rfa = aero_rfa(Config(section, Air(1.25), aero).aero)
+    from ersa.flutter.aeromodel import aero_model
+
+    rfa = aero_model(Config(section, Air(1.25), aero)).rfa  # the description's one model
     assert _inside(rfa.lags, box)
     with pytest.raises(InputError, match="no room"):
         fit_rfa(TABLES["bluff"], 3, "roger", FitConstraints(lag_bounds=(0.1, 0.12)))

@@ -234,7 +234,7 @@ def test_generate_wind_and_csv_round_trip(tmp_path):
 
 # --------------------------------------------------------------------------- bad arguments
 @pytest.mark.parametrize("kwargs, message", [
-    ({"turbulence_intensity": -0.05}, "turbulence intensity must not be negative"),
+    ({"turbulence_intensity": -0.05}, "turbulence intensity must lie in 0 to 1"),
     ({"dt": 0.0}, "dt must be positive"),
     ({"dt": -0.1}, "dt must be positive"),
     ({"duration": 0.0}, "duration must be positive"),

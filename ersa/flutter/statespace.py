@@ -114,7 +114,7 @@ def coupled_states(A: np.ndarray, protect: tuple[int, ...] | list[int] = ()) -> 
         changed = False
         for i in [j for j in keep if j not in protect]:
             others = [j for j in keep if j != i]
-            if np.all(np.abs(A[others, i]) <= tiny):
+            if others and np.all(np.abs(A[others, i]) <= tiny):
                 keep.remove(i)
                 changed = True
     if not keep:  # every coupling is below round-off of the largest entry
