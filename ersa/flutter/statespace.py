@@ -107,6 +107,8 @@ def coupled_states(A: np.ndarray, protect: tuple[int, ...] | list[int] = ()) -> 
     ``protect`` (e.g. measured states, which a feedback gain couples).
     """
     keep = list(range(A.shape[0]))
+    if len(keep) == 1:  # a single state has no others to feed back into
+        return np.array(keep, dtype=int)
     # round-off zeros count as zeros (sin π ≈ 1e-16 at ERA's γ = π vertex)
     tiny = 1e-12 * float(np.max(np.abs(A), initial=0.0))
     changed = True
@@ -114,7 +116,7 @@ def coupled_states(A: np.ndarray, protect: tuple[int, ...] | list[int] = ()) -> 
         changed = False
         for i in [j for j in keep if j not in protect]:
             others = [j for j in keep if j != i]
-            if others and np.all(np.abs(A[others, i]) <= tiny):
+            if np.all(np.abs(A[others, i]) <= tiny):
                 keep.remove(i)
                 changed = True
     if not keep:  # every coupling is below round-off of the largest entry
