@@ -203,11 +203,60 @@ def abscissa_of(models, table: dict) -> float:
     return worst
 
 
+BOX_ALPHA = 0.0349
+"""Initial rotation [rad] of the input limit's box: ``ersa design``'s ``--alpha0-box``."""
+
+
+def input_limits(path: Path, damper: str) -> np.ndarray:
+    """The damper's own bound of each |u_i| [SI] (inf: none)."""
+    import ersa as lib
+
+    config = lib.load_config(path)
+    d = config.damper(damper)
+    return np.array([math.inf if v is None else float(v)
+                     for v in d.input_limits(config.section)], dtype=float)
+
+
+def box_input_ratio(models, table: dict, u_max: np.ndarray, alpha0: float = BOX_ALPHA,
+                    samples: int = 3000) -> float:
+    """max_i,t |u_i(t)| / u_max,i of the free response from α(0) = α0 (all else at rest)
+    over ``models``: the peak the input limit of ``ersa design`` bounds on its box of
+    initial states (an LMI certificate bounds it from above). By the modal expansion
+    u(t) = K V e^{Λt} V⁻¹ x0 on a grid to 8 time constants of the slowest pole, plus t = 0
+    and the first 0.1 s finely (stiff poles); inf where a loop is unstable."""
+    finite = np.isfinite(u_max)
+    if not finite.any():
+        return 0.0
+    worst = 0.0
+    for m in models:
+        key = "gain" if "gain" in table else ("gain_low" if (m.vertex or 1.0) < 0
+                                              else "gain_high")
+        K = np.asarray(table[key], dtype=float)
+        cols = [list(table["measurements"]).index(n) for n in m.measurement_names]
+        Kx = K[:, cols] @ m.C_meas
+        lam, V = np.linalg.eig(m.A + m.B_u @ Kx)
+        if lam.real.max() >= 0:
+            return math.inf
+        x0 = np.zeros(m.A.shape[0])
+        x0[m.state_names.index("alpha")] = alpha0
+        c = np.linalg.solve(V, x0)
+        T = min(8.0 / -lam.real.max(), 3600.0)
+        t = np.concatenate([np.linspace(0.0, 0.1, 200), np.linspace(0.1, T, samples)])
+        u = ((Kx @ V) * c[None, :]) @ np.exp(lam[:, None] * t[None, :])
+        worst = max(worst, float(np.max(np.abs(u.real[finite]).max(axis=1) / u_max[finite])))
+    return worst
+
+
 def nelder_mead_baseline(path: Path, damper: str, goal: float, *, starts: int = 4,
-                         seed: int = 0, maxfev: int = 1500) -> dict:
+                         seed: int = 0, maxfev: int = 1500, limited: bool = False) -> dict:
     """Seeded multi-start Nelder–Mead of one static gain (per vertex for ERA) on the
-    largest real part of the closed-loop poles over :func:`goal_models`."""
+    largest real part of the closed-loop poles over :func:`goal_models`.
+
+    ``limited``: the fair baseline, which respects the damper's input limit as ersa does:
+    the objective adds max(0, r − 1) [1/s per unit of r] for the box's peak ratio r of
+    :func:`box_input_ratio`, and a gain counts as found only with r ≤ 1."""
     models = goal_models(path, damper, goal)
+    u_max = input_limits(path, damper)
     scheduled = damper == "era"
     u, y = _scales(models)
     n_in, n_y = u.size, y.size
@@ -226,9 +275,16 @@ def nelder_mead_baseline(path: Path, damper: str, goal: float, *, starts: int = 
     started = time.perf_counter()
     best = (math.inf, None)
     tries = 0
+    def objective(th: np.ndarray) -> float:
+        a = abscissa_of(models, table(th))
+        if not limited or not math.isfinite(a):
+            return a
+        r = box_input_ratio(models, table(th), u_max)
+        return a + (max(0.0, r - 1.0) if math.isfinite(r) else 1e3)
+
     for start in [np.zeros(n_par)] + [rng.normal(0.0, 1.0, n_par) for _ in range(starts - 1)]:
         tries += 1
-        res = optimize.minimize(lambda th: abscissa_of(models, table(th)), start,
+        res = optimize.minimize(objective, start,
                                 method="Nelder-Mead",
                                 options={"maxfev": maxfev, "xatol": 1e-6, "fatol": 1e-7,
                                          "adaptive": True})
@@ -236,8 +292,10 @@ def nelder_mead_baseline(path: Path, damper: str, goal: float, *, starts: int = 
             best = (float(res.fun), res.x)
         if best[0] < -1e-3:  # stable with margin on every model: enough
             break
-    return {"abscissa": best[0], "starts": tries, "seconds": time.perf_counter() - started,
-            "controller": table(best[1])}
+    found = table(best[1])
+    return {"abscissa": abscissa_of(models, found), "starts": tries,
+            "seconds": time.perf_counter() - started, "controller": found,
+            "box_input_ratio": box_input_ratio(models, found, u_max), "limited": limited}
 
 
 def write_controller(table: dict, path: Path) -> Path:
@@ -255,7 +313,14 @@ def input_within_limit(summary: dict) -> bool | None:
     return None if not flags else all(flags)
 
 
-def run_pair(path: Path, damper: str, goal: float, baseline: dict, folder: Path) -> dict:
+def scenario_peaks(path: Path, damper: str, controller: Path) -> dict | None:
+    """The peak |u| and |coordinate| of ``ersa verify``'s Tu = 5 % scenario (SI units)."""
+    code, out, _, _ = ersa("verify", str(path), "--damper", damper, "--controller",
+                           str(controller), "--alpha0", str(BOX_ALPHA), "--json")
+    return json.loads(out).get("peaks") if code == 0 else None
+
+
+def run_pair(path: Path, damper: str, goal: float, folder: Path, peaks: bool = True) -> dict:
     out = folder / f"{path.stem}_{damper}_ersa.toml"
     args = ["design", str(path), "--damper", damper, "--target-speed", f"{goal:.3f}",
             "--no-verify", "--json", "--out", str(out)]
@@ -271,14 +336,19 @@ def run_pair(path: Path, damper: str, goal: float, baseline: dict, folder: Path)
     summary = json.loads(stdout)
     speed = confirmed_speed(path, damper, out)
     limit = input_within_limit(summary)
-    try:  # the baseline's own check too: a loop unstable from the start has no v_crit
-        abscissa = abscissa_of(goal_models(path, damper, goal), summary["controller"])
+    try:  # the baseline's own checks too: a loop unstable from the start has no v_crit
+        models = goal_models(path, damper, goal)
+        abscissa = abscissa_of(models, summary["controller"])
+        ratio = box_input_ratio(models, summary["controller"], input_limits(path, damper))
     except (KeyError, ValueError):
-        abscissa = None
+        abscissa = ratio = None
     row.update(ersa_speed=speed, ersa_input_ok=limit, ersa_status=summary.get("status"),
-               ersa_abscissa=abscissa,
+               ersa_abscissa=abscissa, ersa_box_input_ratio=ratio,
+               ersa_method=summary.get("method"),
+               ersa_scenario_peaks=scenario_peaks(path, damper, out) if peaks else None,
                ersa_found=bool(speed is not None and speed >= goal and limit is not False
-                               and (abscissa is None or abscissa < 0)))
+                               and (abscissa is None or abscissa < 0)
+                               and (ratio is None or ratio <= 1 + 1e-6)))
     return row
 
 
@@ -289,6 +359,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sections", nargs="+", default=[s.name for s in SECTIONS])
     parser.add_argument("--dampers", nargs="+", default=list(DAMPERS))
     parser.add_argument("--workdir", help="folder of the descriptions (default: temporary)")
+    parser.add_argument("--no-peaks", dest="peaks", action="store_false",
+                        help="skip the scenario peaks (ersa verify) of every gain")
     args = parser.parse_args(argv)
     folder = Path(args.workdir or tempfile.mkdtemp(prefix="ersa-bridges-"))
     folder.mkdir(parents=True, exist_ok=True)
@@ -304,19 +376,26 @@ def main(argv: list[str] | None = None) -> int:
             passive = confirmed_speed(path, damper, None)
             known = [v for v in (bare, passive) if v is not None and math.isfinite(v)]
             goal = GOAL_FACTOR * max(known)
-            base = cache.get(key)
-            if base is None or abs(base["goal"] - goal) > 1e-6 * goal:
-                base = nelder_mead_baseline(path, damper, goal)
-                ctrl = write_controller(base["controller"], folder / f"{key.replace('/', '_')}"
-                                        "_baseline.toml")
-                base.update(goal=goal, speed=confirmed_speed(path, damper, ctrl))
-                base["found"] = bool(base["abscissa"] < 0 and base["speed"] is not None
-                                     and base["speed"] >= goal)
-                cache[key] = base
-            row = {"pair": key, "bare": bare, "passive": passive, "goal": goal,
-                   "baseline_found": base["found"], "baseline_speed": base["speed"],
-                   "baseline_seconds": base["seconds"]}
-            row.update(run_pair(path, damper, goal, base, folder))
+            row = {"pair": key, "bare": bare, "passive": passive, "goal": goal}
+            for limited, tag in ((False, "free"), (True, "fair")):
+                base = cache.get(f"{key}/{tag}")
+                if base is None or abs(base["goal"] - goal) > 1e-6 * goal:
+                    base = nelder_mead_baseline(path, damper, goal, limited=limited)
+                    ctrl = write_controller(base["controller"], folder / (
+                        f"{key.replace('/', '_')}_baseline_{tag}.toml"))
+                    base.update(goal=goal, speed=confirmed_speed(path, damper, ctrl),
+                                scenario_peaks=scenario_peaks(path, damper, ctrl)
+                                if args.peaks else None)
+                    base["found"] = bool(base["abscissa"] < 0 and base["speed"] is not None
+                                         and base["speed"] >= goal
+                                         and (not limited or base["box_input_ratio"] <= 1))
+                    cache[f"{key}/{tag}"] = base
+                row.update({f"{tag}_found": base["found"], f"{tag}_speed": base["speed"],
+                            f"{tag}_seconds": base["seconds"],
+                            f"{tag}_box_input_ratio": base["box_input_ratio"],
+                            f"{tag}_scenario_peaks": base["scenario_peaks"]})
+            row["baseline_found"] = row["fair_found"]
+            row.update(run_pair(path, damper, goal, folder, args.peaks))
             rows.append(row)
             print(_line(row), file=sys.stderr, flush=True)
             if args.baseline:
@@ -333,25 +412,41 @@ def _fmt(v) -> str:
     return "-" if v is None else ("inf" if v == math.inf else f"{v:.1f}")
 
 
+def _yes(flag) -> str:
+    return "yes" if flag else "no"
+
+
+def _ratio(v) -> str:
+    return "-" if v is None else ("inf" if not math.isfinite(v) else f"{v:.3g}")
+
+
 def _line(row: dict) -> str:
-    return (f"{row['pair']:<14} bare {_fmt(row['bare']):>6} passive {_fmt(row['passive']):>6}"
-            f" goal {_fmt(row['goal']):>6}  baseline {'yes' if row['baseline_found'] else 'no':<3}"
-            f" {_fmt(row['baseline_speed']):>6}  ersa {'yes' if row['ersa_found'] else 'no':<3}"
-            f" {_fmt(row.get('ersa_speed')):>6} {row['ersa_seconds']:6.1f} s"
+    """One pair: each baseline's verdict, confirmed speed and box input ratio r (peak
+    |u| / limit of the free response from the box; r > 1 exceeds the limit), then ersa's."""
+    return (f"{row['pair']:<14} goal {_fmt(row['goal']):>6}"
+            f"  NM {_yes(row['free_found'] and row['free_speed'] is not None):<3}"
+            f" {_fmt(row['free_speed']):>6} r {_ratio(row['free_box_input_ratio']):>7}"
+            f"  NM-fair {_yes(row['fair_found']):<3} {_fmt(row['fair_speed']):>6}"
+            f" r {_ratio(row['fair_box_input_ratio']):>6}"
+            f"  ersa {_yes(row['ersa_found']):<3} {_fmt(row.get('ersa_speed')):>6}"
+            f" r {_ratio(row.get('ersa_box_input_ratio')):>6} {row['ersa_seconds']:6.1f} s"
             + (f" (cpu {row['ersa_cpu_seconds']:.1f} s)" if "ersa_cpu_seconds" in row else "")
             + (f"  ({row['ersa_message']})" if row.get("ersa_message") else ""))
 
 
 def report(rows: list[dict]) -> str:
-    """The table and the success count against the baseline."""
+    """The table and the success counts against both baselines: the Nelder–Mead that
+    ignores the input limit, and the fair one that respects it (r ≤ 1)."""
     lines = [_line(r) for r in rows]
-    base = [r for r in rows if r["baseline_found"]]
-    both = [r for r in base if r["ersa_found"]]
-    extra = [r for r in rows if r["ersa_found"] and not r["baseline_found"]]
+    for tag, name in (("free", "the baseline that ignores the input limit"),
+                      ("fair", "the fair baseline (within the input limit)")):
+        base = [r for r in rows if r[f"{tag}_found"]]
+        both = [r for r in base if r["ersa_found"]]
+        extra = [r for r in rows if r["ersa_found"] and not r[f"{tag}_found"]]
+        lines.append(f"ersa found {len(both)} of the {len(base)} pairs {name} found "
+                     f"(and {len(extra)} more); {len(rows)} pairs")
     times = [r["ersa_seconds"] for r in rows]
     cpu = [r["ersa_cpu_seconds"] for r in rows if "ersa_cpu_seconds" in r]
-    lines.append(f"ersa found {len(both)} of the {len(base)} pairs the baseline found "
-                 f"(and {len(extra)} more); {len(rows)} pairs")
     if times:
         lines.append(f"time per design: median {np.median(times):.1f} s, most "
                      f"{max(times):.1f} s wall (target < 60 s)"

@@ -214,11 +214,24 @@ def design_controller(config: Config, damper: Any = None,
         say(f"lmi: {len(models)} models, min damping {req.min_damping:g}, decay "
             f"{req.decay_rate:g} 1/s, |u| <= {', '.join(f'{u:g}' for u in req.max_input)}")
         unreached_mode(models, req)  # a PBH certificate: no feedback can meet the request
-        result, req = _lmi_stage(models, req, scheduled, settings, damper_obj, speeds,
-                                 uncontrolled["divergence"], config, passive, say)
-        controller, constraints = result.controller, result.constraints
-        status = result.synthesis.status
-        objective = _objective(result.synthesis.input_peaks, req)
+        try:
+            result, req_lmi = _lmi_stage(models, req, scheduled, settings, damper_obj,
+                                         speeds, uncontrolled["divergence"], config,
+                                         passive, say)
+        except SynthesisInfeasible as exc:
+            if settings.method != "auto" or exc.proven:
+                raise
+            # no certificate is not a proof: a common Lyapunov matrix over every design
+            # model and an invariant ellipsoid around the box are sufficient conditions
+            # only. auto tunes on the same requirements, the input limit included (the
+            # free response from the box, and the scenario's expected peak)
+            controller, status, objective, constraints = _auto_tune(
+                models, settings, damper_obj, req, config, say, exc)
+        else:
+            req = req_lmi
+            controller, constraints = result.controller, result.constraints
+            status = result.synthesis.status
+            objective = _objective(result.synthesis.input_peaks, req)
     else:
         controller, status, objective, constraints = _tune(models, settings, damper_obj, req,
                                                            config, say)
@@ -436,6 +449,25 @@ def _objective(peaks, req: Requirements) -> dict:
                 "value": float(np.max(np.asarray(peaks)[finite] / limits[finite]))}
     return {"name": f"certified peak |u| [{req.input_units[0]}] on the box of initial states",
             "value": float(np.max(peaks))}
+
+
+def _auto_tune(models, settings: DesignSettings, damper_obj, req: Requirements, config,
+               say: Callable[[str], None], lmi_error: SynthesisInfeasible):
+    """``auto`` after the LMIs found no certificate: the tuner on the same requirements
+    (objective min-input), its status saying it is tuned, not certified; where it finds
+    no gain either, both reasons."""
+    from ersa.design.tune import NoGainFound
+
+    first = str(lmi_error).splitlines()[0]
+    say(f"auto: {first[:160]}; tuning on the same requirements instead")
+    try:
+        controller, status, objective, constraints = _tune(
+            models, dataclasses.replace(settings, method="tune", objective="min-input",
+                                lmi_start=False),
+            damper_obj, req, config, say)
+    except NoGainFound as exc:
+        raise NoGainFound(f"{exc}; the LMIs before it: {first}") from None
+    return controller, f"{status}; no LMI certificate: {first}", objective, constraints
 
 
 def _tune(models, settings: DesignSettings, damper_obj, req: Requirements, config, say):

@@ -705,6 +705,33 @@ def violation(loops: Sequence[_Loop], theta: np.ndarray, min_damping: float,
     return worst, grad
 
 
+def box_input_peaks(loops: Sequence[_Loop], theta: np.ndarray, corners: Sequence[dict],
+                    samples: int = 1500) -> np.ndarray:
+    """max over the loops, the corners x0 and t ≥ 0 of each |u_i(t)| [SI] in the free
+    response ẋ = A(θ) x from x(0) = x0: the peak the input limit bounds on the box of
+    initial states, of which an LMI certificate (the invariant ellipsoid) is an upper
+    bound. By the modal expansion u(t) = K V e^{Λt} V⁻¹ x0 on a grid of the first second
+    (fast poles) and then to 8 time constants of the slowest pole; inf where a loop is not
+    stable or its eigenvectors are singular."""
+    m = loops[0].G.shape[1]
+    peak = np.zeros(m)
+    for loop in loops:
+        K = loop.gain(theta)
+        lam, V = np.linalg.eig(loop.matrix(theta))
+        if lam.real.max() >= 0 or np.linalg.cond(V) > 1e12:
+            return np.full(m, math.inf)
+        T = min(8.0 / -lam.real.max(), 3600.0)
+        t = np.concatenate([np.linspace(0.0, 1.0, 100), np.linspace(1.0, max(T, 1.0), samples)])
+        E = np.exp(lam[:, None] * t[None, :])
+        KV = K @ V
+        names = loop.model.state_names
+        for corner in corners:  # by state name: the models' lag states may differ
+            c = np.linalg.solve(V, np.array([corner.get(n, 0.0) for n in names]))
+            u = (KV * c[None, :]) @ E
+            peak = np.maximum(peak, np.abs(u.real).max(axis=1))
+    return peak
+
+
 def bfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], x0: np.ndarray, *,
          max_iter: int = 200, stop: Callable[[float], bool] | None = None,
          xtol: float = 1e-9) -> tuple[np.ndarray, float, int]:
@@ -1000,10 +1027,21 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
         at = min((m for m in models if m.speed), key=lambda m: abs(m.speed - 35.0))
     loops = _loops(models, struct, scale)
     scen_loop = _loops([at], struct, scale)[0]
-    figures = _ScenarioFigures(config, damper, template, scen_loop, scale, settings.tu,
-                               settings.duration, scenario.spectrum,
-                               objective == "min-energy" and config is not None,
-                               settings.max_drift is not None)
+    scenario_figures = _ScenarioFigures(config, damper, template, scen_loop, scale,
+                                        settings.tu, settings.duration, scenario.spectrum,
+                                        objective == "min-energy" and config is not None,
+                                        settings.max_drift is not None)
+    corners = req.corners
+    bounded = np.isfinite(np.asarray(req.max_input, dtype=float))
+
+    def figures(theta, final: bool = False):
+        """The scenario's figures and the peak of each input in the free response from the
+        box of initial states at every design model (the bound the LMI certifies)."""
+        fig = scenario_figures(theta, final)
+        if fig is not None:
+            fig["box_input"] = box_input_peaks(loops, theta, corners) if bounded.any() \
+                else np.zeros(bounded.size)
+        return fig
     # guards: still air and a quarter of the highest design speed, where a loop tuned
     # near the target may be unstable. There the decay is required up to the open loop's
     # own (a mode no damper reaches, the undamped heave of a deck in still air, stays as
@@ -1021,6 +1059,7 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
     unit = 0.01 * float(np.median([np.median(np.abs(np.linalg.eigvals(m.A))) for m in models]))
     u_max = np.asarray(req.max_input, dtype=float)
     max_stroke, max_drift = settings.max_stroke, settings.max_drift
+    box = ", ".join(f"|{k}| <= {abs(v):g}" for k, v in req.corners[0].items())
 
     def parts(theta):
         """φ of the design models and of the guards (≤ 0: met), with gradients."""
@@ -1046,6 +1085,9 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
         """(name, value, limit) of each bound of the scenario."""
         rows = [(f"peak {n} [{u}]", PEAK_FACTOR * s, lim) for n, u, s, lim in zip(
             damper.inputs, req.input_units, fig["input_rms"], u_max, strict=False)
+            if math.isfinite(lim)]
+        rows += [(f"peak {n} [{u}] from the box {box}", p, lim) for n, u, p, lim in zip(
+            damper.inputs, req.input_units, fig["box_input"], u_max, strict=False)
             if math.isfinite(lim)]
         if max_stroke is not None:
             rows += [(f"peak {c}", PEAK_FACTOR * s, max_stroke)
@@ -1190,7 +1232,9 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
                             bool(abs(decay - req.decay_rate) < 1e-3),
                             "met": bool(decay >= req.decay_rate - 1e-9)})
     for name, value, limit in bounds(fig):
-        constraints.append({"name": name, "model": scen_loop.model.label + " (scenario, H2)",
+        where = "every design model (free response)" if "from the box" in name \
+            else scen_loop.model.label + " (scenario, H2)"
+        constraints.append({"name": name, "model": where,
                             "value": value, "bound": limit, "kind": "upper",
                             "active": bool(value > 0.999 * limit),
                             "met": bool(value <= limit * (1 + 1e-6))})
