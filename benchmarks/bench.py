@@ -41,6 +41,9 @@ machine: each contender is timed several times and the best time kept.
 (m) multimode flutter of a span model with 12 modes and 2 lags (docs/span.md): the model
     built and its critical speed by state space, against a plain numpy eigenvalue sweep of
     the same strip-theory system (N lags × n modes lag states, scipy's brentq);
+(o) with ``ersa bench --design``: :func:`run_design_benchmark`, whether ``ersa design
+    --target-speed`` finds a gain on 5 decks × 4 dampers wherever a Nelder–Mead baseline
+    does (benchmarks/design_bridges.py), and the time per design;
 (n) a 600 s scenario of a span model in spanwise turbulence (docs/turbulence.md): the 12
     coupled sine modes of (m) on a 1624 m span, the ERA as one device at 0.4 L over 100 m,
     u and w at 50 stations: the wind synthesis, its projection on the modes, the bare and
@@ -789,6 +792,44 @@ def format_report(results: dict) -> str:
                   f"numpy Cholesky {1e3 * t['span_field_cholesky']:.1f} ms: "
                   f"{r['field_vs_cholesky']:.1f}x"]
     return "\n".join(lines)
+
+
+def run_design_benchmark(quick: bool = False,
+                         progress: Callable[[str], None] | None = None) -> dict:
+    """(o) ``ersa bench --design``: ``benchmarks/design_bridges.py``, whether ``ersa design
+    --target-speed`` finds a gain on 5 decks that are not the paper's × ERA, RMD, MEMD and
+    the shipped AMD wherever the Nelder–Mead baselines do (the one that ignores the input
+    limit, and the fair one that respects it), each gain confirmed by ``ersa flutter
+    --controller``; the time per design (target < 60 s). ``quick``: the issue's bridge
+    alone, without the scenario peaks. About 30-60 min in full on 2 cores."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent / "design_bridges.py"
+    spec = importlib.util.spec_from_file_location("design_bridges", path)
+    bridges = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = bridges  # its dataclasses look their module up
+    spec.loader.exec_module(bridges)
+    rows = bridges.run(["issue20"] if quick else None, peaks=not quick, progress=progress)
+    seconds = [r["ersa_seconds"] for r in rows]
+    cpu = [r["ersa_cpu_seconds"] for r in rows if "ersa_cpu_seconds" in r]
+    counts = {}
+    for tag in ("free", "fair"):
+        base = [r for r in rows if r[f"{tag}_found"]]
+        counts[tag] = {"baseline": len(base), "ersa_too": sum(r["ersa_found"] for r in base),
+                       "ersa_only": sum(r["ersa_found"] and not r[f"{tag}_found"]
+                                        for r in rows)}
+    return {"design_rows": rows, "design_counts": counts, "pairs": len(rows),
+            "design_seconds": {"median": float(np.median(seconds)), "most": max(seconds),
+                               "cpu_median": float(np.median(cpu)) if cpu else None,
+                               "cpu_most": max(cpu) if cpu else None},
+            "design_report": bridges.report(rows)}
+
+
+def format_design_report(results: dict) -> str:
+    """(o) in lines: the table of :func:`run_design_benchmark` and its counts."""
+    return "(o) design on decks that are not the paper's\n" + results["design_report"]
 
 
 def main(argv: list[str] | None = None) -> None:

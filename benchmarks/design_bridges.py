@@ -352,26 +352,21 @@ def run_pair(path: Path, damper: str, goal: float, folder: Path, peaks: bool = T
     return row
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", help="write the results as JSON")
-    parser.add_argument("--baseline", help="a JSON cache of the baselines (read and kept)")
-    parser.add_argument("--sections", nargs="+", default=[s.name for s in SECTIONS])
-    parser.add_argument("--dampers", nargs="+", default=list(DAMPERS))
-    parser.add_argument("--workdir", help="folder of the descriptions (default: temporary)")
-    parser.add_argument("--no-peaks", dest="peaks", action="store_false",
-                        help="skip the scenario peaks (ersa verify) of every gain")
-    args = parser.parse_args(argv)
-    folder = Path(args.workdir or tempfile.mkdtemp(prefix="ersa-bridges-"))
+def run(sections: list[str] | None = None, dampers: list[str] | None = None, *,
+        folder: Path | None = None, cache: dict | None = None, peaks: bool = True,
+        progress=None, cache_file: Path | None = None) -> list[dict]:
+    """Every pair of ``sections`` × ``dampers`` (all by default): both baselines and ersa,
+    one row each (see :func:`report`). ``cache`` holds the baselines by pair (filled in,
+    and written to ``cache_file`` after each pair); ``progress`` receives each row's line."""
+    folder = Path(folder or tempfile.mkdtemp(prefix="ersa-bridges-"))
     folder.mkdir(parents=True, exist_ok=True)
-    cache = {}
-    if args.baseline and Path(args.baseline).exists():
-        cache = json.loads(Path(args.baseline).read_text())
+    cache = {} if cache is None else cache
+    say = progress or (lambda _text: None)
     rows = []
-    for section in (s for s in SECTIONS if s.name in args.sections):
+    for section in (s for s in SECTIONS if sections is None or s.name in sections):
         path = description(section, folder)
         bare = bare_speed(path)
-        for damper in args.dampers:
+        for damper in dampers or DAMPERS:
             key = f"{section.name}/{damper}"
             passive = confirmed_speed(path, damper, None)
             known = [v for v in (bare, passive) if v is not None and math.isfinite(v)]
@@ -385,7 +380,7 @@ def main(argv: list[str] | None = None) -> int:
                         f"{key.replace('/', '_')}_baseline_{tag}.toml"))
                     base.update(goal=goal, speed=confirmed_speed(path, damper, ctrl),
                                 scenario_peaks=scenario_peaks(path, damper, ctrl)
-                                if args.peaks else None)
+                                if peaks else None)
                     base["found"] = bool(base["abscissa"] < 0 and base["speed"] is not None
                                          and base["speed"] >= goal
                                          and (not limited or base["box_input_ratio"] <= 1))
@@ -395,11 +390,31 @@ def main(argv: list[str] | None = None) -> int:
                             f"{tag}_box_input_ratio": base["box_input_ratio"],
                             f"{tag}_scenario_peaks": base["scenario_peaks"]})
             row["baseline_found"] = row["fair_found"]
-            row.update(run_pair(path, damper, goal, folder, args.peaks))
+            row.update(run_pair(path, damper, goal, folder, peaks))
             rows.append(row)
-            print(_line(row), file=sys.stderr, flush=True)
-            if args.baseline:
-                Path(args.baseline).write_text(json.dumps(cache, indent=1))
+            say(_line(row))
+            if cache_file is not None:
+                Path(cache_file).write_text(json.dumps(cache, indent=1))
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", help="write the results as JSON")
+    parser.add_argument("--baseline", help="a JSON cache of the baselines (read and kept)")
+    parser.add_argument("--sections", nargs="+", default=[s.name for s in SECTIONS])
+    parser.add_argument("--dampers", nargs="+", default=list(DAMPERS))
+    parser.add_argument("--workdir", help="folder of the descriptions (default: temporary)")
+    parser.add_argument("--no-peaks", dest="peaks", action="store_false",
+                        help="skip the scenario peaks (ersa verify) of every gain")
+    args = parser.parse_args(argv)
+    cache = {}
+    if args.baseline and Path(args.baseline).exists():
+        cache = json.loads(Path(args.baseline).read_text())
+    rows = run(args.sections, args.dampers, folder=args.workdir and Path(args.workdir),
+               cache=cache, peaks=args.peaks,
+               progress=lambda line: print(line, file=sys.stderr, flush=True),
+               cache_file=args.baseline and Path(args.baseline))
     print(report(rows))
     if args.out:
         from ersa.io import atomic_write_text

@@ -968,12 +968,19 @@ def load_benchmarks() -> Any:
 @command("bench")
 def _bench(args: argparse.Namespace) -> int:
     bench = load_benchmarks()
-    results = bench.run_benchmarks(quick=args.quick, progress=None if args.json else message,
-                                   all_studies=args.all)
+    if args.design:  # (o): its own run (about 30-60 min; --quick: the bridge)
+        results = bench.run_design_benchmark(quick=args.quick,
+                                             progress=None if args.json else message)
+        report = bench.format_design_report
+    else:
+        results = bench.run_benchmarks(quick=args.quick,
+                                       progress=None if args.json else message,
+                                       all_studies=args.all)
+        report = bench.format_report
     if args.json:
         emit_json(results)
     else:
-        print(bench.format_report(results))
+        print(report(results))
     return 0
 
 
@@ -1411,6 +1418,9 @@ def build_parser() -> argparse.ArgumentParser:
     ben.add_argument("--quick", action="store_true", help="short runs (a smoke test)")
     ben.add_argument("--all", action="store_true",
                      help="also the long studies (the ERA nonlinear stage, about 3 min)")
+    ben.add_argument("--design", action="store_true",
+                     help="only (o): ersa design on 5 decks x 4 dampers against a Nelder-Mead "
+                          "baseline (30-60 min; --quick: the issue's bridge)")
     for command_parser in sub.choices.values():  # no option takes nan or infinity
         for action in command_parser._actions:
             if action.type is float:

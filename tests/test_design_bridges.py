@@ -7,7 +7,9 @@ import dataclasses
 import importlib.util
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
 import ersa
@@ -49,10 +51,34 @@ def test_issue_bridge_and_the_baseline_on_rmd(bench, tmp_path):
     assert v is None or v >= goal
 
 
-def test_report_counts_against_the_baseline(bench):
-    rows = [{"pair": f"b/{k}", "bare": 1.0, "passive": 1.0, "goal": 1.15,
-             "baseline_found": b, "baseline_speed": None, "ersa_found": e,
-             "ersa_seconds": 2.0} for k, (b, e) in enumerate([(True, True), (True, False),
-                                                               (False, True)])]
+def test_report_counts_against_both_baselines(bench):
+    rows = [{"pair": f"b/{k}", "goal": 1.15, "free_found": f, "free_speed": None,
+             "free_box_input_ratio": 3.0, "fair_found": b, "fair_speed": None,
+             "fair_box_input_ratio": 0.5, "ersa_found": e, "ersa_seconds": 2.0}
+            for k, (f, b, e) in enumerate([(True, True, True), (True, True, False),
+                                           (True, False, True), (False, False, False)])]
     text = bench.report(rows)
-    assert "ersa found 1 of the 2 pairs the baseline found (and 1 more); 3 pairs" in text
+    assert "ersa found 2 of the 3 pairs the baseline that ignores the input limit found " \
+           "(and 0 more); 4 pairs" in text
+    assert "ersa found 1 of the 2 pairs the fair baseline (within the input limit) found " \
+           "(and 1 more); 4 pairs" in text
+
+
+def test_box_input_ratio_is_the_free_responses_peak_over_the_limit(bench):
+    """The fair baseline's input measure on a model of one damped oscillator (x'' + 0.2 x'
+    + 4 x = u, α its coordinate) against a fine exponential march; the gain table as the
+    benchmark writes it."""
+    from scipy import linalg
+
+    A = np.array([[0.0, 1.0], [-4.0, -0.2]])
+    model = SimpleNamespace(A=A, B_u=np.array([[0.0], [1.0]]), C_meas=np.eye(2),
+                            measurement_names=("alpha", "alpha_dot"), vertex=None,
+                            state_names=("alpha", "alpha_dot"))
+    table = {"type": "state-feedback", "measurements": ["alpha", "alpha_dot"],
+             "gain": [[0.0, -0.6]]}
+    step, x, best = linalg.expm((A + model.B_u @ np.array([[0.0, -0.6]])) * 1e-3), \
+        np.array([0.0349, 0.0]), 0.0
+    for _ in range(60000):
+        best, x = max(best, abs(0.6 * x[1])), step @ x
+    ratio = bench.box_input_ratio([model], table, np.array([0.01]))
+    assert ratio == pytest.approx(best / 0.01, rel=5e-3)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -23,31 +23,17 @@ import ersa
 from ersa.cli import main
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-RHO_AIR = 1.25
-SECTION = {"mass": 14500.0, "inertia": 1.1e6, "half_width": 13.0,
-           "frequency_vertical": 0.14, "frequency_torsional": 0.33,
-           "damping_ratio_vertical": 0.005, "damping_ratio_torsional": 0.005}
-DAMPERS = {
-    "era": {"type": "era", "mass": 145.0, "arm_length": 2.0, "eccentricity": 11.0},
-    "rmd": {"type": "rmd", "mass": 290.0, "radius": 4.0},
-    "memd": {"type": "memd", "mass": 290.0},
-    "amd": {"type": "amd:ActiveMassDamper", "mass": 290.0, "lever_arm": 11.0,
-            "frequency": 0.33, "damping_ratio": 0.05, "force_limit": 5000.0},
-}
+EXAMPLE = EXAMPLES / "other_bridge.toml"  # the worked example of docs/design.md
+with EXAMPLE.open("rb") as _file:  # the numbers the determinant below is written on
+    _DATA = tomllib.load(_file)
+RHO_AIR = _DATA["air"]["density"]
+SECTION = _DATA["section"]
+DAMPERS = _DATA["dampers"]
 
 
 @pytest.fixture(scope="module")
-def bridge(tmp_path_factory) -> Path:
-    from ersa.io import toml_dumps
-
-    folder = tmp_path_factory.mktemp("issue_bridge")
-    shutil.copy(EXAMPLES / "active_mass_damper.py", folder / "active_mass_damper.py")
-    path = folder / "bridge.toml"
-    path.write_text(toml_dumps({"section": SECTION, "air": {"density": RHO_AIR},
-                                "aero": {"model": "theodorsen"},
-                                "plugins": {"amd": "active_mass_damper.py"},
-                                "dampers": DAMPERS}))
-    return path
+def bridge() -> Path:
+    return EXAMPLE
 
 
 def theodorsen(k: float) -> complex:
@@ -230,3 +216,50 @@ def test_design_lmi_is_the_eq12_preset_of_ersa_design(capfd):
     new = json.loads(capfd.readouterr()[0])
     assert new["controller"]["K1"] == pytest.approx(old["K1"], rel=1e-4)
     assert new["controller"]["K2"] == pytest.approx(old["K2"], rel=1e-4)
+
+
+def test_the_worked_example_of_docs_design(tmp_path, capsys):
+    """docs/design.md's worked example: ``ersa design examples/other_bridge.toml --damper
+    amd --target-speed 81.3`` (the LMI, certified). Checked here, not by the certificate:
+    numpy's poles of every design model meet the 2 % damping and 0.02 1/s decay; the free
+    response from the box α(0) = ±α0 the design certifies, marched here by the exact
+    exponential, keeps |F| within the 5 kN/m limit (the certificate bounds that peak from
+    above); and
+    ``ersa flutter --controller`` finds the static divergence speed of the closed form
+    U_D = sqrt(k_α / (π ρ b²)) = 84.4 m/s, which a damper pushing against the deck cannot
+    raise, above the target."""
+    from scipy import linalg
+
+    from ersa.design import design_models
+
+    out = tmp_path / "amd.toml"
+    assert main(["design", str(EXAMPLE), "--damper", "amd", "--target-speed", "81.3",
+                 "--no-verify", "--json", "--out", str(out)]) == 0
+    data = json.loads(capsys.readouterr().out)
+    # 5 kN/m is not certified on the whole default box |α| <= 0.0349 rad (u = K x0 alone
+    # exceeds it there): the design says which smaller box it certifies, and holds there
+    alpha0 = data["requirements"]["initial_state_box"][0]["alpha"]
+    assert 0 < alpha0 <= 0.0349
+    config = ersa.load_config(EXAMPLE)
+    controller = ersa.load_controller(out)
+    K = np.array(controller.gain)
+    limit = DAMPERS["amd"]["force_limit"]
+    for model in design_models(config, "amd", speeds=[40.65, 60.975, 81.3]):
+        Kx = K[:, [controller.measurements.index(n) for n in model.measurement_names]] \
+            @ model.C_meas
+        A_cl = model.A + model.B_u @ Kx
+        lam = np.linalg.eigvals(A_cl)
+        assert np.max(lam.real) <= -0.02 * (1 - 1e-6)
+        assert np.min(-lam.real / np.abs(lam)) >= 0.02 * (1 - 1e-6)
+        step, peak = linalg.expm(A_cl * 0.01), 0.0
+        for sign in (1.0, -1.0):
+            x = np.zeros(model.A.shape[0])
+            x[model.state_names.index("alpha")] = sign * alpha0
+            for _ in range(int(8 / -np.max(lam.real) / 0.01)):
+                peak, x = max(peak, float(np.abs(Kx @ x).max())), step @ x
+        assert peak <= limit, (model.label, peak)
+    assert main(["flutter", str(EXAMPLE), "--damper", "amd", "--controller", str(out),
+                 "--v-range", "1", "150", "--json"]) == 0
+    v_crit = json.loads(capsys.readouterr().out)["v_crit"]
+    assert v_crit == pytest.approx(divergence_speed(), rel=2e-3)
+    assert v_crit >= 81.3

@@ -21,6 +21,7 @@ from ersa.design.tune import (
     _ScenarioFigures,
     _template,
     bfgs,
+    box_input_peaks,
     integral_variance,
     structure,
     violation,
@@ -72,6 +73,27 @@ def test_violation_and_its_eigenvalue_sensitivity_against_numpy(zeta, decay):
     fd = [(independent(theta + h * e) - independent(theta - h * e)) / (2 * h)
           for e in np.eye(2)]
     assert grad == pytest.approx(fd, rel=1e-5, abs=1e-8)
+
+
+def test_box_input_peak_against_a_fine_time_march():
+    """The free response's input peak from the box (the tuner's bound of the input limit)
+    against an exact exponential march at 1 ms: a damped oscillator x'' + 0.2 x' + 4 x =
+    u with u = -k v fed back, from x = ±0.5 (u(0) = 0: the peak comes later)."""
+    A = np.array([[0.0, 1.0], [-4.0, -0.2]])
+    B = np.array([[0.0], [1.0]])
+    G = np.array([[[0.0, -1.0]]])  # K(θ) = θ (0, -1): velocity feedback
+    loop = _Loop(SimpleNamespace(A=A, state_names=("x", "v")), np.einsum("ij,kjl->kil", B, G), G)
+    theta = np.array([0.6])
+    corners = ({"x": 0.5}, {"x": -0.5})
+    peak = box_input_peaks([loop], theta, corners)
+    Acl = A + B @ (theta[0] * G[0])
+    step = linalg.expm(Acl * 1e-3)
+    x, best = np.array([0.5, 0.0]), 0.0
+    for _ in range(60000):
+        best = max(best, abs(float(theta[0] * G[0, 0] @ x)))
+        x = step @ x
+    assert peak[0] == pytest.approx(best, rel=5e-3)
+    assert box_input_peaks([loop], np.array([-1.0]), corners)[0] == math.inf  # unstable
 
 
 def test_bfgs_minimises_a_nonsmooth_function():

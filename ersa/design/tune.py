@@ -1038,7 +1038,7 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
         """The scenario's figures and the peak of each input in the free response from the
         box of initial states at every design model (the bound the LMI certifies)."""
         fig = scenario_figures(theta, final)
-        if fig is not None:
+        if fig is not None and (hold_box or final):
             fig["box_input"] = box_input_peaks(loops, theta, corners) if bounded.any() \
                 else np.zeros(bounded.size)
         return fig
@@ -1060,6 +1060,10 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
     u_max = np.asarray(req.max_input, dtype=float)
     max_stroke, max_drift = settings.max_stroke, settings.max_drift
     box = ", ".join(f"|{k}| <= {abs(v):g}" for k, v in req.corners[0].items())
+    # the free response from the box within an asked --max-input is a bound; within the
+    # damper's own limit it is reported with the largest box where it holds (the peak is
+    # linear in the box), as the lmi method certifies a smaller box there
+    hold_box = getattr(settings, "max_input", None) is not None
 
     def parts(theta):
         """φ of the design models and of the guards (≤ 0: met), with gradients."""
@@ -1086,9 +1090,10 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
         rows = [(f"peak {n} [{u}]", PEAK_FACTOR * s, lim) for n, u, s, lim in zip(
             damper.inputs, req.input_units, fig["input_rms"], u_max, strict=False)
             if math.isfinite(lim)]
-        rows += [(f"peak {n} [{u}] from the box {box}", p, lim) for n, u, p, lim in zip(
-            damper.inputs, req.input_units, fig["box_input"], u_max, strict=False)
-            if math.isfinite(lim)]
+        if hold_box:
+            rows += [(f"peak {n} [{u}] from the box {box}", p, lim) for n, u, p, lim in zip(
+                damper.inputs, req.input_units, fig["box_input"], u_max, strict=False)
+                if math.isfinite(lim)]
         if max_stroke is not None:
             rows += [(f"peak {c}", PEAK_FACTOR * s, max_stroke)
                      for c, s in fig["stroke_rms"].items()]
@@ -1248,10 +1253,22 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
                "scenario": {"speed": at.speed, "input_rms": fig["input_rms"].tolist(),
                             "stroke_rms": fig["stroke_rms"], "drift_rms": fig["drift_rms"],
                             "J9_proxy": fig.get("J9_proxy")},
-               "current_J9_proxy": (reference or {}).get("J9_proxy")}
+               "current_J9_proxy": (reference or {}).get("J9_proxy"),
+               "box_input_peak": fig["box_input"].tolist(),
+               "box_within_limit": _box_within(req, fig["box_input"])}
     say(f"tune: best from the {label}; {names[objective]} {summary['value']}")
     return {"controller": controller, "status": "tuned (not certified)",
             "objective": summary, "constraints": tuple(constraints)}
+
+
+def _box_within(req, peaks: np.ndarray) -> dict[str, float]:
+    """The largest box of initial states, by state name, whose free response keeps every
+    bounded input within its limit: the peaks scale with the box."""
+    limits = np.asarray(req.max_input, dtype=float)
+    finite = np.isfinite(limits) & (np.asarray(peaks) > 0)
+    factor = min(1.0, float(np.min(limits[finite] / np.asarray(peaks)[finite]))) \
+        if finite.any() else 1.0
+    return {k: abs(v) * factor for k, v in req.corners[0].items()}
 
 
 PEAK_FACTOR = 3.5
