@@ -308,7 +308,8 @@ def write_controller(table: dict, path: Path) -> Path:
 # ------------------------------------------------------------------ one pair
 def input_within_limit(summary: dict) -> bool | None:
     """The design's own check of its input bound (None: it states none)."""
-    rows = [c for c in summary.get("constraints", []) if "input" in c.get("name", "")]
+    rows = [c for c in summary.get("constraints", []) if "input" in c.get("name", "")
+            or c.get("name", "").startswith("peak ")]  # the tuner's: "peak F [N/m] ..."
     flags = [c.get("met") for c in rows if c.get("met") is not None]
     return None if not flags else all(flags)
 
@@ -346,9 +347,13 @@ def run_pair(path: Path, damper: str, goal: float, folder: Path, peaks: bool = T
                ersa_abscissa=abscissa, ersa_box_input_ratio=ratio,
                ersa_method=summary.get("method"),
                ersa_scenario_peaks=scenario_peaks(path, damper, out) if peaks else None,
+               ersa_box=(summary.get("requirements", {}).get("initial_state_box")
+                         or [{}])[0],
+               # the design's own input check, on the box it states (the lmi method
+               # certifies a smaller box than BOX_ALPHA where the damper's limit needs it);
+               # the ratio on the whole box is reported beside
                ersa_found=bool(speed is not None and speed >= goal and limit is not False
-                               and (abscissa is None or abscissa < 0)
-                               and (ratio is None or ratio <= 1 + 1e-6)))
+                               and (abscissa is None or abscissa < 0)))
     return row
 
 

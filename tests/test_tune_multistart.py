@@ -25,6 +25,7 @@ from ersa.design.tune import (
     integral_variance,
     structure,
     violation,
+    violation_value,
 )
 from ersa.errors import InputError
 from ersa.flutter.statespace import state_matrices
@@ -69,6 +70,8 @@ def test_violation_and_its_eigenvalue_sensitivity_against_numpy(zeta, decay):
     theta = np.array([0.1, -0.2])
     phi, grad = violation([loop], theta, zeta, decay)
     assert phi == pytest.approx(independent(theta), abs=1e-12)
+    # the penalty's value path (no eigenvectors) is the same φ
+    assert violation_value([loop], theta, zeta, decay)[0] == pytest.approx(phi, abs=1e-12)
     h = 1e-6
     fd = [(independent(theta + h * e) - independent(theta - h * e)) / (2 * h)
           for e in np.eye(2)]

@@ -228,10 +228,21 @@ def design_controller(config: Config, damper: Any = None,
             controller, status, objective, constraints = _auto_tune(
                 models, settings, damper_obj, req, config, say, exc)
         else:
-            req = req_lmi
             controller, constraints = result.controller, result.constraints
             status = result.synthesis.status
-            objective = _objective(result.synthesis.input_peaks, req)
+            objective = _objective(result.synthesis.input_peaks, req_lmi)
+            if settings.method == "auto" and req_lmi.corners != req.corners:
+                # certified only on a smaller box: a gain may hold the damper's limit on
+                # the whole box, which the ellipsoid cannot show; tune for one
+                tuned = _auto_tune(models, settings, damper_obj, req, config, say, None)
+                if tuned is not None:
+                    controller, status, objective, constraints = tuned
+                    status += (f"; the lmi design certifies the input limit only on "
+                               f"{_box(req_lmi)}")
+                else:
+                    req = req_lmi
+            else:
+                req = req_lmi
     else:
         controller, status, objective, constraints = _tune(models, settings, damper_obj, req,
                                                            config, say)
@@ -452,19 +463,39 @@ def _objective(peaks, req: Requirements) -> dict:
 
 
 def _auto_tune(models, settings: DesignSettings, damper_obj, req: Requirements, config,
-               say: Callable[[str], None], lmi_error: SynthesisInfeasible):
-    """``auto`` after the LMIs found no certificate: the tuner on the same requirements
-    (objective min-input), its status saying it is tuned, not certified; where it finds
-    no gain either, both reasons."""
+               say: Callable[[str], None], lmi_error: SynthesisInfeasible | None):
+    """``auto`` after the LMIs found no certificate (``lmi_error``): the tuner on the same
+    requirements (objective min-input), the input limit held on the whole box of initial
+    states, else on the largest box it allows; its status says it is tuned, not
+    certified; where it finds no gain either, both reasons. With ``lmi_error`` None (the
+    LMIs certified the damper's limit on a smaller box only): the tuned design with the
+    limit held on the whole box, or None."""
     from ersa.design.tune import NoGainFound
 
+    tuning = dataclasses.replace(settings, method="tune", objective="min-input",
+                                 lmi_start=False, box_bound=True)
+    if lmi_error is None:  # the lmi design holds on a smaller box: only a better one counts
+        say("auto: tuning for a gain within the input limit on the whole box "
+            f"{_box(req)}")
+        try:
+            controller, status, objective, constraints = _tune(models, tuning, damper_obj,
+                                                               req, config, say)
+        except NoGainFound as exc:
+            say(f"auto: {str(exc).splitlines()[0][:160]}; the lmi design stands")
+            return None
+        return controller, status, objective, constraints
     first = str(lmi_error).splitlines()[0]
     say(f"auto: {first[:160]}; tuning on the same requirements instead")
-    try:
-        controller, status, objective, constraints = _tune(
-            models, dataclasses.replace(settings, method="tune", objective="min-input",
-                                lmi_start=False),
-            damper_obj, req, config, say)
+    try:  # the input limit on the whole box first, then on the largest box it allows
+        try:
+            controller, status, objective, constraints = _tune(models, tuning, damper_obj,
+                                                               req, config, say)
+        except NoGainFound as exc:
+            say(f"auto: {str(exc).splitlines()[0][:160]}; tuning with the box's peak "
+                "reported, not bounded")
+            controller, status, objective, constraints = _tune(
+                models, dataclasses.replace(tuning, box_bound=False), damper_obj, req,
+                config, say)
     except NoGainFound as exc:
         raise NoGainFound(f"{exc}; the LMIs before it: {first}") from None
     return controller, f"{status}; no LMI certificate: {first}", objective, constraints

@@ -126,6 +126,11 @@ class DesignSettings:
     lmi_start : bool
         Also start the tuner from the LMI design (where feasible): one SDP, which on a
         problem the LMI cannot solve may take longer than the tuning itself.
+    box_bound : bool
+        ``tune``: hold the peak of each input in the free response from the box of initial
+        states within the damper's own limit (with ``max_input`` it is always held; else
+        it is reported with the largest box within the limit). ``auto`` sets it where the
+        LMIs certify the damper's limit only on a smaller box, or none.
     gain_weight : float
         ``eq12`` only: weight of the gain-size penalty of the vertex LMIs (0: feasibility).
     """
@@ -161,6 +166,7 @@ class DesignSettings:
     starts: int = 8
     seed: int = 0
     lmi_start: bool = True
+    box_bound: bool = False
 
     def __post_init__(self) -> None:
         if self.method is None:

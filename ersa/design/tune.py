@@ -732,6 +732,17 @@ def box_input_peaks(loops: Sequence[_Loop], theta: np.ndarray, corners: Sequence
     return peak
 
 
+def violation_value(loops: Sequence[_Loop], theta: np.ndarray, min_damping: float,
+                    decay_rate: float) -> tuple[float, np.ndarray]:
+    """φ(θ) of :func:`violation` without its gradient (zeros): eigenvalues alone."""
+    worst = -math.inf
+    for loop in loops:
+        lam = np.linalg.eigvals(loop.matrix(theta))
+        worst = max(worst, float(np.max(np.maximum(lam.real + decay_rate,
+                                                   lam.real + min_damping * np.abs(lam)))))
+    return worst, np.zeros(theta.size)
+
+
 def bfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], x0: np.ndarray, *,
          max_iter: int = 200, stop: Callable[[float], bool] | None = None,
          xtol: float = 1e-9) -> tuple[np.ndarray, float, int]:
@@ -1063,14 +1074,17 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
     # the free response from the box within an asked --max-input is a bound; within the
     # damper's own limit it is reported with the largest box where it holds (the peak is
     # linear in the box), as the lmi method certifies a smaller box there
-    hold_box = getattr(settings, "max_input", None) is not None
+    hold_box = getattr(settings, "max_input", None) is not None or \
+        bool(getattr(settings, "box_bound", False))
 
-    def parts(theta):
-        """φ of the design models and of the guards (≤ 0: met), with gradients."""
-        v, g = violation(loops, theta, req.min_damping, req.decay_rate)
+    def parts(theta, gradients: bool = True):
+        """φ of the design models and of the guards (≤ 0: met), with gradients (zero
+        without ``gradients``: the poles alone, by numpy, for the penalty's values)."""
+        v, g = (violation if gradients else violation_value)(
+            loops, theta, req.min_damping, req.decay_rate)
         vg, gg = -math.inf, np.zeros(n_p)
         for loop, decay in zip(guard_loops, guard_decay, strict=True):
-            a, b = violation([loop], theta, 0.0, decay)
+            a, b = (violation if gradients else violation_value)([loop], theta, 0.0, decay)
             if a > vg:
                 vg, gg = a, b
         return v, g, vg - slack, gg
@@ -1136,7 +1150,7 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
 
     def penalised(theta) -> tuple[float, np.ndarray]:
         def value(th):
-            v, _, vg, _ = parts(th)
+            v, _, vg, _ = parts(th, gradients=False)
             pen = max(0.0, v / unit) + max(0.0, vg / unit)
             fig = figures(th)
             if fig is None:
