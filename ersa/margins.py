@@ -26,14 +26,13 @@ from __future__ import annotations
 
 import functools
 import math
-import weakref
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 
 from ersa.actuator import Actuator
 from ersa.errors import InputError
+from ersa.models.linear import jacobians, open_loop
 from ersa.models.system import BridgeModel
 from ersa.numerics import find_root
 from ersa.sim.integrators import MAX_WIND_SPEED
@@ -163,7 +162,7 @@ def loop_at(model: BridgeModel, wind_speed: float, state: np.ndarray | None = No
     from ersa.flutter.statespace import coupled_states, operating_point  # python-control
 
     x0 = operating_point(model) if state is None else np.asarray(state, dtype=float)
-    A, B, K = (np.array(M, dtype=float) for M in _jacobians(model)(x0, wind_speed))
+    A, B, K = _jacobians(model, x0, wind_speed)
     n, m = B.shape
     keep = coupled_states(np.block([[A, B], [K, np.zeros((m, m))]]))
     keep = keep[keep < n]
@@ -171,20 +170,12 @@ def loop_at(model: BridgeModel, wind_speed: float, state: np.ndarray | None = No
     return loop if ideal else loop.with_actuator(model.actuator)
 
 
-_JACOBIANS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def _jacobians(model: BridgeModel) -> ca.Function:
-    """``loop(x, v) -> (A, B, K)``: ∂f/∂x and ∂f/∂u of the open loop at u = law(x), ∂law/∂x."""
-    if model not in _JACOBIANS:
-        x, v = ca.SX.sym("x", model.n_states), ca.SX.sym("v")
-        u = ca.SX.sym("u", len(model.input_names))
-        law = model.control(x)
-        f = model.rhs_open(x, u, 0.0, v)
-        A = ca.substitute(ca.jacobian(f, x), u, law)
-        B = ca.substitute(ca.jacobian(f, u), u, law)
-        _JACOBIANS[model] = ca.Function("loop", [x, v], [A, B, ca.jacobian(law, x)])
-    return _JACOBIANS[model]
+def _jacobians(model: BridgeModel, x0: np.ndarray, wind_speed: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(A, B, K): ∂f/∂x and ∂f/∂u of the open loop at u = law(x0), ∂law/∂x."""
+    K, u0 = (np.array(m, dtype=float) for m in jacobians(model, "control")(x0))
+    A, B, _, _ = open_loop(model, wind_speed, x0, u0.ravel())
+    return A, B, K
 
 
 # --------------------------------------------------------------------------- stability

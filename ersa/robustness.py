@@ -50,6 +50,7 @@ from ersa.flutter.statespace import coupled_states, operating_point, sweep_speed
 from ersa.models.aero import aeroelastic_terms
 from ersa.models.aerodata import aero_derivatives, config_rfa
 from ersa.models.damper import Damper
+from ersa.models.linear import jacobians
 from ersa.rfa.approximation import RationalFunctionApproximation
 from ersa.rfa.derivatives import FlutterDerivatives
 from ersa.rfa.notation import SCANLAN_MAP
@@ -392,13 +393,18 @@ def _evaluator(config: Config, damper: str | Damper | None, rfa: RationalFunctio
                               x[[nq + ih, nq + ia]], ae, v)
     # The A2 term acts on the deck's accelerations a: solve the (affine) loop a = q̈(a)
     # instead of editing the mass matrix, as build_model does (Eq. 19).
+    # The structure enters by its one linearisation at the operating point (exact for A).
     a = ca.SX.sym("a", 2)
-    rates = model.rhs_forced(x, terms.forces - ca.mtimes(terms.added_mass, a), 0.0, v)
+    x_s = operating_point(model, settings.gamma)
+    A_s, B_f, residual = jacobians(model, "forced")(
+        x_s, np.zeros(model.rhs_forced.size1_in(1)), np.zeros(model.n_wind), v)
+    rates = residual + ca.mtimes(A_s, x - x_s) + ca.mtimes(
+        B_f, terms.forces - ca.mtimes(terms.added_mass, a))
     loop = rates[[nq + ih, nq + ia]] - a
     solved = -ca.solve(ca.jacobian(loop, a), ca.substitute(loop, a, ca.DM.zeros(2)))
     state = ca.vertcat(x, ae)
     rhs = ca.vertcat(ca.substitute(rates, a, solved), terms.lag_rates)
-    x0 = np.concatenate([operating_point(model, settings.gamma), np.zeros(N)])
+    x0 = np.concatenate([x_s, np.zeros(N)])
     A = ca.substitute(ca.jacobian(rhs, state), state, ca.DM(x0))
     matrix = ca.Function("A", [v, theta], [A])
     derivatives = ca.Function("dA", [v, theta], [A, ca.jacobian(A, theta),

@@ -90,18 +90,14 @@ def acts_on_divergence(config: Config, damper) -> bool:
     damper (ERA's arms, RMD's rotor, a tuned mass on a spring pushed by a force between
     deck and mass) cannot: a steady torque spins its free coordinate up, so it cannot raise
     the static divergence speed, only damp the oscillating modes around it."""
-    import casadi as ca
     from scipy.linalg import null_space
+
+    from ersa.models.linear import open_loop
 
     model = build_model(config, dataclasses.replace(damper, controller=None),
                         aerodynamics=False)
-    x = ca.SX.sym("x", model.n_states)
-    u = ca.SX.sym("u", len(model.input_names))
-    f = model.rhs_open(x, u, 0.0, 0.0)
-    jac = ca.Function("static", [x, u], [ca.jacobian(f, x), ca.jacobian(f, u)])
     point = damper.operating_points()[0][1]
-    A, B = (np.array(m) for m in jac(model.initial_state(**point),
-                                     np.zeros(len(model.input_names))))
+    A, B, _, _ = open_loop(model, 0.0, model.initial_state(**point))
     N = null_space(np.hstack([A, B]))
     if not N.size:
         return False

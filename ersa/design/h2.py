@@ -358,7 +358,7 @@ def buffeting_rms(model: BridgeModel, turbulence: Turbulence, *, duration: float
     >>> bool(0 < rms.sigma_alpha < 0.01), sorted(rms.sigma_inputs)
     (True, ['Mc'])
     """
-    import casadi as ca
+    from ersa.models.linear import control_gain
 
     v = turbulence.mean_speed
     x0 = operating_point(model, gamma)
@@ -370,8 +370,7 @@ def buffeting_rms(model: BridgeModel, turbulence: Turbulence, *, duration: float
     sigma_alpha = math.sqrt(P[ia, ia])
     A_a = augment(leaky(A, shaping), B_w, shaping)[0]
     # inputs u = K x and their rates K A_a x (K from the control law's Jacobian)
-    xs = ca.SX.sym("x", n)
-    K = np.array(ca.Function("k", [xs], [ca.jacobian(model.control(xs), xs)])(x0))
+    K = control_gain(model, x0)
     K_a = np.hstack([K, np.zeros((K.shape[0], shaping.A.shape[0]))])
     sigma_u = np.sqrt(np.einsum("ij,jk,ik->i", K_a, P, K_a))
     sigma_udot = np.sqrt(np.einsum("ij,jk,ik->i", K_a @ A_a, P, K_a @ A_a))

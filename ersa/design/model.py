@@ -28,6 +28,7 @@ from ersa.flutter.aeromodel import build_model
 from ersa.flutter.statespace import coupled_states
 from ersa.models.coordinates import Coordinates
 from ersa.models.feedback import measurement_problem, signal_names
+from ersa.models.linear import control_gain, open_loop
 from ersa.models.system import BridgeModel
 
 
@@ -116,9 +117,7 @@ def _local_signals(config: Config, damper_obj) -> tuple:
         gain = tuple(tuple(float(i == j) for i in range(len(names))) for _ in range(n_in))
         probe = build_model(config, dataclasses.replace(
             damper_obj, controller=StateFeedback(names, gain)), aerodynamics=False)
-        xs = ca.SX.sym("x", probe.n_states)
-        jac = np.array(ca.Function("c", [xs], [ca.jacobian(probe.control(xs), xs)])(
-            np.zeros(probe.n_states)))
+        jac = control_gain(probe)
         rows.append(jac[::n_in, :])  # input 0 of every device
     return names, np.stack(rows, axis=1), n_in, probe.state_names
 
@@ -153,15 +152,6 @@ def _span_form(config: Config, damper_obj, model: BridgeModel, A, B_u, B_w, loca
     T = np.vstack(T)
     T_inv = np.linalg.inv(T)
     return T @ A @ T_inv, T @ B_eff, T @ B_w, tuple(z_names)
-
-
-def _jacobians(model: BridgeModel) -> ca.Function:
-    x = ca.SX.sym("x", model.n_states)
-    u = ca.SX.sym("u", len(model.input_names))
-    w, v = ca.SX.sym("w"), ca.SX.sym("v")
-    f = model.rhs_open(x, u, w, v)
-    return ca.Function("design_jacobians", [x, u, w, v],
-                       [ca.jacobian(f, x), ca.jacobian(f, u), ca.jacobian(f, w), f])
 
 
 def design_models(config: Config, damper, *, speeds: Sequence[float | None],
@@ -220,12 +210,12 @@ def design_models(config: Config, damper, *, speeds: Sequence[float | None],
         for speed in speeds:
             model = built[speed is not None]
             x0 = model.initial_state(**point)
-            A, B_u, B_w, f = (np.array(m) for m in _jacobians(model)(
-                x0, np.zeros(len(model.input_names)), 0.0, speed or 0.0))
+            A, B_u, B_w, f = open_loop(model, speed or 0.0, x0)
             if np.max(np.abs(f)) > 1e-9 * max(1.0, np.max(np.abs(A))):
                 raise ErsaError(f"{damper_obj.name}: the operating point {point or 'at rest'} "
                                 "is not an equilibrium of the open loop")
-            B_w = B_w.reshape(-1, 1)
+            # one fluctuation drives every wind channel (a vertical gust's too)
+            B_w = B_w.sum(axis=1, keepdims=True)
             names = model.state_names
             if span:
                 A, B_u, B_w, names = _span_form(config, damper_obj, model, A, B_u, B_w, local)

@@ -21,7 +21,6 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from ersa.config import Config, DerivativeAero, QuasiSteadyAero, TheodorsenAero
@@ -46,6 +45,7 @@ from ersa.flutter.tracking import (
     continue_modes,
     verdict,
 )
+from ersa.models.linear import forced
 from ersa.models.system import BridgeModel, build_model
 from ersa.rfa.approximation import RationalFunctionApproximation
 from ersa.rfa.derivatives import FlutterDerivatives
@@ -82,12 +82,7 @@ def structural_matrices(model: BridgeModel, state: np.ndarray | None = None
     if model.aerodynamics:
         raise ErsaError("p-k needs the structural model: build it with aerodynamics=False")
     n_f = model.rhs_forced.size1_in(1)
-    x = ca.SX.sym("x", model.n_states)
-    f = ca.SX.sym("f", n_f)
-    rhs = model.rhs_forced(x, f, 0.0, 0.0)
-    jac = ca.Function("j", [x, f], [ca.jacobian(rhs, x), ca.jacobian(rhs, f)])
-    x0 = model.initial_state() if state is None else state
-    A, B = (np.array(m) for m in jac(x0, np.zeros(n_f)))
+    A, B, _ = forced(model, 0.0, state)
     names = ("h", "alpha") if model.modal is None else \
         tuple(f"q_{m}" for m in model.modal.modes)
     C = np.zeros((n_f, model.n_states))

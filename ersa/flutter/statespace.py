@@ -11,12 +11,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-import casadi as ca
 import numpy as np
 
 from ersa.errors import InputError
@@ -29,13 +27,11 @@ from ersa.flutter.modes import (
     oscillatory_growth,
 )
 from ersa.flutter.tracking import Modes, track_sweep
+from ersa.models.linear import closed_loop, forced
 from ersa.models.system import BridgeModel
 
 if TYPE_CHECKING:
     import control
-
-_JACOBIANS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
 
 def operating_point(model: BridgeModel, gamma: float | None = None) -> np.ndarray:
     """The equilibrium to linearise about: all zero, with the damper's arm or rotor
@@ -54,22 +50,11 @@ def operating_point(model: BridgeModel, gamma: float | None = None) -> np.ndarra
     return x0
 
 
-def _jacobians(model: BridgeModel) -> ca.Function:
-    if model not in _JACOBIANS:
-        x = ca.SX.sym("x", model.n_states)
-        w, v = ca.SX.sym("w", model.n_wind), ca.SX.sym("v")
-        f = model.rhs(x, w, v)
-        jac = [ca.substitute(e, w, 0.0) for e in (ca.jacobian(f, x), ca.jacobian(f, w), f)]
-        _JACOBIANS[model] = ca.Function("jacobians", [x, v], jac)
-    return _JACOBIANS[model]
-
-
 def state_matrices(model: BridgeModel, wind_speed: float, state: np.ndarray | None = None
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A = ∂f/∂x, B = ∂f/∂w (wind fluctuation) and the residual f at the point."""
-    x0 = model.initial_state() if state is None else np.asarray(state, dtype=float)
-    A, B, f = _jacobians(model)(x0, wind_speed)
-    return np.array(A), np.array(B), np.array(f).ravel()
+    """A = ∂f/∂x, B = ∂f/∂w (wind fluctuation) and the residual f at the point
+    (:func:`ersa.models.linear.closed_loop`)."""
+    return closed_loop(model, wind_speed, state)
 
 
 def linearize(model: BridgeModel, wind_speed: float, state: np.ndarray | None = None
@@ -481,13 +466,9 @@ def _lowest_speed_reason(model: BridgeModel, x0: np.ndarray, keep: np.ndarray,
     """Why the linearised model is unstable at the lowest speed, in the user's terms."""
     # ∂q̈/∂f = M_tot⁻¹ on (h, α): the Schur complement of the damper block is positive
     # definite exactly when the whole aeroelastic mass matrix is (docs/theory.md)
-    n_f = model.rhs_forced.size1_in(1)
-    x = ca.SX.sym("x", model.n_states)
-    f = ca.SX.sym("f", n_f)
-    jac = ca.Function("jf", [x, f], [ca.jacobian(model.rhs_forced(x, f, 0.0, 1.0), f)])
-    forced = ("h", "alpha") if model.modal is None else \
+    deck = ("h", "alpha") if model.modal is None else \
         tuple(f"q_{m}" for m in model.modal.modes)
-    inverse = np.array(jac(x0, np.zeros(n_f)))[[model.index(f"{c}_dot") for c in forced]]
+    inverse = forced(model, 1.0, x0)[1][[model.index(f"{c}_dot") for c in deck]]
     symmetric = 0.5 * (inverse + inverse.T)
     if not np.all(np.isfinite(symmetric)) or np.min(np.linalg.eigvalsh(symmetric)) <= 0:
         return ("the aeroelastic mass matrix (structure plus the RFA's A2 added mass) is not "

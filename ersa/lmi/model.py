@@ -18,13 +18,13 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from ersa.config import Config
 from ersa.dampers.era import ERA, ERANormalisation
 from ersa.errors import ErsaError
 from ersa.flutter.aeromodel import build_model
+from ersa.models.linear import open_loop
 
 Z_NAMES = ("beta_alpha", "beta_tau_alpha_dot", "gamma", "tau_gamma_dot")
 
@@ -107,12 +107,9 @@ def design_model(config: Config, damper: str | ERA | None = None, rho: float = 1
     era = dataclasses.replace(era_damper(config, damper), controller=None)
     aero = design_speed is not None
     model = build_model(config, era, aerodynamics=aero)
-    x, u = ca.SX.sym("x", model.n_states), ca.SX.sym("u", 2)
-    rhs = model.rhs_open(x, u, 0.0, design_speed or 0.0)
-    jac = ca.Function("design_jacobian", [x, u], [ca.jacobian(rhs, x), ca.jacobian(rhs, u)])
     gamma0 = math.acos(rho)
     x0 = model.initial_state(gamma1=gamma0, gamma2=gamma0)
-    A_full, B_full = (np.array(m) for m in jac(x0, np.zeros(2)))
+    A_full, B_full, _, _ = open_loop(model, design_speed or 0.0, x0)
 
     # reduced coordinates (α, γ, α̇, γ̇, [h, ḣ, lags]) → full state, arms synchronised
     names = ["alpha", "gamma", "alpha_dot", "gamma_dot"] + (

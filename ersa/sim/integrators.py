@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 from ersa.errors import SimulationError, raise_if_interrupted
+from ersa.models.linear import closed_loop
 from ersa.models.system import BridgeModel
 from ersa.sim.actuated import (
     actuated_step,
@@ -339,13 +340,7 @@ def _check_step(model: BridgeModel, dt: float, speed: float) -> None:
     """Refuse a step that RK4 cannot be stable with: the fastest eigenvalue of the
     linearised model at rest (at the run's speed) times dt beyond :data:`RK4_REACH`. Such
     a run would only report a numerical blow-up as divergence."""
-    def build() -> ca.Function:
-        x, w, v = (ca.MX.sym("x", model.n_states), ca.MX.sym("w", model.n_wind),
-                   ca.MX.sym("v"))
-        return ca.Function("rk4_check", [x, w, v], [ca.jacobian(model.rhs(x, w, v), x)])
-    jacobian = _cached(model, ("rk4-check",), build)
-    A = np.asarray(jacobian(np.zeros(model.n_states), np.zeros(model.n_wind), speed),
-                   dtype=float)
+    A = closed_loop(model, speed, np.zeros(model.n_states))[0]
     if not np.all(np.isfinite(A)):
         return  # the run itself reports what is wrong
     fastest = float(np.max(np.abs(np.linalg.eigvals(A)), initial=0.0))
