@@ -215,11 +215,16 @@ def check_fit(config: Config, rfa: RationalFunctionApproximation, data: FlutterD
     """
     raw = dataclasses.replace(config, aero=DerivativeAero(data, data.source or "the table"))
     pk = pk_critical_speed(raw, None, v_range=v_range, v_step=v_step)
-    fit = critical_speed(_build_model(dataclasses.replace(config, aero=rfa), None),
-                         v_range, v_step)
-    problem = compare(fit, pk)
-    return {"pk": _summary(pk), "fit": _summary(fit), "problem": problem,
-            "accepted": problem is None}
+    check = _against_pk(dataclasses.replace(config, aero=rfa), None, pk, v_range, v_step)[1]
+    return check | {"accepted": check["problem"] is None}
+
+
+def _against_pk(fitted: Config, damper, pk: FlutterResult, v_range, v_step
+                ) -> tuple[FlutterResult, dict]:
+    """The state-space result on the fitted RFA of ``fitted`` for ``damper`` and its check
+    against p-k's ``pk``: ``pk`` and ``fit`` (summaries) and ``problem`` (None: agree)."""
+    fit = critical_speed(_build_model(fitted, damper), v_range, v_step)
+    return fit, {"pk": _summary(pk), "fit": _summary(fit), "problem": compare(fit, pk)}
 
 
 def _dense_data(data: FlutterDerivatives, ks: list[float]) -> FlutterDerivatives:
@@ -308,9 +313,8 @@ def _closed_loop(config: Config, fitted: Config, pks: dict, v_range, v_step) -> 
         if isinstance(pk, str):
             out[label] = {"checked": False, "why": pk}
             continue
-        fit = critical_speed(_build_model(fitted, structures[label]), v_range, v_step)
-        out[label] = {"checked": True, "pk": _summary(pk), "fit": _summary(fit),
-                      "problem": compare(fit, pk)}
+        out[label] = {"checked": True} | _against_pk(fitted, structures[label], pk, v_range,
+                                                     v_step)[1]
     return out
 
 
@@ -424,8 +428,8 @@ def _select(config: Config, v_range, v_step, use_cache: bool,
             tried.append(f"{candidate.describe()}: the fit fails ({exc})")
             continue
         fitted = dataclasses.replace(config, aero=report.rfa)
-        fit = critical_speed(_build_model(fitted, None), v_range, v_step)
-        problem = compare(fit, pk)
+        fit, check = _against_pk(fitted, None, pk, v_range, v_step)
+        problem = check.pop("problem")
         closed = {}
         loop_problem = None
         if problem is None:
@@ -433,7 +437,7 @@ def _select(config: Config, v_range, v_step, use_cache: bool,
             bad = [f"{n}: {c['problem']}" for n, c in closed.items()
                    if c.get("checked") and c["problem"]]
             loop_problem = "; ".join(f"closed loop {b}" for b in bad) or None
-        checks = {"pk": _summary(pk), "fit": _summary(fit), "closed_loop": closed}
+        checks = check | {"closed_loop": closed}
         entry = (candidate, report, _distance(fit, pk), checks, problem, loop_problem)
         if problem is None and loop_problem is None:
             best = entry
