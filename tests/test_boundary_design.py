@@ -6,6 +6,7 @@ import dataclasses
 
 import pytest
 
+import ersa
 from ersa.boundary import BoundarySettings, flutter_boundary
 from ersa.design import DesignSettings, design_controller
 from ersa.errors import InputError
@@ -54,3 +55,17 @@ def test_era_design_with_no_options_beats_the_papers_gains(example):
     assert result.settings.method == "boundary"
     assert all(r >= 1.0 for r in result.boundary["ratios"]), result.boundary["ratios"]
     assert result.boundary["energy_ratio"] <= 1.0
+
+
+def test_boundary_method_prints_its_table_from_the_command_line(capsys):
+    """The printed (not --json) report of the boundary stage: it names the target's bound
+    (a KeyError once ended the default ERA design after its whole run)."""
+    from ersa.cli import main
+
+    code = main(["design", str(ersa.example_path()), "--damper", "era", "--method", "boundary",
+                 "--start", "current", "--alpha0", "0.1745", "--duration", "60",
+                 "--evaluations", "2", "--no-verify"])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "target - m/s (none: the stage maximises the boundary)" in out
+    assert "boundary stage (2 evaluations" in out

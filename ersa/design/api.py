@@ -332,7 +332,9 @@ def _boundary_design(config: Config, damper: Any, settings: DesignSettings,
     speeds = linear_critical_speeds(config, designed)
     speeds.update({"passive": linear_critical_speeds(
         config, dataclasses.replace(damper_obj, controller=None), with_pk=False)["statespace"],
-        "target": None})
+        "target": linear.critical_speed["target"] if linear is not None else None,
+        "target_bound": (linear.critical_speed["target_bound"] + " (of the linear start)"
+                         if linear is not None else "none: the stage maximises the boundary")})
     return DesignResult(damper_obj.name, result.controller, account["status"],
                         account["objective"], account["constraints"], speeds, result.seconds,
                         requirements(settings, damper_obj, config.section), settings,
