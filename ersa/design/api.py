@@ -215,7 +215,8 @@ def design_controller(config: Config, damper: Any = None,
                                          speeds, uncontrolled["divergence"], config,
                                          passive, say)
         except SynthesisInfeasible as exc:
-            if settings.method != "auto" or exc.proven:
+            if settings.method != "auto" or exc.proven or req.h2_max is not None \
+                    or settings.robust:  # the tuner bounds no H2 norm
                 raise
             # no certificate is not a proof: a common Lyapunov matrix over every design
             # model and an invariant ellipsoid around the box are sufficient conditions
@@ -227,7 +228,8 @@ def design_controller(config: Config, damper: Any = None,
             controller, constraints = result.controller, result.constraints
             status = result.synthesis.status
             objective = _objective(result.synthesis.input_peaks, req_lmi)
-            if settings.method == "auto" and req_lmi.corners != req.corners:
+            if settings.method == "auto" and req_lmi.corners != req.corners and \
+                    req.h2_max is None and not settings.robust:
                 # certified only on a smaller box: a gain may hold the damper's limit on
                 # the whole box, which the ellipsoid cannot show; tune for one
                 tuned = _auto_tune(models, settings, damper_obj, req, config, say, None)
@@ -494,8 +496,11 @@ def _auto_tune(models, settings: DesignSettings, damper_obj, req: Requirements, 
             controller, status, objective, constraints = _tune(
                 models, dataclasses.replace(tuning, box_bound=False), damper_obj, req,
                 config, say)
-    except NoGainFound as exc:
-        raise NoGainFound(f"{exc}; the LMIs before it: {first}") from None
+    except NoGainFound as exc:  # the LMIs' refusal stands, with the tuner's beside it
+        e = lmi_error
+        raise SynthesisInfeasible(e.requirement, e.requested, e.feasible,
+                                  f"{e.detail}; tune found no gain either ("
+                                  f"{str(exc).splitlines()[0][:200]})", e.proven) from None
     return controller, f"{status}; no LMI certificate: {first}", objective, constraints
 
 

@@ -727,8 +727,13 @@ def box_input_peaks(loops: Sequence[_Loop], theta: np.ndarray, corners: Sequence
         names = loop.model.state_names
         for corner in corners:  # by state name: the models' lag states may differ
             c = np.linalg.solve(V, np.array([corner.get(n, 0.0) for n in names]))
-            u = (KV * c[None, :]) @ E
-            peak = np.maximum(peak, np.abs(u.real).max(axis=1))
+            W = KV * c[None, :]
+            u = np.abs((W @ E).real)
+            for i in range(m):  # refined between the grid's neighbours of its largest
+                j = int(np.argmax(u[i]))
+                fine = np.linspace(t[max(j - 1, 0)], t[min(j + 1, t.size - 1)], 41)
+                ui = np.abs((W[i] @ np.exp(lam[:, None] * fine[None, :])).real).max()
+                peak[i] = max(peak[i], u[i, j], float(ui))
     return peak
 
 
