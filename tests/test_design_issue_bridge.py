@@ -220,7 +220,7 @@ def test_design_lmi_is_the_eq12_preset_of_ersa_design(capfd):
 
 def test_the_worked_example_of_docs_design(tmp_path, capsys):
     """docs/design.md's worked example: ``ersa design examples/other_bridge.toml --damper
-    amd --target-speed 81.3`` (the LMI, certified). Checked here, not by the certificate:
+    amd --target-speed 81.3 --method lmi`` (certified). Checked here, not by the certificate:
     numpy's poles of every design model meet the 2 % damping and 0.02 1/s decay; the free
     response from the box α(0) = ±α0 the design certifies, marched here by the exact
     exponential, keeps |F| within the 5 kN/m limit (the certificate bounds that peak from
@@ -234,7 +234,7 @@ def test_the_worked_example_of_docs_design(tmp_path, capsys):
 
     out = tmp_path / "amd.toml"
     assert main(["design", str(EXAMPLE), "--damper", "amd", "--target-speed", "81.3",
-                 "--no-verify", "--json", "--out", str(out)]) == 0
+                 "--method", "lmi", "--no-verify", "--json", "--out", str(out)]) == 0
     data = json.loads(capsys.readouterr().out)
     # 5 kN/m is not certified on the whole default box |α| <= 0.0349 rad (u = K x0 alone
     # exceeds it there): the design says which smaller box it certifies, and holds there
