@@ -11,16 +11,20 @@
   (the LMIs, the RFA's mass bound), with one feasibility rule: only ``"optimal"`` counts.
 * :func:`balancing`: the diagonal units of states and inputs that balance a set of linear
   design models (:class:`Scaling`), in which every SDP and NLP of the design is posed.
+* :func:`content_key`: a digest of a description's content (frozen dataclasses, mappings,
+  sequences, numbers, arrays), the key of every in-memory cache of built models.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["RootResult", "Scaling", "balancing", "blend_gains", "find_root",
+__all__ = ["RootResult", "Scaling", "balancing", "blend_gains", "content_key", "find_root",
            "pchip_coefficients", "solve_convex", "solved", "status_text"]
 
 
@@ -420,3 +424,73 @@ def balancing(models: Sequence[Any],
         if known:
             s = s * max(v / s[i] for i, v in known)
     return Scaling(tuple(names), s[:n], s[n:])
+
+
+class _Opaque(Exception):
+    """An object :func:`content_key` cannot see into (a function, a CasADi symbol)."""
+
+
+def _feed(digest, obj: Any) -> None:
+    if obj is None or isinstance(obj, bool | int | str | bytes):
+        digest.update(f"{type(obj).__name__}:{obj!r};".encode())
+    elif isinstance(obj, float):
+        digest.update(f"f:{obj.hex()};".encode())  # exact: 0.1 + 0.2 is not 0.3
+    elif isinstance(obj, complex):
+        digest.update(f"c:{obj.real.hex()},{obj.imag.hex()};".encode())
+    elif type(obj).__module__ == "numpy" or hasattr(obj, "__array_interface__"):
+        import numpy as np
+
+        array = np.asarray(obj)
+        if array.dtype == object:
+            digest.update(f"o{array.shape};".encode())
+            for item in array.ravel():
+                _feed(digest, item)
+        else:
+            digest.update(f"a:{array.dtype.str}{array.shape};".encode())
+            digest.update(np.ascontiguousarray(array).tobytes())
+    elif dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        kind = type(obj)
+        digest.update(f"d:{kind.__module__}.{kind.__qualname__}(".encode())
+        for item in dataclasses.fields(obj):
+            digest.update(f"{item.name}=".encode())
+            _feed(digest, getattr(obj, item.name))
+        digest.update(b");")
+    elif isinstance(obj, Mapping):
+        digest.update(f"m:{type(obj).__qualname__}{{".encode())
+        for key in sorted(obj, key=repr):
+            _feed(digest, key)
+            _feed(digest, obj[key])
+        digest.update(b"};")
+    elif isinstance(obj, tuple | list | frozenset | set):
+        items = sorted(obj, key=repr) if isinstance(obj, frozenset | set) else obj
+        digest.update(f"s:{type(obj).__name__}[".encode())
+        for item in items:
+            _feed(digest, item)
+        digest.update(b"];")
+    else:
+        raise _Opaque(type(obj).__qualname__)
+
+
+def content_key(*objects: Any) -> str | None:
+    """A digest of the content of ``objects``, or None where one holds something whose
+    content cannot be read (a function, a CasADi expression): then nothing may be cached.
+
+    Two descriptions with equal fields (floats compared bit for bit, arrays by dtype, shape
+    and bytes, dataclasses also by their class) have one key, whether or not they are the
+    same objects; this is what lets a model be built once per description.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> content_key((1.0, np.arange(3))) == content_key((1.0, np.arange(3)))
+    True
+    >>> content_key(0.1 + 0.2) == content_key(0.3), content_key(print)
+    (False, None)
+    """
+    digest = hashlib.sha256()
+    try:
+        for obj in objects:
+            _feed(digest, obj)
+    except _Opaque:
+        return None
+    return digest.hexdigest()

@@ -224,7 +224,10 @@ class ModalStructure:
                              f"got {forces.shape}")
         phi = self.shape_at(x)[:, :n_c, :]  # (n_x, n_c, n_modes)
         w = span_weights(x)
-        return np.einsum("...sc,scm,s->...m", forces, phi, w)
+        # one matrix product over (station, component): a three-operand einsum is ~20x slower
+        weighted = (phi * w[:, None, None]).reshape(-1, phi.shape[-1])
+        lead = forces.shape[:-2]
+        return (forces.reshape(-1, weighted.shape[0]) @ weighted).reshape(*lead, -1)
 
     def select(self, names: list[str] | tuple[str, ...]) -> ModalStructure:
         """The same structure with only the modes ``names`` (in that order), e.g. to see

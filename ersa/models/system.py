@@ -9,6 +9,7 @@ mean wind speed v [m/s], so one model serves a whole sweep over v.
 from __future__ import annotations
 
 import dataclasses
+import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,6 +30,7 @@ from ersa.models.deck import (
     deck_potential_energy,
 )
 from ersa.models.lagrange import EquationsOfMotion, euler_lagrange, solve_mass_matrix
+from ersa.numerics import content_key
 
 _KEEP = object()
 
@@ -208,6 +210,15 @@ def build_model(config: Config, damper: str | Damper | None = None, *,
         gains, each run setting them in its initial state (docs/design.md, "Nonlinear
         stage"). For simulation only: a linearisation sees them as states.
 
+    Returns
+    -------
+    BridgeModel
+        Built once per description: the same content (section, air, aerodynamics, damper,
+        options; :func:`ersa.numerics.content_key`) gives the same model object, and with
+        it its compiled steps, while it stays among the last :data:`MODEL_CACHE_SIZE`
+        used. A description holding code (``parameters``, a plugin with a function field)
+        is derived anew each time.
+
     Examples
     --------
     >>> import ersa
@@ -216,6 +227,41 @@ def build_model(config: Config, damper: str | Damper | None = None, *,
     ('h', 'alpha', 'gamma1', 'gamma2')
     """
     damper = _resolve_damper(config, damper, controller)
+    key = None if parameters is not None else content_key(
+        config.section, config.air, config.aero, config.static_coefficients, config.structure,
+        config.source, config.placement(damper) if config.structure is not None else None,
+        damper, aerodynamics, structural_damping, turbulence)
+    if key is None:
+        return _derive_model(config, damper, aerodynamics, structural_damping, turbulence,
+                             parameters)
+    with _MODELS_LOCK:
+        model = _MODELS.pop(key, None)
+        if model is None:
+            model = _derive_model(config, damper, aerodynamics, structural_damping, turbulence,
+                                  None)
+        _MODELS[key] = model  # most recently used last
+        while len(_MODELS) > MODEL_CACHE_SIZE:
+            del _MODELS[next(iter(_MODELS))]
+    return model
+
+
+MODEL_CACHE_SIZE = 64
+"""Models kept in memory by :func:`build_model`, least recently used dropped first: a
+Monte Carlo study builds a new model per sample and must not hold all of them."""
+_MODELS: dict[str, BridgeModel] = {}
+_MODELS_LOCK = threading.RLock()
+
+
+def clear_model_cache() -> None:
+    """Forget the models :func:`build_model` keeps (and with them their compiled steps)."""
+    with _MODELS_LOCK:
+        _MODELS.clear()
+
+
+def _derive_model(config: Config, damper: Damper | None, aerodynamics: bool,
+                  structural_damping: bool, turbulence: str | tuple[str, ...],
+                  parameters: ca.SX | None) -> BridgeModel:
+    """The equations of :func:`build_model`, derived afresh."""
     if config.structure is not None:
         from ersa.models.modal import build_modal_model
 

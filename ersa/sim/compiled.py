@@ -79,10 +79,16 @@ class VirtualFunction:
     def __init__(self, function: ca.Function) -> None:
         self.function = function
 
-    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
-        out = self.function(*args)
-        out = out if isinstance(out, tuple | list) else [out]
-        return [np.asarray(o, dtype=float) for o in out]
+    def __call__(self, *args: np.ndarray, out: list[np.ndarray] | None = None
+                 ) -> list[np.ndarray]:
+        results = self.function(*args)
+        results = results if isinstance(results, tuple | list) else [results]
+        results = [np.asarray(o, dtype=float) for o in results]
+        if out is None:
+            return results
+        for buffer, value in zip(out, results, strict=True):
+            buffer.T[...] = value
+        return [buffer.T for buffer in out]
 
 
 class NativeFunction:
@@ -125,7 +131,11 @@ class NativeFunction:
             local.res = (_REAL_P * max(self._sz_res, 1))()
         return local
 
-    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
+    def __call__(self, *args: np.ndarray, out: list[np.ndarray] | None = None
+                 ) -> list[np.ndarray]:
+        """The outputs for inputs ``args``; ``out`` (optional) gives for each output the
+        C-ordered (cols, rows) array to write it into, e.g. a slice of a larger array,
+        which saves a copy (the returned arrays are then views of them)."""
         local = self._work()
         keep = []
         for i, (value, (rows, cols)) in enumerate(zip(args, self.shapes_in, strict=True)):
@@ -141,14 +151,18 @@ class NativeFunction:
             local.arg[i] = array.ctypes.data_as(_REAL_P)
         outputs = []
         for i, (rows, cols) in enumerate(self.shapes_out):
-            out = np.empty((cols, rows))
-            outputs.append(out)
-            local.res[i] = out.ctypes.data_as(_REAL_P)
+            buffer = np.empty((cols, rows)) if out is None else out[i]
+            if buffer.shape != (cols, rows) or buffer.dtype != np.float64 \
+                    or not buffer.flags.c_contiguous:
+                raise ValueError(f"{self.name}: output buffer {i} must be C-ordered float "
+                                 f"({cols}, {rows}), got {buffer.shape}")
+            outputs.append(buffer)
+            local.res[i] = buffer.ctypes.data_as(_REAL_P)
         status = self._eval(local.arg, local.res, local.iw.ctypes.data_as(
             ctypes.POINTER(ctypes.c_longlong)), local.w.ctypes.data_as(_REAL_P), 0)
         if status != 0:
             raise RuntimeError(f"{self.name} returned {status}")
-        return [out.T for out in outputs]
+        return [buffer.T for buffer in outputs]
 
 
 def compile_function(function: ca.Function, compiled: bool = True

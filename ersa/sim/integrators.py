@@ -208,6 +208,9 @@ def _wind_samples(wind: WindInput, times: np.ndarray, channels: int = 1) -> np.n
 
 def _first_violation(block: np.ndarray, limits: np.ndarray) -> int | None:
     """Index of the first column of ``block`` (n_states × k) outside the bounds."""
+    peak = np.max(np.abs(block), axis=1, initial=0.0)
+    if np.all(np.isfinite(peak) & (peak <= limits)):  # the usual case, in one pass
+        return None
     bad = ~np.all(np.isfinite(block) & (np.abs(block) <= limits[:, None]), axis=0)
     hits = np.flatnonzero(bad)
     return int(hits[0]) if hits.size else None
@@ -312,17 +315,18 @@ def simulate_batch(model: BridgeModel, wind_speeds, duration: float, x0s=None, *
         _check_step(model, settings.dt, float(np.max(speeds)) if batch else 0.0)
     n_steps = max(1, int(round(duration / settings.dt)))
     half_times = 0.5 * settings.dt * np.arange(2 * n_steps + 1)
-    runs = [(float(speeds[b]), _initial_state(model, x0s[b]), _wind_samples(winds[b],
-                                                                           half_times,
-                                                                           model.n_wind))
-            for b in range(batch)]
+    # the initial states are checked up front; each wind is interpolated by its run's
+    # thread (np.interp is a large share of a run's work outside the compiled step)
+    runs = [(float(speeds[b]), _initial_state(model, x0s[b]), winds[b]) for b in range(batch)]
     # build (and compile) once, before any thread needs it
     chunk = max(1, min(n_steps, int(round(settings.chunk_seconds / settings.dt))))
     for steps in {chunk, n_steps % chunk or chunk}:
         _chunk_function(model, settings, steps)
 
     def run(args) -> SimulationResult:
-        return _run(model, settings, n_steps, chunk, *args)
+        speed, state, wind = args
+        return _run(model, settings, n_steps, chunk, speed, state,
+                    _wind_samples(wind, half_times, model.n_wind))
     threads = min(settings.threads, batch)
     if threads > 1 and settings.integrator == "rk4" and settings.compiled and jit_enabled():
         with ThreadPoolExecutor(threads) as pool:
@@ -364,32 +368,41 @@ def _run(model: BridgeModel, settings: SimulationSettings, n_steps: int, chunk: 
     w = w_half[::2]  # (n, channels)
     w_rate = np.gradient(w, step, axis=0) if w.shape[0] > 1 else np.zeros_like(w)
     # per step: v(t), v(t + dt/2), v(t + dt), v̇(t), each with all channels
-    winds = np.vstack([w_half[0:-1:2].T, w_half[1::2].T, w_half[2::2].T, w_rate[:-1].T])
     m = model.n_wind
     plan = None if model.actuator is None else actuation_plan(model, step)
+    rows = [w_half[0:-1:2], w_half[1::2], w_half[2::2], w_rate[:-1]]
     if plan is not None:  # the actuator's states and exogenous rows (docs/actuators.md)
         if m != 1:
             raise SimulationError("a damper with an actuator takes one wind channel (u); "
                                   f"this model has {m} ({', '.join(model.wind_names)})")
         state = plan.initial_state(model, state)
-        winds = np.vstack([winds, plan.exogenous(n_steps)])
+        rows.append(plan.exogenous(n_steps).T)
         limits = np.concatenate([limits, np.full(plan.n_states - plan.n_plant, np.inf)])
-    states, outputs = [state[None, :]], []
+    # column-major, so that a chunk's columns are the contiguous block the compiled step
+    # reads without a copy; it writes states and outputs straight into the run's arrays
+    winds = np.hstack(rows).T
+    states = np.empty((n_steps + 1, state.size))
+    states[0] = state
+    outputs = np.empty((n_steps + 1, len(model.output_names) + (
+        0 if plan is None else len(actuator_output_names(model))))) \
+        if settings.integrator == "rk4" else None
+    functions = {steps: _chunk_function(model, settings, steps)
+                 for steps in {chunk, n_steps % chunk or chunk}}
     diverged = _first_violation(state[:, None], limits) is not None
     done = 0
     while done < n_steps and not diverged:
         steps = min(chunk, n_steps - done)
-        fn = _chunk_function(model, settings, steps)
+        fn = functions[steps]
         if settings.integrator == "rk4":
-            X, Y = fn(states[-1][-1], winds[:, done:done + steps], speed)
-            outputs.append(Y.T)
+            X = fn(states[done], winds[:, done:done + steps], speed,
+                   out=[states[done + 1:done + 1 + steps], outputs[done:done + steps]])[0]
         else:
             try:
-                X = np.asarray(fn(x0=states[-1][-1], u=winds[m:2 * m, done:done + steps],
+                X = np.asarray(fn(x0=states[done], u=winds[m:2 * m, done:done + steps],
                                   p=speed)["xf"], dtype=float)
             except RuntimeError:  # CVODES gives up on a blow-up: keep what came before
                 raise_if_interrupted()  # or it was stopped by a signal
-                X = _cvodes_until_failure(model, settings, states[-1][-1],
+                X = _cvodes_until_failure(model, settings, states[done],
                                           winds[m:2 * m, done:done + steps].T, speed)
                 diverged = True
                 if X.shape[1] == 0:
@@ -399,22 +412,23 @@ def _run(model: BridgeModel, settings: SimulationSettings, n_steps: int, chunk: 
         if bad is not None:
             diverged = True
             block = block[:, :bad + (1 if np.all(np.isfinite(block[:, bad])) else 0)]
-        states.append(block.T)
+        if settings.integrator != "rk4":
+            states[done + 1:done + 1 + block.shape[1]] = block.T
         done += block.shape[1] if diverged else steps
         raise_if_interrupted()  # CVODES returns early when a signal stops it
     diverged = diverged or done < n_steps
-    states = np.vstack(states)
+    states = states[:done + 1]
     n = states.shape[0]
     if plan is not None:
         column = winds[:, min(n - 1, n_steps - 1)].copy()
         column[[0, 3]] = w[n - 1, 0], w_rate[n - 1, 0]
-        return _actuated_result(model, settings, plan, states, outputs, column, speed, diverged)
+        return _actuated_result(model, settings, plan, states, outputs[:n], column, speed,
+                                diverged)
     if settings.integrator == "rk4":
         # the fused outputs cover every sample but the last, which is evaluated apart
-        fused = np.vstack(outputs)[:n - 1] if outputs else np.zeros((0, len(model.output_names)))
-        last = _evaluate_outputs(model, settings, states[n - 1:], w[n - 1:n],
-                                 w_rate[n - 1:n], speed, 1)
-        y = np.vstack([fused, last])
+        y = outputs[:n]  # the last row is filled here, in place
+        y[n - 1] = _evaluate_outputs(model, settings, states[n - 1:], w[n - 1:n],
+                                     w_rate[n - 1:n], speed, 1)[0]
     else:
         y = _evaluate_outputs(model, settings, states, w[:n], w_rate[:n], speed, chunk + 1)
     time = step * np.arange(n)
@@ -426,14 +440,14 @@ def _run(model: BridgeModel, settings: SimulationSettings, n_steps: int, chunk: 
 
 
 def _actuated_result(model: BridgeModel, settings: SimulationSettings, plan, states: np.ndarray,
-                     outputs: list, column: np.ndarray, speed: float, diverged: bool
+                     outputs: np.ndarray, column: np.ndarray, speed: float, diverged: bool
                      ) -> SimulationResult:
-    """The result of an actuated run: the last sample's outputs from one more step, with
-    the exogenous ``column``."""
+    """The result of an actuated run, ``outputs`` filled but for the last sample's, which
+    come from one more step with the exogenous ``column``."""
     n = states.shape[0]
-    last = np.asarray(_step(model, settings.dt)(states[-1], column, speed)[1],
-                      dtype=float).reshape(1, -1)
-    y = np.vstack([np.vstack(outputs)[:n - 1], last]) if outputs else last
+    y = outputs
+    y[n - 1] = np.asarray(_step(model, settings.dt)(states[-1], column, speed)[1],
+                          dtype=float).ravel()
     names = model.output_names + actuator_output_names(model)
     time = settings.dt * np.arange(n)
     plant = states[:, :plan.n_plant]
