@@ -8,8 +8,9 @@ several turbulence intensities, sharing one uncontrolled run per intensity.
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -170,33 +171,105 @@ def run_scenario(config: Config, damper: str | Damper | None, scenario: Scenario
     -------
     ScenarioResult
     """
-    _require_static(config)
-    damper_obj = config.resolve_damper(damper, default=True)
-    if damper_obj is None:
-        raise InputError(f"{config.source}: dampers: a scenario needs a damper", "damper")
-    settings = settings or SimulationSettings(dt=scenario.dt)
-    wind = scenario.wind()
-    x0 = dict(scenario.initial_state)
-    if config.structure is not None and "w" in scenario.components:
-        raise ErsaError(f"{config.source}: a span model takes w through a spanwise field "
-                        "(docs/turbulence.md), not a scenario's one-point record")
-    samples = scenario.wind_input(wind, config.section.half_width)
-    turbulence = scenario.components
+    return run_scenarios(config, [(damper, scenario)], settings=settings,
+                         uncontrolled=None if uncontrolled is None else [uncontrolled])[0]
 
-    def run(model) -> SimulationResult:
-        own = {k: v for k, v in x0.items() if k in model.state_names}
+
+def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scenario]], *,
+                  settings: SimulationSettings | None = None, threads: int = 2,
+                  uncontrolled: Sequence[SimulationResult | None] | None = None
+                  ) -> list[ScenarioResult]:
+    """Many scenarios at once: :func:`run_scenario` of each ``(damper, scenario)`` of
+    ``jobs``, with the same results, in order.
+
+    The models are built once per damper (and once for the bare deck), the wind and the
+    bare-deck run once per distinct scenario, and the runs share ``threads`` threads (the
+    compiled RK4 steps release the GIL; ``ersa bench`` measures what this pays).
+
+    Parameters
+    ----------
+    jobs : sequence of (damper, Scenario)
+        Dampers as for :func:`run_scenario`.
+    settings : SimulationSettings, optional
+        Integrator settings of every run (RK4 at each scenario's dt by default).
+    threads : int
+        Threads of the runs (1: one after the other).
+    uncontrolled : sequence, optional
+        Per job, a bare-deck run of its scenario to reuse (or None).
+
+    Returns
+    -------
+    list of ScenarioResult
+
+    Examples
+    --------
+    >>> import ersa
+    >>> config = ersa.load_config(ersa.example_path())
+    >>> runs = run_scenarios(config, [("era", Scenario(duration=30.0, seed=s)) for s in (1, 2)])
+    >>> [run.damper for run in runs], runs[0].wind.seed != runs[1].wind.seed
+    (['era', 'era'], True)
+    """
+    from ersa.numerics import content_key
+    from ersa.sim.integrators import map_runs, prepare
+
+    _require_static(config)
+    jobs = list(jobs)
+    given = list(uncontrolled) if uncontrolled is not None else [None] * len(jobs)
+    if len(given) != len(jobs):
+        raise ErsaError("give one uncontrolled run (or None) per scenario")
+    dampers = []
+    for damper, scenario in jobs:
+        damper_obj = config.resolve_damper(damper, default=True)
+        if damper_obj is None:
+            raise InputError(f"{config.source}: dampers: a scenario needs a damper", "damper")
+        if config.structure is not None and "w" in scenario.components:
+            raise ErsaError(f"{config.source}: a span model takes w through a spanwise field "
+                            "(docs/turbulence.md), not a scenario's one-point record")
+        dampers.append(damper_obj)
+    # one wind and one bare-deck run per distinct scenario (and integrator settings)
+    keys = [content_key(scenario) or str(i) for i, (_, scenario) in enumerate(jobs)]
+    distinct = {key: jobs[i][1] for i, key in enumerate(keys)}
+    bare_given = {key: run for key, run in zip(keys, given, strict=True) if run is not None}
+
+    def settings_of(scenario: Scenario) -> SimulationSettings:
+        return settings or SimulationSettings(dt=scenario.dt)
+
+    def model_of(damper_obj, scenario: Scenario):
+        model = build_model(config, damper_obj, turbulence=scenario.components)
+        prepare(model, scenario.duration, settings_of(scenario))
+        return model
+
+    bare_models = {key: model_of(None, sc) for key, sc in distinct.items()
+                   if key not in bare_given}
+    models = [model_of(d, sc) for d, (_, sc) in zip(dampers, jobs, strict=True)]
+
+    def run(model, scenario: Scenario, samples) -> SimulationResult:
+        own = {k: v for k, v in scenario.initial_state.items() if k in model.state_names}
         return simulate(model, scenario.wind_speed, scenario.duration, own, wind=samples,
-                        settings=settings)
-    if uncontrolled is None:
-        uncontrolled = run(build_model(config, None, turbulence=turbulence))
-    model = build_model(config, damper_obj, turbulence=turbulence)
-    controlled = run(model)
-    criteria = performance_criteria(controlled, uncontrolled, damper_obj, config.section,
-                                    None if model.modal is None else model.modal.mass_ratio)
-    if controlled.diverged or uncontrolled.diverged:
-        # a run that left its bounds has no meaningful statistics: no criteria but J2
-        criteria = {k: (v if k == "J2" else math.nan) for k, v in criteria.items()}
-    return ScenarioResult(scenario, wind, uncontrolled, controlled, criteria, damper_obj.name)
+                        settings=settings_of(scenario))
+
+    def wind_and_bare(key: str) -> tuple:
+        scenario = distinct[key]
+        wind = scenario.wind()
+        samples = scenario.wind_input(wind, config.section.half_width)
+        bare = bare_given.get(key) or run(bare_models[key], scenario, samples)
+        return wind, samples, bare
+
+    pooled = settings or SimulationSettings(threads=threads)
+    pooled = dataclasses.replace(pooled, threads=threads)
+    shared = dict(zip(distinct, map_runs(wind_and_bare, distinct, pooled), strict=True))
+
+    def controlled(i: int) -> ScenarioResult:
+        scenario, damper_obj, model = jobs[i][1], dampers[i], models[i]
+        wind, samples, bare = shared[keys[i]]
+        own = run(model, scenario, samples)
+        criteria = performance_criteria(own, bare, damper_obj, config.section,
+                                        None if model.modal is None else model.modal.mass_ratio)
+        if own.diverged or bare.diverged:
+            # a run that left its bounds has no meaningful statistics: no criteria but J2
+            criteria = {k: (v if k == "J2" else math.nan) for k, v in criteria.items()}
+        return ScenarioResult(scenario, wind, bare, own, criteria, damper_obj.name)
+    return map_runs(controlled, range(len(jobs)), pooled)
 
 
 def linear_critical_speed_gain(config: Config, damper: str | Damper | None
@@ -238,11 +311,14 @@ def compare_dampers(config: Config, turbulence_intensities=(0.01, 0.05, 0.2), *,
                     dt: float = 0.02, spectrum: str = "davenport",
                     f_max: float = SCENARIO_CUTOFF,
                     j1: Mapping[str, tuple[float | None, str]] | None = None,
-                    progress: Callable[[str], None] | None = None) -> dict:
+                    progress: Callable[[str], None] | None = None,
+                    threads: int = 2) -> dict:
     """Table 2 for every damper of ``config``.
 
     Parameters
     ----------
+    threads : int
+        Threads of the scenarios (:func:`run_scenarios`); the table does not depend on it.
     j1 : mapping, optional
         J1 [%] and its label per damper name, e.g. the amplitude-dependent value for ERA;
         the linear critical speed is used where none is given.
@@ -272,13 +348,16 @@ def compare_dampers(config: Config, turbulence_intensities=(0.01, 0.05, 0.2), *,
             table[name]["J1"], labels[name] = given
         else:
             table[name]["J1"], labels[name] = critical_speed_gain_of(config, name)
+    names = list(config.dampers)
     for tu in tus:
-        scenario = Scenario(wind_speed, tu, duration, dt, seed, spectrum, f_max)
-        uncontrolled = None
-        for name in config.dampers:
-            say(f"Tu = {100 * tu:g} %: {name}")
-            result = run_scenario(config, name, scenario, uncontrolled=uncontrolled)
-            uncontrolled = result.uncontrolled
+        say(f"Tu = {100 * tu:g} %: {', '.join(names)}")
+    # every (intensity, damper) at once, one bare-deck run per intensity
+    jobs = [(name, Scenario(wind_speed, tu, duration, dt, seed, spectrum, f_max))
+            for tu in tus for name in names]
+    results = iter(run_scenarios(config, jobs, threads=threads))
+    for tu in tus:
+        for name in names:
+            result = next(results)
             if result.diverged:
                 say(f"Tu = {100 * tu:g} %: {name} diverged; its criteria are left out")
                 labels[f"{name} at Tu = {100 * tu:g} %"] = "diverged, criteria left out"

@@ -313,25 +313,52 @@ def simulate_batch(model: BridgeModel, wind_speeds, duration: float, x0s=None, *
                               f"is {MAX_STEPS:.0e} steps", ("duration", "dt"))
     if settings.integrator == "rk4":
         _check_step(model, settings.dt, float(np.max(speeds)) if batch else 0.0)
-    n_steps = max(1, int(round(duration / settings.dt)))
+    n_steps, chunk = prepare(model, duration, settings)
     half_times = 0.5 * settings.dt * np.arange(2 * n_steps + 1)
     # the initial states are checked up front; each wind is interpolated by its run's
     # thread (np.interp is a large share of a run's work outside the compiled step)
     runs = [(float(speeds[b]), _initial_state(model, x0s[b]), winds[b]) for b in range(batch)]
-    # build (and compile) once, before any thread needs it
-    chunk = max(1, min(n_steps, int(round(settings.chunk_seconds / settings.dt))))
-    for steps in {chunk, n_steps % chunk or chunk}:
-        _chunk_function(model, settings, steps)
 
     def run(args) -> SimulationResult:
         speed, state, wind = args
         return _run(model, settings, n_steps, chunk, speed, state,
                     _wind_samples(wind, half_times, model.n_wind))
-    threads = min(settings.threads, batch)
+    return map_runs(run, runs, settings)
+
+
+def map_runs(run: Callable, items, settings: SimulationSettings) -> list:
+    """``[run(item) for item in items]``, on ``settings.threads`` threads where the runs are
+    compiled RK4 (whose steps release the GIL); in order either way, with the same results.
+
+    The models of the runs must be prepared (:func:`prepare`) first: nothing is built
+    in a thread.
+    """
+    items = list(items)
+    threads = min(settings.threads, len(items))
     if threads > 1 and settings.integrator == "rk4" and settings.compiled and jit_enabled():
         with ThreadPoolExecutor(threads) as pool:
-            return list(pool.map(run, runs))
-    return [run(args) for args in runs]
+            return list(pool.map(run, items))
+    return [run(item) for item in items]
+
+
+def prepare(model: BridgeModel, duration: float, settings: SimulationSettings
+            ) -> tuple[int, int]:
+    """Build (and compile) what runs of ``duration`` seconds of ``model`` need, once and
+    before any thread needs it: the chunks, the outputs of a last sample, the step check.
+
+    Returns
+    -------
+    (n_steps, chunk) : the run's steps and the steps of a chunk.
+    """
+    n_steps = max(1, int(round(duration / settings.dt)))
+    chunk = max(1, min(n_steps, int(round(settings.chunk_seconds / settings.dt))))
+    for steps in {chunk, n_steps % chunk or chunk}:
+        _chunk_function(model, settings, steps)
+    if settings.integrator == "rk4":
+        _check_jacobian(model)
+        if model.actuator is None:
+            _outputs_function(model, settings, 1)
+    return n_steps, chunk
 
 
 RK4_REACH = 2.83
@@ -339,15 +366,20 @@ RK4_REACH = 2.83
 reaches 2√2 on the imaginary axis and 2.79 on the negative real one)."""
 
 
-def _check_step(model: BridgeModel, dt: float, speed: float) -> None:
-    """Refuse a step that RK4 cannot be stable with: the fastest eigenvalue of the
-    linearised model at rest (at the run's speed) times dt beyond :data:`RK4_REACH`. Such
-    a run would only report a numerical blow-up as divergence."""
+def _check_jacobian(model: BridgeModel) -> ca.Function:
+    """∂f/∂x of the model, for :func:`_check_step`."""
     def build() -> ca.Function:
         x, w, v = (ca.MX.sym("x", model.n_states), ca.MX.sym("w", model.n_wind),
                    ca.MX.sym("v"))
         return ca.Function("rk4_check", [x, w, v], [ca.jacobian(model.rhs(x, w, v), x)])
-    jacobian = _cached(model, ("rk4-check",), build)
+    return _cached(model, ("rk4-check",), build)
+
+
+def _check_step(model: BridgeModel, dt: float, speed: float) -> None:
+    """Refuse a step that RK4 cannot be stable with: the fastest eigenvalue of the
+    linearised model at rest (at the run's speed) times dt beyond :data:`RK4_REACH`. Such
+    a run would only report a numerical blow-up as divergence."""
+    jacobian = _check_jacobian(model)
     A = np.asarray(jacobian(np.zeros(model.n_states), np.zeros(model.n_wind), speed),
                    dtype=float)
     if not np.all(np.isfinite(A)):
