@@ -1,0 +1,122 @@
+"""Set-up done once and batches that change nothing: models cached by content give the runs
+of a freshly built model bit for bit, threads give the results of one run after the other,
+and the modal forces as one matrix product equal Simpson's rule mode by mode (issue 24)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.integrate import simpson
+
+import ersa
+from ersa.models.system import clear_model_cache
+from ersa.numerics import content_key
+from ersa.scenarios import Scenario, compare_dampers, run_scenario, run_scenarios
+from ersa.sim import SimulationSettings, simulate_batch
+from ersa.structure import ModalStructure, Mode
+from ersa.wind import generate_wind
+
+
+def same_run(a, b) -> None:
+    assert a.diverged == b.diverged
+    assert np.array_equal(a.states, b.states, equal_nan=True)
+    assert np.array_equal(a.outputs, b.outputs, equal_nan=True)
+
+
+def test_content_key_sees_content_not_identity():
+    """Equal content in other objects has one key; one ulp, one element, another class or
+    a function (whose content is code) does not."""
+    a = {"x": np.linspace(0.0, 1.0, 5), "c": (1.0, "s")}
+    b = {"c": (1.0, "s"), "x": np.linspace(0.0, 1.0, 5)}
+    assert content_key(a) == content_key(b)
+    assert content_key(1.0) != content_key(np.nextafter(1.0, 2.0))
+    assert content_key(np.arange(3.0)) != content_key(np.arange(3.0).astype(np.float32))
+    assert content_key((1, 2)) != content_key([1, 2])
+    assert content_key(lambda x: x) is None
+    assert content_key(Mode("V1", 1.0)) == content_key(Mode("V1", 1.0))
+    assert content_key(Mode("V1", 1.0)) != content_key(Mode("V1", 1.0 + 1e-15))
+
+
+def test_a_model_is_built_once_per_description_and_equals_a_fresh_build(example):
+    """The same description (even reloaded, a new object) gives the cached model; another
+    description (the deck 1 % heavier) a new one; and a scenario on the cached model is bit
+    for bit the scenario on a model derived afresh."""
+    first = ersa.build_model(example, "era")
+    assert ersa.build_model(ersa.load_config(ersa.example_path()), "era") is first
+    heavier = dataclasses.replace(example, section=dataclasses.replace(
+        example.section, mass=1.01 * example.section.mass))
+    assert ersa.build_model(heavier, "era") is not first
+    scenario = Scenario(duration=30.0, turbulence_intensity=0.2)
+    cached = run_scenario(example, "era", scenario)
+    clear_model_cache()
+    fresh_model = ersa.build_model(example, "era")
+    assert fresh_model is not first
+    fresh = run_scenario(example, "era", scenario)
+    same_run(cached.controlled, fresh.controlled)
+    same_run(cached.uncontrolled, fresh.uncontrolled)
+    assert cached.criteria == fresh.criteria
+
+
+def test_threads_give_the_runs_of_one_after_the_other(example):
+    """simulate_batch on 2 threads against 1, with a run that diverges among them."""
+    model = ersa.build_model(example, "era")
+    wind = generate_wind(35.0, 0.2, 40.0, 0.02, seed=3)
+    speeds = [30.0, 62.0, 35.0, 38.0]
+    args = (model, speeds, 40.0, [{"alpha": 0.01}] * 4)
+    two = simulate_batch(*args, winds=[wind.samples] * 4, settings=SimulationSettings())
+    one = simulate_batch(*args, winds=[wind.samples] * 4,
+                         settings=SimulationSettings(threads=1))
+    assert [r.diverged for r in one] == [False, True, False, False]
+    for a, b in zip(one, two, strict=True):
+        same_run(a, b)
+
+
+def test_batched_scenarios_equal_sequential_ones(example):
+    """run_scenarios (2 threads; Monte Carlo over seeds, several dampers) against
+    run_scenario one by one; and a table of compare_dampers on 2 threads against 1."""
+    jobs = [(d, Scenario(duration=20.0, turbulence_intensity=0.2, seed=s))
+            for s in (1, 2) for d in ("era", "rmd", "memd")]
+    batched = run_scenarios(example, jobs, threads=2)
+    for (damper, scenario), got in zip(jobs, batched, strict=True):
+        alone = run_scenario(example, damper, scenario)
+        assert got.damper == damper and got.scenario == scenario
+        same_run(got.controlled, alone.controlled)
+        same_run(got.uncontrolled, alone.uncontrolled)
+        assert got.criteria == alone.criteria
+    # one bare-deck run per distinct scenario, shared by its dampers
+    assert batched[0].uncontrolled is batched[1].uncontrolled
+    assert batched[0].uncontrolled is not batched[3].uncontrolled
+    j1 = {name: (0.0, "not computed here") for name in example.dampers}
+    tables = [compare_dampers(example, (0.05, 0.2), duration=20.0, j1=j1, threads=t)
+              for t in (1, 2)]
+    assert tables[0] == tables[1]
+
+
+@pytest.mark.parametrize("n_x", [41, 42])  # odd, and even (scipy's last-interval rule)
+def test_modal_forces_equal_simpson_mode_by_mode(n_x):
+    """Q_i = ∫ (F_h φh_i + M_α φα_i + F_p φp_i) dx by scipy's Simpson on each mode and each
+    time apart, on uneven stations, for loads with and without the lateral column."""
+    rng = np.random.default_rng(7)
+    x = np.sort(rng.uniform(0.0, 300.0, n_x))
+    x[0], x[-1] = 0.0, 300.0
+    shapes = rng.standard_normal((n_x, 3, 4))
+    structure = ModalStructure(300.0, x, shapes, tuple(Mode(f"M{i}", 1.0 + i) for i in range(4)))
+    for n_c in (2, 3):
+        forces = rng.standard_normal((5, n_x, n_c))
+        got = structure.modal_forces(x, forces)
+        expected = np.array([[simpson(np.sum(forces[t] * shapes[:, :n_c, m], axis=1), x=x)
+                              for m in range(4)] for t in range(5)])
+        np.testing.assert_allclose(got, expected, rtol=0,
+                                   atol=1e-12 * np.abs(expected).max())
+    one = structure.modal_forces(x, forces[0])  # no leading axis
+    assert one.shape == (4,)
+    np.testing.assert_allclose(one, got[0], rtol=1e-14)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_run_scenarios_checks_its_jobs(example, threads):
+    with pytest.raises(ersa.ErsaError, match="one uncontrolled run"):
+        run_scenarios(example, [("era", Scenario(duration=5.0))], threads=threads,
+                      uncontrolled=[None, None])
