@@ -397,6 +397,8 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
     ratios["field_vs_cholesky"] = times["span_field_cholesky"] / times["span_field_markov"]
     results["span_duration_s"] = span_duration
     results["span_modes"] = span.structure.n_modes
+    say("(b2) batched scenarios; (o) scenario time against stations and duration")
+    scenario_benchmarks(config, results, quick, repeats)
     results["targets"] = {
         "scenario_vs_solve_ivp": ratios["scenario_vs_solve_ivp"] >= 30,
         "scenario_vs_numpy_rk4": ratios["scenario_vs_numpy_rk4"] >= 50,
@@ -421,6 +423,7 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         "margins_under_5s": times["margins"] < 5.0,
         "multimode_flutter_12_modes_under_0.5s": times["multimode_flutter_12"] < 0.5,
         "span_scenario_under_2s": times["span_scenario"] < 2.0,
+        "scenario_batch_speedup_1.8x": ratios["scenario_batch_speedup"] >= 1.8,
     }
     return results
 
@@ -788,6 +791,7 @@ def format_report(results: dict) -> str:
                   f"    field (closed-form factor) {1e3 * t['span_field_markov']:7.1f} ms, "
                   f"numpy Cholesky {1e3 * t['span_field_cholesky']:.1f} ms: "
                   f"{r['field_vs_cholesky']:.1f}x"]
+    lines += scenario_report(results)
     return "\n".join(lines)
 
 
@@ -803,6 +807,185 @@ def main(argv: list[str] | None = None) -> None:
     print(format_report(results))
     if argv:
         atomic_write_text(argv[0], json.dumps(results, indent=2))
+
+
+# --------------------------------------------------------------- (b2), (o): scenarios
+SCENARIO_DURATIONS = (60.0, 300.0, 1200.0, 3600.0)
+"""Durations of benchmark (o) [s]; the numpy RK4 baseline runs the first two."""
+SCENARIO_STATIONS = (10, 25, 50, 100, 200)
+"""Turbulence stations of benchmark (o)."""
+
+
+def growth_exponent(sizes, seconds) -> float | None:
+    """p of time ∝ size^p, a least-squares line through (log size, log time)."""
+    pairs = [(math.log(n), math.log(t)) for n, t in zip(sizes, seconds, strict=True)
+             if t is not None and t > 0]
+    if len(pairs) < 2:
+        return None
+    return float(np.polyfit(*zip(*pairs, strict=True), 1)[0])
+
+
+def _load() -> list[float]:
+    import os
+
+    return [round(v, 2) for v in os.getloadavg()]
+
+
+def _scenario_chunk(path: str, jobs: list) -> list:
+    """Work of one process of the process-pool contender of (b2)."""
+    import ersa
+    from ersa.scenarios import run_scenarios
+
+    return run_scenarios(ersa.load_config(path), jobs, threads=1)
+
+
+def scenario_batch(config: Config, duration: float, seeds: int) -> dict:
+    """(b2): the example's 3 dampers × ``seeds`` wind records (a Monte Carlo over the
+    records, as ``ersa compare`` runs them) through :func:`ersa.scenarios.run_scenarios` on
+    2 threads, on 1 (sequential), and split between 2 worker processes (their start-up
+    included), with the load average before and after; whether the batched results equal
+    the sequential ones bit for bit."""
+    from ersa.scenarios import Scenario, run_scenarios
+    from ersa.workers import process_pool
+
+    jobs = [(name, Scenario(duration=duration, turbulence_intensity=0.05, seed=seed))
+            for seed in range(1, seeds + 1) for name in config.dampers]
+    run_scenarios(config, jobs[:len(config.dampers)], threads=1)  # build and compile
+    out: dict = {"scenarios": len(jobs), "load_before": _load()}
+    start = time.perf_counter()
+    sequential = run_scenarios(config, jobs, threads=1)
+    out["sequential"] = time.perf_counter() - start
+    start = time.perf_counter()
+    batched = run_scenarios(config, jobs, threads=2)
+    out["threads_2"] = time.perf_counter() - start
+    start = time.perf_counter()
+    with process_pool(2) as pool:
+        halves = [pool.submit(_scenario_chunk, config.source, jobs[i::2]) for i in (0, 1)]
+        processes = [f.result() for f in halves]
+    out["processes_2"] = time.perf_counter() - start
+    out["load_after"] = _load()
+    out["identical"] = all(
+        np.array_equal(a.controlled.states, b.controlled.states, equal_nan=True)
+        and np.array_equal(a.uncontrolled.states, b.uncontrolled.states, equal_nan=True)
+        and a.criteria == b.criteria for a, b in zip(sequential, batched, strict=True))
+    by_process = [r for i in (0, 1) for r in processes[i]]
+    out["processes_identical"] = all(
+        np.array_equal(a.controlled.states, b.controlled.states, equal_nan=True)
+        for a, b in zip([*sequential[0::2], *sequential[1::2]], by_process, strict=True))
+    return out
+
+
+def scenario_growth(config: Config, quick: bool, repeats: int) -> dict:
+    """(o): one ERA scenario (wind record, bare and controlled runs, criteria) against its
+    duration, with one run of :func:`ersa.simulate` and the numpy RK4 loop of the same
+    equations (:func:`numpy_rk4`) beside it; and the span scenario of (n) (field of u and
+    w, modal loads, 2 runs of 4 modes) against the number of stations, with the field's
+    numpy Cholesky baseline beside it. Times against size, and fitted exponents."""
+    import tempfile
+
+    import ersa
+    from ersa.scenarios import Scenario, run_scenario
+    from ersa.sim import SimulationSettings, simulate
+    from ersa.wind.field import FieldSettings, generate_field
+
+    durations = SCENARIO_DURATIONS[:2] if quick else SCENARIO_DURATIONS
+    model = ersa.build_model(config, "era")
+    rhs = numpy_era_rhs(config)
+    x0 = model.initial_state()
+    by_duration: dict = {"duration_s": list(durations), "scenario": [], "simulate": [],
+                         "numpy_rk4": []}
+    for duration in durations:
+        scenario = Scenario(duration=duration, turbulence_intensity=0.2)
+        run_scenario(config, "era", scenario)  # compiles this duration's chunks
+        by_duration["scenario"].append(best_time(
+            lambda s=scenario: run_scenario(config, "era", s), repeats))
+        wind = scenario.wind()
+        by_duration["simulate"].append(best_time(lambda w=wind, d=duration: simulate(
+            model, 35.0, d, x0, wind=w.samples, settings=SimulationSettings()), repeats))
+        numpy_time = None
+        if duration <= (60.0 if quick else 300.0):  # its Python loop: 9 ms per simulated s
+            numpy_time = best_time(lambda w=wind: numpy_rk4(rhs, x0, w.t, w.u, 35.0), 1)
+        by_duration["numpy_rk4"].append(numpy_time)
+    by_duration["ratio_numpy_to_simulate"] = [
+        None if n is None else n / t for n, t in zip(by_duration["numpy_rk4"],
+                                                      by_duration["simulate"], strict=True)]
+    for key in ("scenario", "simulate", "numpy_rk4"):
+        by_duration[f"exponent_{key}"] = growth_exponent(durations, by_duration[key])
+
+    stations_list = SCENARIO_STATIONS[:2] if quick else SCENARIO_STATIONS
+    span_duration = 30.0 if quick else 120.0
+    with tempfile.TemporaryDirectory() as tmp:
+        span = point_damper(span_benchmark_config(tmp, 4))
+    models = tuple(ersa.build_model(span, d, turbulence="modal") for d in (None, "era"))
+    by_stations: dict = {"stations": list(stations_list), "duration_s": span_duration,
+                         "modes": span.structure.n_modes, "scenario": [], "field": [],
+                         "field_cholesky": []}
+    for n in stations_list:
+        x = np.linspace(0.0, span.structure.span, n)
+        span_scenario(span, models, x, span_duration)  # compiles
+        by_stations["scenario"].append(best_time(
+            lambda x=x: span_scenario(span, models, x, span_duration), repeats))
+        for key, method in (("field", "markov"), ("field_cholesky", "cholesky")):
+            by_stations[key].append(best_time(lambda x=x, m=method: generate_field(
+                35.0, 0.05, span_duration, 0.02, x, 1,
+                FieldSettings(components=("u", "w"), method=m)), repeats))
+    by_stations["ratio_cholesky_to_field"] = [
+        c / f for c, f in zip(by_stations["field_cholesky"], by_stations["field"], strict=True)]
+    for key in ("scenario", "field", "field_cholesky"):
+        by_stations[f"exponent_{key}"] = growth_exponent(stations_list, by_stations[key])
+    return {"by_duration": by_duration, "by_stations": by_stations}
+
+
+def scenario_benchmarks(config: Config, results: dict, quick: bool, repeats: int) -> None:
+    """(b2) and (o) into ``results``."""
+    batch = scenario_batch(config, 30.0 if quick else 300.0, 2 if quick else 6)
+    results["scenario_batch"] = batch
+    results["times"]["scenario_batch_sequential"] = batch["sequential"]
+    results["times"]["scenario_batch_threads"] = batch["threads_2"]
+    results["times"]["scenario_batch_processes"] = batch["processes_2"]
+    results["ratios"]["scenario_batch_speedup"] = batch["sequential"] / batch["threads_2"]
+    results["ratios"]["scenario_processes_speedup"] = batch["sequential"] / batch["processes_2"]
+    results["scenario_growth"] = scenario_growth(config, quick, repeats)
+
+
+def _fmt_times(seconds) -> str:
+    return ", ".join("–" if t is None else f"{1e3 * t:.0f}" for t in seconds) + " ms"
+
+
+def _fmt_exponent(p: float | None) -> str:
+    return "–" if p is None else f"{p:.2f}"
+
+
+def scenario_report(results: dict) -> list[str]:
+    """The lines of (b2) and (o)."""
+    if "scenario_batch" not in results:
+        return []
+    b, r = results["scenario_batch"], results["ratios"]
+    d = results["scenario_growth"]["by_duration"]
+    s = results["scenario_growth"]["by_stations"]
+    ratios = ", ".join("–" if x is None else f"{x:.0f}x" for x in d["ratio_numpy_to_simulate"])
+    return [
+        f"(b2) {b['scenarios']} scenarios (3 dampers x wind records), load {b['load_before']}"
+        f" -> {b['load_after']}:",
+        f"    sequential {b['sequential']:.2f} s, 2 threads {b['threads_2']:.2f} s "
+        f"({r['scenario_batch_speedup']:.2f}x, target >= 1.8x, identical: {b['identical']}),"
+        f" 2 processes {b['processes_2']:.2f} s ({r['scenario_processes_speedup']:.2f}x, "
+        f"start-up included, identical: {b['processes_identical']})",
+        "(o) growth of a scenario",
+        f"    ERA scenario at {', '.join(f'{x:g}' for x in d['duration_s'])} s: "
+        f"{_fmt_times(d['scenario'])} (exponent {_fmt_exponent(d['exponent_scenario'])})",
+        f"      one run {_fmt_times(d['simulate'])} "
+        f"(exponent {_fmt_exponent(d['exponent_simulate'])}); numpy RK4 "
+        f"{_fmt_times(d['numpy_rk4'])} (exponent {_fmt_exponent(d['exponent_numpy_rk4'])}),"
+        f" numpy / ersa {ratios}",
+        f"    span scenario, {s['modes']} modes, {s['duration_s']:g} s, at "
+        f"{', '.join(str(n) for n in s['stations'])} stations: {_fmt_times(s['scenario'])} "
+        f"(exponent {_fmt_exponent(s['exponent_scenario'])})",
+        f"      field {_fmt_times(s['field'])} (exponent {_fmt_exponent(s['exponent_field'])});"
+        f" numpy Cholesky {_fmt_times(s['field_cholesky'])} (exponent "
+        f"{_fmt_exponent(s['exponent_field_cholesky'])}), Cholesky / ersa "
+        + ", ".join(f"{x:.1f}x" for x in s["ratio_cholesky_to_field"]),
+    ]
 
 
 if __name__ == "__main__":
