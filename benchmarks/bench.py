@@ -570,13 +570,19 @@ def startup_times(repeats: int) -> dict[str, float]:
 
     with tempfile.TemporaryDirectory() as folder:
         deck, _ = _sparse_deck(folder)
-        env = dict(os.environ, ERSA_CACHE_DIR=os.path.join(folder, "cache"))
+        # compiled bytecode, as an installed package has it: a session that forbids writing
+        # it (PYTHONDONTWRITEBYTECODE) would time Python compiling every module instead
+        env = dict(os.environ, ERSA_CACHE_DIR=os.path.join(folder, "cache"),
+                   PYTHONPYCACHEPREFIX=os.path.join(folder, "pyc"))
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
 
         def run(*args: str) -> Callable[[], object]:
             return lambda: subprocess.run([sys.executable, *args], env=env, check=True,
                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         flutter = ("-m", "ersa.cli", "flutter")
         run(*flutter, deck)()  # fits once, into the cache
+        run(*flutter, deck, "--method", "pk")()  # and writes the bytecode
+        run(*flutter, str(ersa.example_path()), "--damper", "none")()
         return {"python_pass": best_time(run("-c", "pass"), repeats),
                 "numpy_casadi": best_time(run("-c", "import numpy, casadi"), repeats),
                 "flutter_pk_csv": best_time(run(*flutter, deck, "--method", "pk"), repeats),

@@ -677,7 +677,10 @@ def _design_parser(sub) -> None:
         DesignSettings,
     )
 
-    d = DesignSettings()
+    # the defaults as declared: instantiating would run the checks, whose import of
+    # ersa.robustness every command would pay at start-up
+    d = argparse.Namespace(**{f.name: f.default_factory() if f.default is dataclasses.MISSING
+                              else f.default for f in dataclasses.fields(DesignSettings)})
     des = sub.add_parser("design", help="design a controller for any damper (lmi, tune, or "
                                         "the nonlinear stage on the boundary)")
     _damper_options(des, controller=False)
