@@ -452,6 +452,8 @@ def _feed(digest, obj: Any) -> None:
         kind = type(obj)
         digest.update(f"d:{kind.__module__}.{kind.__qualname__}(".encode())
         for item in dataclasses.fields(obj):
+            if item.name.startswith("_"):  # a private cache (e.g. splines), not content
+                continue
             digest.update(f"{item.name}=".encode())
             _feed(digest, getattr(obj, item.name))
         digest.update(b");")
@@ -476,8 +478,9 @@ def content_key(*objects: Any) -> str | None:
     content cannot be read (a function, a CasADi expression): then nothing may be cached.
 
     Two descriptions with equal fields (floats compared bit for bit, arrays by dtype, shape
-    and bytes, dataclasses also by their class) have one key, whether or not they are the
-    same objects; this is what lets a model be built once per description.
+    and bytes, dataclasses also by their class; a field whose name begins with ``_`` is a
+    private cache and left out) have one key, whether or not they are the same objects;
+    this is what lets a model be built once per description.
 
     Examples
     --------

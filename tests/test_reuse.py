@@ -59,6 +59,19 @@ def test_a_model_is_built_once_per_description_and_equals_a_fresh_build(example)
     assert cached.criteria == fresh.criteria
 
 
+def test_a_span_model_is_cached_though_its_structure_fills_its_caches():
+    """A span model's structure keeps private caches (splines, weights) that its build
+    fills: they are not content, so the next build finds the model."""
+    config = ersa.load_config(ersa.example_path("multimode_span.toml"))
+    before = content_key(config.structure)
+    model = ersa.build_model(config, "rmd")
+    config.structure.shape_at(np.array([100.0, 200.0]))
+    assert content_key(config.structure) == before
+    assert ersa.build_model(config, "rmd") is model
+    assert ersa.build_model(ersa.load_config(ersa.example_path("multimode_span.toml")),
+                            "rmd") is model
+
+
 def test_threads_give_the_runs_of_one_after_the_other(example):
     """simulate_batch on 2 threads against 1, with a run that diverges among them."""
     model = ersa.build_model(example, "era")
