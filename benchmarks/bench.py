@@ -820,6 +820,8 @@ SCENARIO_DURATIONS = (60.0, 300.0, 1200.0, 3600.0)
 """Durations of benchmark (o) [s]; the numpy RK4 baseline runs the first two."""
 SCENARIO_STATIONS = (10, 25, 50, 100, 200)
 """Turbulence stations of benchmark (o)."""
+CHOLESKY_STATIONS = 100
+"""Most stations of (o)'s Cholesky baseline (it grows as n³ per frequency: 43 s at 200)."""
 
 
 def growth_exponent(sizes, seconds) -> float | None:
@@ -932,11 +934,15 @@ def scenario_growth(config: Config, quick: bool, repeats: int) -> dict:
         by_stations["scenario"].append(best_time(
             lambda x=x: span_scenario(span, models, x, span_duration), repeats))
         for key, method in (("field", "markov"), ("field_cholesky", "cholesky")):
+            if method == "cholesky" and n > CHOLESKY_STATIONS:
+                by_stations[key].append(None)
+                continue
             by_stations[key].append(best_time(lambda x=x, m=method: generate_field(
                 35.0, 0.05, span_duration, 0.02, x, 1,
                 FieldSettings(components=("u", "w"), method=m)), repeats))
     by_stations["ratio_cholesky_to_field"] = [
-        c / f for c, f in zip(by_stations["field_cholesky"], by_stations["field"], strict=True)]
+        None if c is None else c / f
+        for c, f in zip(by_stations["field_cholesky"], by_stations["field"], strict=True)]
     for key in ("scenario", "field", "field_cholesky"):
         by_stations[f"exponent_{key}"] = growth_exponent(stations_list, by_stations[key])
     return {"by_duration": by_duration, "by_stations": by_stations}
@@ -990,7 +996,7 @@ def scenario_report(results: dict) -> list[str]:
         f"      field {_fmt_times(s['field'])} (exponent {_fmt_exponent(s['exponent_field'])});"
         f" numpy Cholesky {_fmt_times(s['field_cholesky'])} (exponent "
         f"{_fmt_exponent(s['exponent_field_cholesky'])}), Cholesky / ersa "
-        + ", ".join(f"{x:.1f}x" for x in s["ratio_cholesky_to_field"]),
+        + ", ".join("–" if x is None else f"{x:.1f}x" for x in s["ratio_cholesky_to_field"]),
     ]
 
 

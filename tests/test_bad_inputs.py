@@ -1201,7 +1201,7 @@ def _results_with_cache(monkeypatch, cache: Path, description: Path) -> dict:
     """flutter on a derivative table (the RFA cache) and simulate (the JIT cache) with the
     cache at ``cache``, each from a fresh process's caches in memory."""
     from ersa.flutter import aeromodel
-    from ersa.models import aerodata
+    from ersa.models import aerodata, system
     from ersa.sim import compiled
 
     monkeypatch.setenv("ERSA_CACHE_DIR", str(cache))
@@ -1211,6 +1211,7 @@ def _results_with_cache(monkeypatch, cache: Path, description: Path) -> dict:
         monkeypatch.setattr(aerodata, "_MEMORY", {})
         monkeypatch.setattr(aeromodel, "_MEMORY", {})
         monkeypatch.setattr(compiled, "_LOADED", {})
+        monkeypatch.setattr(system, "_MODELS", {})  # the models with their compiled steps
         monkeypatch.setattr(ersa.io, "_WARNED_ONCE", set())
         code, out, err = run([*argv, "--json"])
         assert code == 0 and "ersa: error" not in err and "Traceback" not in err, err

@@ -11,6 +11,7 @@ import pytest
 
 import ersa
 from ersa.cli import load_benchmarks, main
+from ersa.models.system import clear_model_cache
 from ersa.sim import SimulationSettings, simulate, simulate_batch
 from ersa.sim import compiled as jit
 from ersa.wind import generate_wind
@@ -94,11 +95,14 @@ def test_no_compiler_falls_back_with_one_warning(turbulent, monkeypatch, capsys)
 def test_compiled_library_is_cached_by_content(example, tmp_path, monkeypatch):
     monkeypatch.setenv("ERSA_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(jit, "_LOADED", {})  # forget what this process has loaded
+    clear_model_cache()  # and the models it has built, with their compiled steps
     model = ersa.build_model(example, "memd")
     simulate(model, 30.0, 5.0, {"alpha": 0.01}, dt=0.01)
     built = sorted(p.name for p in (tmp_path / "jit").glob("*.so"))
     assert built
+    clear_model_cache()
     other = ersa.build_model(example, "memd")  # a new model object, the same equations
+    assert other is not model
     jit._LOADED.clear()
     simulate(other, 30.0, 5.0, {"alpha": 0.01}, dt=0.01)
     assert sorted(p.name for p in (tmp_path / "jit").glob("*.so")) == built
