@@ -853,6 +853,7 @@ def scenario_batch(config: Config, duration: float, seeds: int) -> dict:
     2 threads, on 1 (sequential), and split between 2 worker processes (their start-up
     included), with the load average before and after; whether the batched results equal
     the sequential ones bit for bit."""
+    import ersa
     from ersa.scenarios import Scenario, run_scenarios
     from ersa.workers import process_pool
 
@@ -872,6 +873,12 @@ def scenario_batch(config: Config, duration: float, seeds: int) -> dict:
         processes = [f.result() for f in halves]
     out["processes_2"] = time.perf_counter() - start
     out["load_after"] = _load()
+    models = [ersa.build_model(config, d) for d in (None, *config.dampers)]
+    out["compiled_share"] = compiled_share(models, lambda: run_scenarios(config, jobs,
+                                                                          threads=1))
+    # Amdahl: what 2 threads can pay at most when only the compiled steps run in parallel
+    # (numpy's large array operations also release the GIL, so the true bound is higher)
+    out["amdahl_2_threads"] = 1.0 / (1.0 - out["compiled_share"] / 2)
     out["identical"] = all(
         np.array_equal(a.controlled.states, b.controlled.states, equal_nan=True)
         and np.array_equal(a.uncontrolled.states, b.uncontrolled.states, equal_nan=True)
@@ -881,6 +888,37 @@ def scenario_batch(config: Config, duration: float, seeds: int) -> dict:
         np.array_equal(a.controlled.states, b.controlled.states, equal_nan=True)
         for a, b in zip([*sequential[0::2], *sequential[1::2]], by_process, strict=True))
     return out
+
+
+def compiled_share(models, work: Callable[[], object]) -> float:
+    """The share of the CPU time of ``work()`` (on this thread) spent inside the compiled
+    steps of ``models``, which run without the GIL: a measure of what threads can pay that
+    the load of a shared machine does not change (both times are CPU times)."""
+    from ersa.sim import compiled, integrators
+
+    spent = [0.0]
+    wrapped = []
+    for model in models:
+        for function in integrators._CACHE.get(model, {}).values():
+            if isinstance(function, compiled.NativeFunction):
+                inner = function._eval
+
+                def timed(*args, inner=inner):
+                    start = time.thread_time()
+                    try:
+                        return inner(*args)
+                    finally:
+                        spent[0] += time.thread_time() - start
+                function._eval = timed
+                wrapped.append((function, inner))
+    try:
+        start = time.process_time()
+        work()
+        total = time.process_time() - start
+    finally:
+        for function, inner in wrapped:
+            function._eval = inner
+    return spent[0] / total if total > 0 else math.nan
 
 
 def scenario_growth(config: Config, quick: bool, repeats: int) -> dict:
@@ -983,6 +1021,9 @@ def scenario_report(results: dict) -> list[str]:
         f"({r['scenario_batch_speedup']:.2f}x, target >= 1.8x, identical: {b['identical']}),"
         f" 2 processes {b['processes_2']:.2f} s ({r['scenario_processes_speedup']:.2f}x, "
         f"start-up included, identical: {b['processes_identical']})",
+        f"    CPU in the compiled steps (no GIL) {100 * b['compiled_share']:.0f} % of the "
+        f"sequential run's: at most {b['amdahl_2_threads']:.2f}x on 2 threads by Amdahl "
+        "(load-independent)",
         "(o) growth of a scenario",
         f"    ERA scenario at {', '.join(f'{x:g}' for x in d['duration_s'])} s: "
         f"{_fmt_times(d['scenario'])} (exponent {_fmt_exponent(d['exponent_scenario'])})",

@@ -234,10 +234,15 @@ def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scen
     def settings_of(scenario: Scenario) -> SimulationSettings:
         return settings or SimulationSettings(dt=scenario.dt)
 
+    built: dict = {}  # per damper object and set-up: no content key hashed per job
+
     def model_of(damper_obj, scenario: Scenario):
-        model = build_model(config, damper_obj, turbulence=scenario.components)
-        prepare(model, scenario.duration, settings_of(scenario))
-        return model
+        key = (id(damper_obj), scenario.components, scenario.duration,
+               scenario.dt if settings is None else None)  # what the set-up depends on
+        if key not in built:
+            built[key] = build_model(config, damper_obj, turbulence=scenario.components)
+            prepare(built[key], scenario.duration, settings_of(scenario))
+        return built[key]
 
     bare_models = {key: model_of(None, sc) for key, sc in distinct.items()
                    if key not in bare_given}

@@ -45,6 +45,8 @@ def test_a_model_is_built_once_per_description_and_equals_a_fresh_build(example)
     for bit the scenario on a model derived afresh."""
     first = ersa.build_model(example, "era")
     assert ersa.build_model(ersa.load_config(ersa.example_path()), "era") is first
+    assert ersa.build_model(example, "era", turbulence=("u",)) is first  # the same input
+    assert ersa.build_model(example, "era", turbulence=("u", "w")) is not first
     heavier = dataclasses.replace(example, section=dataclasses.replace(
         example.section, mass=1.01 * example.section.mass))
     assert ersa.build_model(heavier, "era") is not first

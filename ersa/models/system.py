@@ -230,7 +230,8 @@ def build_model(config: Config, damper: str | Damper | None = None, *,
     key = None if parameters is not None else content_key(
         config.section, config.air, config.aero, config.static_coefficients, config.structure,
         config.source, config.placement(damper) if config.structure is not None else None,
-        damper, aerodynamics, structural_damping, turbulence)
+        damper, aerodynamics, structural_damping,
+        (turbulence,) if isinstance(turbulence, str) else tuple(turbulence))  # "u" = ("u",)
     if key is None:
         return _derive_model(config, damper, aerodynamics, structural_damping, turbulence,
                              parameters)
