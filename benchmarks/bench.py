@@ -861,12 +861,14 @@ def scenario_batch(config: Config, duration: float, seeds: int) -> dict:
             for seed in range(1, seeds + 1) for name in config.dampers]
     run_scenarios(config, jobs[:len(config.dampers)], threads=1)  # build and compile
     out: dict = {"scenarios": len(jobs), "load_before": _load()}
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     sequential = run_scenarios(config, jobs, threads=1)
     out["sequential"] = time.perf_counter() - start
-    start = time.perf_counter()
+    out["sequential_cpu"] = time.process_time() - cpu
+    start, cpu = time.perf_counter(), time.process_time()
     batched = run_scenarios(config, jobs, threads=2)
     out["threads_2"] = time.perf_counter() - start
+    out["threads_2_cpu"] = time.process_time() - cpu
     start = time.perf_counter()
     with process_pool(2) as pool:
         halves = [pool.submit(_scenario_chunk, config.source, jobs[i::2]) for i in (0, 1)]
@@ -891,9 +893,10 @@ def scenario_batch(config: Config, duration: float, seeds: int) -> dict:
 
 
 def compiled_share(models, work: Callable[[], object]) -> float:
-    """The share of the CPU time of ``work()`` (on this thread) spent inside the compiled
-    steps of ``models``, which run without the GIL: a measure of what threads can pay that
-    the load of a shared machine does not change (both times are CPU times)."""
+    """The share of the CPU time of ``work()`` (run on this thread) spent inside the
+    compiled steps of ``models``, which run without the GIL: a measure of what threads can
+    pay that the load of a shared machine does not change (both are this thread's CPU
+    times)."""
     from ersa.sim import compiled, integrators
 
     spent = [0.0]
@@ -912,9 +915,9 @@ def compiled_share(models, work: Callable[[], object]) -> float:
                 function._eval = timed
                 wrapped.append((function, inner))
     try:
-        start = time.process_time()
+        start = time.thread_time()  # not the process's: OpenBLAS's idle threads spin
         work()
-        total = time.process_time() - start
+        total = time.thread_time() - start
     finally:
         for function, inner in wrapped:
             function._eval = inner
@@ -1021,6 +1024,8 @@ def scenario_report(results: dict) -> list[str]:
         f"({r['scenario_batch_speedup']:.2f}x, target >= 1.8x, identical: {b['identical']}),"
         f" 2 processes {b['processes_2']:.2f} s ({r['scenario_processes_speedup']:.2f}x, "
         f"start-up included, identical: {b['processes_identical']})",
+        f"    process CPU: sequential {b['sequential_cpu']:.2f} s, 2 threads "
+        f"{b['threads_2_cpu']:.2f} s",
         f"    CPU in the compiled steps (no GIL) {100 * b['compiled_share']:.0f} % of the "
         f"sequential run's: at most {b['amdahl_2_threads']:.2f}x on 2 threads by Amdahl "
         "(load-independent)",

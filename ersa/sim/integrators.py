@@ -336,6 +336,8 @@ def map_runs(run: Callable, items, settings: SimulationSettings) -> list:
     items = list(items)
     threads = min(settings.threads, len(items))
     if threads > 1 and settings.integrator == "rk4" and settings.compiled and jit_enabled():
+        # OpenBLAS's threads stay as they are: capping them would change the rounding of
+        # the BLAS products inside a run (the wind synthesis), and so its last bits
         with ThreadPoolExecutor(threads) as pool:
             return list(pool.map(run, items))
     return [run(item) for item in items]
