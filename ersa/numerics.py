@@ -450,7 +450,9 @@ def _feed(digest, obj: Any) -> None:
             digest.update(np.ascontiguousarray(array).tobytes())
     elif dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         kind = type(obj)
-        digest.update(f"d:{kind.__module__}.{kind.__qualname__}(".encode())
+        # the class itself, not only its name: a class defined again (a notebook's cell,
+        # a reloaded module) may derive other equations from the same fields
+        digest.update(f"d:{kind.__module__}.{kind.__qualname__}#{id(kind)}(".encode())
         for item in dataclasses.fields(obj):
             if item.name.startswith("_"):  # a private cache (e.g. splines), not content
                 continue
@@ -480,7 +482,8 @@ def content_key(*objects: Any) -> str | None:
     Two descriptions with equal fields (floats compared bit for bit, arrays by dtype, shape
     and bytes, dataclasses also by their class; a field whose name begins with ``_`` is a
     private cache and left out) have one key, whether or not they are the same objects;
-    this is what lets a model be built once per description.
+    this is what lets a model be built once per description. A key holds for this process
+    only (a class counts by its identity, so one defined anew is another description).
 
     Examples
     --------

@@ -37,6 +37,9 @@ def test_content_key_sees_content_not_identity():
     assert content_key(lambda x: x) is None
     assert content_key(Mode("V1", 1.0)) == content_key(Mode("V1", 1.0))
     assert content_key(Mode("V1", 1.0)) != content_key(Mode("V1", 1.0 + 1e-15))
+    again = dataclasses.make_dataclass("Mode", [("name", str), ("frequency", float)])
+    assert content_key(again("V1", 1.0)) != content_key(
+        dataclasses.make_dataclass("Mode", [("name", str), ("frequency", float)])("V1", 1.0))
 
 
 def test_a_model_is_built_once_per_description_and_equals_a_fresh_build(example):
