@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 from ersa.errors import SimulationError, raise_if_interrupted
+from ersa.models.linear import closed_loop, jacobians
 from ersa.models.system import BridgeModel
 from ersa.sim.actuated import (
     actuated_step,
@@ -357,7 +358,7 @@ def prepare(model: BridgeModel, duration: float, settings: SimulationSettings
     for steps in {chunk, n_steps % chunk or chunk}:
         _chunk_function(model, settings, steps)
     if settings.integrator == "rk4":
-        _check_jacobian(model)
+        jacobians(model, "closed")  # of the step check
         if model.actuator is None:
             _outputs_function(model, settings, 1)
     return n_steps, chunk
@@ -368,22 +369,11 @@ RK4_REACH = 2.83
 reaches 2√2 on the imaginary axis and 2.79 on the negative real one)."""
 
 
-def _check_jacobian(model: BridgeModel) -> ca.Function:
-    """∂f/∂x of the model, for :func:`_check_step`."""
-    def build() -> ca.Function:
-        x, w, v = (ca.MX.sym("x", model.n_states), ca.MX.sym("w", model.n_wind),
-                   ca.MX.sym("v"))
-        return ca.Function("rk4_check", [x, w, v], [ca.jacobian(model.rhs(x, w, v), x)])
-    return _cached(model, ("rk4-check",), build)
-
-
 def _check_step(model: BridgeModel, dt: float, speed: float) -> None:
     """Refuse a step that RK4 cannot be stable with: the fastest eigenvalue of the
     linearised model at rest (at the run's speed) times dt beyond :data:`RK4_REACH`. Such
     a run would only report a numerical blow-up as divergence."""
-    jacobian = _check_jacobian(model)
-    A = np.asarray(jacobian(np.zeros(model.n_states), np.zeros(model.n_wind), speed),
-                   dtype=float)
+    A = closed_loop(model, speed, np.zeros(model.n_states))[0]
     if not np.all(np.isfinite(A)):
         return  # the run itself reports what is wrong
     fastest = float(np.max(np.abs(np.linalg.eigvals(A)), initial=0.0))
