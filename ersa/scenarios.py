@@ -26,6 +26,7 @@ from ersa.sim.integrators import SimulationSettings, simulate
 from ersa.sim.result import SimulationResult
 from ersa.wind.records import WindRecord
 from ersa.wind.synthesis import SCENARIO_CUTOFF, generate_wind
+from ersa.wind.synthesis import _record_grid as record_grid
 
 
 @dataclass(frozen=True)
@@ -230,6 +231,9 @@ def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scen
     keys = [content_key(scenario) or str(i) for i, (_, scenario) in enumerate(jobs)]
     distinct = {key: jobs[i][1] for i, key in enumerate(keys)}
     bare_given = {key: run for key, run in zip(keys, given, strict=True) if run is not None}
+    for scenario in distinct.values():  # the record's checks, before anything is built
+        record_grid(scenario.wind_speed, scenario.turbulence_intensity, scenario.duration,
+                    scenario.dt)
 
     def settings_of(scenario: Scenario) -> SimulationSettings:
         return settings or SimulationSettings(dt=scenario.dt)

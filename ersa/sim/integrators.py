@@ -296,8 +296,7 @@ def simulate_batch(model: BridgeModel, wind_speeds, duration: float, x0s=None, *
     settings = _resolve_settings(settings, dt, None)
     speeds = np.asarray(wind_speeds, dtype=float).ravel()
     batch = speeds.size
-    if not (duration > 0 and math.isfinite(duration)):
-        raise SimulationError(f"duration must be positive, got {duration}", "duration")
+    _check_duration(duration, settings)
     if not np.all(np.isfinite(speeds)) or np.any(speeds < 0) or np.any(speeds > MAX_WIND_SPEED):
         raise SimulationError(f"wind speeds must lie in 0 to {MAX_WIND_SPEED:g} m/s, got "
                               f"{speeds}",
@@ -306,12 +305,6 @@ def simulate_batch(model: BridgeModel, wind_speeds, duration: float, x0s=None, *
     winds = [None] * batch if winds is None else list(winds)
     if len(x0s) != batch or len(winds) != batch:
         raise SimulationError("give one initial state and one wind input per wind speed")
-    if settings.dt > duration:
-        raise SimulationError(f"the step dt = {settings.dt:g} s exceeds the duration "
-                              f"{duration:g} s", "dt")
-    if duration / settings.dt > MAX_STEPS:  # checked before any array is allocated
-        raise SimulationError(f"duration / dt = {duration / settings.dt:.3g} steps; the limit "
-                              f"is {MAX_STEPS:.0e} steps", ("duration", "dt"))
     if settings.integrator == "rk4":
         _check_step(model, settings.dt, float(np.max(speeds)) if batch else 0.0)
     n_steps, chunk = prepare(model, duration, settings)
@@ -344,6 +337,18 @@ def map_runs(run: Callable, items, settings: SimulationSettings) -> list:
     return [run(item) for item in items]
 
 
+def _check_duration(duration: float, settings: SimulationSettings) -> None:
+    """Refuse a duration that is not positive, shorter than dt, or of too many steps."""
+    if not (duration > 0 and math.isfinite(duration)):
+        raise SimulationError(f"duration must be positive, got {duration}", "duration")
+    if settings.dt > duration:
+        raise SimulationError(f"the step dt = {settings.dt:g} s exceeds the duration "
+                              f"{duration:g} s", "dt")
+    if duration / settings.dt > MAX_STEPS:  # checked before any array is allocated
+        raise SimulationError(f"duration / dt = {duration / settings.dt:.3g} steps; the limit "
+                              f"is {MAX_STEPS:.0e} steps", ("duration", "dt"))
+
+
 def prepare(model: BridgeModel, duration: float, settings: SimulationSettings
             ) -> tuple[int, int]:
     """Build (and compile) what runs of ``duration`` seconds of ``model`` need, once and
@@ -353,6 +358,7 @@ def prepare(model: BridgeModel, duration: float, settings: SimulationSettings
     -------
     (n_steps, chunk) : the run's steps and the steps of a chunk.
     """
+    _check_duration(duration, settings)
     n_steps = max(1, int(round(duration / settings.dt)))
     chunk = max(1, min(n_steps, int(round(settings.chunk_seconds / settings.dt))))
     for steps in {chunk, n_steps % chunk or chunk}:
