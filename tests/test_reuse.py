@@ -138,3 +138,14 @@ def test_run_scenarios_checks_its_jobs(example, threads):
     with pytest.raises(ersa.ErsaError, match="one uncontrolled run"):
         run_scenarios(example, [("era", Scenario(duration=5.0))], threads=threads,
                       uncontrolled=[None, None])
+
+
+def test_too_many_steps_are_refused_before_anything_is_built(example):
+    """A record of 3e11 samples is refused by its check, not after its models are
+    prepared (which would allocate chunks of 3e10 steps)."""
+    from ersa.sim.integrators import prepare
+
+    with pytest.raises(ersa.ErsaError, match="samples; the limit"):
+        run_scenarios(example, [("era", Scenario(duration=300.0, dt=1e-9))])
+    with pytest.raises(ersa.ErsaError, match="steps; the limit"):
+        prepare(ersa.build_model(example, "era"), 1e9, SimulationSettings())
