@@ -486,6 +486,81 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- buffeting
+def _buffeting_settings(args: argparse.Namespace):
+    """The wind of ``buffeting`` and ``compare --method frequency`` as FieldSettings."""
+    from ersa.wind.field import FieldSettings
+
+    return FieldSettings(components=tuple(getattr(args, "components", ["u"])),
+                         spectrum=args.spectrum,
+                         vertical_spectrum=getattr(args, "vertical_spectrum", "vonkarman"),
+                         vertical_ratio=getattr(args, "vertical_ratio", 0.5),
+                         decay_u=getattr(args, "decay_u", 10.0),
+                         decay_w=getattr(args, "decay_w", 8.0), f_max=args.f_max)
+
+
+@command("buffeting")
+def _buffeting(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ersa.buffeting import buffeting_response
+    from ersa.io import atomic_write_text
+
+    config, damper = _load(args)
+    if args.stations is not None and args.span is not None:
+        raise InputError("give --stations or --span with --n-stations, not both")
+    stations = args.stations
+    if args.span is not None:
+        if not (args.span > 0 and args.n_stations >= 2):
+            raise InputError("--span must be positive and --n-stations at least 2")
+        stations = np.linspace(0.0, args.span, args.n_stations)
+    if stations is not None and config.structure is None:
+        raise InputError(f"{args.config}: --stations need a span model ([structure])")
+    result = buffeting_response(config, damper, args.v, args.tu,
+                                settings=_buffeting_settings(args), duration=args.duration,
+                                admittance=args.admittance, gamma=args.gamma,
+                                stations=stations, n_frequencies=args.n_frequencies)
+    message(f"buffeting: {result.damper} at v = {args.v:g} m/s, Tu = {100 * args.tu:g} %, "
+            f"{result.frequencies_hz.size} frequencies, peaks over {args.duration:g} s")
+    if args.out:
+        atomic_write_text(args.out, result.to_csv())
+        message(f"wrote {args.out}")
+    _draw(args, "plot_buffeting", result)
+    if args.json:
+        emit_json(result.summary())
+        return 0
+    print(f"{'output':>18} {'rms':>12} {'peak factor':>12} {'peak':>12}  unit")
+    for name in result.names:
+        print(f"{name:>18} {result.rms[name]:12.4g} {result.peak_factor[name]:12.3f} "
+              f"{result.peak[name]:12.4g}  {result.units.get(name, '')}")
+    for name, stats in result.power.items():
+        print(f"{name:>18} mean {stats['mean']:.4g}, rms {stats['rms']:.4g}, energy over "
+              f"{args.duration:g} s {stats['energy']:.4g}")
+    return 0
+
+
+def _buffeting_parser(sub) -> None:
+    buf = sub.add_parser("buffeting", help="buffeting response in the frequency domain "
+                                           "(PSDs, RMS, peaks)")
+    _damper_options(buf, bare=True)
+    buf.add_argument("--v", type=float, default=35.0, help="mean wind speed [m/s] (35)")
+    buf.add_argument("--tu", type=float, default=0.05, help="turbulence intensity (0.05)")
+    buf.add_argument("--duration", type=float, default=600.0,
+                     help="duration of the expected peaks [s] (600)")
+    buf.add_argument("--spectrum", choices=("davenport", "kaimal", "vonkarman"),
+                     default="davenport", help="spectrum of u (davenport)")
+    buf.add_argument("--f-max", type=float, default=1.0,
+                     help="upper end of the wind band [Hz], as the scenarios' (1)")
+    _field_options(buf)
+    buf.add_argument("--admittance", choices=("sears", "liepmann"),
+                     help="aerodynamic admittance (none: quasi-steady)")
+    buf.add_argument("--gamma", type=float, help="ERA's arm angle of the operating point [rad]")
+    buf.add_argument("--n-frequencies", type=int, default=2000,
+                     help="log-spaced frequencies, resonances refined (2000)")
+    buf.add_argument("--out", metavar="FILE.csv", help="write the PSDs")
+    buf.add_argument("--plot", metavar="FILE.png", help="draw the PSDs on log axes")
+
+
 @command("design-lmi")
 def _design_lmi(args: argparse.Namespace) -> int:
     import ersa
@@ -1402,6 +1477,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="arm angle of the linearisation [rad]")
     mar.add_argument("--plot", metavar="FILE.png", help="critical speed against delay")
     mar.add_argument("--json", action="store_true", help="print one JSON object")
+
+    _buffeting_parser(sub)
 
     rep = sub.add_parser("reproduce", help="the paper's example end to end, with a report")
     rep.add_argument("--out", default="ersa-out", help="output folder (ersa-out)")

@@ -409,3 +409,34 @@ def plot_margins(margins, path: str | Path | None = None, *, ax: Any = None):
     a.grid(alpha=0.3)
     a.legend(fontsize=8)
     return _finish(figure, own, path, f"{margins.damper}: critical speed against delay")
+
+
+def plot_buffeting(result, path: str | Path | None = None, *, ax: Any = None):
+    """The response PSDs of :func:`ersa.buffeting.buffeting_response` on log axes: the
+    deck (h and α, or per station on a span) above, the damper's coordinates below.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    figure, axes, own = _axes(ax, (2, 1), (9, 7), sharex=True)
+    axes = axes[:, 0]
+    units = result.units
+    deck = [n for n in result.names if n.split("@")[0] in DECK]
+    others = [n for n in result.names if n not in deck and not n.endswith(("_dot", "_ddot"))
+              and units.get(n) in ("m", "rad")]
+    f = result.frequencies_hz
+    for a, names in zip(axes, (deck, others), strict=True):
+        for n, name in enumerate(names):
+            s = result.spectrum(name)
+            if np.any(s > 0):
+                a.loglog(f, np.where(s > 0, s, np.nan), color=f"C{n % 10}", lw=0.9,
+                         label=f"{name} [{units.get(name, '-')}²/Hz]")
+        a.grid(alpha=0.3, which="both")
+        if a.get_lines():
+            a.legend(fontsize=8, loc="lower left")
+    axes[0].set_ylabel("PSD of the deck [unit²/Hz]")
+    axes[1].set_ylabel("PSD of the damper [unit²/Hz]")
+    axes[1].set_xlabel("f [Hz]")
+    return _finish(figure, own, path, f"{result.damper}: v = {result.wind_speed:g} m/s, "
+                   f"Tu = {100 * result.turbulence_intensity:g} %")

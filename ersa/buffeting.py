@@ -1,0 +1,489 @@
+"""Frequency-domain buffeting: response PSDs, RMS and expected peaks (docs/turbulence.md §6).
+
+The structure with its damper and linearised controller (no air) is the one p-k uses,
+ẋ = A_s x + B_f f (:func:`ersa.flutter.pk.structural_matrices`). At each circular
+frequency ω the self-excited forces are Scanlan's, from the exact derivatives at
+k = bω/v (no RFA): A(ω) = A_s + πρv²b² Σ_ab Q_ab(k) W_ab (:func:`ersa.flutter.pk.
+aero_coupling`), so the state's response to the buffeting forces f is
+
+    x(ω) = H_x(ω) f(ω),      H_x(ω) = (iω I − A(ω))⁻¹ B_f.
+
+The buffeting forces are the linear quasi-steady loads of
+:func:`ersa.models.aero.station_buffeting`, f = G_u u + G_w w per unit length, with the
+aerodynamic admittance |χ(k)|² of :mod:`ersa.wind.admittance` where asked; on a span they
+are projected on the modes with the quadrature of the time-domain synthesis and the
+Davenport coherence of :func:`ersa.wind.field.coherence` between stations. The input
+spectra are those of the time-domain records: the target spectrum on the synthesised band
+[f_min, f_max], scaled so that the band holds σ² = (Tu v)² (:mod:`ersa.wind.synthesis`).
+
+Every output y is linear in the coordinates and their time derivatives, y(ω) =
+Σ_j J_j (iω)^j q(ω), J_j its Jacobian by the j-th derivative at the operating point: the
+same damper expressions (control law, signals) the time-domain model reports. Then
+
+    S_y(f) = T(ω) S_F(f) T(ω)^H,    σ_y² = ∫ S_yy df,
+
+and Davenport's peak factor g = √(2 ln νT) + γ_E / √(2 ln νT), ν = √(m2/m0) the mean
+zero-upcrossing rate from the spectral moments m_j = ∫ (2πf)^j S df, gives the expected
+peak g σ over a duration T. The control power |W_c| is not linear in the response: its
+mean (J9 = T E|W_c|) and RMS are those of the Gaussian response, taken from a fixed set
+of samples of the response jets (:data:`POWER_SAMPLES`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ersa.config import Config
+from ersa.errors import ErsaError, InputError
+from ersa.flutter.pk import aero_coupling, aero_transfer, structural_matrices
+from ersa.flutter.statespace import operating_point
+from ersa.models.aero import station_buffeting
+from ersa.models.coordinates import Coordinates, Motion
+from ersa.models.system import build_model
+from ersa.wind.field import FieldSettings, coherence
+from ersa.wind.spectra import Spectrum
+from ersa.wind.synthesis import F_MIN_DEFAULT
+
+EULER_GAMMA = 0.5772156649015329
+"""γ_E of Davenport's peak factor."""
+
+N_FREQUENCIES = 2000
+"""Frequencies of the default log-spaced grid (before the points added at resonances)."""
+
+POWER_SAMPLES = 1 << 16
+"""Samples of the Gaussian response that give the mean and RMS of the control power."""
+
+JET_ORDER = 4
+"""Highest time derivative of the coordinates an output may use (MEMD's ü needs α⃛)."""
+
+
+@dataclass(frozen=True, eq=False)
+class BuffetingResult:
+    """The response of :func:`buffeting_response`.
+
+    Attributes
+    ----------
+    frequencies_hz : numpy.ndarray
+        The grid f [Hz], shape (n_f,).
+    names : tuple of str
+        The outputs, named as ``simulate`` names them (span stations as ``h@x``).
+    psd : numpy.ndarray
+        One-sided cross-spectral matrix S_y(f), shape (n_f, n_y, n_y) [unit²/Hz].
+    units : dict
+        Unit of each output.
+    rms, peak_factor, peak : dict
+        σ, Davenport's g and the expected peak |ȳ| + g σ over ``duration`` per output
+        (ȳ its value at the operating point, zero but for e.g. ERA's compensated torque).
+    power : dict
+        ``{"mean": E|W_c| [W/m], "rms": ..., "energy": T E|W_c| [J/m]}`` per power term
+        (``power``, ``power_gravity_abs``, …), from the Gaussian response.
+    modal : dict
+        A span's background and resonant parts of each output's variance (``{"background":
+        {...}, "resonant": {...}}``); empty for a section.
+    """
+
+    frequencies_hz: np.ndarray
+    names: tuple[str, ...]
+    psd: np.ndarray
+    units: dict
+    rms: dict
+    peak_factor: dict
+    peak: dict
+    wind_speed: float
+    turbulence_intensity: float
+    damper: str
+    duration: float
+    power: dict = field(default_factory=dict)
+    modal: dict = field(default_factory=dict)
+
+    def spectrum(self, name: str) -> np.ndarray:
+        """S_yy(f) of output ``name`` [unit²/Hz]."""
+        i = self.names.index(name)
+        return self.psd[:, i, i].real
+
+    def summary(self) -> dict:
+        """The JSON object of ``ersa buffeting --json``."""
+        return {"damper": self.damper, "wind_speed": self.wind_speed,
+                "turbulence_intensity": self.turbulence_intensity, "duration": self.duration,
+                "rms": dict(self.rms), "peak": dict(self.peak),
+                "peak_factor": dict(self.peak_factor), "power": dict(self.power),
+                **({"variance_split": self.modal} if self.modal else {})}
+
+    def to_csv(self) -> str:
+        """The PSDs as CSV: ``f_hz`` and ``S_<name>`` columns [unit²/Hz]."""
+        names = [n for n in self.names]
+        rows = ["f_hz," + ",".join(f"S_{n}" for n in names)]
+        diagonal = np.einsum("fii->fi", self.psd).real
+        for f, row in zip(self.frequencies_hz, diagonal, strict=True):
+            rows.append(f"{f:.9g}," + ",".join(f"{v:.9g}" for v in row))
+        return "\n".join(rows) + "\n"
+
+
+def peak_factor(m0: float, m2: float, duration: float) -> float:
+    """Davenport's peak factor g = √(2 ln νT) + γ_E / √(2 ln νT), ν = √(m2/m0) / 2π.
+
+    Parameters
+    ----------
+    m0, m2 : float
+        Spectral moments ∫ S df and ∫ ω² S df of the process.
+    duration : float
+        T [s].
+
+    Examples
+    --------
+    >>> round(peak_factor(1.0, (2 * math.pi) ** 2, 600.0), 4)  # ν = 1 Hz, νT = 600
+    3.7384
+    """
+    if not m0 > 0:
+        return 0.0
+    nu_t = math.sqrt(max(m2, 0.0) / m0) / (2 * math.pi) * duration
+    if nu_t <= 1.0:  # fewer than one crossing: the peak is about σ
+        return 1.0
+    root = math.sqrt(2.0 * math.log(nu_t))
+    return root + EULER_GAMMA / root
+
+
+def band_spectra(settings: FieldSettings, mean_speed: float, turbulence_intensity: float,
+                 f: np.ndarray, duration: float, *, spectra: dict | None = None,
+                 scale_to_band: bool = True) -> dict[str, np.ndarray]:
+    """The one-sided S_u(f), S_w(f) [(m/s)²/Hz] the time-domain records have.
+
+    Zero outside the synthesised band [min(10⁻³ Hz, 1/T), f_max]; inside it the target
+    scaled by σ² / (band variance), as :mod:`ersa.wind.synthesis` scales each record
+    (``scale_to_band=False``: the target itself). ``spectra`` overrides the target of a
+    component (any object with ``density(f, v, sigma)``).
+    """
+    sigma_u = turbulence_intensity * mean_speed
+    sigmas = {"u": sigma_u, "w": settings.vertical_ratio * sigma_u}
+    f_min = min(F_MIN_DEFAULT, 1.0 / duration)
+    f_max = math.inf if settings.f_max is None else settings.f_max
+    out = {}
+    for c in settings.components:
+        target = (spectra or {}).get(c) or settings.spectrum_of(c)
+        s = np.asarray(target.density(f, mean_speed, sigmas[c]), dtype=float)
+        if scale_to_band:
+            inside = (f >= f_min) & (f <= f_max)
+            s = np.where(inside, s, 0.0)
+            grid = np.geomspace(f_min, min(f_max, 1e3), 20001)
+            held = np.trapezoid(target.density(grid, mean_speed, sigmas[c]), grid)
+            if held > 0:
+                s = s * (sigmas[c] ** 2 / held)
+        out[c] = s
+    return out
+
+
+@dataclass(frozen=True)
+class _Outputs:
+    """Outputs linear in the coordinate jets, and the power terms of the damper."""
+
+    names: tuple[str, ...]
+    units: dict
+    jacobians: np.ndarray  # (JET_ORDER + 1, n_y, n_q)
+    power: ca.Function | None  # power(jets) -> (n_p,)
+    power_names: tuple[str, ...]
+    jet_point: np.ndarray  # (JET_ORDER + 1, n_q): the operating point
+    values: np.ndarray  # (n_y,): the outputs at the operating point (a mean offset)
+
+
+def _section_outputs(model, x0: np.ndarray) -> _Outputs:
+    """h, α, the damper's coordinates, their rates and accelerations, its inputs and
+    signals, as the section model names them, from the damper's own expressions on jets
+    (q, q̇, q̈, …) whose d/dt is exact along any motion (here the aeroelastic one)."""
+    damper, section = model.damper, model.section
+    names = model.coordinate_names
+    n = len(names)
+    q = Coordinates(names)
+    jets = [q.q, q.qdot] + [ca.SX.sym(f"q{j}", n) for j in range(2, JET_ORDER + 1)]
+
+    def d_dt(expression: ca.SX) -> ca.SX:
+        return sum((ca.jtimes(expression, jets[j], jets[j + 1]) for j in range(JET_ORDER)),
+                   ca.SX.zeros(expression.shape))
+
+    out_names: list[str] = []
+    values: list[ca.SX] = []
+    power = None
+    power_names: tuple[str, ...] = ()
+    if damper is not None:
+        law = damper.control_law(q, section)
+        motion = Motion(q, jets[2], d_dt)
+        out_names += list(damper.inputs)
+        values.append(law)
+        for key, value in damper.signals(q, law, motion, section).items():
+            out_names.append(key)
+            values.append(value)
+        terms = damper.power(q, law, motion, section)
+        power_names = tuple("power" if k == "control" else f"power_{k}" for k in terms)
+        power = ca.Function("power", [ca.vertcat(*jets)], [ca.vertcat(*terms.values())])
+    for name in names:
+        out_names += [name, f"{name}_dot", f"{name}_ddot"]
+    values += [v for i in range(n) for v in (jets[0][i], jets[1][i], jets[2][i])]
+    y = ca.vertcat(*values)
+    point = np.zeros((JET_ORDER + 1, n))
+    point[0] = x0[:n]
+    jac = ca.Function("jets", [ca.vertcat(*jets)],
+                      [y] + [ca.jacobian(y, jets[j]) for j in range(JET_ORDER + 1)])
+    y0, *jacobians = (np.array(m) for m in jac(point.ravel()))
+    units = dict(model.units)
+    return _Outputs(tuple(out_names), units, np.array(jacobians), power, power_names, point,
+                    y0.ravel())
+
+
+def _span_outputs(model, stations: np.ndarray) -> _Outputs:
+    """h, α (and p) at the stations, their accelerations, and the modal coordinates."""
+    info = model.modal
+    modes = info.modes
+    n = len(model.coordinate_names)
+    phi = info.structure.shape_at(stations)  # (n_x, 3, n_m)
+    lateral = bool(np.any(info.structure.shapes[:, 2, :]))
+    comps = ("h", "alpha", "p") if lateral else ("h", "alpha")
+    index = [model.coordinate_names.index(f"q_{m}") for m in modes]
+    rows, names, units = [], [], {}
+    for k, x in enumerate(stations):
+        for c, comp in enumerate(comps):
+            row = np.zeros(n)
+            row[index] = phi[k, c]
+            for suffix, unit in (("", ""), ("_ddot", "/s^2")):
+                names.append(f"{comp}{suffix}@{x:g}")
+                units[names[-1]] = ("rad" if comp == "alpha" else "m") + unit
+                rows.append((row, suffix))
+    jac = np.zeros((JET_ORDER + 1, len(rows) + n, n))
+    for i, (row, suffix) in enumerate(rows):
+        jac[2 if suffix else 0, i] = row
+    for i, name in enumerate(model.coordinate_names):
+        jac[0, len(rows) + i, i] = 1.0
+        names.append(name)
+        units[name] = model.units.get(name, "-")
+    return _Outputs(tuple(names), units, jac, None, (), np.zeros((JET_ORDER + 1, n)),
+                    np.zeros(len(names)))
+
+
+def _frequency_grid(A_s: np.ndarray, f_min: float, f_max: float, n: int,
+                    matrices: Callable[[float], np.ndarray]) -> np.ndarray:
+    """A log grid over [f_min, f_max] with points added around each aeroelastic pole
+    (ω_j ± σ_j tan θ): the resonant peaks are resolved whatever their damping."""
+    f = np.geomspace(f_min, f_max, n)
+    values = np.linalg.eigvals(A_s)
+    extra = []
+    theta = np.linspace(-0.49 * math.pi, 0.49 * math.pi, 201)
+    for p in values[values.imag > 1e-9]:
+        for _ in range(3):  # the pole at its own frequency (p-k's fixed point, roughly)
+            near = np.linalg.eigvals(matrices(abs(p.imag)))
+            p = near[np.argmin(np.abs(near - p))]
+        omega, sigma = abs(p.imag), max(abs(p.real), 1e-6 * abs(p.imag))
+        points = (omega + sigma * np.tan(theta)) / (2 * math.pi)
+        extra.append(points[(points > f_min) & (points < f_max)])
+    return np.unique(np.concatenate([f] + extra))
+
+
+def _gaussian_power(outputs: _Outputs, covariance: np.ndarray) -> dict[str, np.ndarray]:
+    """Mean and RMS of each power term under the Gaussian jets of ``covariance``."""
+    n_j = covariance.shape[0]
+    w, v = np.linalg.eigh(0.5 * (covariance + covariance.T))
+    factor = v * np.sqrt(np.clip(w, 0.0, None))
+    rng = np.random.default_rng(20261220)  # fixed: the figures repeat exactly
+    z = rng.standard_normal((n_j, POWER_SAMPLES // 2))
+    z = np.hstack([z, -z])  # antithetic: odd moments cancel exactly
+    samples = outputs.jet_point.ravel()[:, None] + factor @ z
+    values = np.array(outputs.power.map(samples.shape[1])(samples))
+    return {"mean": values.mean(axis=1), "rms": np.sqrt((values**2).mean(axis=1))}
+
+
+def buffeting_response(config: Config, damper=None, wind_speed: float = 35.0,
+                       turbulence_intensity: float = 0.05, *,
+                       settings: FieldSettings = FieldSettings(), duration: float = 600.0,
+                       admittance: str | None = None, controller=None,
+                       gamma: float | None = None, stations=None,
+                       frequencies: np.ndarray | None = None,
+                       n_frequencies: int = N_FREQUENCIES, spectra: dict | None = None,
+                       scale_to_band: bool = True, transfer=None) -> BuffetingResult:
+    """The buffeting response of a section or span in the frequency domain.
+
+    Parameters
+    ----------
+    config : Config
+        Needs ``[aero.static]``; ``config.aero`` gives the self-excited forces (exact
+        derivatives, Theodorsen's closed form, or an RFA's own formula).
+    damper : str, Damper or None
+        A damper of ``config`` or ``None``/``"none"`` for the bare deck.
+    wind_speed : float
+        Mean speed v [m/s].
+    turbulence_intensity : float
+        Tu = σ_u / v [-].
+    settings : FieldSettings
+        Components (u, or u and w), spectra, σ_w/σ_u, coherence decays and the band's
+        upper end f_max (1 Hz, the scenarios'); the same object the time-domain field takes.
+    duration : float
+        T [s] of the expected peaks (and of the band's lower end, as a record of T).
+    admittance : {"sears", "liepmann"} or None
+        |χ(k)|² of the rational fit the time domain filters with; None: quasi-steady.
+    controller : optional
+        Replaces the damper's controller (as ``build_model(controller=...)``).
+    gamma : float, optional
+        ERA's arm angle of the operating point [rad] (0: gain K1, π: K2).
+    stations : array, optional
+        A span's output stations [m] (the reference station by default); the loads are
+        integrated on the mode-shape file's stations.
+    frequencies : array, optional
+        The grid [Hz]; by default ``n_frequencies`` log-spaced points over the band plus
+        points around each resonance.
+    spectra : dict, optional
+        ``{"u": spectrum, "w": spectrum}`` objects with ``density(f, v, sigma)`` to use
+        instead of the settings' (e.g. a white spectrum).
+    scale_to_band : bool
+        Scale the spectra to σ² over the band, as the records are (True).
+    transfer : callable, optional
+        Q(k) to use instead of ``config.aero``'s (as :func:`ersa.flutter.pk_critical_speed`).
+
+    Examples
+    --------
+    >>> import ersa
+    >>> config = ersa.load_config(ersa.example_path())
+    >>> r = buffeting_response(config, None, 35.0, 0.05)
+    >>> 0 < r.rms["alpha"] < 0.01, r.peak_factor["alpha"] > 3
+    (True, True)
+    """
+    if config.static_coefficients is None:
+        raise ErsaError(f"{config.source}: aero.static: buffeting needs the static "
+                        "coefficients table [aero.static]")
+    v = float(wind_speed)
+    if not (math.isfinite(v) and v > 0):
+        raise InputError(f"the wind speed must be positive, got {wind_speed}", "v")
+    tu = float(turbulence_intensity)
+    if not (math.isfinite(tu) and 0 <= tu <= 1):
+        raise InputError(f"the turbulence intensity must lie in 0 to 1, got {tu}", "tu")
+    if not (math.isfinite(duration) and duration > 0):
+        raise InputError(f"the duration must be positive, got {duration} s", "duration")
+    kwargs = {} if controller is None else {"controller": controller}
+    model = build_model(config, damper, aerodynamics=False, **kwargs)
+    x0 = operating_point(model, gamma)
+    A_s, B_f, C_q = structural_matrices(model, x0)
+    aero = aero_transfer(config.aero, None, transfer)
+    q_of = aero.q
+    b, rho = config.section.half_width, config.air.density
+    components = q_of(np.array([1.0])).shape[-1]
+    span = config.structure is not None
+    if span and components == 3:
+        from ersa.models.modal import lateral_transfer
+
+        q_of = aero_transfer(None, None, lateral_transfer(config)).q
+    coupling = aero_coupling(config, B_f, C_q, components)
+    pref = math.pi * rho * v**2 * b**2
+
+    def matrices(omega: float | np.ndarray) -> np.ndarray:
+        k = np.atleast_1d(np.asarray(omega, dtype=float)) * b / v
+        return A_s + pref * np.einsum("...ab,abxy->...xy", q_of(k), coupling)
+
+    f_min = min(F_MIN_DEFAULT, 1.0 / duration)
+    f_max = 10.0 if settings.f_max is None else float(settings.f_max)
+    if frequencies is None:
+        f = _frequency_grid(A_s, f_min, f_max, n_frequencies, lambda w: matrices(w)[0])
+    else:
+        f = np.unique(np.asarray(frequencies, dtype=float))
+        if f.size < 2 or not np.all(np.isfinite(f) & (f > 0)):
+            raise InputError("the frequency grid needs two or more positive frequencies [Hz]",
+                             "frequencies")
+    omega = 2 * math.pi * f
+    with np.errstate(all="ignore"):
+        A = matrices(omega)
+    if not np.all(np.isfinite(A)):
+        raise ErsaError(f"the aerodynamic transfer Q(k) is not finite on the grid ({aero.kind})")
+    n_x = A_s.shape[0]
+    H = np.linalg.solve(1j * omega[:, None, None] * np.eye(n_x) - A, B_f)  # (n_f, n_x, n_f)
+    S_F = _force_spectra(config, model, v, tu, f, duration, settings, admittance, spectra,
+                         scale_to_band)
+    n_q = len(model.coordinate_names)
+    coords = np.zeros((n_q, n_x))
+    coords[np.arange(n_q), [model.index(c) for c in model.coordinate_names]] = 1.0
+    Hq = coords @ H  # (n_f, n_q, n_forces)
+    if span:
+        xs = np.atleast_1d(np.asarray(
+            [model.modal.reference] if stations is None else stations, dtype=float))
+        if np.any(xs < 0) or np.any(xs > config.structure.span):
+            raise InputError(f"stations must lie on the span, 0 to {config.structure.span:g} m",
+                             "stations")
+        outputs = _span_outputs(model, xs)
+    else:
+        outputs = _section_outputs(model, x0)
+    powers = (1j * omega[:, None]) ** np.arange(JET_ORDER + 1)  # (n_f, jets)
+    T = np.einsum("fj,jyq,fqe->fye", powers, outputs.jacobians, Hq)
+    psd = np.einsum("fye,fed,fzd->fyz", T, S_F, T.conj())
+    diag = np.einsum("fii->fi", psd).real
+    m0 = np.trapezoid(diag, f, axis=0)
+    m2 = np.trapezoid(diag * omega[:, None] ** 2, f, axis=0)
+    names = outputs.names
+    rms = {n: float(math.sqrt(max(m, 0.0))) for n, m in zip(names, m0, strict=True)}
+    g = {n: peak_factor(float(a), float(c), duration) for n, a, c in zip(names, m0, m2,
+                                                                         strict=True)}
+    # a signal with a mean at the operating point (ERA's torque with its compensation)
+    peak = {n: abs(float(y0)) + g[n] * rms[n] for n, y0 in zip(names, outputs.values,
+                                                                  strict=True)}
+    power = {}
+    if outputs.power is not None:
+        jets = np.einsum("fj,qe->fjqe", powers, np.eye(n_q)).reshape(f.size, -1, n_q)
+        Tj = np.einsum("fkq,fqe->fke", jets, Hq)
+        cov = np.trapezoid(np.einsum("fke,fed,fld->fkl", Tj, S_F, Tj.conj()).real, f, axis=0)
+        stats = _gaussian_power(outputs, cov)
+        for i, name in enumerate(outputs.power_names):
+            power[name] = {"mean": float(stats["mean"][i]), "rms": float(stats["rms"][i]),
+                           "energy": float(stats["mean"][i] * duration)}
+    modal = {}
+    if span:  # H at ω → 0 with the static Q (lstsq: a free damper coordinate is singular)
+        static = np.linalg.lstsq(-matrices(np.array([1e-9]))[0].real, B_f, rcond=None)[0]
+        modal = _variance_split(coords @ static, S_F, f, outputs, m0)
+    return BuffetingResult(f, names, psd, outputs.units, rms, g, peak, v, tu,
+                           model.damper_name, float(duration), power, modal)
+
+
+def _force_spectra(config: Config, model, v: float, tu: float, f: np.ndarray, duration: float,
+                   settings: FieldSettings, admittance: str | None, spectra: dict | None,
+                   scale_to_band: bool) -> np.ndarray:
+    """S_F(f) of the generalised buffeting forces, shape (n_f, n_forces, n_forces)."""
+    inputs = band_spectra(settings, v, tu, f, duration, spectra=spectra,
+                          scale_to_band=scale_to_band)
+    b, rho = config.section.half_width, config.air.density
+    chi2 = np.ones_like(f)
+    if admittance is not None:
+        from ersa.wind.admittance import admittance_by_name
+
+        chi2 = admittance_by_name(admittance).magnitude_squared(2 * math.pi * f * b / v)
+    structure = config.structure
+    lateral = structure is not None and bool(np.any(structure.shapes[:, 2, :]))
+    unit = {"u": station_buffeting(config.static_coefficients, rho, b, v, u=np.array([1.0]),
+                                   w=np.array([0.0]), lateral=lateral)[0],
+            "w": station_buffeting(config.static_coefficients, rho, b, v, u=np.array([0.0]),
+                                   w=np.array([1.0]), lateral=lateral)[0]}
+    n_f = model.rhs_forced.size1_in(1)
+    S = np.zeros((f.size, n_f, n_f))
+    for c, s in inputs.items():
+        if structure is None:
+            g = unit[c]
+            S += (chi2 * s)[:, None, None] * np.outer(g, g)[None]
+            continue
+        x = structure.x
+        # Φ[j, m]: modal force of a unit gust at station j alone (the field's quadrature)
+        loads = np.zeros((x.size, x.size, unit[c].size))
+        loads[np.arange(x.size), np.arange(x.size)] = unit[c]
+        phi = structure.modal_forces(x, loads)  # (n_x, n_m)
+        separation = np.abs(x[:, None] - x[None, :])
+        coh = coherence(separation[None], f[:, None, None], v, settings.decay(c))
+        S += (chi2 * s)[:, None, None] * np.einsum("jm,fjk,kn->fmn", phi, coh, phi)
+    return S
+
+
+def _variance_split(static: np.ndarray, S_F: np.ndarray, f: np.ndarray, outputs: _Outputs,
+                    m0: np.ndarray) -> dict:
+    """Background and resonant parts of each output's variance (Davenport's split).
+
+    The background part is the quasi-static response to the same loads, T(0) S_F T(0)^H
+    integrated over the band (T(0) the transfer at ω → 0, with the static aeroelastic
+    stiffness: no dynamic amplification); the resonant part is the rest of the variance.
+    Accelerations have no background part."""
+    T0 = np.einsum("yq,qe->ye", outputs.jacobians[0], static)
+    background = np.trapezoid(np.einsum("ye,fed,ye->fy", T0, S_F, T0.conj()).real, f, axis=0)
+    return {"background": dict(zip(outputs.names, map(float, background), strict=True)),
+            "resonant": dict(zip(outputs.names, map(float, m0 - background), strict=True))}
