@@ -411,7 +411,7 @@ def buffeting_response(config: Config, damper=None, wind_speed: float = 35.0,
         outputs = _section_outputs(model, x0)
     powers = (1j * omega[:, None]) ** np.arange(JET_ORDER + 1)  # (n_f, jets)
     T = np.einsum("fj,jyq,fqe->fye", powers, outputs.jacobians, Hq)
-    psd = np.einsum("fye,fed,fzd->fyz", T, S_F, T.conj())
+    psd = T @ S_F @ np.conj(np.swapaxes(T, 1, 2))
     diag = np.einsum("fii->fi", psd).real
     m0 = np.trapezoid(diag, f, axis=0)
     m2 = np.trapezoid(diag * omega[:, None] ** 2, f, axis=0)
@@ -471,7 +471,7 @@ def _force_spectra(config: Config, model, v: float, tu: float, f: np.ndarray, du
         phi = structure.modal_forces(x, loads)  # (n_x, n_m)
         separation = np.abs(x[:, None] - x[None, :])
         coh = coherence(separation[None], f[:, None, None], v, settings.decay(c))
-        S += (chi2 * s)[:, None, None] * np.einsum("jm,fjk,kn->fmn", phi, coh, phi)
+        S += (chi2 * s)[:, None, None] * (phi.T @ coh @ phi)
     return S
 
 
@@ -484,6 +484,68 @@ def _variance_split(static: np.ndarray, S_F: np.ndarray, f: np.ndarray, outputs:
     stiffness: no dynamic amplification); the resonant part is the rest of the variance.
     Accelerations have no background part."""
     T0 = np.einsum("yq,qe->ye", outputs.jacobians[0], static)
-    background = np.trapezoid(np.einsum("ye,fed,ye->fy", T0, S_F, T0.conj()).real, f, axis=0)
+    background = np.trapezoid(np.einsum("ye,fed,yd->fy", T0, S_F, T0.conj()).real, f, axis=0)
     return {"background": dict(zip(outputs.names, map(float, background), strict=True)),
             "resonant": dict(zip(outputs.names, map(float, m0 - background), strict=True))}
+
+
+def rfa_check(config: Config, damper=None, wind_speed: float = 35.0,
+              turbulence_intensity: float = 0.05, *, settings: FieldSettings = FieldSettings(),
+              duration: float = 600.0, admittance: str | None = None,
+              gamma: float | None = None, exact: BuffetingResult | None = None) -> dict:
+    """The same response from the RFA's state space, beside the exact derivatives'.
+
+    The time-domain model (RFA lag states, Eq. 21 linearised) is linearised at the
+    operating point (:func:`ersa.flutter.statespace.linearize`) and its frequency response
+    to the gusts (python-control ``frequency_response``) replaces H(ω); the input spectra
+    are the same. Returns, per coordinate of the section, both RMS values and their
+    relative difference, and the largest relative difference of the α PSD over the
+    frequencies where it exceeds 10⁻⁴ of its peak.
+
+    Examples
+    --------
+    >>> import ersa
+    >>> check = rfa_check(ersa.load_config(ersa.example_path()), "rmd")
+    >>> check["relative_difference"]["alpha"] < 0.01
+    True
+    """
+    import control
+
+    from ersa.flutter.aeromodel import build_model as checked_model
+    from ersa.flutter.statespace import linearize
+
+    if config.structure is not None:
+        raise ErsaError(f"{config.source}: structure: the RFA check is for the section")
+    exact = exact or buffeting_response(config, damper, wind_speed, turbulence_intensity,
+                                        settings=settings, duration=duration,
+                                        admittance=admittance, gamma=gamma)
+    model = checked_model(config, damper, turbulence=settings.components)
+    x0 = operating_point(model, gamma)
+    system = linearize(model, float(wind_speed), x0)
+    f = exact.frequencies_hz
+    omega = 2 * math.pi * f
+    G = np.moveaxis(np.asarray(control.frequency_response(system, omega).complex), -1, 0)
+    G = G.reshape(f.size, system.noutputs, system.ninputs)
+    inputs = band_spectra(settings, float(wind_speed), float(turbulence_intensity), f,
+                          duration)
+    chi2 = np.ones_like(f)
+    if admittance is not None:
+        from ersa.wind.admittance import admittance_by_name
+
+        chi2 = admittance_by_name(admittance).magnitude_squared(
+            omega * config.section.half_width / float(wind_speed))
+    S_in = np.stack([chi2 * inputs[c] for c in settings.components], axis=-1)
+    out = {"rms_rfa": {}, "rms_exact": {}, "relative_difference": {}}
+    for name in model.coordinate_names:
+        i = model.index(name)
+        s = np.sum(np.abs(G[:, i, :]) ** 2 * S_in, axis=-1)
+        rms = float(math.sqrt(np.trapezoid(s, f)))
+        out["rms_rfa"][name], out["rms_exact"][name] = rms, exact.rms[name]
+        out["relative_difference"][name] = abs(rms - exact.rms[name]) / exact.rms[name] \
+            if exact.rms[name] > 0 else 0.0
+        if name == "alpha":
+            s_exact = exact.spectrum("alpha")
+            keep = s_exact > 1e-4 * s_exact.max()
+            out["psd_alpha_max_relative_difference"] = float(
+                np.max(np.abs(s[keep] / s_exact[keep] - 1.0)))
+    return out
