@@ -358,6 +358,11 @@ def buffeting_response(config: Config, damper=None, wind_speed: float = 35.0,
         raise InputError(f"the turbulence intensity must lie in 0 to 1, got {tu}", "tu")
     if not (math.isfinite(duration) and duration > 0):
         raise InputError(f"the duration must be positive, got {duration} s", "duration")
+    if settings.f_max is not None and not (math.isfinite(settings.f_max) and
+                                           settings.f_max > min(F_MIN_DEFAULT, 1 / duration)):
+        raise InputError(f"the band's upper end f_max must exceed its lower end "
+                         f"{min(F_MIN_DEFAULT, 1 / duration):g} Hz, got {settings.f_max} Hz",
+                         "f_max")
     kwargs = {} if controller is None else {"controller": controller}
     model = build_model(config, damper, aerodynamics=False, **kwargs)
     x0 = operating_point(model, gamma)

@@ -1,0 +1,256 @@
+"""Issue 22: frequency-domain buffeting (ersa.buffeting, ``ersa buffeting``).
+
+Each figure is checked against an expectation from outside the code under test: the
+closed form of a linear oscillator under white noise, the mean over seeds of the
+time-domain scenarios (within their standard error), an independent numpy assembly of the
+span's modal equations written here, and the RFA's own state space (python-control).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+from scipy.integrate import simpson
+
+import ersa
+from ersa import cli
+from ersa.buffeting import buffeting_response, peak_factor, rfa_check
+from ersa.wind.field import FieldSettings
+
+EXAMPLE = ersa.example_path()
+SPAN = ersa.example_path("multimode_span.toml")
+
+
+class White:
+    """A white one-sided spectrum S(f) = level [(m/s)²/Hz] (not a unit-variance shape)."""
+
+    def __init__(self, level: float) -> None:
+        self.level = level
+
+    def density(self, f, mean_speed, sigma=1.0):
+        return np.full(np.shape(f), self.level)
+
+
+def _sdof_config(tmp_path: Path) -> Path:
+    path = tmp_path / "sdof.toml"
+    path.write_text("""[section]
+mass = 17800.0
+inertia = 2.1e6
+half_width = 15.5
+frequency_vertical = 0.1
+frequency_torsional = 0.19
+damping_ratio_vertical = 0.01
+damping_ratio_torsional = 0.01
+[air]
+density = 1.25
+[aero]
+model = "theodorsen"
+[aero.static]
+drag = 0.0
+lift = 0.1
+lift_slope = 0.0
+moment = 0.0
+moment_slope = 0.0
+""")
+    return path
+
+
+def test_sdof_under_white_noise_matches_the_closed_form(tmp_path):
+    """No self-excited forces, lift from u only: h is a linear oscillator m ẍ + c ẋ + k x = F
+    under white one-sided S_F, whose variances are S_F / (4 k c) and S_F / (4 m c)."""
+    config = ersa.load_config(_sdof_config(tmp_path))
+    s = config.section
+    v, level = 35.0, 2.0
+    result = buffeting_response(config, None, v, 0.05, settings=FieldSettings(f_max=20.0),
+                                spectra={"u": White(level)}, scale_to_band=False,
+                                transfer=lambda k: np.zeros(np.shape(k) + (2, 2)),
+                                duration=3600.0)
+    m, omega = s.mass, 2 * math.pi * s.frequency_vertical
+    k, c = m * omega**2, 2 * s.damping_ratio_vertical * m * omega
+    s_force = (2 * config.air.density * v * s.half_width * 0.1) ** 2 * level  # (ρvB C_L)² S_u
+    assert result.rms["h"] == pytest.approx(math.sqrt(s_force / (4 * k * c)), rel=1e-3)
+    assert result.rms["h_dot"] == pytest.approx(math.sqrt(s_force / (4 * m * c)), rel=1e-3)
+    assert result.rms["alpha"] == 0.0
+    # the zero-upcrossing rate of a lightly damped oscillator's displacement is f_n
+    expected = math.sqrt(2 * math.log(s.frequency_vertical * 3600.0))
+    expected += 0.5772156649015329 / expected
+    assert result.peak_factor["h"] == pytest.approx(expected, rel=2e-3)
+
+
+def test_peak_factor_is_davenports():
+    nu_t = 0.2 * 600.0
+    root = math.sqrt(2 * math.log(nu_t))
+    assert peak_factor(1.0, (2 * math.pi * 0.2) ** 2, 600.0) == pytest.approx(
+        root + 0.5772156649015329 / root, rel=1e-12)
+
+
+def _time_domain(config, damper, seeds, duration):
+    from ersa.scenarios import Scenario, run_scenario
+
+    controlled, bare = [], []
+    for seed in seeds:
+        run = run_scenario(config, damper, Scenario(35.0, 0.05, duration, 0.02, seed))
+        controlled.append(np.std(run.controlled["alpha"]))
+        bare.append(np.std(run.uncontrolled["alpha"]))
+    return np.array(controlled), np.array(bare)
+
+
+def _within_standard_error(value, samples, confidence=0.99):
+    """|value − mean| within the two-sided Student-t interval of the mean's standard error."""
+    n = samples.size
+    error = samples.std(ddof=1) / math.sqrt(n)
+    t = stats.t.ppf(0.5 + confidence / 2, n - 1)
+    assert abs(value - samples.mean()) <= t * error, (value, samples.mean(), error)
+    return error
+
+
+@pytest.mark.parametrize("damper", ["era", "rmd", "memd"])
+def test_section_alpha_rms_matches_time_domain_scenarios(damper):
+    """σ_α with and without the damper at Tu = 5 % against 6 seeds of 600 s scenarios,
+    within the 99 % Student-t interval of their mean (the full study is slow, below)."""
+    config = ersa.load_config(EXAMPLE)
+    controlled, bare = _time_domain(config, damper, range(1, 7), 600.0)
+    frequency = buffeting_response(config, damper, 35.0, 0.05, duration=600.0)
+    error = _within_standard_error(frequency.rms["alpha"], controlled)
+    assert error < 0.1 * controlled.mean()  # the tolerance is a real one
+    uncontrolled = buffeting_response(config, None, 35.0, 0.05, duration=600.0)
+    _within_standard_error(uncontrolled.rms["alpha"], bare)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("damper", ["era", "rmd", "memd"])
+def test_section_alpha_rms_matches_twenty_one_hour_scenarios(damper):
+    config = ersa.load_config(EXAMPLE)
+    controlled, bare = _time_domain(config, damper, range(1, 21), 3600.0)
+    frequency = buffeting_response(config, damper, 35.0, 0.05, duration=3600.0)
+    _within_standard_error(frequency.rms["alpha"], controlled)
+    _within_standard_error(buffeting_response(config, None, 35.0, 0.05,
+                                              duration=3600.0).rms["alpha"], bare)
+
+
+def _test_transfer(k):
+    """A smooth Q(k) in Starossek's notation (made up, lightly aerodynamic)."""
+    k = np.asarray(k, dtype=float)[..., None, None]
+    q0 = np.array([[0.0, -1.5], [0.0, 0.8]])
+    q1 = np.array([[-0.8, -0.7], [0.5, -0.1]])
+    return q0 + 1j * k * q1
+
+
+def test_span_matches_an_independent_numpy_assembly():
+    """The bare span with coherent-in-part u: modal mass, stiffness, damping, strip
+    self-excited forces and coherent buffeting assembled here in numpy, solved per
+    frequency, against buffeting_response on the same frequency grid."""
+    config = ersa.load_config(SPAN)
+    st, s = config.structure, config.section
+    v, tu, rho, b = 35.0, 0.05, config.air.density, s.half_width
+    f = np.geomspace(1e-3, 1.0, 3000)
+    settings = FieldSettings(f_max=1.0)
+    result = buffeting_response(config, None, v, tu, settings=settings, frequencies=f,
+                                scale_to_band=False, transfer=_test_transfer,
+                                stations=[812.0])
+    x, phi = st.x, st.shapes  # (n_x, 3, n_m)
+    n_m = phi.shape[2]
+    mass = simpson(s.mass * phi[:, 0, :, None] * phi[:, 0, None, :]
+                   + s.inertia * phi[:, 1, :, None] * phi[:, 1, None, :], x=x, axis=0)
+    omega_n = np.array([2 * math.pi * m.frequency for m in st.modes])
+    zeta = np.array([m.damping_ratio for m in st.modes])
+    K = np.diag(omega_n**2 * np.diag(mass))
+    C = np.diag(2 * zeta * omega_n * np.diag(mass))
+    S = np.diag([1 / b, 1.0])
+    coeff = config.static_coefficients
+    g_u = np.array([-rho * v * b * 2 * coeff.lift, 2 * rho * v * b**2 * 2 * coeff.moment])
+    w = simpson(np.eye(x.size), x=x, axis=1)  # Simpson weights of the stations
+    load = w[:, None] * np.einsum("c,xcm->xm", g_u, phi[:, :2, :])  # (n_x, n_m)
+    davenport = ersa.wind.Davenport()
+    s_u = davenport.density(f, v, tu * v)
+    h_mid = st.shape_at(np.array([812.0]))[0, 0, :]
+    psd = np.empty(f.size)
+    for i, fi in enumerate(f):
+        om = 2 * math.pi * fi
+        q_aero = math.pi * rho * v**2 * b**2 * (S @ _test_transfer(om * b / v) @ S)
+        aero = simpson(np.einsum("xcm,cd,xdn->xmn", phi[:, :2, :], q_aero, phi[:, :2, :]),
+                       x=x, axis=0)
+        coh = np.exp(-10.0 * fi * np.abs(x[:, None] - x[None, :]) / v)
+        s_q = s_u[i] * load.T @ coh @ load
+        H = np.linalg.inv(-om**2 * mass + 1j * om * C + K - aero)
+        t = h_mid @ H
+        psd[i] = (t @ s_q @ t.conj()).real
+    expected = math.sqrt(np.trapezoid(psd, f))
+    assert n_m == 5
+    assert result.rms["h@812"] == pytest.approx(expected, rel=2e-3)
+    assert np.allclose(result.spectrum("h@812"), psd, rtol=5e-3, atol=1e-6 * psd.max())
+
+
+def test_span_variance_splits_into_background_and_resonant():
+    config = ersa.load_config(SPAN)
+    r = buffeting_response(config, None, 35.0, 0.05, stations=[812.0])
+    background, resonant = r.modal["background"]["h@812"], r.modal["resonant"]["h@812"]
+    assert background > 0 and resonant > 0
+    assert background + resonant == pytest.approx(r.rms["h@812"] ** 2, rel=1e-12)
+    assert r.modal["background"]["h_ddot@812"] == 0.0
+
+
+def test_rfa_state_space_gives_the_same_psd_on_its_own_q():
+    """The example's aerodynamics is an RFA: p-k style Q(k) of the RFA and the time-domain
+    state space with lag states are the same linear system, to rounding."""
+    config = ersa.load_config(EXAMPLE)
+    for damper in (None, "era", "rmd", "memd"):
+        check = rfa_check(config, damper)
+        assert max(check["relative_difference"].values()) < 1e-9
+        assert check["psd_alpha_max_relative_difference"] < 1e-9
+
+
+@pytest.mark.slow  # fitting the RFA to the table takes minutes on a loaded machine
+def test_rfa_check_on_measured_derivatives_reports_the_fit_error(tmp_path):
+    """On the example's derivative table the RFA is a fit: σ_α differs by its error
+    (measured 0.4–1.5 %), which the check reports; it is not zero."""
+    text = Path(str(EXAMPLE)).read_text()
+    csv = Path(str(EXAMPLE)).parent / "great_belt_derivatives.csv"
+    start, end = text.index("[aero]"), text.index("[aero.static]")
+    path = tmp_path / "measured.toml"
+    path.write_text(text[:start] + f'[aero]\nmodel = "derivatives"\nderivatives = "{csv}"\n\n'
+                    + text[end:])
+    check = rfa_check(ersa.load_config(path), "rmd")
+    assert 1e-4 < check["relative_difference"]["alpha"] < 0.02
+
+
+def test_cli_json_has_the_issues_keys(capsys):
+    assert cli.main(["buffeting", str(EXAMPLE), "--damper", "rmd", "--v", "30", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    for key in ("rms", "peak", "peak_factor", "wind_speed", "turbulence_intensity", "damper",
+                "duration"):
+        assert key in data
+    assert data["damper"] == "rmd" and data["wind_speed"] == 30.0
+    for name in ("h", "alpha", "h_ddot", "alpha_ddot", "gamma", "Mc"):
+        assert data["rms"][name] > 0 and data["peak"][name] > data["rms"][name]
+
+
+def test_cli_writes_the_psd_csv_and_plot(tmp_path, capsys):
+    out, plot = tmp_path / "psd.csv", tmp_path / "psd.png"
+    assert cli.main(["buffeting", str(EXAMPLE), "--damper", "era", "--out", str(out),
+                     "--plot", str(plot)]) == 0
+    header = out.read_text().splitlines()[0].split(",")
+    assert header[0] == "f_hz" and "S_alpha" in header and "S_gamma1" in header
+    assert plot.stat().st_size > 1000
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--damper", "none", "--v", "-3"], ("wind speed",)),
+    (["--damper", "none", "--tu", "2"], ("turbulence intensity",)),
+    (["--damper", "none", "--duration", "0"], ("duration",)),
+    (["--damper", "none", "--stations", "10"], ("span model",)),
+    (["--damper", "none", "--f-max", "-1"], ("f_max",)),
+    (["--damper", "nope"], ("nope",)),
+])
+def test_cli_refuses_bad_input_in_one_line(argv, words, capsys):
+    assert cli.main(["buffeting", str(EXAMPLE), *argv]) == 2
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.startswith("ersa: error:")]
+    assert len(lines) == 1 and "Traceback" not in err
+    for word in words:
+        assert word in lines[0]
