@@ -554,3 +554,36 @@ def rfa_check(config: Config, damper=None, wind_speed: float = 35.0,
             out["psd_alpha_max_relative_difference"] = float(
                 np.max(np.abs(s[keep] / s_exact[keep] - 1.0)))
     return out
+
+
+def frequency_comparison(config: Config, turbulence_intensities=(0.01, 0.05, 0.2), *,
+                         wind_speed: float = 35.0, duration: float = 300.0,
+                         settings: FieldSettings = FieldSettings()) -> dict:
+    """Table 2's response criteria in the frequency domain, without simulation.
+
+    Per damper and turbulence intensity: J3 = σ_α,c / σ_α,uc and J5 = σ_α̈,c / σ_α̈,uc of
+    the linear responses, J9 = T E|W_c| (the Gaussian response's mean control power over
+    the duration T) and ``J10_rms``, the RMS of |W_c| (J10 itself, a maximum, needs the
+    time domain). The structure is that of :func:`ersa.scenarios.compare_dampers`, so
+    :func:`ersa.scenarios.comparison_markdown` prints it.
+    """
+    if not config.dampers:
+        raise ErsaError(f"{config.source}: dampers: the file has no damper to compare")
+    tus = [float(tu) for tu in turbulence_intensities]
+    table: dict[str, dict] = {name: {"J3": [], "J5": [], "J9": [], "J10_rms": []}
+                              for name in config.dampers}
+    for tu in tus:
+        bare = buffeting_response(config, None, wind_speed, tu, settings=settings,
+                                  duration=duration)
+        for name in config.dampers:
+            r = buffeting_response(config, name, wind_speed, tu, settings=settings,
+                                   duration=duration)
+            row = table[name]
+            for key, output in (("J3", "alpha"), ("J5", "alpha_ddot")):
+                row[key].append(r.rms[output] / bare.rms[output] if bare.rms[output] > 0
+                                else math.nan)
+            power = r.power.get("power", {"energy": math.nan, "rms": math.nan})
+            row["J9"].append(power["energy"])
+            row["J10_rms"].append(power["rms"])
+    return {"tu": tus, "wind_speed": float(wind_speed), "duration": float(duration),
+            "method": "frequency", "dampers": table}
