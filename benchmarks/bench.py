@@ -46,6 +46,10 @@ machine: each contender is timed several times and the best time kept.
     u and w at 50 stations: the wind synthesis, its projection on the modes, the bare and
     the controlled runs (dt = 0.02 s), models built beforehand. The synthesis's baseline
     is the same field by numpy's Cholesky per frequency.
+(o) the same span in the frequency domain (:mod:`ersa.buffeting`): 2000 frequencies, 12
+    modes, the loads on the 50 stations of the mode shapes with coherence, u and w, ERA
+    (model built, PSDs, RMS, peaks), against 0.5 s; the bare and controlled responses as a
+    ratio to the 600 s scenario of (n).
 """
 
 from __future__ import annotations
@@ -70,9 +74,12 @@ TARGETS = {
     "robustness_500_seconds": 10.0,
     "tune_seconds": 30.0, "nonlinear_stage_seconds": 180.0,
     "actuated_vs_ideal": 2.0, "margins_seconds": 5.0, "span_scenario_seconds": 2.0,
+    "span_buffeting_seconds": 0.5,
 }
 SPAN_STATIONS = 50
 """Turbulence stations of benchmark (n)."""
+BUFFETING_FREQUENCIES = 2000
+"""Frequencies of benchmark (o)."""
 
 
 def point_damper(config: Config, name: str = "era", position: float = 0.4,
@@ -395,6 +402,22 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
     times["span_field_markov"] = best_time(lambda: field("markov"), repeats)
     times["span_field_cholesky"] = best_time(lambda: field("cholesky"), repeats)
     ratios["field_vs_cholesky"] = times["span_field_cholesky"] / times["span_field_markov"]
+    say("(o) frequency-domain buffeting of the span")
+    from ersa.buffeting import buffeting_response
+
+    with tempfile.TemporaryDirectory() as tmp:  # the mode shapes on 50 stations
+        fd_span = point_damper(span_benchmark_config(tmp, 4 if quick else 12, SPAN_STATIONS))
+    fd_grid = np.geomspace(1e-3, 1.0, BUFFETING_FREQUENCIES)
+    fd_settings = FieldSettings(components=("u", "w"))
+
+    def frequency_domain(damper):
+        return buffeting_response(fd_span, damper, 35.0, 0.05, settings=fd_settings,
+                                  frequencies=fd_grid, duration=span_duration)
+    frequency_domain("era")  # imports
+    times["span_buffeting"] = best_time(lambda: frequency_domain("era"), repeats)
+    # bare and controlled, as the scenario of (n) runs both
+    both = best_time(lambda: [frequency_domain(d) for d in (None, "era")], repeats)
+    ratios["scenario_vs_buffeting"] = times["span_scenario"] / both
     results["span_duration_s"] = span_duration
     results["span_modes"] = span.structure.n_modes
     results["targets"] = {
@@ -421,6 +444,7 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         "margins_under_5s": times["margins"] < 5.0,
         "multimode_flutter_12_modes_under_0.5s": times["multimode_flutter_12"] < 0.5,
         "span_scenario_under_2s": times["span_scenario"] < 2.0,
+        "span_buffeting_under_0.5s": times["span_buffeting"] < 0.5,
     }
     return results
 
@@ -788,6 +812,11 @@ def format_report(results: dict) -> str:
                   f"    field (closed-form factor) {1e3 * t['span_field_markov']:7.1f} ms, "
                   f"numpy Cholesky {1e3 * t['span_field_cholesky']:.1f} ms: "
                   f"{r['field_vs_cholesky']:.1f}x"]
+    if "span_buffeting" in t:
+        lines.append(f"(o) frequency-domain buffeting, {BUFFETING_FREQUENCIES} frequencies, "
+                     f"{results['span_modes']} modes, {SPAN_STATIONS} stations, u and w, ERA: "
+                     f"{t['span_buffeting']:.3f} s (target < 0.5); bare + ERA "
+                     f"{r['scenario_vs_buffeting']:.1f}x faster than the scenario of (n)")
     return "\n".join(lines)
 
 

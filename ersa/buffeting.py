@@ -415,7 +415,10 @@ def buffeting_response(config: Config, damper=None, wind_speed: float = 35.0,
     else:
         outputs = _section_outputs(model, x0)
     powers = (1j * omega[:, None]) ** np.arange(JET_ORDER + 1)  # (n_f, jets)
-    T = np.einsum("fj,jyq,fqe->fye", powers, outputs.jacobians, Hq)
+    T = np.zeros((f.size, len(outputs.names), Hq.shape[2]), dtype=complex)
+    for j, J in enumerate(outputs.jacobians):
+        if np.any(J):  # most outputs use one or two of the jets
+            T += powers[:, j, None, None] * (J @ Hq)
     psd = T @ S_F @ np.conj(np.swapaxes(T, 1, 2))
     diag = np.einsum("fii->fi", psd).real
     m0 = np.trapezoid(diag, f, axis=0)
@@ -474,8 +477,11 @@ def _force_spectra(config: Config, model, v: float, tu: float, f: np.ndarray, du
         loads = np.zeros((x.size, x.size, unit[c].size))
         loads[np.arange(x.size), np.arange(x.size)] = unit[c]
         phi = structure.modal_forces(x, loads)  # (n_x, n_m)
-        separation = np.abs(x[:, None] - x[None, :])
-        coh = coherence(separation[None], f[:, None, None], v, settings.decay(c))
+        # the exponential only of the distinct separations (n of them on an even grid)
+        distinct, where = np.unique(np.round(np.abs(x[:, None] - x[None, :]), 9),
+                                    return_inverse=True)  # to the nm: read stations agree
+        coh = coherence(distinct[None], f[:, None], v, settings.decay(c))[:, where]
+        coh = coh.reshape(f.size, x.size, x.size)
         S += (chi2 * s)[:, None, None] * (phi.T @ coh @ phi)
     return S
 
