@@ -46,7 +46,6 @@ from ersa.models.aero import station_buffeting
 from ersa.models.coordinates import Coordinates, Motion
 from ersa.models.system import build_model
 from ersa.wind.field import FieldSettings, coherence
-from ersa.wind.spectra import Spectrum
 from ersa.wind.synthesis import F_MIN_DEFAULT
 
 EULER_GAMMA = 0.5772156649015329
@@ -57,6 +56,9 @@ N_FREQUENCIES = 2000
 
 POWER_SAMPLES = 1 << 16
 """Samples of the Gaussian response that give the mean and RMS of the control power."""
+
+DEFAULT_SETTINGS = FieldSettings()
+"""u only (Eq. 21), Davenport, the scenarios' 1 Hz band."""
 
 JET_ORDER = 4
 """Highest time derivative of the coordinates an output may use (MEMD's ü needs α⃛)."""
@@ -116,8 +118,7 @@ class BuffetingResult:
 
     def to_csv(self) -> str:
         """The PSDs as CSV: ``f_hz`` and ``S_<name>`` columns [unit²/Hz]."""
-        names = [n for n in self.names]
-        rows = ["f_hz," + ",".join(f"S_{n}" for n in names)]
+        rows = ["f_hz," + ",".join(f"S_{n}" for n in self.names)]
         diagonal = np.einsum("fii->fi", self.psd).real
         for f, row in zip(self.frequencies_hz, diagonal, strict=True):
             rows.append(f"{f:.9g}," + ",".join(f"{v:.9g}" for v in row))
@@ -137,7 +138,7 @@ def peak_factor(m0: float, m2: float, duration: float) -> float:
     Examples
     --------
     >>> round(peak_factor(1.0, (2 * math.pi) ** 2, 600.0), 4)  # ν = 1 Hz, νT = 600
-    3.7384
+    3.7382
     """
     if not m0 > 0:
         return 0.0
@@ -175,6 +176,22 @@ def band_spectra(settings: FieldSettings, mean_speed: float, turbulence_intensit
                 s = s * (sigmas[c] ** 2 / held)
         out[c] = s
     return out
+
+
+def gust_spectra(settings: FieldSettings, mean_speed: float, turbulence_intensity: float,
+                 f: np.ndarray, duration: float, half_width: float,
+                 admittance: str | None = None, **options) -> dict[str, np.ndarray]:
+    """:func:`band_spectra` times the admittance |χ(k)|², k = 2πf b / v (the rational fit
+    the time domain filters with; ``None``: 1, quasi-steady). ``options`` go to
+    :func:`band_spectra`."""
+    inputs = band_spectra(settings, mean_speed, turbulence_intensity, f, duration, **options)
+    if admittance is None:
+        return inputs
+    from ersa.wind.admittance import admittance_by_name
+
+    chi2 = admittance_by_name(admittance).magnitude_squared(
+        2 * math.pi * f * half_width / mean_speed)
+    return {c: chi2 * s for c, s in inputs.items()}
 
 
 @dataclass(frozen=True)
@@ -295,7 +312,7 @@ def _gaussian_power(outputs: _Outputs, covariance: np.ndarray) -> dict[str, np.n
 
 def buffeting_response(config: Config, damper=None, wind_speed: float = 35.0,
                        turbulence_intensity: float = 0.05, *,
-                       settings: FieldSettings = FieldSettings(), duration: float = 600.0,
+                       settings: FieldSettings = DEFAULT_SETTINGS, duration: float = 600.0,
                        admittance: str | None = None, controller=None,
                        gamma: float | None = None, stations=None,
                        frequencies: np.ndarray | None = None,
@@ -451,14 +468,9 @@ def _force_spectra(config: Config, model, v: float, tu: float, f: np.ndarray, du
                    settings: FieldSettings, admittance: str | None, spectra: dict | None,
                    scale_to_band: bool) -> np.ndarray:
     """S_F(f) of the generalised buffeting forces, shape (n_f, n_forces, n_forces)."""
-    inputs = band_spectra(settings, v, tu, f, duration, spectra=spectra,
-                          scale_to_band=scale_to_band)
     b, rho = config.section.half_width, config.air.density
-    chi2 = np.ones_like(f)
-    if admittance is not None:
-        from ersa.wind.admittance import admittance_by_name
-
-        chi2 = admittance_by_name(admittance).magnitude_squared(2 * math.pi * f * b / v)
+    inputs = gust_spectra(settings, v, tu, f, duration, b, admittance, spectra=spectra,
+                          scale_to_band=scale_to_band)
     structure = config.structure
     lateral = structure is not None and bool(np.any(structure.shapes[:, 2, :]))
     unit = {"u": station_buffeting(config.static_coefficients, rho, b, v, u=np.array([1.0]),
@@ -470,7 +482,7 @@ def _force_spectra(config: Config, model, v: float, tu: float, f: np.ndarray, du
     for c, s in inputs.items():
         if structure is None:
             g = unit[c]
-            S += (chi2 * s)[:, None, None] * np.outer(g, g)[None]
+            S += s[:, None, None] * np.outer(g, g)[None]
             continue
         x = structure.x
         # Φ[j, m]: modal force of a unit gust at station j alone (the field's quadrature)
@@ -482,7 +494,7 @@ def _force_spectra(config: Config, model, v: float, tu: float, f: np.ndarray, du
                                     return_inverse=True)  # to the nm: read stations agree
         coh = coherence(distinct[None], f[:, None], v, settings.decay(c))[:, where]
         coh = coh.reshape(f.size, x.size, x.size)
-        S += (chi2 * s)[:, None, None] * (phi.T @ coh @ phi)
+        S += s[:, None, None] * (phi.T @ coh @ phi)
     return S
 
 
@@ -501,7 +513,7 @@ def _variance_split(static: np.ndarray, S_F: np.ndarray, f: np.ndarray, outputs:
 
 
 def rfa_check(config: Config, damper=None, wind_speed: float = 35.0,
-              turbulence_intensity: float = 0.05, *, settings: FieldSettings = FieldSettings(),
+              turbulence_intensity: float = 0.05, *, settings: FieldSettings = DEFAULT_SETTINGS,
               duration: float = 600.0, admittance: str | None = None,
               gamma: float | None = None, exact: BuffetingResult | None = None) -> dict:
     """The same response from the RFA's state space, beside the exact derivatives'.
@@ -537,15 +549,9 @@ def rfa_check(config: Config, damper=None, wind_speed: float = 35.0,
     omega = 2 * math.pi * f
     G = np.moveaxis(np.asarray(control.frequency_response(system, omega).complex), -1, 0)
     G = G.reshape(f.size, system.noutputs, system.ninputs)
-    inputs = band_spectra(settings, float(wind_speed), float(turbulence_intensity), f,
-                          duration)
-    chi2 = np.ones_like(f)
-    if admittance is not None:
-        from ersa.wind.admittance import admittance_by_name
-
-        chi2 = admittance_by_name(admittance).magnitude_squared(
-            omega * config.section.half_width / float(wind_speed))
-    S_in = np.stack([chi2 * inputs[c] for c in settings.components], axis=-1)
+    inputs = gust_spectra(settings, float(wind_speed), float(turbulence_intensity), f,
+                          duration, config.section.half_width, admittance)
+    S_in = np.stack([inputs[c] for c in settings.components], axis=-1)
     out = {"rms_rfa": {}, "rms_exact": {}, "relative_difference": {}}
     for name in model.coordinate_names:
         i = model.index(name)
@@ -564,7 +570,7 @@ def rfa_check(config: Config, damper=None, wind_speed: float = 35.0,
 
 def frequency_comparison(config: Config, turbulence_intensities=(0.01, 0.05, 0.2), *,
                          wind_speed: float = 35.0, duration: float = 300.0,
-                         settings: FieldSettings = FieldSettings()) -> dict:
+                         settings: FieldSettings = DEFAULT_SETTINGS) -> dict:
     """Table 2's response criteria in the frequency domain, without simulation.
 
     Per damper and turbulence intensity: J3 = σ_α,c / σ_α,uc and J5 = σ_α̈,c / σ_α̈,uc of

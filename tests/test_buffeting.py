@@ -254,3 +254,39 @@ def test_cli_refuses_bad_input_in_one_line(argv, words, capsys):
     assert len(lines) == 1 and "Traceback" not in err
     for word in words:
         assert word in lines[0]
+
+
+@pytest.mark.slow
+def test_twelve_mode_span_matches_the_multi_point_synthesis(tmp_path):
+    """The 12-mode span of ``ersa bench`` with u and w and coherence, bare deck: h and α at
+    mid-span against 8 time-domain runs on the multi-point field (750 s, the first 150 s
+    of build-up dropped), within the 99 % Student-t interval of their mean. At 25 m/s
+    every mode decays within 60 s; at 35 m/s one has ζ = 0.0007 (a 1450 s decay time) and
+    no 600 s record is stationary."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+    from bench import span_benchmark_config
+
+    from ersa.models.aero import spanwise_buffeting
+    from ersa.models.modal import station_response
+    from ersa.wind.field import generate_field
+
+    span = span_benchmark_config(tmp_path, 12, 50)
+    x, v = span.structure.x, 25.0
+    settings = FieldSettings(components=("u", "w"))
+    frequency = buffeting_response(span, None, v, 0.05, settings=settings, stations=[812.0],
+                                   duration=750.0)
+    model = ersa.build_model(span, None, turbulence="modal")
+    alpha, h = [], []
+    for seed in range(1, 9):
+        field = generate_field(v, 0.05, 750.0, 0.02, x, seed, settings)
+        loads = spanwise_buffeting(span.structure, x, span.static_coefficients,
+                                   span.air.density, span.section.half_width, v, field.u,
+                                   field.w)
+        run = ersa.simulate(model, v, 750.0, wind=(field.t, loads))
+        deck = station_response(model, run.states, [812.0])
+        alpha.append(deck["alpha@812"][7500:].std())
+        h.append(deck["h@812"][7500:].std())
+    _within_standard_error(frequency.rms["alpha@812"], np.array(alpha))
+    _within_standard_error(frequency.rms["h@812"], np.array(h))
