@@ -290,3 +290,30 @@ def test_twelve_mode_span_matches_the_multi_point_synthesis(tmp_path):
         h.append(deck["h@812"][7500:].std())
     _within_standard_error(frequency.rms["alpha@812"], np.array(alpha))
     _within_standard_error(frequency.rms["h@812"], np.array(h))
+
+
+def test_mean_control_power_is_the_gaussian_closed_form():
+    """RMD: W_c = I_c γ̈ γ̇ with γ̇, γ̈ jointly Gaussian and uncorrelated (a stationary
+    process and its derivative), so E|W_c| = (2/π) I_c σ_γ̇ σ_γ̈ and its RMS
+    I_c σ_γ̇ σ_γ̈ (E[X²Y²] = σ_x² σ_y² (1 + 2ρ²), ρ = 0)."""
+    config = ersa.load_config(EXAMPLE)
+    r = buffeting_response(config, "rmd", 35.0, 0.05)
+    inertia = config.dampers["rmd"].rotor_inertia
+    product = inertia * r.rms["gamma_dot"] * r.rms["gamma_ddot"]
+    assert r.power["power"]["mean"] == pytest.approx(2 / math.pi * product, rel=0.02)
+    assert r.power["power"]["rms"] == pytest.approx(product, rel=0.02)
+    assert r.power["power"]["energy"] == pytest.approx(600.0 * r.power["power"]["mean"])
+
+
+def test_compare_frequency_gives_table_two_without_simulation(capsys):
+    assert cli.main(["compare", str(EXAMPLE), "--method", "frequency", "--tu", "0.05",
+                     "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["method"] == "frequency" and data["tu"] == [0.05]
+    for name in ("era", "rmd", "memd"):
+        row = data["dampers"][name]
+        assert 0 < row["J3"][0] < 1 and 0 < row["J5"][0] < 1
+        assert row["J9"][0] > 0 and row["J10_rms"][0] > 0
+    # the paper's ordering of the control energy: ERA < MEMD < RMD
+    j9 = {n: data["dampers"][n]["J9"][0] for n in ("era", "rmd", "memd")}
+    assert j9["era"] < j9["memd"] < j9["rmd"]
