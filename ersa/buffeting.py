@@ -398,7 +398,9 @@ def buffeting_response(config: Config, damper=None, wind_speed: float = 35.0,
 
     def matrices(omega: float | np.ndarray) -> np.ndarray:
         k = np.atleast_1d(np.asarray(omega, dtype=float)) * b / v
-        return A_s + pref * np.einsum("...ab,abxy->...xy", q_of(k), coupling)
+        q = q_of(k).reshape(k.size, -1)  # one matrix product over all frequencies
+        return A_s + pref * (q @ coupling.reshape(q.shape[1], -1)).reshape(
+            (k.size,) + A_s.shape)
 
     f_min = min(F_MIN_DEFAULT, 1.0 / duration)
     f_max = 10.0 if settings.f_max is None else float(settings.f_max)
@@ -489,13 +491,43 @@ def _force_spectra(config: Config, model, v: float, tu: float, f: np.ndarray, du
         loads = np.zeros((x.size, x.size, unit[c].size))
         loads[np.arange(x.size), np.arange(x.size)] = unit[c]
         phi = structure.modal_forces(x, loads)  # (n_x, n_m)
-        # the exponential only of the distinct separations (n of them on an even grid)
-        distinct, where = np.unique(np.round(np.abs(x[:, None] - x[None, :]), 9),
-                                    return_inverse=True)  # to the nm: read stations agree
-        coh = coherence(distinct[None], f[:, None], v, settings.decay(c))[:, where]
-        coh = coh.reshape(f.size, x.size, x.size)
-        S += s[:, None, None] * (phi.T @ coh @ phi)
+        S += s[:, None, None] * coherent_sum(phi, x, coherence(
+            np.diff(x)[None], f[:, None], v, settings.decay(c)))
     return S
+
+
+def coherent_sum(phi: np.ndarray, x: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Σ_jk φ_j φ_kᵀ exp(−a |x_j − x_k|) for stations x in increasing order, per frequency.
+
+    The exponential coherence is a first-order Markov chain along x (docs/turbulence.md
+    §2), so with P_j = φ_j + r_j P_(j−1), r_j = exp(−a (x_j − x_(j−1))), the sum is
+    Σ_j (φ_j P_jᵀ + P_j φ_jᵀ − φ_j φ_jᵀ): O(n) per frequency instead of the n × n matrix.
+
+    Parameters
+    ----------
+    phi : numpy.ndarray
+        (n_x, n_m) the modal forces of a unit gust at each station.
+    x : numpy.ndarray
+        Stations [m], increasing.
+    r : numpy.ndarray
+        (n_f, n_x − 1) the coherence of neighbouring stations.
+
+    Examples
+    --------
+    >>> x = np.array([0.0, 1.0, 3.0]); phi = np.array([[1.0], [2.0], [-1.0]])
+    >>> r = np.exp(-0.5 * np.diff(x))[None]
+    >>> full = phi.T @ np.exp(-0.5 * np.abs(x[:, None] - x[None])) @ phi
+    >>> bool(np.allclose(coherent_sum(phi, x, r)[0], full))
+    True
+    """
+    n_f, (n_x, n_m) = r.shape[0], phi.shape
+    P = np.empty((n_x, n_f, n_m))
+    P[0] = phi[0]
+    for j in range(1, n_x):
+        P[j] = phi[j] + r[:, j - 1, None] * P[j - 1]
+    # Σ_j φ_j P_jᵀ as one matrix product
+    total = (phi.T @ P.reshape(n_x, n_f * n_m)).reshape(n_m, n_f, n_m).transpose(1, 0, 2)
+    return total + np.swapaxes(total, 1, 2) - (phi.T @ phi)[None]
 
 
 def _variance_split(static: np.ndarray, S_F: np.ndarray, f: np.ndarray, outputs: _Outputs,
