@@ -250,8 +250,9 @@ def _section_outputs(model, x0: np.ndarray) -> _Outputs:
                     y0.ravel())
 
 
-def _span_outputs(model, stations: np.ndarray) -> _Outputs:
-    """h, α (and p) at the stations, their accelerations, and the modal coordinates."""
+def _span_outputs(model, stations: np.ndarray, x0: np.ndarray) -> _Outputs:
+    """h, α (and p) at the stations, their accelerations, the model's coordinates (modal
+    and the damper's) and the devices' inputs (their control law, linearised)."""
     info = model.modal
     modes = info.modes
     n = len(model.coordinate_names)
@@ -268,15 +269,29 @@ def _span_outputs(model, stations: np.ndarray) -> _Outputs:
                 names.append(f"{comp}{suffix}@{x:g}")
                 units[names[-1]] = ("rad" if comp == "alpha" else "m") + unit
                 rows.append((row, suffix))
-    jac = np.zeros((JET_ORDER + 1, len(rows) + n, n))
+    n_in = len(model.input_names)
+    jac = np.zeros((JET_ORDER + 1, len(rows) + n + n_in, n))
     for i, (row, suffix) in enumerate(rows):
         jac[2 if suffix else 0, i] = row
     for i, name in enumerate(model.coordinate_names):
         jac[0, len(rows) + i, i] = 1.0
         names.append(name)
         units[name] = model.units.get(name, "-")
-    return _Outputs(tuple(names), units, jac, None, (), np.zeros((JET_ORDER + 1, n)),
-                    np.zeros(len(names)))
+    values = np.zeros(len(names) + n_in)
+    if n_in:  # the devices' inputs: the control law linearised in (q, q̇)
+        x = ca.SX.sym("x", model.n_states)
+        law = ca.Function("law", [x], [model.control(x), ca.jacobian(model.control(x), x)])
+        u0, K = (np.array(m) for m in law(x0))
+        q_index = [model.index(c) for c in model.coordinate_names]
+        rate_index = [model.index(f"{c}_dot") for c in model.coordinate_names]
+        jac[0, len(names):] = K[:, q_index]
+        jac[1, len(names):] = K[:, rate_index]
+        values[len(names):] = u0.ravel()
+        for name in model.input_names:
+            names.append(name)
+            base = name.rsplit("_", 1)[0] if name not in model.units else name
+            units[name] = model.units.get(name, model.units.get(base, "-"))
+    return _Outputs(tuple(names), units, jac, None, (), np.zeros((JET_ORDER + 1, n)), values)
 
 
 def _frequency_grid(A_s: np.ndarray, f_min: float, f_max: float, n: int,
@@ -430,7 +445,7 @@ def buffeting_response(config: Config, damper=None, wind_speed: float = 35.0,
         if np.any(xs < 0) or np.any(xs > config.structure.span):
             raise InputError(f"stations must lie on the span, 0 to {config.structure.span:g} m",
                              "stations")
-        outputs = _span_outputs(model, xs)
+        outputs = _span_outputs(model, xs, x0)
     else:
         outputs = _section_outputs(model, x0)
     powers = (1j * omega[:, None]) ** np.arange(JET_ORDER + 1)  # (n_f, jets)

@@ -317,3 +317,14 @@ def test_compare_frequency_gives_table_two_without_simulation(capsys):
     # the paper's ordering of the control energy: ERA < MEMD < RMD
     j9 = {n: data["dampers"][n]["J9"][0] for n in ("era", "rmd", "memd")}
     assert j9["era"] < j9["memd"] < j9["rmd"]
+
+
+def test_cli_on_a_span_reports_stations_devices_and_the_split(capsys):
+    assert cli.main(["buffeting", str(SPAN), "--damper", "memd", "--components", "u", "w",
+                     "--stations", "406", "812", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    for name in ("h@406", "alpha@812", "alpha_ddot@812", "q_TS1", "u_1", "u_2"):
+        assert data["rms"][name] > 0
+    split = data["variance_split"]
+    assert split["background"]["h@812"] + split["resonant"]["h@812"] == pytest.approx(
+        data["rms"]["h@812"] ** 2)
