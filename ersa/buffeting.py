@@ -22,6 +22,8 @@ same damper expressions (control law, signals) the time-domain model reports. Th
 
     S_y(f) = T(ω) S_F(f) T(ω)^H,    σ_y² = ∫ S_yy df,
 
+(the auto-spectra always, the matrix on request: :meth:`BuffetingResult.cross_spectra`)
+
 and Davenport's peak factor g = √(2 ln νT) + γ_E / √(2 ln νT), ν = √(m2/m0) the mean
 zero-upcrossing rate from the spectral moments m_j = ∫ (2πf)^j S df, gives the expected
 peak g σ over a duration T. The control power |W_c| is not linear in the response: its
@@ -46,7 +48,7 @@ from ersa.models.aero import station_buffeting
 from ersa.models.coordinates import Coordinates, Motion
 from ersa.models.system import build_model
 from ersa.wind.field import FieldSettings, coherence
-from ersa.wind.synthesis import F_MIN_DEFAULT
+from ersa.wind.synthesis import F_MAX_CAP, F_MIN_DEFAULT
 
 EULER_GAMMA = 0.5772156649015329
 """γ_E of Davenport's peak factor."""
@@ -75,7 +77,11 @@ class BuffetingResult:
     names : tuple of str
         The outputs, named as ``simulate`` names them (span stations as ``h@x``).
     psd : numpy.ndarray
-        One-sided cross-spectral matrix S_y(f), shape (n_f, n_y, n_y) [unit²/Hz].
+        One-sided auto-spectra S_yy(f) of the outputs, shape (n_f, n_y) [unit²/Hz];
+        :meth:`cross_spectra` gives the matrix S_y(f) = T S_F T^H.
+    transfer, force_psd : numpy.ndarray
+        T(ω) from the generalised forces to the outputs (n_f, n_y, n_F) and the forces'
+        cross-spectral matrix S_F(f) (n_f, n_F, n_F).
     units : dict
         Unit of each output.
     rms, peak_factor, peak : dict
@@ -102,11 +108,21 @@ class BuffetingResult:
     duration: float
     power: dict = field(default_factory=dict)
     modal: dict = field(default_factory=dict)
+    transfer: np.ndarray | None = None
+    force_psd: np.ndarray | None = None
 
     def spectrum(self, name: str) -> np.ndarray:
         """S_yy(f) of output ``name`` [unit²/Hz]."""
-        i = self.names.index(name)
-        return self.psd[:, i, i].real
+        return self.psd[:, self.names.index(name)]
+
+    def cross_spectra(self, names=None) -> np.ndarray:
+        """The cross-spectral matrix S_y(f) = T S_F T^H of ``names`` (all outputs by
+        default), shape (n_f, n, n) [unit²/Hz]: computed on request, as n_y² per
+        frequency may be large on a span with many stations."""
+        rows = list(range(len(self.names))) if names is None else \
+            [self.names.index(n) for n in names]
+        T = self.transfer[:, rows]
+        return T @ self.force_psd @ np.conj(np.swapaxes(T, 1, 2))
 
     def summary(self) -> dict:
         """The JSON object of ``ersa buffeting --json``."""
@@ -119,8 +135,7 @@ class BuffetingResult:
     def to_csv(self) -> str:
         """The PSDs as CSV: ``f_hz`` and ``S_<name>`` columns [unit²/Hz]."""
         rows = ["f_hz," + ",".join(f"S_{n}" for n in self.names)]
-        diagonal = np.einsum("fii->fi", self.psd).real
-        for f, row in zip(self.frequencies_hz, diagonal, strict=True):
+        for f, row in zip(self.frequencies_hz, self.psd, strict=True):
             rows.append(f"{f:.9g}," + ",".join(f"{v:.9g}" for v in row))
         return "\n".join(rows) + "\n"
 
@@ -154,7 +169,8 @@ def band_spectra(settings: FieldSettings, mean_speed: float, turbulence_intensit
                  scale_to_band: bool = True) -> dict[str, np.ndarray]:
     """The one-sided S_u(f), S_w(f) [(m/s)²/Hz] the time-domain records have.
 
-    Zero outside the synthesised band [min(10⁻³ Hz, 1/T), f_max]; inside it the target
+    Zero outside the synthesised band [min(10⁻³ Hz, 1/T), f_max] (f_max = None: the
+    synthesis's cap, 10 Hz); inside it the target
     scaled by σ² / (band variance), as :mod:`ersa.wind.synthesis` scales each record
     (``scale_to_band=False``: the target itself). ``spectra`` overrides the target of a
     component (any object with ``density(f, v, sigma)``).
@@ -162,7 +178,7 @@ def band_spectra(settings: FieldSettings, mean_speed: float, turbulence_intensit
     sigma_u = turbulence_intensity * mean_speed
     sigmas = {"u": sigma_u, "w": settings.vertical_ratio * sigma_u}
     f_min = min(F_MIN_DEFAULT, 1.0 / duration)
-    f_max = math.inf if settings.f_max is None else settings.f_max
+    f_max = F_MAX_CAP if settings.f_max is None else settings.f_max
     out = {}
     for c in settings.components:
         target = (spectra or {}).get(c) or settings.spectrum_of(c)
@@ -170,7 +186,7 @@ def band_spectra(settings: FieldSettings, mean_speed: float, turbulence_intensit
         if scale_to_band:
             inside = (f >= f_min) & (f <= f_max)
             s = np.where(inside, s, 0.0)
-            grid = np.geomspace(f_min, min(f_max, 1e3), 20001)
+            grid = np.geomspace(f_min, f_max, 20001)
             held = np.trapezoid(target.density(grid, mean_speed, sigmas[c]), grid)
             if held > 0:
                 s = s * (sigmas[c] ** 2 / held)
@@ -418,7 +434,7 @@ def buffeting_response(config: Config, damper=None, wind_speed: float = 35.0,
             (k.size,) + A_s.shape)
 
     f_min = min(F_MIN_DEFAULT, 1.0 / duration)
-    f_max = 10.0 if settings.f_max is None else float(settings.f_max)
+    f_max = F_MAX_CAP if settings.f_max is None else float(settings.f_max)
     if frequencies is None:
         f = _frequency_grid(A_s, f_min, f_max, n_frequencies, lambda w: matrices(w)[0])
     else:
@@ -453,8 +469,7 @@ def buffeting_response(config: Config, damper=None, wind_speed: float = 35.0,
     for j, J in enumerate(outputs.jacobians):
         if np.any(J):  # most outputs use one or two of the jets
             T += powers[:, j, None, None] * (J @ Hq)
-    psd = T @ S_F @ np.conj(np.swapaxes(T, 1, 2))
-    diag = np.einsum("fii->fi", psd).real
+    diag = np.einsum("fye,fed,fyd->fy", T, S_F, T.conj(), optimize=True).real
     m0 = np.trapezoid(diag, f, axis=0)
     m2 = np.trapezoid(diag * omega[:, None] ** 2, f, axis=0)
     names = outputs.names
@@ -477,8 +492,8 @@ def buffeting_response(config: Config, damper=None, wind_speed: float = 35.0,
     if span:  # H at ω → 0 with the static Q (lstsq: a free damper coordinate is singular)
         static = np.linalg.lstsq(-matrices(np.array([1e-9]))[0].real, B_f, rcond=None)[0]
         modal = _variance_split(coords @ static, S_F, f, outputs, m0)
-    return BuffetingResult(f, names, psd, outputs.units, rms, g, peak, v, tu,
-                           model.damper_name, float(duration), power, modal)
+    return BuffetingResult(f, names, diag, outputs.units, rms, g, peak, v, tu,
+                           model.damper_name, float(duration), power, modal, T, S_F)
 
 
 def _force_spectra(config: Config, model, v: float, tu: float, f: np.ndarray, duration: float,

@@ -328,3 +328,13 @@ def test_cli_on_a_span_reports_stations_devices_and_the_split(capsys):
     split = data["variance_split"]
     assert split["background"]["h@812"] + split["resonant"]["h@812"] == pytest.approx(
         data["rms"]["h@812"] ** 2)
+
+
+def test_cross_spectra_are_hermitian_with_the_auto_spectra_on_the_diagonal():
+    r = buffeting_response(ersa.load_config(EXAMPLE), "era", 35.0, 0.05)
+    S = r.cross_spectra(["h", "alpha", "gamma1"])
+    assert np.allclose(S, np.conj(np.swapaxes(S, 1, 2)))
+    assert np.allclose(np.einsum("fii->fi", S).real, r.psd[:, [r.names.index(n) for n in
+                                                                ("h", "alpha", "gamma1")]])
+    # a PSD matrix: |S_xy|² <= S_xx S_yy (coherence at most 1)
+    assert np.all(np.abs(S[:, 0, 1]) ** 2 <= S[:, 0, 0].real * S[:, 1, 1].real * (1 + 1e-9))
