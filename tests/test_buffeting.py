@@ -89,12 +89,12 @@ def test_peak_factor_is_davenports():
         root + 0.5772156649015329 / root, rel=1e-12)
 
 
-def _time_domain(config, damper, seeds, duration):
+def _time_domain(config, damper, seeds, duration, tu=0.05):
     from ersa.scenarios import Scenario, run_scenario
 
     controlled, bare = [], []
     for seed in seeds:
-        run = run_scenario(config, damper, Scenario(35.0, 0.05, duration, 0.02, seed))
+        run = run_scenario(config, damper, Scenario(35.0, tu, duration, 0.02, seed))
         controlled.append(np.std(run.controlled["alpha"]))
         bare.append(np.std(run.uncontrolled["alpha"]))
     return np.array(controlled), np.array(bare)
@@ -123,14 +123,28 @@ def test_section_alpha_rms_matches_time_domain_scenarios(damper):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("damper", ["era", "rmd", "memd"])
-def test_section_alpha_rms_matches_twenty_one_hour_scenarios(damper):
+@pytest.mark.parametrize("damper, tu", [("era", 0.002), ("rmd", 0.05), ("memd", 0.05)])
+def test_section_alpha_rms_matches_twenty_one_hour_scenarios(damper, tu):
+    """20 seeds of 1 h: their standard error is about 0.07 % (each record has exactly
+    σ_u = Tu v). ERA is checked at Tu = 0.2 %: at 5 % its arms' nonlinearity lifts the
+    time-domain σ_α 0.6 % above the linear one, 8 standard errors (the test below)."""
     config = ersa.load_config(EXAMPLE)
-    controlled, bare = _time_domain(config, damper, range(1, 21), 3600.0)
-    frequency = buffeting_response(config, damper, 35.0, 0.05, duration=3600.0)
+    controlled, bare = _time_domain(config, damper, range(1, 21), 3600.0, tu)
+    frequency = buffeting_response(config, damper, 35.0, tu, duration=3600.0)
     _within_standard_error(frequency.rms["alpha"], controlled)
-    _within_standard_error(buffeting_response(config, None, 35.0, 0.05,
+    _within_standard_error(buffeting_response(config, None, 35.0, tu,
                                               duration=3600.0).rms["alpha"], bare)
+
+
+@pytest.mark.slow
+def test_era_nonlinearity_at_five_percent_is_below_one_percent():
+    """ERA at Tu = 5 %, 20 × 1 h: the time-domain mean exceeds the linear σ_α by 0.6 %
+    (measured), more than its standard error: the arms' kinematics and the scheduled law
+    are amplitude-dependent. At Tu = 0.2 % the two agree within the standard error."""
+    config = ersa.load_config(EXAMPLE)
+    controlled, _ = _time_domain(config, "era", range(1, 21), 3600.0)
+    linear = buffeting_response(config, "era", 35.0, 0.05, duration=3600.0).rms["alpha"]
+    assert 0 < controlled.mean() / linear - 1 < 0.01
 
 
 def _test_transfer(k):
