@@ -661,3 +661,20 @@ def frequency_comparison(config: Config, turbulence_intensities=(0.01, 0.05, 0.2
             row["J10_rms"].append(power["rms"])
     return {"tu": tus, "wind_speed": float(wind_speed), "duration": float(duration),
             "method": "frequency", "dampers": table}
+
+
+FREQUENCY_KEYS = ("J3", "J5", "J9")
+"""The criteria :func:`frequency_comparison` gives that the time domain also gives."""
+
+
+def beside_time_domain(time_domain: dict, frequency: dict) -> dict:
+    """The time-domain Table 2 of :func:`ersa.scenarios.compare_dampers` with the
+    frequency-domain criteria beside it, as ``J3_frequency``, ``J5_frequency``,
+    ``J9_frequency`` and ``J10_rms`` (same dampers and intensities)."""
+    merged = dict(time_domain, method="time and frequency",
+                  dampers={n: dict(row) for n, row in time_domain["dampers"].items()})
+    for name, row in frequency["dampers"].items():
+        for key in FREQUENCY_KEYS:
+            merged["dampers"][name][f"{key}_frequency"] = row[key]
+        merged["dampers"][name]["J10_rms"] = row["J10_rms"]
+    return merged

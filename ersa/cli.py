@@ -468,17 +468,22 @@ def _compare(args: argparse.Namespace) -> int:
     from ersa.scenarios import compare_dampers, comparison_csv, comparison_markdown, paper_reference
 
     config = ersa.load_config(args.config)
-    if args.method == "frequency":  # Table 2's response criteria without simulation
+    if args.method != "time":  # Table 2's response criteria without simulation
         from ersa.buffeting import frequency_comparison
         from ersa.wind.field import FieldSettings
 
         comparison = frequency_comparison(
             config, args.tu, wind_speed=args.v, duration=args.duration,
             settings=FieldSettings(spectrum=args.spectrum, f_max=args.f_max))
-    else:
+    if args.method != "frequency":
+        frequency = comparison if args.method == "both" else None
         comparison = compare_dampers(config, args.tu, duration=args.duration, seed=args.seed,
                                      wind_speed=args.v, dt=args.dt, spectrum=args.spectrum,
                                      f_max=args.f_max, progress=message)
+        if frequency is not None:
+            from ersa.buffeting import beside_time_domain
+
+            comparison = beside_time_domain(comparison, frequency)
     paper = paper_reference(config)
     table = comparison_markdown(comparison, paper)
     if args.out:
@@ -1371,9 +1376,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="turbulence intensities (%(default)s)")
     com.add_argument("--out", metavar="table2.md", help="write the Markdown table")
     com.add_argument("--csv", metavar="table2.csv", help="write the table as CSV")
-    com.add_argument("--method", choices=("time", "frequency"), default="time",
-                     help="time-domain scenarios, or the frequency domain (J3, J5, J9 and "
-                          "the RMS of the power, no simulation) (time)")
+    com.add_argument("--method", choices=("time", "frequency", "both"), default="time",
+                     help="time-domain scenarios, the frequency domain (J3, J5, J9 and "
+                          "the RMS of the power, no simulation), or both side by side (time)")
 
     lmi = sub.add_parser("design-lmi", help="LMI synthesis of the ERA gains K1, K2")
     lmi.add_argument("config", help="description file (TOML)")

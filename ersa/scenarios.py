@@ -308,7 +308,8 @@ def paper_reference(config: Config) -> dict[str, dict] | None:
     return {name: PAPER_TABLE2[t] for name, t in types.items() if t in PAPER_TABLE2}
 
 
-ROWS = ("J1", "J2", "J3", "J5", "J9", "J10", "J10_rms", "J11", "J12", "J13")
+ROWS = ("J1", "J2", "J3", "J3_frequency", "J5", "J5_frequency", "J9", "J9_frequency", "J10",
+        "J10_rms", "J11", "J12", "J13")
 
 
 def comparison_markdown(comparison: dict, paper: Mapping[str, dict] | None = None) -> str:

@@ -352,3 +352,11 @@ def test_cross_spectra_are_hermitian_with_the_auto_spectra_on_the_diagonal():
                                                                 ("h", "alpha", "gamma1")]])
     # a PSD matrix: |S_xy|² <= S_xx S_yy (coherence at most 1)
     assert np.all(np.abs(S[:, 0, 1]) ** 2 <= S[:, 0, 0].real * S[:, 1, 1].real * (1 + 1e-9))
+
+
+def test_compare_both_puts_the_frequency_domain_beside_the_scenarios(capsys):
+    assert cli.main(["compare", str(EXAMPLE), "--method", "both", "--tu", "0.05",
+                     "--duration", "20"]) == 0
+    table = capsys.readouterr().out
+    for row in ("| J3 |", "| J3_frequency |", "| J9_frequency |", "| J10_rms |", "| J11 |"):
+        assert row in table
