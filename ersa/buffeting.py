@@ -46,6 +46,7 @@ from ersa.flutter.pk import aero_coupling, aero_transfer, structural_matrices
 from ersa.flutter.statespace import operating_point
 from ersa.models.aero import station_buffeting
 from ersa.models.coordinates import Coordinates, Motion
+from ersa.models.linear import control_gain
 from ersa.models.system import build_model
 from ersa.wind.field import FieldSettings, coherence
 from ersa.wind.synthesis import F_MAX_CAP, F_MIN_DEFAULT
@@ -226,7 +227,11 @@ class _Outputs:
 def _section_outputs(model, x0: np.ndarray) -> _Outputs:
     """h, α, the damper's coordinates, their rates and accelerations, its inputs and
     signals, as the section model names them, from the damper's own expressions on jets
-    (q, q̇, q̈, …) whose d/dt is exact along any motion (here the aeroelastic one)."""
+    (q, q̇, q̈, …) whose d/dt is exact along any motion (here the aeroelastic one).
+
+    The model's ``outputs`` (and so their Jacobians in :mod:`ersa.models.linear`) take
+    d/dt along the air-free flow of the structural model, which would miss the
+    self-excited forces in a rate such as MEMD's u̇; the jets keep them."""
     damper, section = model.damper, model.section
     names = model.coordinate_names
     n = len(names)
@@ -295,9 +300,7 @@ def _span_outputs(model, stations: np.ndarray, x0: np.ndarray) -> _Outputs:
         units[name] = model.units.get(name, "-")
     values = np.zeros(len(names) + n_in)
     if n_in:  # the devices' inputs: the control law linearised in (q, q̇)
-        x = ca.SX.sym("x", model.n_states)
-        law = ca.Function("law", [x], [model.control(x), ca.jacobian(model.control(x), x)])
-        u0, K = (np.array(m) for m in law(x0))
+        K, u0 = control_gain(model, x0), np.array(model.control(x0))
         q_index = [model.index(c) for c in model.coordinate_names]
         rate_index = [model.index(f"{c}_dot") for c in model.coordinate_names]
         jac[0, len(names):] = K[:, q_index]
