@@ -416,8 +416,10 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
     frequency_domain("era")  # imports
     times["span_buffeting"] = best_time(lambda: frequency_domain("era"), repeats)
     # bare and controlled, as the scenario of (n) runs both
-    both = best_time(lambda: [frequency_domain(d) for d in (None, "era")], repeats)
-    ratios["scenario_vs_buffeting"] = times["span_scenario"] / both
+    times["span_buffeting_bare_and_era"] = best_time(
+        lambda: [frequency_domain(d) for d in (None, "era")], repeats)
+    ratios["scenario_vs_buffeting"] = times["span_scenario"] / \
+        times["span_buffeting_bare_and_era"]
     results["span_duration_s"] = span_duration
     results["span_modes"] = span.structure.n_modes
     results["targets"] = {

@@ -128,7 +128,8 @@ def test_bench_quick_reports_every_figure(capsys):
     for key in ("ersa_compiled", "ersa_uncompiled", "numpy_rk4", "solve_ivp_rk45",
                 "sequential_100", "batched_100", "critical_speed", "rfa_fit", "design_lmi",
                 "robustness_500", "tune_design", "span_scenario", "span_field_markov",
-                "span_field_cholesky", "aero_model_cold_10_points"):
+                "span_field_cholesky", "aero_model_cold_10_points", "span_buffeting",
+                "span_buffeting_bare_and_era"):
         assert math.isfinite(times[key])
     # every ratio is formed from the times reported beside it, in the same run
     for ratio, (slow, fast) in {"scenario_vs_solve_ivp": ("solve_ivp_rk45", "ersa_compiled"),
@@ -138,7 +139,10 @@ def test_bench_quick_reports_every_figure(capsys):
                                 "robustness_vs_critical_speed": ("critical_speed_x500",
                                                                  "robustness_500"),
                                 "field_vs_cholesky": ("span_field_cholesky",
-                                                      "span_field_markov")}.items():
+                                                      "span_field_markov"),
+                                "scenario_vs_buffeting": ("span_scenario",
+                                                          "span_buffeting_bare_and_era")
+                                }.items():
         assert ratios[ratio] == pytest.approx(times[slow] / times[fast], rel=1e-12)
     # the tuning's outcome is reported as found (its success is tests/test_tune.py's job)
     assert isinstance(data["tune_success"], bool) and data["tune_status"]
