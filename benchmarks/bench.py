@@ -817,8 +817,9 @@ def format_report(results: dict) -> str:
     if "span_buffeting" in t:
         lines.append(f"(o) frequency-domain buffeting, {BUFFETING_FREQUENCIES} frequencies, "
                      f"{results['span_modes']} modes, {SPAN_STATIONS} stations, u and w, ERA: "
-                     f"{t['span_buffeting']:.3f} s (target < 0.5); bare + ERA "
-                     f"{r['scenario_vs_buffeting']:.1f}x faster than the scenario of (n)")
+                     f"{t['span_buffeting']:.3f} s (target < 0.5); the scenario of (n) "
+                     f"takes {r['scenario_vs_buffeting']:.2f}x the bare + ERA responses "
+                     f"({t['span_buffeting_bare_and_era']:.3f} s)")
     return "\n".join(lines)
 
 
