@@ -46,6 +46,14 @@ machine: each contender is timed several times and the best time kept.
     u and w at 50 stations: the wind synthesis, its projection on the modes, the bare and
     the controlled runs (dt = 0.02 s), models built beforehand. The synthesis's baseline
     is the same field by numpy's Cholesky per frequency.
+(o) the same span in the frequency domain (:mod:`ersa.buffeting`): 2000 frequencies, 12
+    modes, the loads on the 50 stations of the mode shapes with coherence, u and w, ERA
+    (model built, PSDs, RMS, peaks), against 0.5 s; the bare and controlled responses as a
+    ratio to the 600 s scenario of (n).
+(b2) batched scenarios: the example's 3 dampers × wind records through
+    ``ersa.run_scenarios`` on 2 threads, 1, and 2 processes (:func:`scenario_batch`);
+(p) a scenario's time against its duration and the span's stations, fitted exponents,
+    numpy baselines beside (:func:`scenario_growth`).
 """
 
 from __future__ import annotations
@@ -70,9 +78,12 @@ TARGETS = {
     "robustness_500_seconds": 10.0,
     "tune_seconds": 30.0, "nonlinear_stage_seconds": 180.0,
     "actuated_vs_ideal": 2.0, "margins_seconds": 5.0, "span_scenario_seconds": 2.0,
+    "span_buffeting_seconds": 0.5,
 }
 SPAN_STATIONS = 50
 """Turbulence stations of benchmark (n)."""
+BUFFETING_FREQUENCIES = 2000
+"""Frequencies of benchmark (o)."""
 
 
 def point_damper(config: Config, name: str = "era", position: float = 0.4,
@@ -395,9 +406,27 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
     times["span_field_markov"] = best_time(lambda: field("markov"), repeats)
     times["span_field_cholesky"] = best_time(lambda: field("cholesky"), repeats)
     ratios["field_vs_cholesky"] = times["span_field_cholesky"] / times["span_field_markov"]
+    say("(o) frequency-domain buffeting of the span")
+    from ersa.buffeting import buffeting_response
+
+    with tempfile.TemporaryDirectory() as tmp:  # the mode shapes on 50 stations
+        fd_span = point_damper(span_benchmark_config(tmp, 4 if quick else 12, SPAN_STATIONS))
+    fd_grid = np.geomspace(1e-3, 1.0, BUFFETING_FREQUENCIES)
+    fd_settings = FieldSettings(components=("u", "w"))
+
+    def frequency_domain(damper):
+        return buffeting_response(fd_span, damper, 35.0, 0.05, settings=fd_settings,
+                                  frequencies=fd_grid, duration=span_duration)
+    frequency_domain("era")  # imports
+    times["span_buffeting"] = best_time(lambda: frequency_domain("era"), repeats)
+    # bare and controlled, as the scenario of (n) runs both
+    times["span_buffeting_bare_and_era"] = best_time(
+        lambda: [frequency_domain(d) for d in (None, "era")], repeats)
+    ratios["scenario_vs_buffeting"] = times["span_scenario"] / \
+        times["span_buffeting_bare_and_era"]
     results["span_duration_s"] = span_duration
     results["span_modes"] = span.structure.n_modes
-    say("(b2) batched scenarios; (o) scenario time against stations and duration")
+    say("(b2) batched scenarios; (p) scenario time against stations and duration")
     scenario_benchmarks(config, results, quick, repeats)
     results["targets"] = {
         "scenario_vs_solve_ivp": ratios["scenario_vs_solve_ivp"] >= 30,
@@ -423,6 +452,7 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         "margins_under_5s": times["margins"] < 5.0,
         "multimode_flutter_12_modes_under_0.5s": times["multimode_flutter_12"] < 0.5,
         "span_scenario_under_2s": times["span_scenario"] < 2.0,
+        "span_buffeting_under_0.5s": times["span_buffeting"] < 0.5,
         "scenario_batch_speedup_1.8x": ratios["scenario_batch_speedup"] >= 1.8,
     }
     return results
@@ -797,6 +827,12 @@ def format_report(results: dict) -> str:
                   f"    field (closed-form factor) {1e3 * t['span_field_markov']:7.1f} ms, "
                   f"numpy Cholesky {1e3 * t['span_field_cholesky']:.1f} ms: "
                   f"{r['field_vs_cholesky']:.1f}x"]
+    if "span_buffeting" in t:
+        lines.append(f"(o) frequency-domain buffeting, {BUFFETING_FREQUENCIES} frequencies, "
+                     f"{results['span_modes']} modes, {SPAN_STATIONS} stations, u and w, ERA: "
+                     f"{t['span_buffeting']:.3f} s (target < 0.5); the scenario of (n) "
+                     f"takes {r['scenario_vs_buffeting']:.2f}x the bare + ERA responses "
+                     f"({t['span_buffeting_bare_and_era']:.3f} s)")
     lines += scenario_report(results)
     return "\n".join(lines)
 
@@ -815,13 +851,13 @@ def main(argv: list[str] | None = None) -> None:
         atomic_write_text(argv[0], json.dumps(results, indent=2))
 
 
-# --------------------------------------------------------------- (b2), (o): scenarios
+# --------------------------------------------------------------- (b2), (p): scenarios
 SCENARIO_DURATIONS = (60.0, 300.0, 1200.0, 3600.0)
-"""Durations of benchmark (o) [s]; the numpy RK4 baseline runs the first two."""
+"""Durations of benchmark (p) [s]; the numpy RK4 baseline runs the first two."""
 SCENARIO_STATIONS = (10, 25, 50, 100, 200)
-"""Turbulence stations of benchmark (o)."""
+"""Turbulence stations of benchmark (p)."""
 CHOLESKY_STATIONS = 100
-"""Most stations of (o)'s Cholesky baseline (it grows as n³ per frequency: 43 s at 200)."""
+"""Most stations of (p)'s Cholesky baseline (it grows as n³ per frequency: 43 s at 200)."""
 
 
 def growth_exponent(sizes, seconds) -> float | None:
@@ -925,7 +961,7 @@ def compiled_share(models, work: Callable[[], object]) -> float:
 
 
 def scenario_growth(config: Config, quick: bool, repeats: int) -> dict:
-    """(o): one ERA scenario (wind record, bare and controlled runs, criteria) against its
+    """(p): one ERA scenario (wind record, bare and controlled runs, criteria) against its
     duration, with one run of :func:`ersa.simulate` and the numpy RK4 loop of the same
     equations (:func:`numpy_rk4`) beside it; and the span scenario of (n) (field of u and
     w, modal loads, 2 runs of 4 modes) against the number of stations, with the field's
@@ -990,7 +1026,7 @@ def scenario_growth(config: Config, quick: bool, repeats: int) -> dict:
 
 
 def scenario_benchmarks(config: Config, results: dict, quick: bool, repeats: int) -> None:
-    """(b2) and (o) into ``results``."""
+    """(b2) and (p) into ``results``."""
     batch = scenario_batch(config, 30.0 if quick else 300.0, 2 if quick else 6)
     results["scenario_batch"] = batch
     results["times"]["scenario_batch_sequential"] = batch["sequential"]
@@ -1010,7 +1046,7 @@ def _fmt_exponent(p: float | None) -> str:
 
 
 def scenario_report(results: dict) -> list[str]:
-    """The lines of (b2) and (o)."""
+    """The lines of (b2) and (p)."""
     if "scenario_batch" not in results:
         return []
     b, r = results["scenario_batch"], results["ratios"]
@@ -1029,7 +1065,7 @@ def scenario_report(results: dict) -> list[str]:
         f"    CPU in the compiled steps (no GIL) {100 * b['compiled_share']:.0f} % of the "
         f"sequential run's: at most {b['amdahl_2_threads']:.2f}x on 2 threads by Amdahl "
         "(load-independent)",
-        "(o) growth of a scenario",
+        "(p) growth of a scenario",
         f"    ERA scenario at {', '.join(f'{x:g}' for x in d['duration_s'])} s: "
         f"{_fmt_times(d['scenario'])} (exponent {_fmt_exponent(d['exponent_scenario'])})",
         f"      one run {_fmt_times(d['simulate'])} "
