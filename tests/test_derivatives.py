@@ -177,7 +177,7 @@ BAD_FILES = [
     (b"k,H1\n-0.2,1\n", "row 2, column k", "must be positive"),
     (b"k,H1\n0,1\n", "row 2, column k", "must be positive"),
     (b"V*,H1\n1e-9,1\n", "row 2, column V*", "outside"),
-    (b"# notation: polimi\nK,h1,P1\n0.5,1,1\n", "row 2, column P1", "unknown column"),
+    (b"# notation: polimi\nK,h1,P7\n0.5,1,1\n", "row 2, column P7", "unknown column"),
     (b"# notation: nasa\nK,H1\n0.5,1\n", "row 1", "unknown notation"),
     (b"# notation: polimi\nK,h3\n2e-6,1e300\n", "row 3", "overflows"),
 ]

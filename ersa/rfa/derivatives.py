@@ -246,7 +246,8 @@ class FlutterDerivatives:
     def to_polimi(self) -> dict[str, np.ndarray]:
         """The Politecnico di Milano derivatives, keyed ``K``, ``h1`` … ``a4``."""
         K = 2.0 * self.reduced_frequency
-        return {"K": K, **scanlan_to_polimi(K, complex_to_scanlan(self.coefficients))}
+        values = {**complex_to_scanlan(self.coefficients), **self.lateral}
+        return {"K": K, **scanlan_to_polimi(K, values)}
 
     # ------------------------------------------------------------------ interpolation
     @cached_property
@@ -669,7 +670,7 @@ def _column_names(source: str, line: int, header: list[str], notation: str) -> l
         name = next((n for n in (derivative_name(raw, c) for c in candidates) if n), None)
         if name is None:
             expected = {"complex": "chh_re … caa_im",
-                        "polimi": "h1* … h4*, a1* … a4*",
+                        "polimi": "h1* … h6*, a1* … a6*, p1* … p6*",
                         "scanlan": "H1* … H6*, A1* … A6*, P1* … P6*"}
             wanted = "; ".join(expected[c] for c in candidates)
             raise ConfigError(source, f"row {line}, column {raw or len(names) + 2}",

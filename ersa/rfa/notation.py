@@ -5,9 +5,11 @@ Three notations of the same motion-induced forces on a deck of width B = 2b:
 * complex (Starossek, the paper's Eq. 14): c_mn(k), Q = k² c, k = bω/U;
 * Scanlan's real derivatives H_j*, A_j*, P_j* (j = 1…6) at K = Bω/U = 2k (Eq. 15, with
   the lateral terms of Simiu and Scanlan), related to c_mn by Eqs. (16)–(17);
-* the Politecnico di Milano notation h_j*, a_j* (j = 1…4), in which the factors K and K²
-  of Scanlan's forms are absorbed into the derivatives, heave and lift are positive upward,
-  and the damping terms carry a minus sign (docs/derivatives.md states the defining forms).
+* the Politecnico di Milano notation h_j*, a_j*, p_j* (j = 1…6) as the IABSE TG3.1
+  benchmark (Diana et al., Struct. Eng. Int. 30(3), 2020) publishes its data, with
+  v = U/(ωB) = 1/K: damping terms X* = ∓v x*, the α-stiffness terms v² x*, the
+  displacement terms (π/2) x*, heave and lift positive upward, and P1*, P5* named the
+  other way round (docs/derivatives.md §3 states the conversion and its source).
 
 Reduced velocity: V* = U/(fB) = 2π/K = π/k, which is also the paper's v_red = π/k.
 """
@@ -28,7 +30,8 @@ SCANLAN_COLUMNS = ("H1", "H2", "H3", "H4", "A1", "A2", "A3", "A4")
 LATERAL_COLUMNS = ("P1", "P2", "P3", "P4", "P5", "P6", "H5", "H6", "A5", "A6")
 """Scanlan's derivatives that involve the lateral (along-wind) motion p or the drag."""
 SCANLAN_ALL = SCANLAN_COLUMNS + LATERAL_COLUMNS
-POLIMI_COLUMNS = ("h1", "h2", "h3", "h4", "a1", "a2", "a3", "a4")
+POLIMI_COLUMNS = ("h1", "h2", "h3", "h4", "a1", "a2", "a3", "a4",
+                  "h5", "h6", "a5", "a6", "p1", "p2", "p3", "p4", "p5", "p6")
 
 # Eqs. (16)–(17): c_mn = factor · (real Scanlan + i · imaginary Scanlan)
 SCANLAN_MAP = {  # element: (factor, real part, imaginary part)
@@ -38,11 +41,23 @@ SCANLAN_MAP = {  # element: (factor, real part, imaginary part)
     (1, 1): (8 / math.pi, "A3", "A2"),
 }
 
-# Politecnico di Milano: x* = sign · K^power · X* (derivation in docs/derivatives.md)
-POLIMI_MAP = {
-    "h1": ("H1", -1.0, 1), "h2": ("H2", 1.0, 1), "h3": ("H3", -1.0, 2), "h4": ("H4", 1.0, 2),
-    "a1": ("A1", 1.0, 1), "a2": ("A2", -1.0, 1), "a3": ("A3", 1.0, 2), "a4": ("A4", -1.0, 2),
+# Politecnico di Milano, as the IABSE TG3.1 benchmark's data are read (docs/derivatives.md
+# §3): X* (Scanlan's standard) = sign · c · x* / K^power, c = π/2 where power = 0, else 1.
+POLIMI_MAP = {  # PoliMi name: (Scanlan name, sign, power of v = 1/K)
+    "h1": ("H1", -1.0, 1), "h2": ("H2", 1.0, 1), "h3": ("H3", -1.0, 2), "h4": ("H4", 1.0, 0),
+    "a1": ("A1", 1.0, 1), "a2": ("A2", -1.0, 1), "a3": ("A3", 1.0, 2), "a4": ("A4", -1.0, 0),
+    "h5": ("H5", 1.0, 1), "h6": ("H6", -1.0, 0), "a5": ("A5", -1.0, 1), "a6": ("A6", 1.0, 0),
+    "p1": ("P5", 1.0, 1), "p2": ("P2", -1.0, 1), "p3": ("P3", 1.0, 2), "p4": ("P4", 1.0, 0),
+    "p5": ("P1", -1.0, 1), "p6": ("P6", -1.0, 0),
 }
+POLIMI_OF = {scanlan: name for name, (scanlan, _, _) in POLIMI_MAP.items()}
+"""The PoliMi name of each Scanlan derivative (``"P1"`` → ``"p5"``)."""
+
+
+def polimi_factor(name: str, K: np.ndarray) -> np.ndarray:
+    """X*/x* for the PoliMi derivative ``name`` at K = Bω/U: sign · (π/2 or 1) / K^power."""
+    _, sign, power = POLIMI_MAP[name]
+    return sign * (math.pi / 2 if power == 0 else 1.0) / np.asarray(K, dtype=float) ** power
 
 
 def scanlan_to_complex(derivatives: Mapping[str, np.ndarray], size: int) -> np.ndarray:
@@ -86,13 +101,12 @@ def polimi_to_scanlan(K: np.ndarray, derivatives: Mapping[str, np.ndarray]
 
     Examples
     --------
-    >>> out = polimi_to_scanlan(np.array([0.5]), {"h1": [2.0], "a3": [1.0]})
-    >>> float(out["H1"][0]), float(out["A3"][0])  # H1* = −h1*/K, A3* = a3*/K²
-    (-4.0, 4.0)
+    >>> out = polimi_to_scanlan(np.array([0.5]), {"h1": [2.0], "a3": [1.0], "p5": [1.0]})
+    >>> float(out["H1"][0]), float(out["A3"][0]), float(out["P1"][0])  # −h1*/K, a3*/K², −p5*/K
+    (-4.0, 4.0, -2.0)
     """
-    K = np.asarray(K, dtype=float)
-    return {scanlan: sign * np.asarray(derivatives[name], dtype=float) / K**power
-            for name, (scanlan, sign, power) in POLIMI_MAP.items() if name in derivatives}
+    return {POLIMI_MAP[name][0]: polimi_factor(name, K) * np.asarray(v, dtype=float)
+            for name, v in derivatives.items() if name in POLIMI_MAP}
 
 
 def scanlan_to_polimi(K: np.ndarray, derivatives: Mapping[str, np.ndarray]
@@ -105,9 +119,8 @@ def scanlan_to_polimi(K: np.ndarray, derivatives: Mapping[str, np.ndarray]
     >>> float(out["h1"][0]), float(out["a3"][0])
     (2.0, 1.0)
     """
-    K = np.asarray(K, dtype=float)
-    return {name: sign * np.asarray(derivatives[scanlan], dtype=float) * K**power
-            for name, (scanlan, sign, power) in POLIMI_MAP.items() if scanlan in derivatives}
+    return {name: np.asarray(derivatives[scanlan], dtype=float) / polimi_factor(name, K)
+            for name, (scanlan, _, _) in POLIMI_MAP.items() if scanlan in derivatives}
 
 
 # --------------------------------------------------------------------------- abscissae
