@@ -4,9 +4,12 @@ and damping, and where along the span a damper sits (docs/span.md).
 ``[structure] model = "modal"`` replaces the section's two frequencies by the bridge's
 modes. The mode-shape file holds a column ``x`` [m] (stations from 0 to the span) and
 ``NAME.h`` [m], ``NAME.alpha`` [rad] and ``NAME.p`` [m] per mode (per unit modal
-coordinate), and optionally the per-station ``mass`` [kg/m] and ``inertia``
-[kg m²/m] that override the section's uniform values. Spanwise integrals are taken by
-Simpson's rule on the file's stations (:func:`span_weights`).
+coordinate), and optionally the per-station ``mass`` [kg/m], ``inertia`` [kg m²/m] and
+``lateral_mass`` [kg/m] that override the section's uniform values. Spanwise integrals are
+taken by Simpson's rule on the file's stations (:func:`span_weights`). A mode may carry the
+generalised mass [kg] and stiffness an FE program computed (``modal_mass``,
+``modal_stiffness``), which then replace the integrals of m(x), I(x); the whole
+description may instead come from one modal JSON file (:func:`read_modal_json`).
 """
 
 from __future__ import annotations
@@ -27,11 +30,15 @@ COMPONENTS = ("h", "alpha", "p")
 
 @dataclass(frozen=True)
 class Mode:
-    """One mode of the structure: natural frequency [Hz] and damping ratio [-]."""
+    """One mode of the structure: natural frequency [Hz], damping ratio [-] and, where an
+    FE program gave them, its generalised mass [kg] and stiffness [N/m per unit modal
+    coordinate squared, i.e. kg/s²] (None: integrated from m(x), I(x); ω² M)."""
 
     name: str
     frequency: float
     damping_ratio: float = 0.0
+    modal_mass: float | None = None
+    modal_stiffness: float | None = None
 
     @property
     def omega(self) -> float:
@@ -77,6 +84,9 @@ class ModalStructure:
         Per-station values [kg/m, kg m²/m] from the file; None uses the section's.
     path : str
         The mode-shape file.
+    lateral_mass : numpy.ndarray or None
+        Mass per length [kg/m] that moves with the lateral component p at the stations;
+        None uses ``mass`` (the section's m).
     """
 
     span: float
@@ -87,6 +97,7 @@ class ModalStructure:
     inertia: np.ndarray | None = None
     path: str = ""
     _splines: dict = field(default_factory=dict, repr=False)
+    lateral_mass: np.ndarray | None = None
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -128,8 +139,13 @@ class ModalStructure:
 
     def generalized_mass(self, mass: float, inertia: float,
                          static_unbalance: float = 0.0) -> np.ndarray:
-        """M_ij = ∫ m (φh_i φh_j + φp_i φp_j) + S (φh_i φα_j + φα_i φh_j) + I φα_i φα_j dx
-        [kg], from the deck's kinetic energy ½ m ḣ² + S ḣ α̇ + ½ I α̇² (+ ½ m ṗ²) per length.
+        """M_ij = ∫ m φh_i φh_j + m_p φp_i φp_j + S (φh_i φα_j + φα_i φh_j) + I φα_i φα_j dx
+        [kg], from the deck's kinetic energy ½ m ḣ² + S ḣ α̇ + ½ I α̇² + ½ m_p ṗ² per length
+        (m_p: ``lateral_mass``, else m).
+
+        A mode with a given ``modal_mass`` takes it as M_ii, and its couplings M_ij are zero:
+        an FE program's modes are orthogonal in its full mass matrix, which the strip
+        integral of the deck alone would not reproduce (cables, towers, lateral parts).
 
         Examples
         --------
@@ -142,11 +158,17 @@ class ModalStructure:
         3.0
         """
         m, i = self.per_length(mass, inertia)
+        m_p = m if self.lateral_mass is None else self.lateral_mass
         w = self.weights
         h, a, p = self.shapes[:, 0, :], self.shapes[:, 1, :], self.shapes[:, 2, :]
         cross = h.T @ ((w * static_unbalance)[:, None] * a)
-        return (h.T @ ((w * m)[:, None] * h) + p.T @ ((w * m)[:, None] * p)
-                + a.T @ ((w * i)[:, None] * a) + cross + cross.T)
+        M = (h.T @ ((w * m)[:, None] * h) + p.T @ ((w * m_p)[:, None] * p)
+             + a.T @ ((w * i)[:, None] * a) + cross + cross.T)
+        for j, mode in enumerate(self.modes):
+            if mode.modal_mass is not None:
+                M[j, :] = M[:, j] = 0.0
+                M[j, j] = mode.modal_mass
+        return M
 
     def strip_integral(self, left: int, right: int) -> np.ndarray:
         """∫ φ_left,i φ_right,j dx [m] for the components indexed in :data:`COMPONENTS`."""
@@ -200,7 +222,7 @@ class ModalStructure:
         index = [self.names.index(n) for n in names]
         return ModalStructure(self.span, self.x, self.shapes[:, :, index],
                               tuple(self.modes[i] for i in index), self.mass, self.inertia,
-                              self.path)
+                              self.path, lateral_mass=self.lateral_mass)
 
     def dominant(self, component: str) -> int | None:
         """Index of the first mode (lowest frequency) whose largest share of kinetic energy
@@ -302,8 +324,13 @@ def _cell(path: str, line: int, column: str, text: str) -> float:
     return value
 
 
-def read_mode_shapes(path: str | Path, span: float, modes: dict[str, tuple[float, float]],
-                     source: str = "") -> ModalStructure:
+PER_STATION = ("mass", "inertia", "lateral_mass")
+"""Optional per-station columns of a mode-shape file [kg/m, kg m²/m, kg/m]."""
+
+
+def read_mode_shapes(path: str | Path, span: float, modes: dict[str, tuple],
+                     source: str = "", scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+                     ) -> ModalStructure:
     """Read and check a mode-shape CSV (rows are counted as lines of the file).
 
     Parameters
@@ -313,9 +340,14 @@ def read_mode_shapes(path: str | Path, span: float, modes: dict[str, tuple[float
     span : float
         L [m]; the stations must run from 0 to L.
     modes : dict
-        Frequency [Hz] and damping ratio of each mode of the ``[structure.modes]`` table.
+        Frequency [Hz], damping ratio and optionally modal mass [kg] and stiffness
+        [kg/s²] of each mode of the ``[structure.modes]`` table (the fields of
+        :class:`Mode` after its name).
     source : str
         The description file, named when a mode of the table is not in the CSV.
+    scale : tuple of 3 floats
+        Factors that turn the file's h, α, p into ersa's (h down [m], α nose-up [rad],
+        p downwind [m]): −1 for an opposite direction, π/180 for degrees.
     """
     path = str(path)
     try:
@@ -340,14 +372,14 @@ def read_mode_shapes(path: str | Path, span: float, modes: dict[str, tuple[float
             raise ConfigError(path, f"row {header_line}, column {j}",
                               f"duplicate column {name!r}")
         seen.add(name)
-        if name in ("mass", "inertia"):
+        if name in PER_STATION:
             columns.append((name, None))
             continue
         mode, dot, component = name.rpartition(".")
         if not dot or not mode or component not in COMPONENTS:
             raise ConfigError(path, f"row {header_line}, column {j}",
-                              f"column {name!r} must be NAME.h, NAME.alpha, NAME.p, mass "
-                              "or inertia")
+                              f"column {name!r} must be NAME.h, NAME.alpha, NAME.p, mass, "
+                              "inertia or lateral_mass")
         columns.append((mode, component))
     names = list(dict.fromkeys(m for m, c in columns if c is not None))
     for name in names:
@@ -364,7 +396,7 @@ def read_mode_shapes(path: str | Path, span: float, modes: dict[str, tuple[float
         raise ConfigError(path, "", "needs at least two stations (rows)")
     x = np.empty(len(data))
     shapes = np.zeros((len(data), 3, len(names)))
-    extra = {"mass": np.empty(len(data)), "inertia": np.empty(len(data))}
+    extra = {name: np.empty(len(data)) for name in PER_STATION}
     for r, (line, row) in enumerate(data):
         if len(row) != len(header):
             raise ConfigError(path, f"row {line}",
@@ -393,28 +425,181 @@ def read_mode_shapes(path: str | Path, span: float, modes: dict[str, tuple[float
         if not np.any(shapes[:, :, j]):
             raise ConfigError(path, f"column {name}.*", f"mode {name!r} is zero everywhere")
     ordered = tuple(Mode(n, *modes[n]) for n in names)
-    return ModalStructure(float(span), x, shapes, ordered,
-                          extra["mass"] if "mass" in seen else None,
-                          extra["inertia"] if "inertia" in seen else None, path)
+    shapes *= np.asarray(scale, dtype=float)[None, :, None]
+    given = {name: extra[name] if name in seen else None for name in PER_STATION}
+    return ModalStructure(float(span), x, shapes, ordered, given["mass"], given["inertia"],
+                          path, lateral_mass=given["lateral_mass"])
+
+
+CONVENTIONS = {
+    "h": {"down": 1.0, "up": -1.0},
+    "alpha": {"nose-up": 1.0, "nose-down": -1.0},
+    "p": {"downwind": 1.0, "upwind": -1.0},
+    "alpha_unit": {"rad": 1.0, "deg": math.pi / 180.0},
+}
+"""``[structure.conventions]``: the directions and unit of an exported file, ersa's first."""
+
+
+def _conventions(reader) -> tuple[float, float, float]:
+    """Factors from a file's h, α, p to ersa's (docs/span.md, "Signs and units")."""
+    table = reader.table("conventions", optional=True)
+    if table is None:
+        return (1.0, 1.0, 1.0)
+    table.known |= set(CONVENTIONS)
+    factors = {key: options[table.string(key, tuple(options), next(iter(options)))]
+               for key, options in CONVENTIONS.items()}
+    table.finish()
+    return (factors["h"], factors["alpha"] * factors["alpha_unit"], factors["p"])
+
+
+def _mode_entry(table, normalised: bool) -> tuple:
+    """(frequency, damping ratio, modal mass, modal stiffness) of a [structure.modes.NAME]
+    table or a mode of a modal JSON file (a reader of either)."""
+    mass = table.number("modal_mass", "positive", default=None)
+    if normalised and mass is not None:
+        raise table.error("modal_mass", "the shapes are mass-normalised (mass_normalised = "
+                                        "true): their modal mass is 1 kg")
+    if normalised:
+        mass = 1.0
+    stiffness = table.number("modal_stiffness", "positive", default=None)
+    if stiffness is not None and mass is None:
+        raise table.error("modal_stiffness", "needs modal_mass (or mass_normalised = true): "
+                                             "the frequency is sqrt(K/M)/2π")
+    frequency = table.number("frequency", "positive", default=None)
+    if stiffness is not None:
+        derived = math.sqrt(stiffness / mass) / (2 * math.pi)
+        if frequency is not None and abs(frequency / derived - 1) > FREQUENCY_TOLERANCE:
+            raise table.error("frequency", f"{frequency:g} Hz disagrees with sqrt(modal_"
+                                           f"stiffness/modal_mass)/2π = {derived:.6g} Hz")
+        frequency = derived
+    elif frequency is None:
+        raise table.error("frequency", "is missing (or give modal_mass and modal_stiffness)")
+    damping = table.number("damping_ratio", "nonnegative", default=0.0)
+    table.finish()
+    return (frequency, damping, mass, stiffness)
+
+
+FREQUENCY_TOLERANCE = 5e-3
+"""Relative difference allowed between a mode's frequency and sqrt(K/M)/2π when both are
+given (an FE export rounds its frequencies)."""
 
 
 def read_structure(reader) -> ModalStructure:
-    """A ``[structure]`` table (a :class:`ersa.config.TableReader`) and its CSV."""
+    """A ``[structure]`` table (a :class:`ersa.config.TableReader`) and its mode file: a
+    mode-shape CSV with ``[structure.modes.NAME]`` tables, or a modal JSON file."""
     reader.string("model", choices=("modal",))
     span = reader.number("span", "positive")
-    relative = Path(reader.string("mode_shapes"))
+    normalised = reader.boolean("mass_normalised", False)
+    lateral = reader.number("lateral_mass", "positive", default=None)
+    scale = _conventions(reader)
+    if reader.has("modal_file") == reader.has("mode_shapes"):
+        raise reader.error("mode_shapes", "give either mode_shapes (a CSV, with "
+                                          "[structure.modes.NAME] tables) or modal_file (a "
+                                          "modal JSON file), not both" if
+                           reader.has("modal_file") else "is missing (or give modal_file)")
+    key = "modal_file" if reader.has("modal_file") else "mode_shapes"
+    relative = Path(reader.string(key))
     path = relative if relative.is_absolute() else Path(reader.source).parent / relative
     if not path.exists():
-        raise reader.error("mode_shapes", f"file {str(path)!r} does not exist")
-    modes_reader = reader.table("modes")
-    modes: dict[str, tuple[float, float]] = {}
-    for name in list(modes_reader.data):
-        table = modes_reader.table(name)
-        modes[name] = (table.number("frequency", "positive"),
-                       table.number("damping_ratio", "nonnegative", default=0.0))
-        table.finish()
-    if not modes:
-        raise modes_reader.error("", "needs at least one [structure.modes.NAME] table")
-    modes_reader.finish()
-    reader.finish()
-    return read_mode_shapes(path, span, modes, reader.source)
+        raise reader.error(key, f"file {str(path)!r} does not exist")
+    if key == "modal_file":
+        if reader.has("modes"):
+            raise reader.error("modes", "the modal file gives the modes: drop the "
+                                        "[structure.modes] tables")
+        reader.finish()
+        structure = read_modal_json(path, span, normalised, scale)
+    else:
+        modes_reader = reader.table("modes")
+        modes: dict[str, tuple] = {}
+        for name in list(modes_reader.data):
+            modes[name] = _mode_entry(modes_reader.table(name), normalised)
+        if not modes:
+            raise modes_reader.error("", "needs at least one [structure.modes.NAME] table")
+        modes_reader.finish()
+        reader.finish()
+        structure = read_mode_shapes(path, span, modes, reader.source, scale)
+    if lateral is not None:
+        if structure.lateral_mass is not None:
+            raise reader.error("lateral_mass", f"{path} already gives lateral_mass per station")
+        structure = ModalStructure(structure.span, structure.x, structure.shapes,
+                                   structure.modes, structure.mass, structure.inertia,
+                                   structure.path,
+                                   lateral_mass=np.full(structure.x.size, lateral))
+    return structure
+
+
+MODAL_JSON_LIMIT = 20_000_000
+"""Largest modal JSON file read (20 MB)."""
+
+
+def read_modal_json(path: str | Path, span: float, normalised: bool = False,
+                    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> ModalStructure:
+    """A span's modes from one JSON file, as FE post-processors (and wawi's ``m``, ``k``)
+    give them: per mode its frequency, damping, generalised mass (and stiffness) and its
+    shape at the stations (docs/span.md, "A modal JSON file").
+
+    Layout::
+
+        {"x": [0.0, ..., L],                       # stations [m]
+         "mass": [...], "inertia": [...], "lateral_mass": [...],   # optional, per station
+         "modes": [{"name": "VS1", "frequency": 0.1, "damping_ratio": 0.005,
+                    "modal_mass": 1.4e7, "modal_stiffness": 5.5e6,
+                    "h": [...], "alpha": [...], "p": [...]}, ...]}
+
+    ``m``, ``k`` and ``xi`` are accepted for ``modal_mass``, ``modal_stiffness`` and
+    ``damping_ratio``; missing components are zero. Every problem is one
+    :class:`ConfigError` naming the file and the key (``modes[2].h``).
+    """
+    import json
+
+    from ersa.config import TableReader
+    from ersa.io import read_bytes
+
+    source = str(path)
+    raw = read_bytes(Path(path), MODAL_JSON_LIMIT)
+    try:
+        data = json.loads(raw.decode("utf-8-sig"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise ConfigError(source, "", f"not a JSON text file ({str(exc)[:120]})") from None
+    root = TableReader(data, source)
+    x = root.array("x", (None,), check="nonnegative")
+    if x.size < 2:
+        raise root.error("x", "needs at least two stations")
+    if np.any(np.diff(x) <= 0):
+        bad = int(np.flatnonzero(np.diff(x) <= 0)[0]) + 1
+        raise root.error(f"x[{bad}]", f"stations must increase, got {x[bad]:g} after "
+                                      f"{x[bad - 1]:g}")
+    if abs(x[0]) > 1e-9 * span or abs(x[-1] - span) > 1e-9 * span:
+        raise root.error("x", f"the stations must run from 0 to the span {span:g} m, got "
+                              f"{x[0]:g} to {x[-1]:g}")
+    per_station = {name: root.array(name, (x.size,), default=None, check="positive")
+                   for name in PER_STATION}
+    entries = root.raw("modes")
+    if not isinstance(entries, list) or not entries:
+        raise root.error("modes", "must be a non-empty list of modes")
+    root.finish()
+    names: list[str] = []
+    modes, shapes = [], np.zeros((x.size, 3, len(entries)))
+    for j, entry in enumerate(entries):
+        table = TableReader(entry, source, f"modes[{j}]")
+        for alias, key in (("m", "modal_mass"), ("k", "modal_stiffness"),
+                           ("xi", "damping_ratio")):
+            if alias in table.data:
+                if key in table.data:
+                    raise table.error(alias, f"give {key} or {alias}, not both")
+                table.data[key] = table.data.pop(alias)
+        name = table.string("name")
+        if name in names or not name or "." in name:
+            raise table.error("name", f"must be a unique name without a dot, got {name!r}")
+        names.append(name)
+        for c, component in enumerate(COMPONENTS):
+            values = table.array(component, (x.size,), default=None)
+            if values is not None:
+                shapes[:, c, j] = values
+        if not np.any(shapes[:, :, j]):
+            raise table.error("h", f"mode {name!r} gives no h, alpha or p (or is zero)")
+        modes.append(Mode(name, *_mode_entry(table, normalised)))
+    shapes *= np.asarray(scale, dtype=float)[None, :, None]
+    return ModalStructure(float(span), x, shapes, tuple(modes), per_station["mass"],
+                          per_station["inertia"], source,
+                          lateral_mass=per_station["lateral_mass"])

@@ -1,0 +1,212 @@
+"""Modal input as FE programs give it (docs/span.md): generalised masses and stiffnesses
+given per mode, mass-normalised shapes, a lateral mass of its own, the sign and unit
+conventions of an exported file, and the modal JSON file."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import ersa
+from ersa.flutter.statespace import state_matrices
+from ersa.io import toml_dumps
+
+L, B_HALF, RHO = 1000.0, 12.0, 1.25
+M0, I0, MP0, EPS, C_P = 15000.0, 1.5e6, 9000.0, 0.2, 0.5
+STATIC = {"lift_slope": 5.0, "drag": 0.08, "moment_slope": 1.2, "drag_slope": 0.3,
+          "lift": 0.1, "moment": 0.02}
+MODES = {"VS1": (0.10, 0.005), "VS2": (0.16, 0.005), "TS1": (0.25, 0.004)}
+
+
+def _sine(n: int, x: np.ndarray) -> np.ndarray:
+    return np.sin(n * math.pi * x / L)
+
+
+def _columns(x: np.ndarray) -> dict[str, np.ndarray]:
+    """VS1, VS2 vertical; TS1 torsional with a lateral component C_P b sin."""
+    return {"VS1.h": _sine(1, x), "VS2.h": _sine(2, x), "TS1.alpha": _sine(1, x),
+            "TS1.p": C_P * B_HALF * _sine(1, x)}
+
+
+def _closed_form_masses() -> dict[str, float]:
+    """∫ m φ² dx with m = m0 (1 + ε cos 2πx/L), in closed form (independent of any
+    quadrature): ∫ sin²(πx/L) cos(2πx/L) dx = −L/4, ∫ sin²(2πx/L) cos(2πx/L) dx = 0."""
+    return {"VS1": M0 * (L / 2 - EPS * L / 4), "VS2": M0 * L / 2,
+            "TS1": I0 * (L / 2 - EPS * L / 4) + (C_P * B_HALF) ** 2 * MP0 * L / 2}
+
+
+def _write_csv(path, x, columns):
+    names = list(columns)
+    lines = [",".join(["x", *names])]
+    lines += [",".join(f"{v:.17g}" for v in (xi, *(columns[n][i] for n in names)))
+              for i, xi in enumerate(x)]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _config(tmp_path, name, columns, modes, structure_extra=None, section=None, aero=None):
+    x = np.linspace(0.0, L, 41)
+    _write_csv(tmp_path / f"{name}.csv", x, {k: f(x) if callable(f) else f
+                                             for k, f in columns.items()})
+    data = {"section": section or {"mass": M0, "inertia": I0, "half_width": B_HALF},
+            "structure": {"model": "modal", "span": L, "mode_shapes": f"{name}.csv",
+                          "modes": modes, **(structure_extra or {})},
+            "air": {"density": RHO},
+            "aero": aero or {"model": "quasi-steady", "rotation_lever": 0.0,
+                             "static": STATIC}}
+    path = tmp_path / f"{name}.toml"
+    path.write_text(toml_dumps(data))
+    return ersa.load_config(path)
+
+
+def _integrated(tmp_path):
+    """The span by m(x), I(x) and a lateral mass per station."""
+    x = np.linspace(0.0, L, 41)
+    columns = {**_columns(x), "mass": M0 * (1 + EPS * np.cos(2 * math.pi * x / L)),
+               "inertia": I0 * (1 + EPS * np.cos(2 * math.pi * x / L)),
+               "lateral_mass": np.full(x.size, MP0)}
+    modes = {n: {"frequency": f, "damping_ratio": z} for n, (f, z) in MODES.items()}
+    return _config(tmp_path, "integrated", columns, modes)
+
+
+def _given(tmp_path):
+    """The same span by its modal masses and stiffnesses; the section's mass is unrelated."""
+    x = np.linspace(0.0, L, 41)
+    masses = _closed_form_masses()
+    modes = {n: {"modal_mass": masses[n],
+                 "modal_stiffness": (2 * math.pi * f) ** 2 * masses[n], "damping_ratio": z}
+             for n, (f, z) in MODES.items()}
+    return _config(tmp_path, "given", _columns(x), modes,
+                   section={"mass": 1.0, "inertia": 1.0, "half_width": B_HALF})
+
+
+def test_modal_masses_equal_the_integrated_span(tmp_path):
+    integrated, given = _integrated(tmp_path), _given(tmp_path)
+    expected = np.diag(list(_closed_form_masses().values()))
+    M_int = integrated.structure.generalized_mass(M0, I0)
+    M_given = given.structure.generalized_mass(1.0, 1.0)
+    assert np.allclose(M_int, expected, rtol=1e-10, atol=1e-10 * expected.max())
+    assert np.allclose(M_given, expected, rtol=0, atol=1e-12 * expected.max())
+    for mode, (f, _) in zip(given.structure.modes, MODES.values(), strict=True):
+        assert mode.frequency == pytest.approx(f, rel=1e-12)
+    # the whole linear model, aerodynamics included, at a wind speed
+    for v in (0.0, 35.0):
+        A_int = state_matrices(ersa.build_model(integrated), v)[0]
+        A_given = state_matrices(ersa.build_model(given), v)[0]
+        assert np.allclose(A_int, A_given, rtol=1e-10, atol=1e-10 * np.abs(A_int).max())
+    v_int = ersa.pk_critical_speed(integrated, v_range=(5.0, 150.0), tol=1e-8).v_crit
+    v_given = ersa.pk_critical_speed(given, v_range=(5.0, 150.0), tol=1e-8).v_crit
+    assert v_int is not None and 20.0 < v_int < 40.0  # coupled flutter, 26.94 m/s
+    assert v_int == pytest.approx(v_given, rel=1e-10)
+
+
+def test_torsional_mode_with_lateral_components_keeps_its_modal_mass(tmp_path):
+    """TS1 moves laterally; the FE program's modal mass of TS1 already holds what moves
+    with it, so ersa must not add ∫ m p² (here 75 % more)."""
+    x = np.linspace(0.0, L, 41)
+    mass = I0 * L / 2
+    modes = {"VS1": {"frequency": 0.1}, "TS1": {"modal_mass": mass, "frequency": 0.25,
+                                                "damping_ratio": 0.0}}
+    columns = {"VS1.h": _sine(1, x), "TS1.alpha": _sine(1, x),
+               "TS1.p": 1.0 * B_HALF * _sine(1, x)}
+    config = _config(tmp_path, "lateral", columns, modes)
+    M = config.structure.generalized_mass(M0, I0)
+    assert M[1, 1] == mass and M[0, 1] == 0 and M[1, 0] == 0
+    integrated = I0 * L / 2 + M0 * B_HALF**2 * L / 2
+    assert integrated / mass - 1 > 0.5  # what integrating would have added
+    # still air: the torsional frequency is the given one, with the given mass
+    A = state_matrices(ersa.build_model(config, aerodynamics=False), 0.0)[0]
+    frequencies = np.sort(np.abs(np.linalg.eigvals(A).imag))[::2] / (2 * math.pi)
+    assert frequencies == pytest.approx([0.1, 0.25], rel=1e-12)
+
+
+def test_mass_normalised_shapes(tmp_path):
+    """Shapes scaled to M = 1 kg give the same flutter speed as the integrated span."""
+    integrated = _integrated(tmp_path)
+    masses = _closed_form_masses()
+    x = np.linspace(0.0, L, 41)
+    scaled = {}
+    for key, values in _columns(x).items():
+        scaled[key] = values / math.sqrt(masses[key.split(".")[0]])
+    modes = {n: {"frequency": f, "damping_ratio": z} for n, (f, z) in MODES.items()}
+    normalised = _config(tmp_path, "unit", scaled, modes, {"mass_normalised": True})
+    assert np.allclose(normalised.structure.generalized_mass(M0, I0), np.eye(3), atol=1e-15)
+    v_int = ersa.pk_critical_speed(integrated, v_range=(5.0, 150.0), tol=1e-8).v_crit
+    v_unit = ersa.pk_critical_speed(normalised, v_range=(5.0, 150.0), tol=1e-8).v_crit
+    assert v_int is not None and v_unit == pytest.approx(v_int, rel=1e-9)
+
+
+def test_exported_conventions_on_a_plate_span(tmp_path):
+    """A Theodorsen plate on a span whose modes mix heave and rotation: the file as an FE
+    program exports it (heave up, rotation in degrees nose-down, lateral upwind), declared
+    in [structure.conventions], is the same bridge; undeclared, its coupling flips and the
+    flutter speed changes. Pure half-sines reproduce the plate section's flutter speed."""
+    x = np.linspace(0.0, L, 41)
+    native = {"V1.h": _sine(1, x), "V1.alpha": 0.002 * _sine(1, x),
+              "T1.alpha": _sine(1, x), "T1.h": -0.8 * _sine(1, x),
+              "T1.p": 0.3 * _sine(1, x)}
+    exported = {k: v * {"h": -1.0, "alpha": -180 / math.pi, "p": -1.0}[k.split(".")[1]]
+                for k, v in native.items()}
+    modes = {"V1": {"frequency": 0.1, "damping_ratio": 0.0},
+             "T1": {"frequency": 0.22, "damping_ratio": 0.0}}
+    plate = {"model": "theodorsen"}
+
+    def config(name, columns, extra=None):
+        return _config(tmp_path, name, columns, modes, extra, aero=plate)
+
+    reference = config("native", native)
+    declared = config("declared", exported, {"conventions": {
+        "h": "up", "alpha": "nose-down", "alpha_unit": "deg", "p": "upwind"}})
+    undeclared = config("undeclared", exported)
+    assert np.allclose(declared.structure.shapes, reference.structure.shapes, rtol=1e-14,
+                       atol=1e-15)
+    v_ref = ersa.pk_critical_speed(reference, v_range=(5.0, 200.0), tol=1e-8).v_crit
+    v_decl = ersa.pk_critical_speed(declared, v_range=(5.0, 200.0), tol=1e-8).v_crit
+    assert v_ref is not None and v_decl == pytest.approx(v_ref, rel=1e-9)  # 51.91 m/s
+    v_undecl = ersa.pk_critical_speed(undeclared, v_range=(5.0, 200.0), tol=1e-8).v_crit
+    assert v_undecl is None or abs(v_undecl / v_ref - 1) > 0.01
+    # pure half-sines: the span is the section times L/2 (docs/span.md)
+    pure = config("pure", {"V1.h": _sine(1, x), "T1.alpha": _sine(1, x)})
+    section_data = {"section": {"mass": M0, "inertia": I0, "half_width": B_HALF,
+                                "frequency_vertical": 0.1, "frequency_torsional": 0.22},
+                    "air": {"density": RHO}, "aero": plate}
+    (tmp_path / "section.toml").write_text(toml_dumps(section_data))
+    section = ersa.load_config(tmp_path / "section.toml")
+    v_span = ersa.pk_critical_speed(pure, v_range=(5.0, 200.0), tol=1e-8).v_crit
+    v_section = ersa.pk_critical_speed(section, v_range=(5.0, 200.0), tol=1e-8).v_crit
+    assert v_section is not None and v_span == pytest.approx(v_section, rel=1e-8)
+
+
+def _modal_json(x: np.ndarray) -> dict:
+    masses = _closed_form_masses()
+    modes = []
+    for name, (f, z) in MODES.items():
+        entry = {"name": name, "frequency": f, "xi": z, "m": masses[name],
+                 "k": (2 * math.pi * f) ** 2 * masses[name]}
+        for key, values in _columns(x).items():
+            mode, component = key.split(".")
+            if mode == name:
+                entry[component] = values.tolist()
+        modes.append(entry)
+    return {"x": x.tolist(), "modes": modes}
+
+
+def test_modal_json_file_is_the_same_span(tmp_path):
+    x = np.linspace(0.0, L, 41)
+    (tmp_path / "bridge_modes.json").write_text(json.dumps(_modal_json(x)))
+    data = {"section": {"mass": 1.0, "inertia": 1.0, "half_width": B_HALF},
+            "structure": {"model": "modal", "span": L, "modal_file": "bridge_modes.json"},
+            "air": {"density": RHO},
+            "aero": {"model": "quasi-steady", "rotation_lever": 0.0, "static": STATIC}}
+    (tmp_path / "json.toml").write_text(toml_dumps(data))
+    from_json = ersa.load_config(tmp_path / "json.toml")
+    given = _given(tmp_path)
+    assert from_json.structure.names == given.structure.names
+    assert np.array_equal(from_json.structure.shapes, given.structure.shapes)
+    assert np.array_equal(from_json.structure.generalized_mass(1, 1),
+                          given.structure.generalized_mass(1, 1))
+    A_json = state_matrices(ersa.build_model(from_json), 35.0)[0]
+    A_given = state_matrices(ersa.build_model(given), 35.0)[0]
+    assert np.allclose(A_json, A_given, rtol=1e-12, atol=0)
