@@ -823,24 +823,57 @@ def _read_aero(reader: TableReader) -> tuple[AeroModel, StaticCoefficients | Non
             unknowns_per_element,
         )
 
-        relative = Path(reader.string("derivatives"))
-        path = relative if relative.is_absolute() else Path(reader.source).parent / relative
+        given = reader.raw("derivatives")
+        names = [given] if isinstance(given, str) else given
+        if not isinstance(names, list) or not names or \
+                not all(isinstance(n, str) for n in names):
+            raise reader.error("derivatives", f"must be a file name or a list of them (one "
+                                              f"per group of columns), got {given!r}")
+        paths = []
+        for i, name in enumerate(names):
+            relative = Path(name)
+            path = relative if relative.is_absolute() else Path(reader.source).parent / relative
+            key = "derivatives" if isinstance(given, str) else f"derivatives[{i}]"
+            if not path.exists():
+                raise reader.error(key, f"file {str(path)!r} does not exist")
+            if not path.is_file():
+                raise reader.error(key, f"{str(path)!r} is not a regular file")
+            paths.append(path)
         lags = _read_lag_count(reader)
         method = reader.string("method", _FIT_METHODS, "minimum-state")
-        extrapolation = reader.string("extrapolation", EXTRAPOLATIONS, DEFAULT_EXTRAPOLATION)
-        if not path.exists():
-            raise reader.error("derivatives", f"file {str(path)!r} does not exist")
-        if not path.is_file():
-            raise reader.error("derivatives", f"{str(path)!r} is not a regular file")
-        data = read_derivatives(path, min_points=unknowns_per_element(method, lags),
+        extrapolation = _read_extrapolation(reader, EXTRAPOLATIONS, DEFAULT_EXTRAPOLATION)
+        data = read_derivatives(paths, min_points=unknowns_per_element(method, lags),
                                 extrapolation=extrapolation)
-        aero = DerivativeAero(data, str(path), lags, method, _read_fit_options(reader))
+        aero = DerivativeAero(data, " + ".join(map(str, paths)), lags, method,
+                              _read_fit_options(reader))
     static_reader = reader.table("static", optional=True)
     static = None
     if static_reader is not None:
         static = _read_static(static_reader)
     reader.finish()
     return aero, static
+
+
+def _read_extrapolation(reader: TableReader, policies: tuple[str, ...], default: str
+                        ) -> str | dict[str, str]:
+    """``[aero] extrapolation``: a policy name, or a table of policies per derivative,
+    ``{default = "quasi-steady", notation = "scanlan", H4 = "hold", h3 = "hold"}``
+    (docs/derivatives.md)."""
+    from ersa.rfa.derivatives import split_policies
+
+    if not reader.has("extrapolation") or isinstance(reader.data["extrapolation"], str):
+        return reader.string("extrapolation", policies, default)
+    table = reader.table("extrapolation")
+    for name in table.data:
+        choices = ("scanlan", "polimi") if name == "notation" else policies
+        table.string(name, choices)
+        try:
+            split_policies({name: table.data[name]} if name != "notation" else
+                           {"notation": table.data[name]}, {})
+        except ValueError as exc:
+            raise table.error(name, str(exc)) from None
+    table.finish()
+    return dict(table.data)
 
 
 # --------------------------------------------------------------------------- config

@@ -210,6 +210,72 @@ CONFIGS: dict[str, tuple[object, tuple[str, ...]]] = {
 
 SPECIAL = {"missing": None, "folder": None, "dev_zero": None, "fifo": None, "huge": None}
 
+def _span(structure: dict | None = None, modes: dict | None = None, aero: dict | None = None
+          ) -> dict:
+    """The shipped span example (its mode-shape file by absolute path) with changes."""
+    data = tomllib.loads(Path(ersa.example_path("great_belt_span.toml")).read_text())
+    data.pop("dampers", None)
+    data["structure"]["mode_shapes"] = str(ersa.example_path("great_belt_span_modes.csv"))
+    data["structure"].update(structure or {})
+    for name, table in (modes or {}).items():
+        data["structure"]["modes"][name] = table
+    if aero is not None:
+        data["aero"] = aero
+    return data
+
+
+_DERIVATIVES_CSV = str(ersa.example_path("great_belt_derivatives.csv"))
+# issue 21: modal input as FE programs give it, derivative tables as published
+CONFIGS.update({
+    "modal_mass_negative": (_span(modes={"VS1": {"frequency": 0.1, "modal_mass": -1.0}}),
+                            ("structure.modes.VS1.modal_mass", "positive")),
+    "modal_mass_text": (_span(modes={"VS1": {"frequency": 0.1, "modal_mass": "heavy"}}),
+                        ("structure.modes.VS1.modal_mass", "number")),
+    "modal_stiffness_alone": (_span(modes={"TS1": {"modal_stiffness": 1e6}}),
+                              ("structure.modes.TS1.modal_stiffness", "needs modal_mass")),
+    "modal_frequency_disagrees": (_span(modes={"TS1": {"frequency": 0.3, "modal_mass": 1e6,
+                                                       "modal_stiffness": 1e6}}),
+                                  ("structure.modes.TS1.frequency", "disagrees")),
+    "modal_no_frequency": (_span(modes={"TS1": {"modal_mass": 1e6}}),
+                           ("structure.modes.TS1.frequency", "is missing")),
+    "mass_normalised_and_modal_mass": (_span({"mass_normalised": True},
+                                             {"VS1": {"frequency": 0.1, "modal_mass": 2.0}}),
+                                       ("structure.modes.VS1.modal_mass", "mass-normalised")),
+    "modal_mode_typo": (_span(modes={"VS1": {"frequency": 0.1, "modal_mas": 2.0}}),
+                        ("structure.modes.VS1.modal_mas: unknown key",
+                         "did you mean modal_mass?")),
+    "lateral_mass_zero": (_span({"lateral_mass": 0.0}), ("structure.lateral_mass",
+                                                          "positive")),
+    "conventions_bad": (_span({"conventions": {"h": "sideways"}}),
+                        ("structure.conventions.h", "one of", "down, up")),
+    "conventions_typo": (_span({"conventions": {"alpha_units": "deg"}}),
+                         ("structure.conventions.alpha_units: unknown key",)),
+    "modal_file_and_shapes": (_span({"modal_file": "modes.json"}),
+                              ("structure.mode_shapes", "not both")),
+    "modal_file_missing": (dict(_span(), structure={"model": "modal", "span": 1624.0,
+                                                    "modal_file": "no_such_modes.json"}),
+                           ("structure.modal_file", "does not exist")),
+    "extrapolation_unknown_derivative": (_span(aero={
+        "model": "derivatives", "derivatives": _DERIVATIVES_CSV,
+        "extrapolation": {"default": "hold", "H9": "hold"}}),
+        ("aero.extrapolation.H9", "unknown derivative")),
+    "extrapolation_bad_policy": (_span(aero={
+        "model": "derivatives", "derivatives": _DERIVATIVES_CSV,
+        "extrapolation": {"h4": "freeze"}}), ("aero.extrapolation.h4", "one of")),
+    "extrapolation_bad_notation": (_span(aero={
+        "model": "derivatives", "derivatives": _DERIVATIVES_CSV,
+        "extrapolation": {"notation": "zasso"}}), ("aero.extrapolation.notation", "polimi")),
+    "derivatives_list_missing": (_span(aero={
+        "model": "derivatives", "derivatives": [_DERIVATIVES_CSV, "no_such_table.csv"]}),
+        ("aero.derivatives[1]", "does not exist")),
+    "derivatives_list_numbers": (_span(aero={"model": "derivatives", "derivatives": [1, 2]}),
+                                 ("aero.derivatives", "list of them")),
+    "derivatives_twice": (_span(aero={"model": "derivatives",
+                                      "derivatives": [_DERIVATIVES_CSV, _DERIVATIVES_CSV]}),
+                          ("great_belt_derivatives.csv", "also given by")),
+})
+
+
 
 @pytest.fixture(scope="module")
 def corpus(tmp_path_factory) -> Path:
@@ -478,6 +544,15 @@ DERIVATIVE_FILES = {
     "too_many_rows": ((HEADER + "".join(f"{0.001 * (i + 1):.6f},1,0.1,1,0.1,1,0.1,1,0.1\n"
                                         for i in range(20000))).encode(), ("rows", "limit")),
 }
+
+
+# issue 21: empty cells (not measured there) are read; a column or row without any value is not
+DERIVATIVE_FILES.update({
+    "empty_column": (b"V*,H1,A2\n2,-1,\n4,-2,\n6,-3,\n8,-4,\n10,-5,\n",
+                     ("row 1, column A2", "every cell empty")),
+    "empty_row": (b"V*,H1,A2\n2,-1,0.1\n4,,\n6,-3,0.2\n", ("row 3", "no derivative value")),
+    "empty_abscissa": (b"V*,H1,A2\n2,-1,0.1\n,-2,0.1\n", ("row 3, column V*", "finite")),
+})
 
 
 def _derivative_path(corpus: Path, name: str) -> Path:

@@ -172,7 +172,7 @@ BAD_FILES = [
     (b"k,H1,chh_re\n5,1,1\n", "row 1", "mixes"),
     (b"V*,H1\n5,nan\n", "row 2, column H1", "finite number"),
     (b"V*,H1\n5,inf\n", "row 2, column H1", "finite number"),
-    (b"V*,H1\n5,\n", "row 2", "has 1 values, expected 2"),
+    (b"V*,H1\n5,\n", "row 2", "has no derivative value"),  # an empty cell: not measured
     (b"V*,H1\n5,1,2\n", "row 2", "has 3 values, expected 2"),
     (b"k,H1\n-0.2,1\n", "row 2, column k", "must be positive"),
     (b"k,H1\n0,1\n", "row 2, column k", "must be positive"),

@@ -501,7 +501,8 @@ def with_stations(model, result, stations):
 def lateral_transfer(config: Config):
     """Q(k) of the (h/b, α, p/b) forces, shape (3, 3), or None when the description has no
     lateral data: the quasi-steady model's closed form, or measured lateral derivatives
-    (P*, H5*, H6*, A5*, A6*, PCHIP in k, held outside the data) beside the in-plane ones."""
+    (P*, H5*, H6*, A5*, A6*) beside the in-plane ones, interpolated in V* and extrapolated
+    by their policies as the in-plane ones are (docs/derivatives.md)."""
     from ersa.models.aerodata import aero_derivatives
     from ersa.rfa.quasisteady import scanlan_to_complex3
 
@@ -511,17 +512,11 @@ def lateral_transfer(config: Config):
     data = aero_derivatives(aero)
     if not data.lateral:
         return None
-    from scipy.interpolate import PchipInterpolator
-
     inplane = data.transfer
-    k_data = data.k
-    splines = {name: PchipInterpolator(k_data, values) if k_data.size > 1 else
-               (lambda _k, v=values: v[0]) for name, values in data.lateral.items()}
 
     def q(k: float) -> np.ndarray:
-        kk = float(np.clip(k, k_data[0], k_data[-1]))
-        c = scanlan_to_complex3({n: np.atleast_1d(s(kk)) for n, s in splines.items()}, 1)[0]
-        out = k**2 * c
+        values = data.lateral_at(float(k))  # k² X*, by each derivative's own policy
+        out = scanlan_to_complex3({n: v for n, v in values.items()}, 1)[0]
         out[:2, :2] = inplane(k)
         return out
     return q

@@ -17,7 +17,7 @@ import csv
 import io
 import math
 import re
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
@@ -31,6 +31,7 @@ from ersa.rfa.notation import (
     ELEMENTS,
     LATERAL_COLUMNS,
     POLIMI_COLUMNS,
+    POLIMI_MAP,
     SCANLAN_ALL,
     SCANLAN_COLUMNS,
     abscissa_kind,
@@ -98,8 +99,17 @@ class FlutterDerivatives:
         repeated rows of each point; 0 where a point was measured once.
     counts : array of int, shape (n,)
         Rows averaged into each point (1 without repeats).
-    extrapolation : str
-        Policy outside the data, one of :data:`EXTRAPOLATIONS`.
+    extrapolation : str or mapping
+        Policy outside the data, one of :data:`EXTRAPOLATIONS`; or a mapping
+        ``{"default": policy, "notation": "scanlan" | "polimi", NAME: policy, ...}`` with a
+        policy per derivative, NAME a Scanlan (``H4``) or PoliMi (``h4``) name: the policy
+        then acts on that notation's value (``h4 = "hold"`` holds h4*), ``notation`` sets
+        the notation of the default (docs/derivatives.md).
+    policies : mapping of str to str
+        The per-derivative policies (set from a mapping ``extrapolation``).
+    measured : mapping of str to array of bool, shape (n,)
+        For a derivative measured on its own grid (empty cells, or another file), the
+        points where it was measured; the others hold its own interpolant's values.
 
     Examples
     --------
@@ -117,15 +127,17 @@ class FlutterDerivatives:
     scatter: Mapping[str, np.ndarray] = field(default_factory=dict)
     counts: np.ndarray | None = None
     extrapolation: str = DEFAULT_EXTRAPOLATION
+    policies: Mapping[str, str] = field(default_factory=dict)
+    measured: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         k = np.asarray(self.reduced_frequency, dtype=float).ravel()
         if k.size == 0 or not np.all(np.isfinite(k)) or np.any(k <= 0):
             raise ValueError("reduced frequencies must be finite and positive")
         c = np.asarray(self.coefficients, dtype=complex).reshape(k.size, 2, 2)
-        if self.extrapolation not in EXTRAPOLATIONS:
-            raise ValueError(f"extrapolation must be one of {', '.join(EXTRAPOLATIONS)}, "
-                             f"got {self.extrapolation!r}")
+        default, policies = split_policies(self.extrapolation, self.policies)
+        object.__setattr__(self, "extrapolation", default)
+        object.__setattr__(self, "policies", policies)
         unknown = (set(self.given) - set(SCANLAN_ALL)) | (set(self.lateral) -
                                                          set(LATERAL_COLUMNS))
         if unknown:
@@ -139,12 +151,17 @@ class FlutterDerivatives:
                   np.asarray(self.counts, dtype=int).reshape(k.size)[order])
         scatter = {name: np.asarray(v, dtype=float).reshape(k.size)[order]
                    for name, v in self.scatter.items()}
+        measured = {name: np.asarray(v, dtype=bool).reshape(k.size)[order]
+                    for name, v in self.measured.items()}
         if k.size > 1 and np.any(np.diff(k) <= _SAME_K * k[1:]):
-            if self.scatter or self.counts is not None:
+            if self.scatter or self.counts is not None or measured:
                 raise ValueError("repeated reduced frequencies with scatter already given")
             k, c, lateral, scatter, counts = _average_repeats(k, c, lateral, self.given)
-        for array in (k, c, counts, *lateral.values(), *scatter.values()):
+        c, lateral, measured = self._fill_gaps(k, c, lateral, measured)
+        for array in (k, c, counts, *lateral.values(), *scatter.values(),
+                      *measured.values()):
             array.setflags(write=False)
+        object.__setattr__(self, "measured", measured)
         object.__setattr__(self, "reduced_frequency", k)
         object.__setattr__(self, "coefficients", c)
         object.__setattr__(self, "given", frozenset(self.given) | frozenset(lateral))
@@ -189,9 +206,56 @@ class FlutterDerivatives:
         """Q(k) = k² c(k) at the data's points, shape (n, 2, 2)."""
         return self.reduced_frequency[:, None, None] ** 2 * self.coefficients
 
-    def with_extrapolation(self, policy: str) -> FlutterDerivatives:
-        """The same data with another extrapolation policy."""
-        return replace(self, extrapolation=policy)
+    def with_extrapolation(self, policy: str | Mapping[str, str]) -> FlutterDerivatives:
+        """The same data with another extrapolation policy (a name, or a mapping of
+        policies per derivative as for ``extrapolation``)."""
+        return replace(self, extrapolation=policy, policies={})
+
+    def _fill_gaps(self, k, c, lateral, measured):
+        """Values on the whole grid for derivatives measured on a part of it (NaN cells):
+        each from its own points, interpolated and extrapolated as the derivative itself."""
+        parts = _stack(c, lateral)
+        names = IN_PLANE_ORDER + tuple(lateral)
+        gaps = ~np.isfinite(parts)
+        for j, name in enumerate(names):
+            if np.any(gaps[:, j]):
+                if name not in measured:
+                    measured[name] = ~gaps[:, j]
+                if not np.any(measured[name]):
+                    raise ValueError(f"derivative {name} has no value")
+        if not np.any(gaps):
+            return c, lateral, measured
+        filler = _Table(k, np.where(gaps, 0.0, parts), names,
+                        {n: measured.get(n) for n in names}, self._column_policies(names))
+        filled = np.where(gaps, filler.evaluate(k) / (k * k)[:, None], parts)
+        c = (filled[:, 0:8:2] + 1j * filled[:, 1:8:2]).reshape(-1, 2, 2)
+        lateral = {name: filled[:, 8 + i].copy() for i, name in enumerate(lateral)}
+        return c, lateral, measured
+
+    def _column_policies(self, names: tuple[str, ...]) -> list[tuple[str, int, int]]:
+        """(policy, power of the notation it acts in, quasi-steady power) per column."""
+        from ersa.rfa.notation import POLIMI_MAP, POLIMI_OF
+
+        default_notation = self.policies.get("notation", "scanlan")
+        out = []
+        for name in names:
+            quasi = 1 if name in DAMPING_TERMS else 2
+            polimi = POLIMI_OF.get(name)
+            power = POLIMI_MAP[polimi][2] if polimi else 0
+            if name in self.policies:
+                out.append((self.policies[name], 0, quasi))
+            elif polimi in self.policies:
+                out.append((self.policies[polimi], power, quasi))
+            else:
+                out.append((self.extrapolation, power if default_notation == "polimi" else 0,
+                            quasi))
+        return out
+
+    def policy_of(self, name: str) -> str:
+        """The extrapolation policy of the Scanlan derivative ``name`` (``"hold"``, or
+        ``"hold (polimi)"`` where it acts on the PoliMi value)."""
+        policy, power, _ = self._column_policies((name,))[0]
+        return policy if not power else f"{policy} (polimi)"
 
     # ------------------------------------------------------------------ notations
     @classmethod
@@ -251,64 +315,26 @@ class FlutterDerivatives:
 
     # ------------------------------------------------------------------ interpolation
     @cached_property
-    def _table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Breakpoints V* (ascending), PCHIP pieces (n−1, 4, 8), values (n, 8) and the
-        secant slopes of the two ends (2, 8); the 8 columns are Re, Im of c_hh … c_αα."""
-        x = self.reduced_velocity[::-1].copy()
-        y = np.stack([self.coefficients.real, self.coefficients.imag], axis=-1)
-        y = y.reshape(-1, 8)[::-1].copy()
-        if x.size == 1:
-            return x, np.zeros((0, 4, 8)), y, np.zeros((2, 8))
-        from ersa.numerics import pchip_coefficients  # scipy's PCHIP, without its import
-
-        # parabolic slopes, limited: exact on quadratics, still never overshooting
-        pieces = pchip_coefficients(x, y, slopes="parabolic")
-        pieces = np.ascontiguousarray(pieces.transpose(1, 0, 2))
-        slopes = np.stack([(y[1] - y[0]) / (x[1] - x[0]), (y[-1] - y[-2]) / (x[-1] - x[-2])])
-        return x, pieces, y, slopes
+    def _table(self) -> _Table:
+        """Every derivative as a column of Re/Im c_mn (then the lateral Scanlan values),
+        each interpolated on its own points."""
+        names = IN_PLANE_ORDER + tuple(self.lateral)
+        return _Table(self.reduced_frequency, _stack(self.coefficients, self.lateral), names,
+                      {n: self.measured.get(n) for n in names}, self._column_policies(names))
 
     def _parts(self, k: np.ndarray) -> np.ndarray:
-        """Re and Im of Q(k) = k² c(k) (columns as in ``_table``) for k ≥ 0, shape (m, 8)."""
-        x, pieces, y, slopes = self._table
+        """Re and Im of Q(k) = k² c(k) (columns Re, Im of c_hh … c_αα) for k ≥ 0, (m, 8)."""
         k = np.asarray(k, dtype=float).ravel()
         if np.any(~(k >= 0)):
             raise ValueError("reduced frequencies must be non-negative numbers")
-        out = np.empty((k.size, 8))
-        k2 = (k * k)[:, None]
-        below = k < self.k_min  # V* above the data
-        above = k > self.k_max  # V* below the data
-        inside = ~(below | above)
-        if np.any(inside):
-            v = math.pi / k[inside]
-            if pieces.shape[0]:
-                i = np.clip(np.searchsorted(x, v, side="right") - 1, 0, pieces.shape[0] - 1)
-                d = (v - x[i])[:, None]
-                p = pieces[i]
-                c = ((p[:, 0] * d + p[:, 1]) * d + p[:, 2]) * d + p[:, 3]
-            else:
-                c = np.broadcast_to(y[0], (v.size, 8))
-            out[inside] = k2[inside] * c
-        policy = self.extrapolation
-        if np.any(below):
-            kb = k[below][:, None]
-            end = y[-1]
-            if policy == "quasi-steady":
-                q = _quasi_steady(kb, self.k_min, end)
-            elif policy == "linear":  # k²(c_end + s (π/k − V*_end)), written without 1/k
-                q = kb**2 * (end - slopes[1] * x[-1]) + math.pi * kb * slopes[1]
-            else:
-                q = kb**2 * end
-            out[below] = q
-        if np.any(above):
-            ka = k[above][:, None]
-            first = y[0]
-            if policy == "quasi-steady":
-                out[above] = _quasi_steady(ka, self.k_max, first)
-            else:
-                if policy == "linear":
-                    first = first + slopes[0] * (math.pi / ka - x[0])
-                out[above] = ka**2 * first
-        return out
+        return self._table.evaluate(k)[:, :8]
+
+    def lateral_at(self, k: float | np.ndarray) -> dict[str, np.ndarray]:
+        """k² X*(k) of every given lateral derivative X (P1* … A6*) at k ≥ 0, interpolated
+        and extrapolated by its policy as the in-plane ones are."""
+        k = np.atleast_1d(np.asarray(k, dtype=float))
+        values = self._table.evaluate(k)
+        return {name: values[:, 8 + i] for i, name in enumerate(self.lateral)}
 
     def transfer(self, k: float) -> np.ndarray:
         """Q(k) = k² c(k), shape (2, 2), interpolated or extrapolated (k ≥ 0).
@@ -334,9 +360,13 @@ class FlutterDerivatives:
 
     @cached_property
     def _complex_pieces(self) -> tuple[list[float], np.ndarray]:
-        """The PCHIP pieces of ``_table`` as complex c_mn, shape (n−1, 4, 4)."""
-        x, pieces, _, _ = self._table
-        return x.tolist(), np.ascontiguousarray(pieces[..., 0::2] + 1j * pieces[..., 1::2])
+        """The PCHIP pieces of ``_table`` as complex c_mn, shape (n−1, 4, 4), where the
+        in-plane derivatives share one grid (else none: the general path)."""
+        group = self._table.groups[0]
+        if list(group.columns[:8]) != list(range(8)):
+            return [], np.zeros((0, 4, 4), dtype=complex)
+        pieces = group.pieces[..., :8]
+        return group.x.tolist(), np.ascontiguousarray(pieces[..., 0::2] + 1j * pieces[..., 1::2])
 
     def interpolate(self, reduced_frequency: float | np.ndarray) -> np.ndarray:
         """Q(k) = k² c(k), shape ``k.shape + (2, 2)``, as :meth:`transfer` at every k."""
@@ -411,21 +441,153 @@ class FlutterDerivatives:
         return text
 
 
-def _quasi_steady(k: np.ndarray, k_end: float, row: np.ndarray) -> np.ndarray:
-    """Q(k) beyond the data in the quasi-steady form through the end row ``row`` (c_mn's
-    Re, Im at k_end, the columns of ``_table``), shape (m, 8).
+IN_PLANE_ORDER = ("H4", "H1", "H3", "H2", "A4", "A1", "A3", "A2")
+"""The Scanlan derivative behind each column Re c_hh, Im c_hh, …, Im c_αα."""
+DAMPING_TERMS = frozenset({"H1", "H2", "A1", "A2", "H5", "A5", "P1", "P2", "P5"})
+"""Derivatives of a rate (ḣ, α̇, ṗ): quasi-steady ∝ V*; the others ∝ V*²."""
 
-    Quasi-steady forces are Q(k) = A0 + ik A1 (:mod:`ersa.rfa.quasisteady`): Re Q is
-    held at its end value and Im Q grows as k, i.e. K H1*, K H2*, K A1*, K A2* and
-    K² H3*, K² H4*, K² A3*, K² A4* keep the end row's values. The same form serves both
-    sides: towards K → 0 (above the data's V*) it is the static limit, towards K → ∞
-    (below it, low wind) the damping derivatives fall as V* and the stiffness ones as V*²,
-    so that every self-excited force vanishes with the wind (docs/derivatives.md).
-    """
-    q = np.empty((k.shape[0], 8))
-    q[:, 0::2] = k_end**2 * row[0::2]
-    q[:, 1::2] = k * k_end * row[1::2]
-    return q
+
+def split_policies(extrapolation, policies: Mapping[str, str]
+                   ) -> tuple[str, dict[str, str]]:
+    """The default policy and the per-derivative ones from ``extrapolation`` (a name, or
+    a mapping with ``default``, ``notation`` and derivative names); ValueError names the
+    entry that is wrong."""
+    from ersa.rfa.notation import POLIMI_COLUMNS
+
+    out = dict(policies)
+    if isinstance(extrapolation, Mapping):
+        table = dict(extrapolation)
+        default = table.pop("default", DEFAULT_EXTRAPOLATION)
+        out.update(table)
+    else:
+        default = extrapolation
+    if default not in EXTRAPOLATIONS:
+        raise ValueError(f"extrapolation must be one of {', '.join(EXTRAPOLATIONS)}, "
+                         f"got {default!r}")
+    for name, policy in out.items():
+        if name == "notation":
+            if policy not in ("scanlan", "polimi"):
+                raise ValueError(f"extrapolation notation must be scanlan or polimi, got "
+                                 f"{policy!r}")
+            continue
+        if name not in SCANLAN_ALL and name not in POLIMI_COLUMNS:
+            raise ValueError(f"extrapolation: unknown derivative {name!r} (Scanlan H1 … P6 "
+                             f"or PoliMi h1 … p6)")
+        if policy not in EXTRAPOLATIONS:
+            raise ValueError(f"extrapolation of {name} must be one of "
+                             f"{', '.join(EXTRAPOLATIONS)}, got {policy!r}")
+    return default, out
+
+
+def _stack(c: np.ndarray, lateral: Mapping[str, np.ndarray]) -> np.ndarray:
+    """Columns Re, Im of c_hh … c_αα, then the lateral values, shape (n, 8 + n_lateral)."""
+    c = np.asarray(c, dtype=complex).reshape(-1, 4)
+    parts = np.stack([c.real, c.imag], axis=-1).reshape(-1, 8)
+    return np.column_stack([parts, *lateral.values()]) if lateral else parts
+
+
+@dataclass(frozen=True, eq=False)
+class _Group:
+    """Columns measured on one grid: V* ascending, PCHIP pieces (n−1, 4, m), values
+    (n, m) and the values next to the two ends (2, m), for the end secants."""
+
+    columns: tuple[int, ...]
+    x: np.ndarray
+    pieces: np.ndarray
+    y: np.ndarray
+    slopes: np.ndarray
+
+
+class _Table:
+    """Columns Y_j(V*), each on its own points, evaluated as k² Y_j(k) (Q's parts) with
+    the extrapolation policy of each column (docs/derivatives.md).
+
+    A policy acts on a column in a notation: Scanlan's (power p = 0) or PoliMi's, whose
+    value is Y V*^−p (p = 1 for the damping terms, 2 for the α-stiffness terms, 0 for the
+    displacement terms). ``hold`` keeps that value, ``linear`` continues it along the line
+    through its two end points in V*, and ``quasi-steady`` takes Y ∝ V*^q (q = 1 for the
+    rate terms, 2 for the others) whatever the notation."""
+
+    def __init__(self, k: np.ndarray, values: np.ndarray, names: tuple[str, ...],
+                 masks: Mapping[str, np.ndarray | None], policies) -> None:
+        from ersa.numerics import pchip_coefficients  # scipy's PCHIP, without its import
+
+        x_all = (math.pi / np.asarray(k, dtype=float))[::-1]
+        y_all = np.asarray(values, dtype=float)[::-1]
+        groups: dict[bytes, list[int]] = {}
+        full = np.ones(x_all.size, dtype=bool)
+        for j, name in enumerate(names):
+            mask = masks.get(name)
+            mask = full if mask is None else np.asarray(mask, dtype=bool)[::-1]
+            groups.setdefault(mask.tobytes(), []).append(j)
+        self.groups: list[_Group] = []
+        for key, columns in groups.items():
+            mask = np.frombuffer(key, dtype=bool)
+            x, y = x_all[mask], y_all[mask][:, columns]
+            if x.size == 1:
+                pieces, slopes = np.zeros((0, 4, len(columns))), np.zeros((2, len(columns)))
+            else:
+                # parabolic slopes, limited: exact on quadratics, still never overshooting
+                pieces = np.ascontiguousarray(
+                    pchip_coefficients(x, y, slopes="parabolic").transpose(1, 0, 2))
+                slopes = np.stack([y[1], y[-2]])  # the neighbours of the two ends
+            self.groups.append(_Group(tuple(columns), x, pieces, y, slopes))
+        self.groups.sort(key=lambda g: g.columns[0])
+        self.policies = list(policies)
+        self.width = len(names)
+
+    def evaluate(self, k: np.ndarray) -> np.ndarray:
+        """k² Y_j at k ≥ 0, shape (m, n_columns)."""
+        k = np.asarray(k, dtype=float).ravel()
+        out = np.empty((k.size, self.width))
+        for group in self.groups:
+            x, pieces, y, slopes = group.x, group.pieces, group.y, group.slopes
+            k_min, k_max = math.pi / x[-1], math.pi / x[0]
+            below, above = k < k_min, k > k_max  # V* above, below the data
+            inside = ~(below | above)
+            cols = list(group.columns)
+            if np.any(inside):
+                v = math.pi / k[inside]
+                if pieces.shape[0]:
+                    i = np.clip(np.searchsorted(x, v, side="right") - 1, 0,
+                                pieces.shape[0] - 1)
+                    d = (v - x[i])[:, None]
+                    p = pieces[i]
+                    c = ((p[:, 0] * d + p[:, 1]) * d + p[:, 2]) * d + p[:, 3]
+                else:
+                    c = np.broadcast_to(y[0], (v.size, len(cols)))
+                out[np.ix_(inside, cols)] = (k[inside] ** 2)[:, None] * c
+            v_next = (x[-2], x[1]) if x.size > 1 else (x[0], x[0])
+            for side, end, k_end, next_v, next_y in (
+                    (below, -1, k_min, v_next[0], slopes[1]),
+                    (above, 0, k_max, v_next[1], slopes[0])):
+                if not np.any(side):
+                    continue
+                ks = k[side]
+                for local, j in enumerate(cols):
+                    y_next = next_y[local] if x.size > 1 else y[end, local]
+                    out[side, j] = _extrapolate(ks, self.policies[j], (x[end], y[end, local]),
+                                                (next_v, y_next), k_end)
+        return out
+
+
+def _extrapolate(k: np.ndarray, policy: tuple[str, int, int], end: tuple[float, float],
+                 neighbour: tuple[float, float], k_end: float) -> np.ndarray:
+    """k² Y(k) beyond the data's end point ``end`` = (V*, Y) (``neighbour`` the next point
+    inwards, k_end = π/V*_end) by ``policy`` = (name, notation power p, quasi-steady power
+    q), written in k so that k = 0 (V* = ∞) is finite wherever the policy's limit is."""
+    name, p, q = policy
+    (v_end, y_end), (v_next, y_next) = end, neighbour
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        if name == "quasi-steady":  # Y ∝ V*^q: Re Q held (q = 2), Im Q ∝ k (q = 1)
+            return y_end * k_end**q * k ** (2 - q)
+        if name == "hold" or v_next == v_end:  # the notation's value Y V*^−p held
+            return y_end * k_end**p * k ** (2 - p)
+        # linear: the notation's value Y V*^−p on the line through the two end points
+        z_end, z_next = y_end * v_end ** (-p), y_next * v_next ** (-p)
+        s = (z_end - z_next) / (v_end - v_next)
+        return math.pi**p * k ** (2 - p) * (z_end - s * v_end) + s * math.pi ** (p + 1) * \
+            k ** (1 - p)
 
 
 def _average_repeats(k: np.ndarray, c: np.ndarray, lateral: dict[str, np.ndarray],
@@ -436,12 +598,16 @@ def _average_repeats(k: np.ndarray, c: np.ndarray, lateral: dict[str, np.ndarray
     values = {**complex_to_scanlan(c), **lateral}
     group = np.repeat(np.arange(starts.size), counts)
     means, scatter = {}, {}
-    for name, v in values.items():
-        mean = np.bincount(group, v) / counts
-        squares = np.bincount(group, (v - mean[group]) ** 2)
-        means[name] = mean
+    for name, v in values.items():  # empty cells (NaN) count for nothing
+        seen = np.isfinite(v)
+        n = np.bincount(group, seen, minlength=starts.size)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = np.bincount(group, np.where(seen, v, 0.0), minlength=starts.size) / n
+            squares = np.bincount(group, np.where(seen, v - mean[group], 0.0) ** 2,
+                                  minlength=starts.size)
+        means[name] = np.where(n > 0, mean, np.nan)
         if name in given or name in lateral:
-            scatter[name] = np.sqrt(squares / np.maximum(counts - 1, 1))
+            scatter[name] = np.where(n > 0, np.sqrt(squares / np.maximum(n - 1, 1)), 0.0)
     k_mean = np.bincount(group, k) / counts
     c_mean = scanlan_to_complex(means, starts.size)
     lateral_mean = {name: means[name] for name in lateral}
@@ -536,9 +702,12 @@ def _cells(line: str, separator: str) -> list[str]:
     return cells
 
 
-def read_derivatives(path: str | Path, min_points: int = 1, *, notation: str = "auto",
-                     extrapolation: str = DEFAULT_EXTRAPOLATION) -> FlutterDerivatives:
-    """Read flutter derivatives from a CSV file; the notation is detected from the header.
+def read_derivatives(path: str | Path | Sequence[str | Path], min_points: int = 1, *,
+                     notation: str = "auto",
+                     extrapolation: str | Mapping[str, str] = DEFAULT_EXTRAPOLATION
+                     ) -> FlutterDerivatives:
+    """Read flutter derivatives from a CSV file (or several, one per group of columns); the
+    notation is detected from each header.
 
     The first column is the reduced frequency ``k`` = bω/U, ``K`` = Bω/U = 2k, or the
     reduced velocity ``V*`` (also ``v_red`` or ``U/(fB)``) = U/(fB) = π/k. The others are
@@ -552,7 +721,11 @@ def read_derivatives(path: str | Path, min_points: int = 1, *, notation: str = "
     Cells are separated by commas or semicolons (then a decimal comma is accepted), or
     tabs; ``#``
     starts a comment anywhere. Rows at the same reduced velocity are averaged and their
-    scatter kept (:class:`FlutterDerivatives`).
+    scatter kept (:class:`FlutterDerivatives`). An empty cell means "not measured here":
+    each derivative is interpolated on the points where it was measured, so a table whose
+    lift and moment derivatives use one grid of V* and the drag ones another is read as
+    published, as one file with empty cells or as one file per group of columns (a
+    derivative may not appear in two files).
 
     Parameters
     ----------
@@ -561,18 +734,62 @@ def read_derivatives(path: str | Path, min_points: int = 1, *, notation: str = "
         intended fit.
     notation : {"auto", "scanlan", "polimi", "complex"}
         Force a notation; ``"auto"`` reads the header (and a ``# notation:`` line).
-    extrapolation : str
-        Policy outside the data's range, one of :data:`EXTRAPOLATIONS`.
+    extrapolation : str or mapping
+        Policy outside the data's range, one of :data:`EXTRAPOLATIONS`, or one per
+        derivative (see :class:`FlutterDerivatives`).
 
     Raises
     ------
     ConfigError
         One line naming the file, the row (the file's line number) and the column.
     """
-    path = Path(path)
-    source = str(path)
     if notation not in _NOTATIONS:
         raise ValueError(f"notation must be one of {', '.join(_NOTATIONS)}, got {notation!r}")
+    paths = [Path(path)] if isinstance(path, str | Path) else [Path(p) for p in path]
+    if not paths:
+        raise ValueError("no derivative file given")
+    files = [_read_file(p, notation) for p in paths]
+    owner: dict[str, tuple[str, str]] = {}
+    for source, _, _, _, given, header_where in files:
+        for name in sorted(given):
+            if name in owner:
+                raise ConfigError(source, f"{header_where[name]}", f"derivative {name}* is "
+                                  f"also given by {owner[name][0]}: give each in one file")
+            owner[name] = (source, header_where[name])
+    given_all = frozenset(owner)
+    k = np.concatenate([f[1] for f in files])
+    blocks, lateral_names = [], [n for n in LATERAL_COLUMNS if n in given_all]
+    for _source, k_file, c, lateral, given, _ in files:
+        if len(files) > 1:  # another file's derivatives are not measured on these rows
+            values = {**complex_to_scanlan(c), **lateral}
+            values = {n: (values[n] if n in given else np.full(k_file.size, np.nan))
+                      for n in (*SCANLAN_COLUMNS, *lateral_names)}
+            values = {n: (np.zeros(k_file.size) if n not in given_all else v)
+                      for n, v in values.items()}
+            c = scanlan_to_complex(values, k_file.size)
+            c = np.where(np.isnan(c.real) | np.isnan(c.imag), np.nan, c)
+            lateral = {n: values[n] for n in lateral_names}
+        blocks.append((c, lateral))
+    c_all = np.concatenate([b[0] for b in blocks])
+    lateral_all = {n: np.concatenate([b[1][n] for b in blocks]) for n in lateral_names}
+    sources = " + ".join(f[0] for f in files)
+    try:
+        result = FlutterDerivatives(k, c_all, sources, given=given_all, lateral=lateral_all,
+                                    extrapolation=extrapolation)
+    except ValueError as exc:
+        raise ConfigError(sources, "", str(exc)) from None
+    n = result.k.size
+    if n < min_points:
+        rows_text = (f"has {n} data rows" if n == k.size else
+                     f"has {n} distinct reduced velocities in {k.size} data rows")
+        raise ConfigError(sources, "", f"{rows_text}; the fit needs at least {min_points}")
+    return result
+
+
+def _read_file(path: Path, notation: str):
+    """One derivative file: (source, k, c (n, 2, 2), lateral values, the given Scanlan
+    names, where each was named), NaN where a cell is empty."""
+    source = str(path)
     text = _text(path)
     lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
     declared = None
@@ -628,24 +845,25 @@ def read_derivatives(path: str | Path, min_points: int = 1, *, notation: str = "
                               f"{K_LIMITS[1]:g} (V* = U/(fB) from {math.pi / K_LIMITS[1]:.3g} "
                               f"to {math.pi / K_LIMITS[0]:.3g})")
     columns = dict(zip(names, data[:, 1:].T, strict=True))
-    options = {"source": source, "extrapolation": extrapolation}
+    for name, raw in zip(names, header[1:], strict=True):
+        if np.all(np.isnan(columns[name])):
+            raise ConfigError(source, f"row {header_line}, column {raw}", "has no value "
+                                                                          "(every cell empty)")
     with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported per row below
-        fd_args, lateral, given = _convert(chosen, k, columns)
-    if given is not None:
-        options["given"] = given
-        options["lateral"] = lateral
-    for i, row in enumerate(np.column_stack([fd_args[1].reshape(-1, 4).view(float),
+        (k, c), lateral, given = _convert(chosen, k, columns)
+    for i, row in enumerate(np.column_stack([c.reshape(-1, 4).view(float),
                                              *lateral.values()])):
-        if not np.all(np.isfinite(row)):
+        if np.any(np.isinf(row)):
             raise ConfigError(source, f"row {rows[i + 1][0]}", "a derivative overflows on "
                                                                "conversion (value too large)")
-    result = FlutterDerivatives(*fd_args, **options)
-    n = result.k.size
-    if n < min_points:
-        rows_text = (f"has {n} data rows" if n == data.shape[0] else
-                     f"has {n} distinct reduced velocities in {data.shape[0]} data rows")
-        raise ConfigError(source, "", f"{rows_text}; the fit needs at least {min_points}")
-    return result
+    given = frozenset(SCANLAN_COLUMNS) if given is None else given
+    where = {}
+    for name, raw in zip(names, header[1:], strict=True):
+        scanlan = POLIMI_MAP[name][0] if chosen == "polimi" else name
+        where[scanlan] = f"row {header_line}, column {raw}"
+    for name in given:
+        where.setdefault(name, f"row {header_line}")
+    return source, k, c, lateral, given, where
 
 
 def _convert(notation: str, k: np.ndarray, columns: dict[str, np.ndarray]):
@@ -696,13 +914,20 @@ def _number(cell: str, separator: str) -> float:
 
 def _read_rows(source: str, rows: list[tuple[int, str]], header: list[str], separator: str
                ) -> np.ndarray:
+    """The data rows as numbers; an empty derivative cell is NaN (not measured there)."""
     data = np.empty((len(rows), len(header)))
     for i, (number, line) in enumerate(rows):
-        cells = _cells(line, separator)
+        cells = [cell.strip().strip('"').strip() for cell in line.split(separator)]
+        while len(cells) > len(header) and cells[-1] == "":  # trailing separators
+            cells.pop()
         if len(cells) != len(header):
+            shown = len(_cells(line, separator))
             raise ConfigError(source, f"row {number}",
-                              f"has {len(cells)} values, expected {len(header)}")
+                              f"has {shown} values, expected {len(header)}")
         for j, cell in enumerate(cells):
+            if cell == "" and j > 0:
+                data[i, j] = math.nan
+                continue
             value = _number(cell, separator)
             if not math.isfinite(value):
                 raise ConfigError(source, f"row {number}, column {header[j]}",
@@ -711,4 +936,6 @@ def _read_rows(source: str, rows: list[tuple[int, str]], header: list[str], sepa
         if data[i, 0] <= 0:
             raise ConfigError(source, f"row {number}, column {header[0]}",
                               f"must be positive, got {cells[0]}")
+        if np.all(np.isnan(data[i, 1:])):
+            raise ConfigError(source, f"row {number}", "has no derivative value")
     return data
