@@ -767,7 +767,6 @@ def read_derivatives(path: str | Path | Sequence[str | Path], min_points: int = 
             values = {n: (np.zeros(k_file.size) if n not in given_all else v)
                       for n, v in values.items()}
             c = scanlan_to_complex(values, k_file.size)
-            c = np.where(np.isnan(c.real) | np.isnan(c.imag), np.nan, c)
             lateral = {n: values[n] for n in lateral_names}
         blocks.append((c, lateral))
     c_all = np.concatenate([b[0] for b in blocks])
@@ -869,7 +868,9 @@ def _read_file(path: Path, notation: str):
 def _convert(notation: str, k: np.ndarray, columns: dict[str, np.ndarray]):
     """(k, c), the lateral derivatives and the given names (None: all in-plane ones)."""
     if notation == "complex":
-        c = np.stack([columns[f"c{e}_re"] + 1j * columns[f"c{e}_im"] for e in ELEMENTS], axis=1)
+        c = np.empty((k.size, 4), dtype=complex)
+        for i, e in enumerate(ELEMENTS):  # parts apart: an empty cell stays in its part
+            c.real[:, i], c.imag[:, i] = columns[f"c{e}_re"], columns[f"c{e}_im"]
         return (k, c.reshape(-1, 2, 2)), {}, None
     if notation == "polimi":
         columns = polimi_to_scanlan(2.0 * k, columns)

@@ -72,9 +72,9 @@ def scanlan_to_complex(derivatives: Mapping[str, np.ndarray], size: int) -> np.n
     c = np.zeros((size, 2, 2), dtype=complex)
     zero = np.zeros(size)
     for (m, n), (factor, re, im) in SCANLAN_MAP.items():
-        real = np.asarray(derivatives.get(re, zero), dtype=float)
-        imag = np.asarray(derivatives.get(im, zero), dtype=float)
-        c[:, m, n] = factor * (real + 1j * imag)
+        # real and imaginary parts apart: an empty cell (NaN) stays in its own part
+        c.real[:, m, n] = factor * np.asarray(derivatives.get(re, zero), dtype=float)
+        c.imag[:, m, n] = factor * np.asarray(derivatives.get(im, zero), dtype=float)
     return c
 
 

@@ -52,8 +52,8 @@ def scanlan_to_complex3(derivatives: dict[str, np.ndarray], size: int) -> np.nda
     c = np.zeros((size, 3, 3), dtype=complex)
     zero = np.zeros(size)
     for (m, n), (factor, re, im) in LATERAL_MAP.items():
-        c[:, m, n] = factor * (np.asarray(derivatives.get(re, zero), dtype=float)
-                               + 1j * np.asarray(derivatives.get(im, zero), dtype=float))
+        c.real[:, m, n] = factor * np.asarray(derivatives.get(re, zero), dtype=float)
+        c.imag[:, m, n] = factor * np.asarray(derivatives.get(im, zero), dtype=float)
     return c
 
 
