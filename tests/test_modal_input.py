@@ -210,3 +210,58 @@ def test_modal_json_file_is_the_same_span(tmp_path):
     A_json = state_matrices(ersa.build_model(from_json), 35.0)[0]
     A_given = state_matrices(ersa.build_model(given), 35.0)[0]
     assert np.allclose(A_json, A_given, rtol=1e-12, atol=0)
+
+
+def _docs_json() -> str:
+    from pathlib import Path
+
+    text = (Path(__file__).parents[1] / "docs" / "span.md").read_text()
+    return text.split("```json\n", 1)[1].split("```", 1)[0]
+
+
+def _load_json_span(tmp_path, text: str):
+    (tmp_path / "bridge_modes.json").write_text(text)
+    data = {"section": {"mass": 17800.0, "inertia": 2.10e6, "half_width": 15.5},
+            "structure": {"model": "modal", "span": 1624.0, "modal_file": "bridge_modes.json"},
+            "aero": {"model": "theodorsen"}}
+    (tmp_path / "span.toml").write_text(toml_dumps(data))
+    return ersa.load_config(tmp_path / "span.toml")
+
+
+def test_worked_modal_json_example_of_the_docs(tmp_path):
+    structure = _load_json_span(tmp_path, _docs_json()).structure
+    assert structure.names == ("VS1", "TS1")
+    ts1 = structure.modes[1]
+    assert ts1.frequency == pytest.approx(math.sqrt(2.4267e9 / 1.7052e9) / (2 * math.pi))
+    assert round(ts1.frequency, 4) == 0.1899 and ts1.damping_ratio == 0.005
+    M = structure.generalized_mass(17800.0, 2.10e6)
+    assert M[1, 1] == 1.7052e9 and M[0, 0] == 1.4454e7  # given, not integrated
+    assert structure.shapes[2, 2, 1] == 5.0  # p of TS1 at midspan
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda d: d["modes"][1].update(alpha=[0.0, 1.0, 0.0, 0.0]),
+     ("modes[1].alpha", "shape 5")),
+    (lambda d: d["modes"][0].update(name="TS1"), ("modes[1].name", "unique")),
+    (lambda d: d.update(x=[0.0, 406.0, 400.0, 1218.0, 1624.0]), ("x[2]", "increase")),
+    (lambda d: d["modes"][1].update(m=-1.0), ("modes[1].modal_mass", "positive")),
+    (lambda d: d["modes"][0].pop("frequency"), ("modes[0].frequency", "missing")),
+    (lambda d: d["modes"][0].update(colour="red"), ("modes[0].colour", "unknown key")),
+    (lambda d: d.update(x=[0.0, 1624.0]), ("modes[0].h", "shape 2")),
+    (lambda d: d.pop("modes"), ("modes", "missing")),
+])
+def test_bad_modal_json_is_one_line_naming_file_and_key(tmp_path, change, words):
+    data = json.loads(_docs_json())
+    change(data)
+    with pytest.raises(ersa.ErsaError) as info:
+        _load_json_span(tmp_path, json.dumps(data))
+    text = str(info.value)
+    assert "\n" not in text and "bridge_modes.json" in text
+    for word in words:
+        assert word in text, text
+
+
+def test_modal_json_that_is_not_json(tmp_path):
+    with pytest.raises(ersa.ErsaError) as info:
+        _load_json_span(tmp_path, "{not json")
+    assert "bridge_modes.json" in str(info.value) and "not a JSON" in str(info.value)
