@@ -507,7 +507,7 @@ def read_structure(reader) -> ModalStructure:
             raise reader.error("modes", "the modal file gives the modes: drop the "
                                         "[structure.modes] tables")
         reader.finish()
-        structure = read_modal_json(path, span, normalised, scale)
+        structure = read_modal_json(path, span, normalised, scale, reader_type=type(reader))
     else:
         modes_reader = reader.table("modes")
         modes: dict[str, tuple] = {}
@@ -533,7 +533,8 @@ MODAL_JSON_LIMIT = 20_000_000
 
 
 def read_modal_json(path: str | Path, span: float, normalised: bool = False,
-                    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> ModalStructure:
+                    scale: tuple[float, float, float] = (1.0, 1.0, 1.0), *,
+                    reader_type: type) -> ModalStructure:
     """A span's modes from one JSON file, as FE post-processors (and wawi's ``m``, ``k``)
     give them: per mode its frequency, damping, generalised mass (and stiffness) and its
     shape at the stations (docs/span.md, "A modal JSON file").
@@ -548,12 +549,16 @@ def read_modal_json(path: str | Path, span: float, normalised: bool = False,
 
     ``m``, ``k`` and ``xi`` are accepted for ``modal_mass``, ``modal_stiffness`` and
     ``damping_ratio``; missing components are zero. Every problem is one
-    :class:`ConfigError` naming the file and the key (``modes[2].h``).
+    :class:`ConfigError` naming the file and the key (``modes[2].h``). ``reader_type`` is
+    :class:`ersa.config.TableReader` (passed in: the description layer's modules below
+    ``ersa.config`` do not import it); :func:`ersa.load_config` reads the file through
+    ``[structure] modal_file``.
     """
     import json
 
-    from ersa.config import TableReader
     from ersa.io import read_bytes
+
+    TableReader = reader_type  # noqa: N806 (a class)
 
     source = str(path)
     raw = read_bytes(Path(path), MODAL_JSON_LIMIT)

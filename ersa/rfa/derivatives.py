@@ -406,7 +406,20 @@ class FlutterDerivatives:
         return (f"{self.source or 'derivatives'}: the analysis reached "
                 f"{' and '.join(sides)}, outside the data's V* = U/(fB) = {v_lo:.3g}–"
                 f"{v_hi:.3g} (k = {self.k_min:.3g}–{self.k_max:.3g}); there the derivatives "
-                f"follow the '{self.extrapolation}' extrapolation (docs/derivatives.md)")
+                f"follow the '{self.extrapolation}' extrapolation{self._policy_note()} "
+                f"(docs/derivatives.md)")
+
+    def _policy_note(self) -> str:
+        """The per-derivative policies and own grids, for :meth:`range_note`."""
+        notes = [f"{name}{'*' if name[0].isupper() else '* (PoliMi)'} '{policy}'"
+                 for name, policy in self.policies.items() if name != "notation"]
+        if self.policies.get("notation") == "polimi":
+            notes.insert(0, "on the PoliMi values")
+        text = f" ({', '.join(notes)})" if notes else ""
+        if self.measured:
+            text += (f"; {', '.join(f'{n}*' for n in self.measured)} from the ends of their "
+                     f"own points")
+        return text
 
     # ------------------------------------------------------------------ output
     def to_csv(self, path: str | Path | None = None, notation: str = "complex",
