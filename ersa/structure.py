@@ -541,7 +541,8 @@ def read_modal_json(path: str | Path, span: float, normalised: bool = False,
 
     Layout::
 
-        {"x": [0.0, ..., L],                       # stations [m]
+        {"comment": "...",                         # optional
+         "x": [0.0, ..., L],                       # stations [m]
          "mass": [...], "inertia": [...], "lateral_mass": [...],   # optional, per station
          "modes": [{"name": "VS1", "frequency": 0.1, "damping_ratio": 0.005,
                     "modal_mass": 1.4e7, "modal_stiffness": 5.5e6,
@@ -567,6 +568,9 @@ def read_modal_json(path: str | Path, span: float, normalised: bool = False,
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:
         raise ConfigError(source, "", f"not a JSON text file ({str(exc)[:120]})") from None
     root = TableReader(data, source)
+    comment = root.raw("comment", default="")  # JSON has no comments: a string key for one
+    if not isinstance(comment, str):
+        raise root.error("comment", "must be a string")
     x = root.array("x", (None,), check="nonnegative")
     if x.size < 2:
         raise root.error("x", "needs at least two stations")

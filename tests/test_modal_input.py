@@ -265,3 +265,87 @@ def test_modal_json_that_is_not_json(tmp_path):
     with pytest.raises(ersa.ErsaError) as info:
         _load_json_span(tmp_path, "{not json")
     assert "bridge_modes.json" in str(info.value) and "not a JSON" in str(info.value)
+
+
+def _independent_modal_pk(path_json, rho: float, b: float, c_d: float, c_d_slope: float,
+                          v_bounds: tuple[float, float]) -> float:
+    """Flutter speed of a span of sine modes by a modal p-k in plain numpy: generalised
+    masses as given, strip integrals in closed form (∫ sin_m sin_n = L/2 δ_mn), Theodorsen's
+    closed form for lift and moment, quasi-steady drag (Q_pp = −i (2/π) C_D k,
+    Q_pα = C_D'/π, docs/span.md), the damping part of Q divided by ω."""
+    from independent import theodorsen_transfer
+    from scipy.optimize import brentq
+
+    doc = json.loads(path_json.read_text())
+    x = np.asarray(doc["x"])
+    span = x[-1]
+    modes = doc["modes"]
+    n = len(modes)
+    # per mode and component (h/b, α, p/b): amplitude and wave number of its sine
+    amp, wave = np.zeros((3, n)), np.zeros((3, n), dtype=int)
+    scale = (1 / b, 1.0, 1 / b)
+    for j, mode in enumerate(modes):
+        for c, key in enumerate(("h", "alpha", "p")):
+            if key in mode:
+                values = np.asarray(mode[key])
+                mid = int(np.argmax(np.abs(values)))
+                w = 1 if abs(values[x.size // 2]) > 1e-9 else 2
+                amp[c, j] = scale[c] * values[mid] / abs(np.sin(w * np.pi * x[mid] / span))
+                wave[c, j] = w
+    S = np.zeros((3, 3, n, n))
+    for a in range(3):
+        for c in range(3):
+            same = wave[a][:, None] == wave[c][None, :]
+            S[a, c] = np.where(same & (wave[a][:, None] > 0), span / 2, 0.0) * \
+                np.outer(amp[a], amp[c])
+    masses = np.array([m["modal_mass"] for m in modes], dtype=float)
+    omega = 2 * np.pi * np.array([m["frequency"] for m in modes])
+    zeta = np.array([m["damping_ratio"] for m in modes])
+    M, K, C = np.diag(masses), np.diag(masses * omega**2), np.diag(2 * zeta * omega * masses)
+    plate = theodorsen_transfer()
+
+    def Q3(k):
+        q = np.zeros((3, 3), dtype=complex)
+        q[:2, :2] = plate(k)
+        q[2, 2] = -1j * (2 / np.pi) * c_d * k
+        q[2, 1] = c_d_slope / np.pi
+        return q
+
+    start = int(np.argmax([abs(m.get("alpha", [0.0] * x.size)[x.size // 2]) for m in modes]))
+
+    def damping(v):
+        p = 1j * omega[start]
+        for _ in range(200):
+            w = abs(p.imag)
+            A = np.pi * rho * v**2 * b**2 * np.einsum("ac,acij->ij", Q3(w * b / v), S)
+            system = np.block([[np.zeros((n, n)), np.eye(n)],
+                               [-np.linalg.solve(M, K - A.real),
+                                -np.linalg.solve(M, C - A.imag / w)]])
+            values = np.linalg.eigvals(system)
+            new = values[np.argmin(np.abs(values - p))]
+            if abs(new - p) < 1e-12 * abs(p):
+                break
+            p = new
+        return p.real
+
+    return brentq(damping, *v_bounds, xtol=1e-8)
+
+
+def test_full_bridge_example_against_an_independent_modal_pk():
+    """examples/fe_bridge.toml (modal masses in a JSON file, a torsional mode moving
+    laterally, lift/moment in PoliMi notation and drag on another grid): ersa's flutter
+    speed equals a numpy modal p-k on the plate's closed form; the tables were sampled
+    from it, so the difference is their interpolation."""
+    from pathlib import Path
+
+    root = Path(__file__).parents[1] / "examples"
+    config = ersa.load_config(root / "fe_bridge.toml")
+    assert config.structure.generalized_mass(1, 1)[3, 3] == 1056000000  # TS1 as given
+    expected = _independent_modal_pk(root / "fe_bridge_modes.json", 1.25, 12.0, 0.6, 0.25,
+                                     (50.0, 70.0))
+    pk = ersa.pk_critical_speed(config, v_range=(20.0, 100.0), tol=1e-6)
+    assert pk.kind == "flutter" and pk.v_crit == pytest.approx(expected, rel=2e-3)
+    from ersa.flutter import critical_speed
+
+    ss = critical_speed(ersa.build_model(config), (20.0, 100.0))
+    assert ss.v_crit == pytest.approx(expected, rel=1e-2)
