@@ -152,8 +152,9 @@ def _fit_rfa(args: argparse.Namespace) -> int:
     from ersa.rfa.constraints import mass_ratio
     from ersa.rfa.derivatives import check_convention, unknowns_per_element
 
-    if (args.data is None) == (not args.theodorsen):
-        raise ErsaError("fit-rfa: give either DATA.csv or --theodorsen")
+    if (not args.data) == (not args.theodorsen):
+        raise ErsaError("fit-rfa: give either DATA.csv (or one file per group of columns) "
+                        "or --theodorsen")
     lags = args.lag_values if args.lag_values else args.lags
     n_lags = len(lags) if isinstance(lags, list) else lags
     if args.theodorsen:
@@ -1071,7 +1072,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="span model: also h, alpha and the damper's states at X [m]")
 
     fit = sub.add_parser("fit-rfa", help="fit a rational function approximation (Eq. 18)")
-    fit.add_argument("data", nargs="?", help="flutter derivatives (CSV, complex or Scanlan)")
+    fit.add_argument("data", nargs="*", help="flutter derivatives (CSV: complex, Scanlan or "
+                                             "PoliMi), or one file per group of columns")
     fit.add_argument("--theodorsen", action="store_true", help="fit Theodorsen's flat plate")
     fit.add_argument("--lags", type=int, default=_lazy(_FIT, "lags"),
                      help="number of lag terms N (%(default)s)")

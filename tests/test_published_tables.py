@@ -113,7 +113,7 @@ def test_plate_quasi_static_limits_in_the_polimi_reading():
 
 def test_lateral_quasi_static_limits_in_the_polimi_reading():
     """Quasi-steady forces read in the PoliMi notation: every derivative is a static
-    coefficient combination, independent of V* (docs/derivatives.md §3)."""
+    coefficient combination, independent of V* (docs/derivatives.md, "Politecnico di Milano")."""
     qs = QuasiSteadyCoefficients(lift=0.1, lift_slope=4.4, moment=0.03, moment_slope=1.2,
                                  drag=0.6, drag_slope=0.25, rotation_lever=0.0)
     K = np.array([0.2, 1.0, 3.0])

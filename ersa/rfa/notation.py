@@ -9,7 +9,8 @@ Three notations of the same motion-induced forces on a deck of width B = 2b:
   benchmark (Diana et al., Struct. Eng. Int. 30(3), 2020) publishes its data, with
   v = U/(ωB) = 1/K: damping terms X* = ∓v x*, the α-stiffness terms v² x*, the
   displacement terms (π/2) x*, heave and lift positive upward, and P1*, P5* named the
-  other way round (docs/derivatives.md §3 states the conversion and its source).
+  other way round (docs/derivatives.md, "Politecnico di Milano", states the conversion and
+  its source).
 
 Reduced velocity: V* = U/(fB) = 2π/K = π/k, which is also the paper's v_red = π/k.
 """
@@ -41,8 +42,9 @@ SCANLAN_MAP = {  # element: (factor, real part, imaginary part)
     (1, 1): (8 / math.pi, "A3", "A2"),
 }
 
-# Politecnico di Milano, as the IABSE TG3.1 benchmark's data are read (docs/derivatives.md
-# §3): X* (Scanlan's standard) = sign · c · x* / K^power, c = π/2 where power = 0, else 1.
+# Politecnico di Milano, as the IABSE TG3.1 benchmark's data are read (docs/derivatives.md,
+# "Politecnico di Milano"): X* (Scanlan's standard) = sign · c · x* / K^power, with c = π/2
+# where power = 0, else 1.
 POLIMI_MAP = {  # PoliMi name: (Scanlan name, sign, power of v = 1/K)
     "h1": ("H1", -1.0, 1), "h2": ("H2", 1.0, 1), "h3": ("H3", -1.0, 2), "h4": ("H4", 1.0, 0),
     "a1": ("A1", 1.0, 1), "a2": ("A2", -1.0, 1), "a3": ("A3", 1.0, 2), "a4": ("A4", -1.0, 0),
