@@ -209,3 +209,17 @@ def test_lateral_derivatives_follow_the_policy_in_a_span(tmp_path):
         factor, re, im = LATERAL_MAP[(2, 2)]  # c_pp = 2/π (P4* + i P1*)
         expected = k**2 * factor * (exact.get(re, [0.0])[0] + 1j * exact[im][0])
         assert q(k)[2, 2] == pytest.approx(expected, rel=1e-12), policy
+
+
+def test_resampled_table_keeps_lateral_derivatives_and_policies(tmp_path):
+    """A dense resampling (what a fit around the flutter frequency uses) keeps the lateral
+    derivatives and the per-derivative policies, and equals the quadratics it came from."""
+    data = read_derivatives(_two_files(tmp_path), extrapolation={"default": "linear",
+                                                                 "H4": "hold"})
+    k = math.pi / np.linspace(1.6, 7.9, 30)
+    dense = data.resampled(k)
+    assert sorted(dense.lateral) == sorted(DRAG) and dense.policies == {"H4": "hold"}
+    values = _scanlan_at(dense, np.array([2.2, 5.3]))
+    for name in (*LIFT, *DRAG):
+        assert values[name] == pytest.approx(_quadratic(name, np.array([2.2, 5.3])),
+                                             rel=1e-6), name

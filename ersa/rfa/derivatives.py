@@ -211,6 +211,28 @@ class FlutterDerivatives:
         policies per derivative as for ``extrapolation``)."""
         return replace(self, extrapolation=policy, policies={})
 
+    def resampled(self, reduced_frequency, source: str = "") -> FlutterDerivatives:
+        """The same derivatives, in-plane and lateral, interpolated at the reduced
+        frequencies k (> 0), with the same extrapolation policies: a dense table for a fit
+        that keeps everything the data say (``from_transfer_matrix`` of ``interpolate``
+        keeps only the in-plane ones and the default policy).
+
+        Examples
+        --------
+        >>> fd = FlutterDerivatives.from_scanlan([1.0, 2.0], H1=[-1.0, -0.5], P1=[0.2, 0.1],
+        ...                                      extrapolation={"H1": "hold"})
+        >>> dense = fd.resampled([0.5, 0.75, 1.0])
+        >>> sorted(dense.lateral), dense.policies
+        (['P1'], {'H1': 'hold'})
+        """
+        k = np.asarray(reduced_frequency, dtype=float).ravel()
+        values = self._table.evaluate(k) / (k * k)[:, None]
+        c = (values[:, 0:8:2] + 1j * values[:, 1:8:2]).reshape(-1, 2, 2)
+        lateral = {name: values[:, 8 + i].copy() for i, name in enumerate(self.lateral)}
+        return FlutterDerivatives(k, c, source or self.source, given=self.given,
+                                  lateral=lateral, extrapolation=self.extrapolation,
+                                  policies=self.policies)
+
     def _fill_gaps(self, k, c, lateral, measured):
         """Values on the whole grid for derivatives measured on a part of it (NaN cells):
         each from its own points, interpolated and extrapolated as the derivative itself."""
