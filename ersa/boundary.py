@@ -21,9 +21,8 @@ import json
 import math
 import os
 import pickle
-import signal
 from collections.abc import Callable, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -33,12 +32,13 @@ from ersa.analysis.envelope import ClassifierSettings, ResponseClass, classify_r
 from ersa.analysis.threshold import find_thresholds_batch
 from ersa.config import Config
 from ersa.errors import ConfigError, InputError
+from ersa.flutter.aeromodel import build_model
 from ersa.io import atomic_write_text
 from ersa.models.damper import Damper
-from ersa.models.system import build_model
 from ersa.paper import TABLE1  # also re-exported: ersa.boundary.TABLE1
 from ersa.sim.integrators import MAX_STEPS, SimulationSettings, simulate_batch
 from ersa.sim.result import SimulationResult
+from ersa.workers import check_workers, process_pool, stop_pool
 
 AMPLITUDES = tuple(TABLE1["alpha0"])
 """Default initial rotations α0 [rad]: Table 1's, from 0.2° to 10°."""
@@ -172,9 +172,9 @@ def _checkpoint_key(config: Config, damper: str | Damper | None, settings: Bound
     """A fingerprint of everything the results depend on: section, air, aerodynamics,
     damper and controller, and the sweep settings (not the file's name)."""
     damper_obj = config.resolve_damper(damper)
-    from ersa.models.aerodata import config_rfa
+    from ersa.flutter.aeromodel import aero_model
 
-    rfa = config_rfa(config)
+    rfa = aero_model(config).rfa
     payload = pickle.dumps((config.section, config.air, config.static_coefficients,
                             [getattr(rfa, n).tolist() for n in ("A0", "A1", "A2", "D", "E",
                                                                 "lags")],
@@ -227,27 +227,6 @@ def _number(value: object) -> bool:
         and math.isfinite(value)
 
 
-def _ignore_interrupts() -> None:
-    """In a worker: Ctrl-C goes to the whole process group, but only the main process
-    handles it (and ends the workers); SIGTERM ends a worker at once."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-
-
-def _stop_pool(pool: ProcessPoolExecutor, finished: bool) -> None:
-    """Shut the pool down; when interrupted, terminate its workers rather than wait for
-    their tasks, so that none outlives the main process."""
-    if finished:
-        pool.shutdown()
-        return
-    processes = list(getattr(pool, "_processes", {}).values())  # no public handle to them
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        process.terminate()
-    for process in processes:
-        process.join(5)
-
-
 def flutter_boundary(config: Config, damper: str | Damper | None,
                      alpha0s: Sequence[float] = AMPLITUDES,
                      settings: BoundarySettings | None = None, *,
@@ -278,12 +257,15 @@ def flutter_boundary(config: Config, damper: str | Damper | None,
     alpha0s = [float(a) for a in alpha0s]
     if not alpha0s:
         raise InputError("give at least one initial amplitude alpha0", "alpha0s")
-    if not all(math.isfinite(a) for a in alpha0s):
-        raise InputError(f"the initial amplitudes must be finite, got {alpha0s}", "alpha0s")
+    if not all(math.isfinite(a) and abs(a) <= math.pi / 2 for a in alpha0s):
+        raise InputError(f"the initial amplitudes must be finite rotations up to pi/2 rad, got "
+                         f"{alpha0s}", "alpha0s")
     if len(alpha0s) > MAX_AMPLITUDES:
         raise InputError(f"{len(alpha0s)} initial amplitudes; the limit is {MAX_AMPLITUDES}",
                          "alpha0s")
-    if workers is not None and workers < 1:
+    if executor is None:
+        check_workers(workers)
+    elif workers is not None and workers < 1:
         raise InputError(f"workers must be at least 1, got {workers}", "workers")
     key = _checkpoint_key(config, damper, settings)
     done: dict[float, tuple[float | None, int]] = {}
@@ -308,8 +290,7 @@ def flutter_boundary(config: Config, damper: str | Damper | None,
         record(_amplitude_task(config, damper, groups[0], settings))
     elif groups:
         own = executor is None
-        pool = ProcessPoolExecutor(len(groups), initializer=_ignore_interrupts) if own \
-            else executor
+        pool = process_pool(len(groups)) if own else executor
         finished = False
         try:
             futures = [pool.submit(_amplitude_task, config, damper, g, settings)
@@ -319,7 +300,7 @@ def flutter_boundary(config: Config, damper: str | Damper | None,
             finished = True
         finally:
             if own:
-                _stop_pool(pool, finished)
+                stop_pool(pool, finished)
     damper_name = damper if isinstance(damper, str) else getattr(damper, "name", "none")
     actuator = getattr(config.resolve_damper(damper), "actuator", None)
     return BoundaryResult(tuple(alpha0s), tuple(done[a][0] for a in alpha0s),

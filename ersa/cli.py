@@ -22,12 +22,21 @@ import math
 import os
 import signal
 import sys
+import time
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from ersa.errors import ErsaError, InputError
+from ersa.errors import (
+    ErsaError,
+    InputError,
+    Terminated,
+    clear_interrupt,
+    pending_interrupt,
+    raise_if_interrupted,
+    record_interrupt,
+)
 
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {}
 
@@ -155,6 +164,9 @@ def _fit_rfa(args: argparse.Namespace) -> int:
     if (not args.data) == (not args.theodorsen):
         raise ErsaError("fit-rfa: give either DATA.csv (or one file per group of columns) "
                         "or --theodorsen")
+    from ersa.rfa.fitting import check_error_points
+
+    check_error_points(args.error_at)
     lags = args.lag_values if args.lag_values else args.lags
     n_lags = len(lags) if isinstance(lags, list) else lags
     if args.theodorsen:
@@ -221,31 +233,29 @@ def _fit_at_flutter(config, result) -> dict | None:
     frequency k = 2π f b / v_crit and at the data (``None``: the model is an RFA)."""
     import math
 
-    from ersa.models.aerodata import aero_fit
+    from ersa.flutter.aeromodel import aero_model, fit_quality
 
-    report = aero_fit(config.aero, config.section, config.air)
-    if report is None:
+    quality = fit_quality(config)
+    if quality is None:
         return None
-    k_range = [float(report.data.k[0]), float(report.data.k[-1])]
-    out = {"max_rel_error": report.max_rel_error, "k_range": k_range,
-           "warnings": list(report.warnings)}
+    k_range = quality["k_range"]
+    out = {"max_rel_error": quality["max_rel_error"], "k_range": k_range,
+           "record": aero_model(config).summary()}
     f, v = result.frequency_hz, result.v_crit
     if v is not None and f is not None and math.isfinite(f) and f > 0:
         k = 2 * math.pi * f * config.section.half_width / v
-        out |= {"k_flutter": k, "error_at_flutter": report.error_at(k),
+        out |= {"k_flutter": k, "error_at_flutter": quality["error_at"](k),
                 "inside_data": k_range[0] <= k <= k_range[1]}
     return out
 
 
 @command("flutter")
 def _flutter(args: argparse.Namespace) -> int:
-    import dataclasses
 
     import ersa
     from ersa.flutter import (
         critical_speed,
         derivative_check,
-        flutter_fit_aero,
         operating_point,
         pk_critical_speed,
     )
@@ -262,17 +272,14 @@ def _flutter(args: argparse.Namespace) -> int:
         result = pk_critical_speed(config, damper, v_range=(lo, hi), v_step=args.v_step,
                                    gamma=args.gamma)
     else:
-        # measured derivatives: the RFA is fitted for the flutter speed (weighted around
-        # p-k's flutter frequency on the raw data), then checked against that p-k
-        aero, raw_pk = flutter_fit_aero(config, damper, v_range=(lo, hi),
-                                        v_step=args.v_step, gamma=args.gamma)
-        fitted = config if aero is config.aero else dataclasses.replace(config, aero=aero)
-        model = ersa.build_model(fitted, damper)
+        # the description's one checked RFA (ersa.aero_model); a fit that failed its
+        # checks is shown with the warning, not refused: this is its check
+        model = ersa.build_model(config, damper, job=None)
         result = critical_speed(model, (lo, hi), args.v_step,
                                 operating_point(model, args.gamma))
         check = derivative_check(config, damper, result, v_step=args.v_step,
-                                 gamma=args.gamma, pk=raw_pk)
-    fit = _fit_at_flutter(fitted, result) if args.method == "statespace" else None
+                                 gamma=args.gamma)
+    fit = _fit_at_flutter(config, result) if args.method == "statespace" else None
     warnings = list(result.warnings)
     if check is not None:
         warnings += check["pk_warnings"] + ([check["warning"]] if check["warning"] else [])
@@ -830,25 +837,45 @@ def _margins(args: argparse.Namespace) -> int:
 def _reproduce(args: argparse.Namespace) -> int:
     from ersa.reproduce import reproduce
 
-    results = reproduce(args.out, quick=args.quick, progress=message)
+    results = reproduce(args.out, quick=args.quick, progress=message,
+                        command_start=args.command_start)
     if args.json:
         emit_json({"out": str(args.out), "seconds": results["seconds"],
+                   "wall_seconds": results["wall_seconds"],
                    "report": str(Path(args.out) / "report.md")})
     else:
         print(f"report: {Path(args.out) / 'report.md'}")
     return 0
 
 
+def load_benchmarks() -> Any:
+    """The module ``benchmarks/bench.py`` of a source checkout: beside the package's source
+    (an editable install), else in the current folder. The benchmarks are not part of the
+    package, so a non-editable install has none (an :class:`ErsaError` says so)."""
+    import importlib.util
+
+    for root in (Path(__file__).resolve().parent.parent, Path.cwd()):
+        path = root / "benchmarks" / "bench.py"
+        if path.is_file():
+            spec = importlib.util.spec_from_file_location("ersa_benchmarks", path)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[spec.name] = module
+            spec.loader.exec_module(module)
+            return module
+    raise ErsaError("bench runs the benchmarks of a source checkout (benchmarks/bench.py), "
+                    "which an installed ersa does not include: run it in a clone of ersa, "
+                    "after pip install -e .")
+
+
 @command("bench")
 def _bench(args: argparse.Namespace) -> int:
-    from ersa.bench import format_report, run_benchmarks
-
-    results = run_benchmarks(quick=args.quick, progress=None if args.json else message,
-                             all_studies=args.all)
+    bench = load_benchmarks()
+    results = bench.run_benchmarks(quick=args.quick, progress=None if args.json else message,
+                                   all_studies=args.all)
     if args.json:
         emit_json(results)
     else:
-        print(format_report(results))
+        print(bench.format_report(results))
     return 0
 
 
@@ -1292,6 +1319,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _on_signal(signum: int, frame: Any) -> None:
+    """SIGINT and SIGTERM: recorded (a C++ solver may swallow the exception) and raised."""
+    raise record_interrupt(signum)
+
+
 def _finite_float(text: str) -> float:
     """A number option's value: finite (nan and inf are refused as the option's error)."""
     try:
@@ -1303,13 +1335,15 @@ def _finite_float(text: str) -> float:
     return value
 
 
-class Terminated(BaseException):
-    """Raised in the main process by SIGTERM, so that it stops like Ctrl-C does: finished
-    work is kept, temporary files are removed, workers are ended."""
+_SIGNAL_EXIT = {signal.SIGINT: (130, "interrupted (SIGINT)"),
+                signal.SIGTERM: (143, "terminated (SIGTERM)")}
 
 
-def _on_sigterm(signum: int, frame: Any) -> None:
-    raise Terminated
+def _interrupted(signum: int) -> int:
+    """The one line and the exit code of a command stopped by ``signum``."""
+    code, what = _SIGNAL_EXIT[signum]
+    print(f"ersa: {what}; finished work is kept", file=sys.stderr)
+    return code
 
 
 def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.ArgumentParser:
@@ -1319,7 +1353,9 @@ def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.Argume
 
 _PARAMETERS = {"wind_speed": "v", "mean_speed": "v", "turbulence_intensity": "tu",
                "target_speed": "critical_speed", "x0": "alpha0", "alpha0s": "alpha0",
-               "decay_rate": "decay", "u_max": "umax", "turbulence_intensities": "tu"}
+               "decay_rate": "decay", "u_max": "umax", "turbulence_intensities": "tu",
+               "initial_state": "alpha0_box", "max_gain_margin_low": "gain_margin",
+               "min_gain_margin_high": "gain_margin"}
 """Library parameters whose option has another name (the rest share theirs)."""
 
 
@@ -1329,12 +1365,13 @@ def _option_of(parser: argparse.ArgumentParser, command: str, parameter: Any) ->
     actions = _subparser(parser, command)._actions
     found = []
     for name in names:
-        dest = _PARAMETERS.get(name, name)
-        for action in actions:
-            if action.dest == dest:
-                found.append(action.option_strings[0] if action.option_strings
-                             else (action.metavar or dest).upper())
-    return " / ".join(found)
+        for dest in dict.fromkeys((_PARAMETERS.get(name, name), name)):  # renamed, else same
+            matches = [a for a in actions if a.dest == dest]
+            found += [a.option_strings[0] if a.option_strings else (a.metavar or dest).upper()
+                      for a in matches]
+            if matches:
+                break
+    return " / ".join(dict.fromkeys(found))
 
 
 def _one_line_warning(message: Any, category: type, filename: str, lineno: int,
@@ -1353,6 +1390,17 @@ def _quiet_stdout() -> None:
         pass
 
 
+def _process_seconds() -> float:
+    """Wall time since this process started [s], from Linux's /proc (10 ms ticks); 0 where
+    that is unknown."""
+    try:
+        fields = Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+        return max(0.0, uptime - int(fields[19]) / os.sysconf("SC_CLK_TCK"))
+    except (OSError, ValueError, IndexError, AttributeError):
+        return 0.0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; returns the exit code (2 for bad input, 1 for internal errors,
     130/143 when interrupted by SIGINT/SIGTERM)."""
@@ -1361,27 +1409,31 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parse_args(parser, argv)
     except SystemExit as exc:  # argparse's usage errors (2) and --help (0)
         return exc.code if isinstance(exc.code, int) else 2
-    previous = None
+    # a command in a process of its own (argv from the command line) starts with its process
+    args.command_start = time.perf_counter() - (_process_seconds() if argv is None else 0.0)
+    previous = {}
+    clear_interrupt()
     if threading_main():
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+        previous = {n: signal.signal(n, _on_signal) for n in _SIGNAL_EXIT}
     debug = os.environ.get("ERSA_DEBUG", "") not in ("", "0")
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _one_line_warning
             _check_outputs(parser, args)
             code, json_text = _run(args)
+            raise_if_interrupted()  # a solver swallowed the signal: its result is not used
             _write_stdout(json_text)
             return code
     except BrokenPipeError:  # e.g. piped into head: not an error of the user's
         _quiet_stdout()
         return 0
     except KeyboardInterrupt:
-        print("ersa: interrupted (SIGINT); finished work is kept", file=sys.stderr)
-        return 130
+        return _interrupted(signal.SIGINT)
     except Terminated:
-        print("ersa: terminated (SIGTERM); finished work is kept", file=sys.stderr)
-        return 143
+        return _interrupted(signal.SIGTERM)
     except ErsaError as exc:
+        if pending_interrupt() is not None:  # e.g. a solver stopped by the signal
+            return _interrupted(pending_interrupt())
         if debug:
             import traceback
 
@@ -1391,6 +1443,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"ersa: error: {option + ': ' if option else ''}{text}", file=sys.stderr)
         return exc.exit_code
     except OSError as exc:  # e.g. a disk that filled up while writing
+        if pending_interrupt() is not None:
+            return _interrupted(pending_interrupt())
         where = exc.filename or ("standard output" if exc.errno in _WRITE_ERRNOS else "")
         if exc.errno in _WRITE_ERRNOS:
             _quiet_stdout()  # what stdout could not take must not fail again at exit
@@ -1398,6 +1452,8 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     except Exception as exc:  # last resort: one line, exit 1, traceback on request
+        if pending_interrupt() is not None:  # the handler's exception, wrapped by C code
+            return _interrupted(pending_interrupt())
         if debug:
             import traceback
 
@@ -1408,8 +1464,9 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return 1
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        clear_interrupt()  # a library call after this command must not see its signal
 
 
 _WRITE_ERRNOS = (errno.EFBIG, errno.ENOSPC, errno.EDQUOT, errno.EIO)

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from ersa.errors import ConfigError
+from ersa.errors import ConfigError, Terminated
 from ersa.rfa.approximation import MAX_LAGS, RationalFunctionApproximation
 from ersa.rfa.constraints import FitConstraints
 from ersa.rfa.derivatives import FlutterDerivatives
@@ -320,7 +320,7 @@ class Plugins:
                     del sys.modules[module_name]
                     raise
                 return module
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, Terminated):  # a signal, not the plugin's failure
             raise
         except BaseException as exc:  # SyntaxError, SystemExit, anything the code raises
             detail = " ".join(str(exc).split()) or "no message"
@@ -705,6 +705,14 @@ class DerivativeAero:
     lags: int = 2
     method: str = "minimum-state"
     fit: FitConstraints = field(default_factory=FitConstraints)
+    lags_given: bool = False
+    """``[aero] lags`` was given: only that number of lags is tried
+    (:func:`ersa.aero_model`)."""
+    accept_fit: bool = False
+    """``[aero] accept_fit = true``: a fit that fails the checks of :func:`ersa.aero_model`
+    is used anyway for time-domain and design work (with a warning on every run)."""
+    fitted: RationalFunctionApproximation | None = None
+    """The checked RFA of :func:`ersa.aero_model`, once resolved (not read from a file)."""
 
     def derivatives(self) -> FlutterDerivatives:
         return self.data
@@ -845,7 +853,8 @@ def _read_aero(reader: TableReader) -> tuple[AeroModel, StaticCoefficients | Non
         data = read_derivatives(paths, min_points=unknowns_per_element(method, lags),
                                 extrapolation=extrapolation)
         aero = DerivativeAero(data, " + ".join(map(str, paths)), lags, method,
-                              _read_fit_options(reader))
+                              _read_fit_options(reader), lags_given=reader.has("lags"),
+                              accept_fit=reader.boolean("accept_fit", False))
     static_reader = reader.table("static", optional=True)
     static = None
     if static_reader is not None:

@@ -161,11 +161,12 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     file, leaves ``path`` as it was and raises :class:`~ersa.errors.ErsaError` naming
     ``path``.
     """
-    from ersa.errors import ErsaError
+    from ersa.errors import ErsaError, raise_if_interrupted
 
     path = Path(path)
     if os.path.lexists(path) and not path.is_file() and not path.is_symlink():
         raise ErsaError(f"{path}: is not a regular file; not replaced")
+    raise_if_interrupted()  # a signal a solver swallowed: its result is not written
     tmp = temporary_name(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -173,6 +174,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
+        raise_if_interrupted()
         os.replace(tmp, path)
     except BaseException as exc:
         with contextlib.suppress(OSError):

@@ -21,7 +21,23 @@ from pathlib import Path
 
 import numpy as np
 
-from ersa.errors import ConfigError
+from ersa.errors import ConfigError, InputError
+
+MAX_STATIONS = 20_000
+"""Most stations (data rows) of a mode-shape file: far more than a span's integrals need,
+and every spanwise integral and load costs time in proportion to them."""
+
+SPAN_RANGE = (0.1, 1e5)
+"""Spans L of a span model [m]."""
+MAX_FREQUENCY = 100.0
+"""Highest natural frequency of a mode [Hz]: the modes that take part in a bridge's
+flutter lie below a few Hz, and a far faster one makes the state matrices too stiff."""
+SHAPE_RANGE = (1e-6, 10.0)
+"""The largest |value| of each mode's shape (per unit modal coordinate) lies in this
+range: mass-normalised shapes of a long span peak near 1e-4, unit shapes at 1. Outside
+it the modal coordinates and the damper's differ so much in scale that the analyses'
+round-off thresholds misjudge them (the critical speed of the example is the same from
+1e-6 to 10, and wrong at 100)."""
 
 COMPONENTS = ("h", "alpha", "p")
 """Mode-shape components: vertical h (down) [m], rotation α (nose-up) [rad], lateral p
@@ -60,9 +76,29 @@ def span_weights(x: np.ndarray) -> np.ndarray:
     from scipy.integrate import simpson  # not at import: ``import ersa`` stays light
 
     x = np.asarray(x, dtype=float)
-    if x.size < 3:
-        return np.array(simpson(np.eye(x.size), x=x, axis=1)) if x.size == 2 else np.zeros(1)
-    return np.asarray(simpson(np.eye(x.size), x=x, axis=1))
+    n = x.size
+    if n < 4:  # one panel (or a trapezoid): the unit vectors directly
+        return np.asarray(simpson(np.eye(n), x=x, axis=1)) if n >= 2 else np.zeros(n)
+    # Simpson's rule is local: the weights of each 3-point panel, summed (O(n), where
+    # the unit vectors of all n stations would take an n x n matrix)
+    odd = n if n % 2 else n - 1
+    index = np.arange(0, odd - 2, 2)[:, None] + np.arange(3)
+    weights = np.zeros(n)
+    np.add.at(weights, index, _panel_weights(x[index]))
+    if n % 2 == 0:  # scipy's correction of the last interval (Cartwright), from its 4 points
+        tail = np.asarray(simpson(np.eye(4), x=x[-4:], axis=1))
+        tail[:3] -= _panel_weights(x[None, -4:-1])[0]
+        weights[-4:] += tail
+    return weights
+
+
+def _panel_weights(panels: np.ndarray) -> np.ndarray:
+    """Simpson weights of 3-point panels, shape (k, 3), by scipy on the unit vectors."""
+    from scipy.integrate import simpson
+
+    k = panels.shape[0]
+    return np.asarray(simpson(np.broadcast_to(np.eye(3), (k, 3, 3)),
+                              x=np.broadcast_to(panels[:, None, :], (k, 3, 3)), axis=-1))
 
 
 @dataclass(frozen=True, eq=False)
@@ -216,6 +252,9 @@ class ModalStructure:
         """The same structure with only the modes ``names`` (in that order), e.g. to see
         whether one mode pair is enough."""
         unknown = [n for n in names if n not in self.names]
+        repeated = [n for n in dict.fromkeys(names) if list(names).count(n) > 1]
+        if repeated:
+            raise InputError(f"mode {', '.join(repeated)} is named more than once", "modes")
         if unknown or not names:
             raise ConfigError(self.path, "modes", f"no mode {', '.join(unknown) or '(none)'} "
                                                   f"(known: {', '.join(self.names)})")
@@ -349,15 +388,20 @@ def read_mode_shapes(path: str | Path, span: float, modes: dict[str, tuple],
         Factors that turn the file's h, α, p into ersa's (h down [m], α nose-up [rad],
         p downwind [m]): −1 for an opposite direction, π/180 for degrees.
     """
+    from ersa.io import read_text  # regular files only, bounded, never blocking
+
     path = str(path)
+    text = read_text(path)
+    if "\x00" in text:
+        raise ConfigError(path, f"row {text[:text.index(chr(0))].count(chr(10)) + 1}",
+                          "holds NUL bytes: not a CSV text file")
     try:
-        with open(path, newline="", encoding="utf-8-sig") as handle:  # BOM: Excel
-            rows = [(i + 1, row) for i, row in enumerate(csv.reader(handle))
-                    if row and not row[0].lstrip().startswith("#")]
-    except OSError as exc:
-        raise ConfigError(path, "", f"cannot read ({exc.strerror})") from None
-    except (UnicodeDecodeError, csv.Error) as exc:
+        rows = [(i + 1, row) for i, row in enumerate(csv.reader(text.splitlines()))
+                if row and not row[0].lstrip().startswith("#")]
+    except csv.Error as exc:
         raise ConfigError(path, "", f"not a CSV text file ({exc})") from None
+    if len(rows) - 1 > MAX_STATIONS:
+        raise ConfigError(path, "", f"{len(rows) - 1} stations; the limit is {MAX_STATIONS}")
     if not rows:
         raise ConfigError(path, "", "is empty: it needs a header x,NAME.h,NAME.alpha,...")
     header_line, header = rows[0]
@@ -421,14 +465,25 @@ def read_mode_shapes(path: str | Path, span: float, modes: dict[str, tuple],
     if abs(x[-1] - span) > tol:
         raise ConfigError(path, f"row {data[-1][0]}, column x",
                           f"the stations must end at the span {span:g} m, got {x[-1]:g}")
+    shapes *= np.asarray(scale, dtype=float)[None, :, None]  # ersa's directions and units
     for j, name in enumerate(names):
-        if not np.any(shapes[:, :, j]):
-            raise ConfigError(path, f"column {name}.*", f"mode {name!r} is zero everywhere")
+        _check_peak(path, f"column {name}.*", name, shapes[:, :, j])
     ordered = tuple(Mode(n, *modes[n]) for n in names)
-    shapes *= np.asarray(scale, dtype=float)[None, :, None]
     given = {name: extra[name] if name in seen else None for name in PER_STATION}
     return ModalStructure(float(span), x, shapes, ordered, given["mass"], given["inertia"],
                           path, lateral_mass=given["lateral_mass"])
+
+
+def _check_peak(path: str, where: str, name: str, shape: np.ndarray) -> None:
+    """A mode's largest |value| (in ersa's units) must lie in :data:`SHAPE_RANGE`."""
+    peak = float(np.max(np.abs(shape)))
+    if peak == 0:
+        raise ConfigError(path, where, f"mode {name!r} is zero everywhere")
+    if not SHAPE_RANGE[0] <= peak <= SHAPE_RANGE[1]:
+        raise ConfigError(path, where, f"mode {name!r} peaks at {peak:.3g}; a shape (per unit "
+                                       f"modal coordinate) must peak between "
+                                       f"{SHAPE_RANGE[0]:g} and {SHAPE_RANGE[1]:g}: rescale "
+                                       f"the mode")
 
 
 CONVENTIONS = {
@@ -474,7 +529,14 @@ def _mode_entry(table, normalised: bool) -> tuple:
         frequency = derived
     elif frequency is None:
         raise table.error("frequency", "is missing (or give modal_mass and modal_stiffness)")
+    if frequency > MAX_FREQUENCY:
+        key = "frequency" if stiffness is None else "modal_stiffness"
+        raise table.error(key, f"the frequency must be at most {MAX_FREQUENCY:g} Hz, got "
+                               f"{frequency:g}")
     damping = table.number("damping_ratio", "nonnegative", default=0.0)
+    if damping >= 1:
+        raise table.error("damping_ratio", f"must be below 1 (critical damping), got "
+                                           f"{damping:g}")
     table.finish()
     return (frequency, damping, mass, stiffness)
 
@@ -489,6 +551,9 @@ def read_structure(reader) -> ModalStructure:
     mode-shape CSV with ``[structure.modes.NAME]`` tables, or a modal JSON file."""
     reader.string("model", choices=("modal",))
     span = reader.number("span", "positive")
+    if not SPAN_RANGE[0] <= span <= SPAN_RANGE[1]:
+        raise reader.error("span", f"must lie between {SPAN_RANGE[0]:g} and {SPAN_RANGE[1]:g} m, "
+                                   f"got {span:g}")
     normalised = reader.boolean("mass_normalised", False)
     lateral = reader.number("lateral_mass", "positive", default=None)
     scale = _conventions(reader)
@@ -574,6 +639,8 @@ def read_modal_json(path: str | Path, span: float, normalised: bool = False,
     x = root.array("x", (None,), check="nonnegative")
     if x.size < 2:
         raise root.error("x", "needs at least two stations")
+    if x.size > MAX_STATIONS:
+        raise root.error("x", f"{x.size} stations; the limit is {MAX_STATIONS}")
     if np.any(np.diff(x) <= 0):
         bad = int(np.flatnonzero(np.diff(x) <= 0)[0]) + 1
         raise root.error(f"x[{bad}]", f"stations must increase, got {x[bad]:g} after "
@@ -605,10 +672,9 @@ def read_modal_json(path: str | Path, span: float, normalised: bool = False,
             values = table.array(component, (x.size,), default=None)
             if values is not None:
                 shapes[:, c, j] = values
-        if not np.any(shapes[:, :, j]):
-            raise table.error("h", f"mode {name!r} gives no h, alpha or p (or is zero)")
+        shapes[:, :, j] *= np.asarray(scale, dtype=float)[None, :]  # ersa's directions, units
+        _check_peak(source, f"modes[{j}]", name, shapes[:, :, j])
         modes.append(Mode(name, *_mode_entry(table, normalised)))
-    shapes *= np.asarray(scale, dtype=float)[None, :, None]
     return ModalStructure(float(span), x, shapes, tuple(modes), per_station["mass"],
                           per_station["inertia"], source,
                           lateral_mass=per_station["lateral_mass"])

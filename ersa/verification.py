@@ -17,15 +17,16 @@ from dataclasses import dataclass, field
 from ersa.boundary import AMPLITUDES, BoundarySettings, flutter_boundary
 from ersa.config import Config, DerivativeAero
 from ersa.dampers.era import ERA
-from ersa.errors import ErsaError
+from ersa.errors import ErsaError, InputError
 from ersa.flutter import FlutterResult, critical_speed, pk_critical_speed
+from ersa.flutter.aeromodel import build_model
 from ersa.flutter.pk import compare_with_pk
 from ersa.margins import MarginSettings, compute_margins
 from ersa.models.damper import Damper
-from ersa.models.system import build_model
 from ersa.paper import PAPER_GAINS, TABLE1, V_CRIT_ERA_K1, V_CRIT_UNCONTROLLED
 from ersa.robustness import RobustnessRequirements, robustness
 from ersa.scenarios import Scenario, paper_reference, run_scenario
+from ersa.sim.integrators import MAX_WIND_SPEED
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,27 @@ class MarginRequirements:
     min_gain_margin_high: float | None = None
     min_boundary_speed: float | None = None
     v: float | None = None
+
+    def __post_init__(self) -> None:
+        # a requirement that any loop meets, or none can, is a mistake: refused, not judged
+        for name, value in (("min_delay_margin", self.min_delay_margin),
+                            ("min_boundary_speed", self.min_boundary_speed),
+                            ("margin_v", self.v)):
+            if value is not None and not (value > 0 and math.isfinite(value)):
+                raise InputError(f"{name} must be positive and finite, got {value}", name)
+        if self.v is not None and self.v > MAX_WIND_SPEED:
+            raise InputError(f"the speed of the margins must be at most {MAX_WIND_SPEED:g} "
+                             f"m/s, got {self.v:g}", "margin_v")
+        low, high = self.max_gain_margin_low, self.min_gain_margin_high
+        for name, value in (("max_gain_margin_low", low), ("min_gain_margin_high", high)):
+            if value is not None and not math.isfinite(value):
+                raise InputError(f"{name} must be finite, got {value}", name)
+        if low is not None and not 0 <= low <= 1:
+            raise InputError(f"the low gain factor must lie in [0, 1] (the controller as "
+                             f"designed is the factor 1), got {low:g}", "max_gain_margin_low")
+        if high is not None and not high >= 1:
+            raise InputError(f"the high gain factor must be at least 1 (the controller as "
+                             f"designed), got {high:g}", "min_gain_margin_high")
 
     @property
     def stated(self) -> bool:
@@ -326,18 +348,19 @@ def method_disagreement(statespace: FlutterResult, pk: FlutterResult,
 def _fit_note(config: Config, result: FlutterResult) -> str:
     """The RFA's fit error at the state space's critical reduced frequency (k → 0 for
     divergence), where the description is fitted (Theodorsen's plate, derivatives)."""
+    from ersa.flutter.aeromodel import fit_quality
     from ersa.flutter.pk import K_STATIC
-    from ersa.models.aerodata import aero_fit
 
-    report = aero_fit(config.aero, config.section, config.air)
-    if report is None or result.v_crit is None or result.frequency_hz is None:
+    quality = fit_quality(config)
+    if quality is None or result.v_crit is None or result.frequency_hz is None:
         return ""
     k = max(2 * math.pi * result.frequency_hz * config.section.half_width / result.v_crit,
             K_STATIC)
-    k_lo, k_hi = float(report.data.k[0]), float(report.data.k[-1])
+    k_lo, k_hi = quality["k_range"]
     where = "inside" if k_lo <= k <= k_hi else "OUTSIDE"
     return (f"; the RFA's fit error at the state space's k = {k:.3g} is "
-            f"{100 * report.error_at(k):.2f} % ({where} the fitted k = {k_lo:.3g}–{k_hi:.3g})")
+            f"{100 * quality['error_at'](k):.2f} % ({where} the fitted k = "
+            f"{k_lo:.3g}–{k_hi:.3g})")
 
 
 def robustness_checks(nominal: float, quantile: float | None, robust: RobustnessRequirements

@@ -104,17 +104,17 @@ def test_modal_masses_equal_the_integrated_span(tmp_path):
 
 def test_torsional_mode_with_lateral_components_keeps_its_modal_mass(tmp_path):
     """TS1 moves laterally; the FE program's modal mass of TS1 already holds what moves
-    with it, so ersa must not add ∫ m p² (here 75 % more)."""
+    with it, so ersa must not add ∫ m p² (here 71 % more)."""
     x = np.linspace(0.0, L, 41)
     mass = I0 * L / 2
     modes = {"VS1": {"frequency": 0.1}, "TS1": {"modal_mass": mass, "frequency": 0.25,
                                                 "damping_ratio": 0.0}}
     columns = {"VS1.h": _sine(1, x), "TS1.alpha": _sine(1, x),
-               "TS1.p": 1.0 * B_HALF * _sine(1, x)}
+               "TS1.p": 0.7 * B_HALF * _sine(1, x)}
     config = _config(tmp_path, "lateral", columns, modes)
     M = config.structure.generalized_mass(M0, I0)
     assert M[1, 1] == mass and M[0, 1] == 0 and M[1, 0] == 0
-    integrated = I0 * L / 2 + M0 * B_HALF**2 * L / 2
+    integrated = I0 * L / 2 + M0 * (0.7 * B_HALF) ** 2 * L / 2
     assert integrated / mass - 1 > 0.5  # what integrating would have added
     # still air: the torsional frequency is the given one, with the given mass
     A = state_matrices(ersa.build_model(config, aerodynamics=False), 0.0)[0]
@@ -140,14 +140,15 @@ def test_mass_normalised_shapes(tmp_path):
 
 def test_exported_conventions_on_a_plate_span(tmp_path):
     """A Theodorsen plate on a span whose modes mix heave and rotation: the file as an FE
-    program exports it (heave up, rotation in degrees nose-down, lateral upwind), declared
-    in [structure.conventions], is the same bridge; undeclared, its coupling flips and the
-    flutter speed changes. Pure half-sines reproduce the plate section's flutter speed."""
+    program exports it (heave up, rotation in degrees, lateral upwind; or nose-down too),
+    declared in [structure.conventions], is the same bridge; undeclared, the degrees are
+    refused and with the signs alone the coupling flips and the flutter speed changes.
+    Pure half-sines reproduce the plate section's flutter speed."""
     x = np.linspace(0.0, L, 41)
     native = {"V1.h": _sine(1, x), "V1.alpha": 0.002 * _sine(1, x),
               "T1.alpha": _sine(1, x), "T1.h": -0.8 * _sine(1, x),
               "T1.p": 0.3 * _sine(1, x)}
-    exported = {k: v * {"h": -1.0, "alpha": -180 / math.pi, "p": -1.0}[k.split(".")[1]]
+    exported = {k: v * {"h": -1.0, "alpha": 180 / math.pi, "p": -1.0}[k.split(".")[1]]
                 for k, v in native.items()}
     modes = {"V1": {"frequency": 0.1, "damping_ratio": 0.0},
              "T1": {"frequency": 0.22, "damping_ratio": 0.0}}
@@ -158,8 +159,19 @@ def test_exported_conventions_on_a_plate_span(tmp_path):
 
     reference = config("native", native)
     declared = config("declared", exported, {"conventions": {
+        "h": "up", "alpha": "nose-up", "alpha_unit": "deg", "p": "upwind"}})
+    # the same bridge exported nose-down: a whole mode's sign is arbitrary, but not within
+    flipped = {k: -v if ".alpha" in k else v for k, v in exported.items()}
+    nose_down = config("nose_down", flipped, {"conventions": {
         "h": "up", "alpha": "nose-down", "alpha_unit": "deg", "p": "upwind"}})
-    undeclared = config("undeclared", exported)
+    assert np.allclose(nose_down.structure.shapes, reference.structure.shapes, rtol=1e-14,
+                       atol=1e-15)
+    # undeclared: in degrees the rotation peaks at 57 "rad", which the reader refuses; in
+    # radians with the signs alone the coupling flips
+    with pytest.raises(ersa.ErsaError, match="peaks at 57.3"):
+        config("undeclared_deg", exported)
+    signs_only = {k: v * math.pi / 180 if ".alpha" in k else v for k, v in exported.items()}
+    undeclared = config("undeclared", signs_only)
     assert np.allclose(declared.structure.shapes, reference.structure.shapes, rtol=1e-14,
                        atol=1e-15)
     v_ref = ersa.pk_critical_speed(reference, v_range=(5.0, 200.0), tol=1e-8).v_crit

@@ -234,7 +234,7 @@ def test_cli_json_and_errors(capsys, tmp_path, monkeypatch):
     np.testing.assert_allclose([b.get_height() for b in bars],
                                [out["sensitivities"][n] for n in DERIVATIVES], rtol=1e-12)
     assert main(["robustness", EXAMPLE, "--damper", "none", "--samples", "0"]) == 2
-    assert "samples must be at least 1" in capsys.readouterr().err
+    assert "samples must be 1 to 100000" in capsys.readouterr().err
     capsys.readouterr()
     assert main(["robustness", EXAMPLE, "--scatter", "0.1", "--scatter-from-data"]) == 2
     assert capsys.readouterr().err.startswith("ersa: error: ersa robustness: argument")

@@ -30,7 +30,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ersa.errors import InputError, SolverError
+from ersa.errors import InputError
+from ersa.numerics import solve_convex, solved
 from ersa.rfa.approximation import MAX_LAGS, RationalFunctionApproximation
 from ersa.rfa.constraints import FitConstraints
 from ersa.rfa.derivatives import ELEMENTS, FlutterDerivatives
@@ -90,6 +91,7 @@ class RFAFit:
 
     def summary(self, error_at: Sequence[float] = ()) -> dict:
         """The figures ``ersa fit-rfa --json`` prints (``error_at``: k where to report)."""
+        check_error_points(error_at)
         rfa = self.rfa
         out = {"method": self.method, "max_rel_error": self.max_rel_error,
                "element_errors": self.element_errors, "lags": rfa.lags.tolist(),
@@ -113,6 +115,15 @@ def fit_errors(rfa: RationalFunctionApproximation, data: FlutterDerivatives
     diff = np.abs(rfa.evaluate(data.k) - q).max(axis=0)
     scale = np.abs(q).max(axis=0)
     return {name: float(diff.flat[i] / scale.flat[i]) for i, name in enumerate(ELEMENTS)}
+
+
+def check_error_points(points: Sequence[float] | None) -> None:
+    """Refuse reduced frequencies where a fit's error cannot be reported: each must be a
+    positive, finite k (checked before a fit, so that nothing is computed in vain)."""
+    bad = [k for k in points or () if not (k > 0 and np.isfinite(k))]
+    if bad:
+        raise InputError(f"reduced frequencies must be positive and finite, got "
+                         f"{', '.join(f'{k:g}' for k in bad)}", "error_at")
 
 
 @dataclass(frozen=True)
@@ -350,10 +361,8 @@ def _bounded_cvxpy(G: np.ndarray, y: np.ndarray, cols: list[int], bound: np.ndar
     constraints = [gap[0, 0] == bound[0, 0] - hh, gap[1, 1] == bound[1, 1] - aa,
                    gap[0, 1] == bound[0, 1] - 0.5 * (ha + ah)]
     problem = cp.Problem(cp.Minimize(cp.sum_squares(G @ x - y)), constraints)
-    problem.solve(solver=cp.CLARABEL)
-    if problem.status not in ("optimal", "optimal_inaccurate"):
-        raise SolverError(f"RFA least-squares subproblem with the mass bound: "
-                           f"{problem.status}")
+    if not solved(solve_convex(problem)):  # inaccurate or failed: the exact boundary solution
+        return _bounded_projection(G, y, cols, bound)
     return np.asarray(x.value, dtype=float)
 
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ersa.errors import SimulationError
+from ersa.errors import SimulationError, raise_if_interrupted
 from ersa.models.system import BridgeModel
 from ersa.sim.actuated import (
     actuated_step,
@@ -76,6 +76,11 @@ class SimulationSettings:
                                   "integrator")
 
 
+MAX_WIND_SPEED = 1e4
+"""Fastest mean wind speed of a run or a linearisation [m/s] (a hundred times any gust
+measured: beyond it the aerodynamic terms overflow the analyses)."""
+MAX_INITIAL = 1000.0
+"""Largest |value| of an initial state (m, rad or their rates)."""
 MAX_STEPS = 10_000_000
 """Most output steps of one run (a 300 s run at dt = 0.02 s has 15 000): every step keeps
 the states and outputs, so ten million are already gigabytes."""
@@ -289,8 +294,9 @@ def simulate_batch(model: BridgeModel, wind_speeds, duration: float, x0s=None, *
     batch = speeds.size
     if not (duration > 0 and math.isfinite(duration)):
         raise SimulationError(f"duration must be positive, got {duration}", "duration")
-    if not np.all(np.isfinite(speeds)) or np.any(speeds < 0):
-        raise SimulationError(f"wind speeds must be finite and not negative, got {speeds}",
+    if not np.all(np.isfinite(speeds)) or np.any(speeds < 0) or np.any(speeds > MAX_WIND_SPEED):
+        raise SimulationError(f"wind speeds must lie in 0 to {MAX_WIND_SPEED:g} m/s, got "
+                              f"{speeds}",
                               "wind_speed")
     x0s = [None] * batch if x0s is None else list(x0s)
     winds = [None] * batch if winds is None else list(winds)
@@ -302,6 +308,8 @@ def simulate_batch(model: BridgeModel, wind_speeds, duration: float, x0s=None, *
     if duration / settings.dt > MAX_STEPS:  # checked before any array is allocated
         raise SimulationError(f"duration / dt = {duration / settings.dt:.3g} steps; the limit "
                               f"is {MAX_STEPS:.0e} steps", ("duration", "dt"))
+    if settings.integrator == "rk4":
+        _check_step(model, settings.dt, float(np.max(speeds)) if batch else 0.0)
     n_steps = max(1, int(round(duration / settings.dt)))
     half_times = 0.5 * settings.dt * np.arange(2 * n_steps + 1)
     runs = [(float(speeds[b]), _initial_state(model, x0s[b]), _wind_samples(winds[b],
@@ -320,6 +328,31 @@ def simulate_batch(model: BridgeModel, wind_speeds, duration: float, x0s=None, *
         with ThreadPoolExecutor(threads) as pool:
             return list(pool.map(run, runs))
     return [run(args) for args in runs]
+
+
+RK4_REACH = 2.83
+"""|λ| dt beyond which RK4 diverges for every direction of λ (its stability region
+reaches 2√2 on the imaginary axis and 2.79 on the negative real one)."""
+
+
+def _check_step(model: BridgeModel, dt: float, speed: float) -> None:
+    """Refuse a step that RK4 cannot be stable with: the fastest eigenvalue of the
+    linearised model at rest (at the run's speed) times dt beyond :data:`RK4_REACH`. Such
+    a run would only report a numerical blow-up as divergence."""
+    def build() -> ca.Function:
+        x, w, v = (ca.MX.sym("x", model.n_states), ca.MX.sym("w", model.n_wind),
+                   ca.MX.sym("v"))
+        return ca.Function("rk4_check", [x, w, v], [ca.jacobian(model.rhs(x, w, v), x)])
+    jacobian = _cached(model, ("rk4-check",), build)
+    A = np.asarray(jacobian(np.zeros(model.n_states), np.zeros(model.n_wind), speed),
+                   dtype=float)
+    if not np.all(np.isfinite(A)):
+        return  # the run itself reports what is wrong
+    fastest = float(np.max(np.abs(np.linalg.eigvals(A)), initial=0.0))
+    if fastest * dt > RK4_REACH:
+        raise SimulationError(f"dt = {dt:g} s is too long for the model's fastest motion "
+                              f"(|lambda| = {fastest:.4g} 1/s, {fastest / (2 * math.pi):.4g} Hz): "
+                              f"RK4 needs dt < {RK4_REACH / fastest:.3g} s", "dt")
 
 
 def _run(model: BridgeModel, settings: SimulationSettings, n_steps: int, chunk: int,
@@ -355,6 +388,7 @@ def _run(model: BridgeModel, settings: SimulationSettings, n_steps: int, chunk: 
                 X = np.asarray(fn(x0=states[-1][-1], u=winds[m:2 * m, done:done + steps],
                                   p=speed)["xf"], dtype=float)
             except RuntimeError:  # CVODES gives up on a blow-up: keep what came before
+                raise_if_interrupted()  # or it was stopped by a signal
                 X = _cvodes_until_failure(model, settings, states[-1][-1],
                                           winds[m:2 * m, done:done + steps].T, speed)
                 diverged = True
@@ -367,6 +401,7 @@ def _run(model: BridgeModel, settings: SimulationSettings, n_steps: int, chunk: 
             block = block[:, :bad + (1 if np.all(np.isfinite(block[:, bad])) else 0)]
         states.append(block.T)
         done += block.shape[1] if diverged else steps
+        raise_if_interrupted()  # CVODES returns early when a signal stops it
     diverged = diverged or done < n_steps
     states = np.vstack(states)
     n = states.shape[0]
@@ -434,8 +469,9 @@ def _initial_state(model: BridgeModel, x0: Mapping[str, float] | np.ndarray | No
         return model.initial_state()
     state = model.initial_state(**x0) if isinstance(x0, Mapping) else \
         np.asarray(x0, dtype=float).ravel()
-    if not np.all(np.isfinite(state)):
-        raise SimulationError(f"the initial state must be finite, got {state.tolist()}", "x0")
+    if not np.all(np.isfinite(state)) or np.any(np.abs(state) > MAX_INITIAL):
+        raise SimulationError(f"the initial state must be finite and at most {MAX_INITIAL:g} "
+                              f"(m, rad or their rates), got {state.tolist()}", "x0")
     if state.size != model.n_states:
         raise SimulationError(f"x0 has {state.size} values, the model has {model.n_states} "
                               f"states ({', '.join(model.state_names)})")

@@ -1,5 +1,13 @@
 """Benchmarks of ersa against the baselines a user would otherwise write.
 
+Run from a source checkout, as ``ersa bench [--quick] [--all] [--json]`` or as a script
+that keeps the figures::
+
+    python benchmarks/bench.py [results.json]
+
+They live outside the package (speed targets are not part of ersa), so a non-editable
+install has no ``ersa bench``.
+
 Every figure is measured in the same run, so ratios are meaningful on a shared, noisy
 machine: each contender is timed several times and the best time kept.
 
@@ -272,6 +280,8 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
     say("(d) RFA fits with 2 lags, and a cold-cache flutter run on a 7-point table")
     _fit_benchmarks(config, read_derivatives(ersa.example_path("great_belt_derivatives.csv")),
                     results, repeats, subprocesses=not quick)
+    say("(d) the cold checked aerodynamic model (ersa.aero_model) of a 10-point table")
+    times.update(aero_model_times())
     say("(e) LMI synthesis")
     try:
         from ersa.lmi import design_gains
@@ -320,13 +330,18 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
     from ersa.design.tune import TuneSettings, structure, tune_controller
 
     def tune() -> object:
-        models = design_models(config, "era", speeds=[48.0] if quick else [35.0, 42.0, 48.0])
+        # the same problem in --quick: a lone design speed of 48 m/s, tried there before,
+        # ends IPOPT at its iteration limit and succeeds or not by the restart's luck
+        models = design_models(config, "era", speeds=[35.0, 42.0, 48.0])
         return tune_controller(models, TuneSettings(min_damping=0.03, max_alpha_rms=0.02),
                                structure(config.dampers["era"], config.section))
     start = time.perf_counter()
     tuned = tune()
     times["tune_design"] = time.perf_counter() - start
+    # reported as found: a failed tuning is a finding of the run, not a benchmark error
     results["tune_success"] = bool(tuned.success)
+    results["tune_status"] = str(tuned.status)
+    results["tune_min_damping"] = float(min(tuned.min_damping))
     ratios["tune_vs_critical_speed"] = times["tune_design"] / times["critical_speed"]
     if all_studies:
         say("(j) ERA nonlinear stage (about 2-3 minutes)")
@@ -389,6 +404,7 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         "batch_speedup": ratios["batch_speedup"] >= 1.5,
         "critical_speed_under_0.2s": times["critical_speed"] < 0.2,
         "rfa_fit_under_3s": times["rfa_fit"] < 3.0,
+        "aero_model_cold_10_points_cpu_under_3s": times["aero_model_cold_10_points_cpu"] < 3.0,
         "cold_flutter_7_points_cpu_under_3s": None if times["flutter_cold_7_points_cpu"] is None
         else times["flutter_cold_7_points_cpu"] < 3.0,
         "lmi_under_2s": None if times["lmi_synthesis"] is None else
@@ -398,7 +414,7 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         "pk_under_0.09s": times["pk_in_process"] < 0.09,
         "design_lmi_under_2s": times["design_lmi"] < 2.0,
         "robustness_500_under_10s": times["robustness_500"] < 10.0,
-        "tune_under_30s": times["tune_design"] < 30.0,
+        "tune_under_30s": times["tune_design"] < 30.0 and results["tune_success"],
         "nonlinear_stage_under_3min": times["nonlinear_stage"] < 180.0 if all_studies
         else None,
         "actuated_within_2x": ratios["actuated_vs_ideal"] <= 2.0,
@@ -594,6 +610,41 @@ def seven_point_table() -> FlutterDerivatives:
     return flat_plate_derivatives(np.pi / np.arange(35.0, 4.0, -5.0))
 
 
+def ten_point_table() -> FlutterDerivatives:
+    """Issue 19's bluff table: Theodorsen's plate at 10 points V* = 2 … 20 with H1* × 0.9,
+    A1* × 0.8, A2* × (1 − V*/8) (positive above V* = 8) and 3 % seeded noise."""
+    from ersa.rfa.derivatives import SCANLAN_COLUMNS
+    from ersa.rfa.theodorsen import flat_plate_transfer
+
+    k = math.pi / np.linspace(2.0, 20.0, 10)
+    s = FlutterDerivatives.from_transfer_matrix(k, flat_plate_transfer(k)).to_scanlan()
+    v_star = 2 * math.pi / s["K"]
+    s["H1"], s["A1"], s["A2"] = 0.9 * s["H1"], 0.8 * s["A1"], s["A2"] * (1 - v_star / 8)
+    rng = np.random.default_rng(19)
+    return FlutterDerivatives.from_scanlan(s["K"], "ten-point bluff table", **{
+        n: s[n] * (1 + 0.03 * rng.uniform(-1, 1, k.size)) for n in SCANLAN_COLUMNS})
+
+
+def aero_model_times() -> dict[str, float]:
+    """Wall and CPU time [s] of a cold :func:`ersa.aero_model` (p-k on the raw table, the
+    candidate fits and their checks, no cache) on :func:`ten_point_table` for issue 19's
+    28 m deck (m 17 t/m, I 1.5e6 kg m²/m, f 0.18 / 0.42 Hz, ζ 0.5 %)."""
+    from ersa.config import Air, Section
+    from ersa.errors import ErsaError
+    from ersa.flutter.aeromodel import aero_model
+
+    section = Section(mass=17000.0, inertia=1.5e6, half_width=14.0, frequency_vertical=0.18,
+                      frequency_torsional=0.42, damping_ratio_vertical=0.005,
+                      damping_ratio_torsional=0.005)
+    config = Config(section, Air(1.25), DerivativeAero(ten_point_table(), "ten.csv"))
+    start, cpu = time.perf_counter(), time.process_time()
+    record = aero_model(config, use_cache=False)
+    if not record.accepted:
+        raise ErsaError(f"bench: the ten-point table's fit was not accepted: {record.message}")
+    return {"aero_model_cold_10_points": time.perf_counter() - start,
+            "aero_model_cold_10_points_cpu": time.process_time() - cpu}
+
+
 def _fit_benchmarks(config: Config, data: FlutterDerivatives, results: dict,
                     repeats: int, subprocesses: bool = True) -> None:
     """(d): the fit of the example's table and of a 7-point table (with the example's
@@ -685,6 +736,9 @@ def format_report(results: dict) -> str:
                   f" s, target < 3), warm {t['flutter_warm_7_points']:.2f} s (CPU "
                   f"{t['flutter_warm_7_points_cpu']:.2f} s), cold / warm CPU "
                   f"{r['flutter_cold_vs_warm_cpu']:.2f}x")]
+    lines.append(f"    cold ersa.aero_model, 10 points {t['aero_model_cold_10_points']:6.2f} s "
+                 f"(CPU {t['aero_model_cold_10_points_cpu']:.2f} s, target < 3; fit and "
+                 "checks against p-k)")
     lmi = t.get("lmi_synthesis")
     lines.append("(e) LMI synthesis           " + ("not available" if lmi is None else
                                                   f"{lmi:8.2f} s  (target < 2)"))
@@ -706,8 +760,10 @@ def format_report(results: dict) -> str:
         lines.append(f"(mc) 500 Monte Carlo samples {t['robustness_500']:8.2f} s  (target < 10; "
                      f"{r['robustness_vs_critical_speed']:.1f}x faster than 500 x (c))")
     lines.append(f"(i) tune design, ERA       {t['tune_design']:8.2f} s  (target < 30), "
-                 f"{r['tune_vs_critical_speed']:.0f}x a critical speed, success "
-                 f"{results['tune_success']}")
+                 f"{r['tune_vs_critical_speed']:.0f}x a critical speed, "
+                 + ("requirements met" if results["tune_success"] else "FAILED")
+                 + f" (IPOPT {results['tune_status']}, least damping ratio "
+                 f"{results['tune_min_damping']:.4f} for 0.03)")
     if "nonlinear_stage" in t:
         stage = results["nonlinear_stage"]
         lines.append(f"(j) ERA nonlinear stage    {t['nonlinear_stage']:8.1f} s  (target < 180), "
@@ -733,3 +789,21 @@ def format_report(results: dict) -> str:
                   f"numpy Cholesky {1e3 * t['span_field_cholesky']:.1f} ms: "
                   f"{r['field_vs_cholesky']:.1f}x"]
     return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python benchmarks/bench.py [results.json]``: the report, and the figures as JSON."""
+    import json
+    import sys
+
+    from ersa.io import atomic_write_text
+
+    argv = sys.argv[1:] if argv is None else argv
+    results = run_benchmarks(progress=lambda text: print(text, file=sys.stderr))
+    print(format_report(results))
+    if argv:
+        atomic_write_text(argv[0], json.dumps(results, indent=2))
+
+
+if __name__ == "__main__":
+    main()
