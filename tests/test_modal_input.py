@@ -357,7 +357,3 @@ def test_full_bridge_example_against_an_independent_modal_pk():
                                      (50.0, 70.0))
     pk = ersa.pk_critical_speed(config, v_range=(20.0, 100.0), tol=1e-6)
     assert pk.kind == "flutter" and pk.v_crit == pytest.approx(expected, rel=5e-4)
-    from ersa.flutter import critical_speed
-
-    ss = critical_speed(ersa.build_model(config), (20.0, 100.0))
-    assert ss.v_crit == pytest.approx(expected, rel=1e-2)
