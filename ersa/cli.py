@@ -1013,7 +1013,10 @@ def _check_outputs(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
     inputs: dict[str, Any] = {}
     for dest, role in INPUTS.items():
         path = getattr(args, dest, None)
-        if path is None:
+        if path is None or path == []:
+            continue
+        if isinstance(path, list):  # fit-rfa: one derivative file per group of columns
+            inputs |= {f"{role} {i + 1}": p for i, p in enumerate(path)}
             continue
         inputs[role] = path
         if dest != "data":
