@@ -210,6 +210,11 @@ def _fit_rfa(args: argparse.Namespace) -> int:
                                f"{100 * fit.max_rel_error:.2f} %")
         message(f"wrote {args.plot}")
     summary = fit.summary(args.error_at or ())
+    if args.section:
+        from ersa.flutter.aeromodel import check_fit
+
+        message("flutter check of the fit: state space on it against p-k on the data")
+        summary["flutter_check"] = check_fit(config, fit.rfa, data)
     if args.json:
         emit_json(summary)
         return 0
@@ -225,6 +230,14 @@ def _fit_rfa(args: argparse.Namespace) -> int:
               f"(k = {item['k']:.4g})")
     for item in summary["error_at"]:
         print(f"  at k = {item['k']:.4g}: {100 * item['error']:.4f} %")
+    check = summary.get("flutter_check")
+    if check is not None:
+        def speed(v):
+            return "none" if v is None else f"{v:.2f} m/s"
+        print(f"  flutter check on {args.section}: the fit {speed(check['fit']['v_crit'])} "
+              f"({check['fit']['kind']}), p-k on the data {speed(check['pk']['v_crit'])} "
+              f"({check['pk']['kind']}): "
+              + ("accepted" if check["accepted"] else f"REJECTED, {check['problem']}"))
     return 0
 
 
@@ -477,44 +490,60 @@ def _compare(args: argparse.Namespace) -> int:
 @command("design-lmi")
 def _design_lmi(args: argparse.Namespace) -> int:
     import ersa
+    from ersa.design.era import verify_gains
     from ersa.io import atomic_write_text, toml_dumps
-    from ersa.lmi import PRESETS, LMISettings, design_gains, verify_gains
+    from ersa.lmi import PRESETS, LMISettings, era_damper
 
     config = ersa.load_config(args.config)
     if args.preset:
         gains, summary = PRESETS[args.preset], {"preset": args.preset, "status": "preset"}
         summary.update({"K1": list(gains.K1), "K2": list(gains.K2)})
-    elif args.tune:
-        from ersa.lmi.tune import tune_gains
+    elif args.tune:  # the ERA preset of the nonlinear stage (ersa.design.nonlinear)
+        from ersa.design.nonlinear import NonlinearSettings, nonlinear_stage
 
-        message("tuning: LMI designs scored by their nonlinear boundary at Table 1's "
-                "amplitudes, against "
-                + ("the paper's gains" if config.paper_example else "the default LMI design"))
-        tuned = tune_gains(config, args.damper, progress=message)
-        gains = tuned.best.design.controller
-        best = tuned.best
-        message(f"best: decay {best.settings.decay_rate:g}, |u| <= {best.settings.u_max:g}, "
-                f"r = {best.settings.radius:g}: worst ratio to the reference boundary "
-                f"{best.score:.3f}, J9 {best.energy_ratio:.2f} x the reference's"
-                + ("" if tuned.energy_met else " (no candidate used less energy)")
-                + ("; target met" if tuned.target_met else "; target not met"))
-        summary = tuned.best.design.summary()
-        summary["tune"] = tuned.summary()
+        message("tuning: the nonlinear stage from the current gains, on the boundary at "
+                "Table 1's amplitudes and J9 (ersa design --method tune tunes the linear "
+                "models)")
+        tuned = nonlinear_stage(config, args.damper, NonlinearSettings(energy_budget=1.0),
+                                workers=1, progress=message)
+        gains = tuned.controller
+        message(f"best: worst ratio to the start's boundary {tuned.score:.3f}, J9 "
+                f"{tuned.energy_ratio:.2f} x the start's"
+                + ("; at least as good everywhere" if tuned.improved else ""))
+        summary = {"status": "tuned", "K1": list(gains.K1), "K2": list(gains.K2),
+                   "tune": tuned.summary()}
     else:
-        settings = LMISettings(decay_rate=args.decay, u_max=args.umax, radius=args.radius,
-                               gain_weight=args.gain_weight)
+        from ersa.design import DesignSettings, design_controller
+
+        LMISettings(decay_rate=args.decay, u_max=args.umax, radius=args.radius,
+                    gain_weight=args.gain_weight)  # its own checks, named by its options
+        era = era_damper(config, args.damper)
+        n = era.normalisation(config.section)
+        try:
+            settings = DesignSettings(
+                structure="eq12", decay_rate=args.decay / n.tau,
+                max_input=args.umax * n.torque_scale,
+                initial_state=(("alpha", args.radius / n.beta_c),),
+                design_speeds=None if args.design_speed is None else (args.design_speed,),
+                gain_weight=args.gain_weight, verify=False)
+        except InputError as exc:  # this command's option is --design-speed (one)
+            raise InputError(str(exc), "design_speed" if exc.parameter == "design_speeds"
+                             else exc.parameter) from None
+        message(f"note: ersa design-lmi is deprecated: it is the ERA preset of ersa design, "
+                f"`ersa design {args.config} --damper {era.name} --structure eq12 "
+                f"--decay-rate {settings.decay_rate:.6g} --max-input {settings.max_input:.6g} "
+                f"--alpha0-box {args.radius / n.beta_c:.6g}`")
         message(f"LMI synthesis: decay {args.decay:g}, |u| <= {args.umax:g} on the ball "
                 f"of radius {args.radius:g}"
                 + ("" if args.design_speed is None else f", wind at {args.design_speed:g} m/s"))
-        design = design_gains(config, args.damper, settings, args.design_speed)
-        gains, summary = design.controller, design.summary()
+        result = design_controller(config, era, settings)
+        gains, summary = result.controller, dict(result.objective["lmi"])
     check = verify_gains(config, gains, args.damper)
     summary["verification"] = check.summary()
     if not args.no_boundary:
         import dataclasses
 
         from ersa.boundary import AMPLITUDES, flutter_boundary
-        from ersa.lmi import era_damper
 
         message("verifying: nonlinear free-vibration boundary at Table 1's amplitudes")
         era = era_damper(config, args.damper)
@@ -566,15 +595,19 @@ def _design(args: argparse.Namespace) -> int:
         target_speed=args.target_speed,
         design_speeds=tuple(args.design_speeds) if args.design_speeds else None,
         min_damping=args.min_damping, decay_rate=args.decay_rate, max_input=args.max_input,
+        objective=args.objective, max_stroke=args.max_stroke, max_drift=args.max_drift,
+        starts=args.starts, seed=args.seed,
         initial_state=(("alpha", args.alpha0_box),), h2_max=args.h2_max, tu=args.tu,
         duration=args.duration, verify=not args.no_verify, robust=args.robust,
         robust_scatter=args.scatter if args.scatter is not None else d.robust_scatter,
         robust_from_data=args.scatter_from_data, robust_samples=args.robust_samples,
-        robust_models=args.robust_models)
+        robust_models=args.robust_models, start=args.start, energy_budget=args.budget,
+        evaluations=args.evaluations, alpha0=tuple(args.alpha0))
     result = design_and_verify(config, damper, settings, progress=message)
     summary = result.summary()
     if args.out:
-        comment = (f"# {result.damper} controller of ersa design --method {args.method} "
+        comment = (f"# {result.damper} controller of ersa design --method "
+                   f"{result.settings.method} "
                    f"({result.status}) for {args.config}\n")
         atomic_write_text(args.out, comment + toml_dumps({"controller": summary["controller"]}))
         message(f"wrote {args.out}")
@@ -583,18 +616,24 @@ def _design(args: argparse.Namespace) -> int:
         return 0
     print(toml_dumps({"controller": summary["controller"]}).strip())
     v = result.critical_speed
+    value = result.objective.get("value")
     print(f"status {result.status}; {result.objective.get('name', 'objective')}: "
-          f"{result.objective.get('value', float('nan')):.4g}; solved in "
-          f"{result.solve_seconds:.2f} s")
+          f"{'-' if value is None else format(value, '.4g')}; solved in "
+          f"{result.solve_seconds:.2f} s"
+          + (f" (best of {result.objective['starts']} starts, from the "
+             f"{result.objective['start']})" if "starts" in result.objective else ""))
     for c in result.constraints:
         # tune's rows carry no "met" (its solver's status says whether they hold)
         met = {True: "met", False: "NOT MET", None: c.get("kind", "")}[c.get("met")]
         flag = met + (", active" if c["active"] else "")
         print(f"  {c['name']:<26} {c['model']:<26} {c['value']:12.5g}  bound "
               f"{c['bound']:.5g}  ({flag})")
-    show = {k: ("-" if x is None else f"{x:.2f}") for k, x in v.items()}
+    show = {k: ("-" if x is None else f"{x:.2f}") for k, x in v.items()
+            if not isinstance(x, str)}
     print(f"linear critical speed: {show['statespace']} m/s (state space), {show['pk']} m/s "
-          f"(p-k); uncontrolled {show['passive']} m/s, target {show['target']} m/s")
+          f"(p-k); uncontrolled {show['passive']} m/s, target {show['target']} m/s "
+          f"({v['target_bound']})")
+    _print_boundary_stage(result.boundary)
     for row in (result.robust or {}).get("perturbations", []):
         shown = {k: "-" if row[k] is None else f"{row[k]:.2f}"
                  for k in ("v_crit_design", "v_crit_current")}
@@ -606,30 +645,90 @@ def _design(args: argparse.Namespace) -> int:
               f"{'not worse' if ver['linear_not_worse'] else 'WORSE'}, boundary "
               f"{'not worse' if ver['boundary_not_worse'] else 'worse somewhere'}, J9 ratio "
               f"{'-' if ver['J9_ratio'] is None else format(ver['J9_ratio'], '.3g')}")
+        for row in ver.get("limits", []):
+            print(f"  scenario {row['name']:<30} {row['value']:12.5g}  limit "
+                  f"{'-' if row['limit'] is None else format(row['limit'], '.5g')}"
+                  + ("  EXCEEDED" if row["exceeded"] else ""))
     return 0
 
 
+def _print_boundary_stage(table: dict | None) -> None:
+    """The boundary stage's Table 1 beside its start's, and the J9 ratio."""
+    if not table:
+        return
+    print(f"boundary stage ({table['evaluations']} evaluations, {table['seconds']:.0f} s), "
+          f"against the {table['start']}:")
+    print(f"{'alpha0 [rad]':>12} {'v_crit, design':>15} {'v_crit, start':>14} {'ratio':>7}")
+    for a, v, r in zip(table["alpha0"], table["v_crit"], table["reference_v_crit"],
+                       strict=True):
+        shown = ["-" if x is None else f"{x:.2f}" for x in (v, r)]
+        ratio = "-" if v is None or not r else f"{v / r:.4f}"
+        print(f"{a:12.4f} {shown[0]:>15} {shown[1]:>14} {ratio:>7}")
+    print(f"J9 {table['J9']:.4g} J/m, {table['energy_ratio']:.3f} x the start's (budget "
+          f"{table['energy_budget']:g})")
+
+
 def _design_parser(sub) -> None:
-    from ersa.design.requirements import METHODS, STRUCTURES, DesignSettings
+    from ersa.design.requirements import (
+        METHODS,
+        OBJECTIVES,
+        REQUIREMENT_DEFAULTS,
+        STARTS,
+        STRUCTURES,
+        DesignSettings,
+    )
 
     d = DesignSettings()
-    des = sub.add_parser("design", help="design a controller for any damper (lmi or tune)")
+    des = sub.add_parser("design", help="design a controller for any damper (lmi, tune, or "
+                                        "the nonlinear stage on the boundary)")
     _damper_options(des, controller=False)
-    des.add_argument("--method", choices=METHODS, default=d.method)
+    des.add_argument("--method", choices=METHODS, default=None,
+                     help="lmi (certified), tune, or boundary (the nonlinear stage); default: "
+                          "tune for --objective max-speed or min-energy, else auto: lmi, and "
+                          "for a damper whose boundary depends on the amplitude (ERA) lmi, "
+                          "then boundary")
+    des.add_argument("--start", choices=STARTS, default=d.start,
+                     help="boundary: start from the current controller, the linear design, "
+                          "or the better of both (auto)")
+    des.add_argument("--budget", type=float, default=d.energy_budget,
+                     help=f"boundary: J9 at most this x the start's ({d.energy_budget:g})")
+    des.add_argument("--evaluations", type=int, default=d.evaluations,
+                     help="boundary: most evaluations of each phase of the search (80 and 60)")
+    des.add_argument("--alpha0", type=float, nargs="+", default=list(d.alpha0),
+                     help="amplitudes [rad] of the boundary of the stage and the verification "
+                          "(Table 1's)")
     des.add_argument("--structure", choices=STRUCTURES, default=d.structure,
-                     help="one gain, or the damper's own (ERA: a gain per vertex of rho)")
+                     help="one gain, or the damper's own (ERA: a gain per vertex of rho); "
+                          "auto (default): the damper's own if it schedules, else one gain")
     des.add_argument("--measurements", nargs="+", metavar="NAME",
                      help="measured coordinates and rates (default: all that feed back)")
     des.add_argument("--target-speed", type=float, default=d.target_speed,
-                     help=f"highest design speed [m/s] (default {d.target_factor:g} x the "
-                          "uncontrolled critical speed)")
+                     help=f"highest design speed [m/s] (default: the lower of "
+                          f"{d.target_factor:g} x the uncontrolled critical speed and 0.95 x "
+                          "its static divergence speed, unless the damper can raise it)")
     des.add_argument("--design-speeds", type=float, nargs="+", metavar="V",
                      help="design wind speeds [m/s] (default "
                           f"{', '.join(f'{f:g}' for f in d.speed_fractions)} x the target)")
-    des.add_argument("--min-damping", type=float, default=d.min_damping,
-                     help=f"least damping ratio of every pole ({d.min_damping:g})")
-    des.add_argument("--decay-rate", type=float, default=d.decay_rate,
-                     help=f"least decay rate of every pole [1/s] ({d.decay_rate:g})")
+    des.add_argument("--objective", choices=OBJECTIVES, default=d.objective,
+                     help="what to optimise under the requirements (default min-input; "
+                          "max-speed and min-energy with --method tune)")
+    defaults = ", ".join(f"{k} {v[0]:g}" for k, v in REQUIREMENT_DEFAULTS.items())
+    des.add_argument("--min-damping", type=float, default=None,
+                     help=f"least damping ratio of every pole (by objective: {defaults})")
+    des.add_argument("--decay-rate", type=float, default=None,
+                     help="least decay rate of every pole [1/s] (by objective: "
+                          + ", ".join(f"{k} {v[1]:g}" for k, v in REQUIREMENT_DEFAULTS.items())
+                          + ")")
+    des.add_argument("--max-stroke", type=float, default=d.max_stroke,
+                     help="with --method tune: bound of the expected peak of each damper "
+                          "coordinate in the scenario (m or rad)")
+    des.add_argument("--max-drift", type=float, default=d.max_drift,
+                     help="with --method tune: bound of the expected drift of each free "
+                          "damper coordinate (the RMD rotor angle) over --duration [rad]")
+    des.add_argument("--starts", type=int, default=d.starts,
+                     help=f"with --method tune: seeded random starts ({d.starts})")
+    des.add_argument("--seed", type=int, default=d.seed,
+                     help=f"with --method tune: seed of the random starts ({d.seed})")
     des.add_argument("--max-input", type=float, default=d.max_input,
                      help="bound of |u| in the input's SI unit (default: the damper's)")
     des.add_argument("--alpha0-box", type=float, default=dict(d.initial_state)["alpha"],
@@ -1002,7 +1101,9 @@ def _check_outputs(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
     from ersa.io import check_outputs
 
     if args.command == "reproduce":
-        check_outputs({"--out": Path(args.out) / "report.md"})
+        from ersa.reproduce import OUTPUTS as written
+
+        check_outputs({f"--out ({name})": Path(args.out) / name for name in written})
         return
     labels = {a.dest: a.option_strings[0] for a in _subparser(parser, args.command)._actions
               if a.option_strings}
@@ -1117,7 +1218,7 @@ def build_parser() -> argparse.ArgumentParser:
     from ersa.rfa.constraints import FitConstraints
 
     fit_defaults = FitConstraints()  # the one source of the fit's defaults
-    fit.add_argument("--section", metavar="CONFIG.toml",
+    fit.add_argument("--section", metavar="CONFIG.toml",  # also the fit's flutter check
                      help="bound the aerodynamic mass by this description's section and air")
     fit.add_argument("--mass-margin", type=float, default=fit_defaults.mass_margin,
                      help="share of the section's mass the aerodynamic mass must leave "
@@ -1358,7 +1459,7 @@ _PARAMETERS = {"wind_speed": "v", "mean_speed": "v", "turbulence_intensity": "tu
                "target_speed": "critical_speed", "x0": "alpha0", "alpha0s": "alpha0",
                "decay_rate": "decay", "u_max": "umax", "turbulence_intensities": "tu",
                "initial_state": "alpha0_box", "max_gain_margin_low": "gain_margin",
-               "min_gain_margin_high": "gain_margin"}
+               "min_gain_margin_high": "gain_margin", "robust_scatter": "scatter"}
 """Library parameters whose option has another name (the rest share theirs)."""
 
 
@@ -1416,6 +1517,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.command_start = time.perf_counter() - (_process_seconds() if argv is None else 0.0)
     previous = {}
     clear_interrupt()
+    from ersa.flutter.aeromodel import start_run
+
+    start_run()  # the fit's warnings repeat on every run, in one process too
     if threading_main():
         previous = {n: signal.signal(n, _on_signal) for n in _SIGNAL_EXIT}
     debug = os.environ.get("ERSA_DEBUG", "") not in ("", "0")

@@ -21,6 +21,7 @@ import contextlib
 import io
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -661,6 +662,9 @@ OPTIONS = [  # (command line after CONFIG, words of the error)
     ("design-lmi", ["--design-speed", "1e308"], ("--design-speed",)),
     ("design-lmi", ["--umax", "1e308"], ("--umax",)),
     ("design-lmi", ["--decay", "1e308"], ("--decay",)),
+    ("design", ["--budget", "0", "--damper", "era"], ("energy_budget",)),
+    ("design", ["--evaluations", "0", "--damper", "era"], ("evaluations",)),
+    ("design", ["--start", "best"], ("--start",)),
     ("boundary", ["--tol", "0"], ("--tol",)),
     ("boundary", ["--tol", "nan"], ("--tol",)),
     ("boundary", ["--tol", "1e-308"], ("--tol", "resolution")),
@@ -1271,6 +1275,7 @@ def derivative_description(tmp_path) -> Path:
 def _results_with_cache(monkeypatch, cache: Path, description: Path) -> dict:
     """flutter on a derivative table (the RFA cache) and simulate (the JIT cache) with the
     cache at ``cache``, each from a fresh process's caches in memory."""
+    from ersa.flutter import aeromodel
     from ersa.models import aerodata
     from ersa.sim import compiled
 
@@ -1279,11 +1284,15 @@ def _results_with_cache(monkeypatch, cache: Path, description: Path) -> dict:
     for argv, key in ((["flutter", description, "--damper", "rmd"], "v_crit"),
                       (["simulate", EXAMPLE, "--damper", "rmd", "--duration", "1"], "max_abs")):
         monkeypatch.setattr(aerodata, "_MEMORY", {})
+        monkeypatch.setattr(aeromodel, "_MEMORY", {})
         monkeypatch.setattr(compiled, "_LOADED", {})
         monkeypatch.setattr(ersa.io, "_WARNED_ONCE", set())
         code, out, err = run([*argv, "--json"])
         assert code == 0 and "ersa: error" not in err and "Traceback" not in err, err
-        assert len([line for line in err.splitlines() if "cache" in line]) <= 2, err
+        # a warning at most per cache (the RFA, the checked aerodynamic model, the JIT),
+        # paths left out: the test's own folder is named after "cache"
+        said = [re.sub(r"/\S+", "", line) for line in err.splitlines()]
+        assert len([line for line in said if "cache" in line]) <= 3, err
         results[argv[0]] = json.loads(out)[key]
     return results
 
@@ -1301,7 +1310,8 @@ def test_cache_problems_only_cost_time(tmp_path, monkeypatch, derivative_descrip
         cache.write_text("not a folder\n")
     if damage == "entry_is_a_folder":
         entries = [e.relative_to(good) for e in good.rglob("*") if e.is_file()]
-        assert any(e.parts[0] == "rfa" for e in entries)
+        # the fitted RFA (rfa/) and the checked aerodynamic model (aeromodel/)
+        assert any(e.parts[0] in ("rfa", "aeromodel") for e in entries)
         for entry in entries:
             (cache / entry).mkdir(parents=True)  # a folder where the file would be
     assert _results_with_cache(monkeypatch, cache, derivative_description) == expected
@@ -1394,3 +1404,74 @@ def test_sigkill_during_a_write_leaves_nothing_that_lasts(tmp_path):
     _, err = check.communicate(timeout=TIMEOUT)
     assert check.returncode == 0, err
     assert [p.name for p in tmp_path.iterdir()] == ["wind.csv"]
+
+
+# Classes found by a second, unseen corpus (issue 18's acceptance): one test per class.
+
+def test_an_out_of_scale_coefficient_is_a_bad_input_not_an_internal_error(tmp_path):
+    """A controller gain of 1e300 makes every other coupling of the state matrix round-off:
+    the eigenvalue analyses refuse it in one line (exit 2), not with a ValueError (exit 1)."""
+    data = _one_damper()
+    data["dampers"]["rmd"]["controller"]["gain"] = 1e300
+    path = tmp_path / "huge_gain.toml"
+    path.write_text(toml_dumps(data))
+    for command in ("flutter", "margins"):
+        code, out, err = run([command, str(path), "--json"])
+        assert code == 2 and out == "", (command, err)
+        assert err.count("ersa: error:") == 1 and "out of scale" in err, err
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["fit-rfa", str(DERIVATIVES), "--lag-values", "0", "0.5"], "--lag-values"),
+    (["fit-rfa", str(DERIVATIVES), "--weight-range", "1", "0"], "--weight-range"),
+    (["fit-rfa", str(DERIVATIVES), "--lag-bounds", "1", "0"], "--lag-bounds"),
+    (["fit-rfa", str(DERIVATIVES), "--weight", "-1"], "--weight"),
+    (["fit-rfa", str(DERIVATIVES), "--section", str(EXAMPLE), "--mass-margin", "2"],
+     "--mass-margin"),
+    (["margins", str(EXAMPLE), "--damper", "rmd", "--pade-order", "0"], "--pade-order"),
+    (["wind", "--duration", "5", "--span", "100", "--decay-u", "-1", "--out", "w.csv"],
+     "--decay-u"),
+    (["wind", "--duration", "5", "--components", "w", "--vertical-ratio", "-1", "--out",
+      "w.csv"], "--vertical-ratio"),
+    (["design", str(EXAMPLE), "--damper", "rmd", "--no-verify", "--min-damping", "2"],
+     "--min-damping"),
+])
+def test_a_refused_option_value_names_the_option(tmp_path, monkeypatch, argv, option):
+    """A value the library refuses is reported under the command's own option name."""
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run(argv)
+    errors = [line for line in err.splitlines() if line.startswith("ersa: error:")]
+    assert code == 2 and len(errors) == 1 and errors[0].startswith(f"ersa: error: {option}: "), err
+    assert not (tmp_path / "w.csv").exists()
+
+
+def test_reproduce_checks_every_file_it_writes_before_the_work(tmp_path):
+    """A folder where one of reproduce's files would go (not only report.md) is refused at
+    once, naming that file, instead of after the whole reproduction."""
+    (tmp_path / "results.json").mkdir()
+    started = time.perf_counter()
+    code, _, err = run(["reproduce", "--quick", "--out", str(tmp_path)])
+    assert code == 2 and err.count("ersa: error:") == 1 and "results.json" in err, err
+    assert time.perf_counter() - started < 10
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.json"]
+
+
+@pytest.mark.parametrize("argv", [
+    ["wind", "--duration", "5", "--tu", "1.5", "--out", "w.csv"],
+    ["scenario", str(EXAMPLE), "--damper", "rmd", "--duration", "5", "--tu", "1000"],
+])
+def test_a_turbulence_intensity_above_one_is_refused(tmp_path, monkeypatch, argv):
+    """sigma_u above the mean speed reverses the wind: refused (exit 2, naming --tu), where
+    it used to write a record or end a scenario in NaN criteria with exit 0."""
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run(argv)
+    assert code == 2 and out == "" and "ersa: error: --tu: " in err, err
+    assert not (tmp_path / "w.csv").exists()
+
+
+def test_a_boundary_from_rest_is_refused():
+    """alpha0 = 0 releases the deck at rest, which never moves: refused naming --alpha0,
+    where it used to print a boundary of '–' with exit 0."""
+    code, out, err = run(["boundary", str(EXAMPLE), "--damper", "era", "--alpha0", "0",
+                          "0.01", "--duration", "5", "--quiet", "--json"])
+    assert code == 2 and out == "" and "ersa: error: --alpha0: " in err, err

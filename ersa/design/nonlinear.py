@@ -14,7 +14,10 @@ both computed with the compiled engine, and judged against the current controlle
     maximise min_i v_i / v_ref,i   subject to   J9 ≤ budget · J9_ref,
 
 with the constraint as an exact penalty. The bisection makes the objective piecewise
-constant on the scale of its tolerance, so the search is derivative-free (Nelder–Mead or
+constant on the scale of its tolerance, so a first phase (``objective="rate"``) minimises
+instead the largest growth rate of the free vibrations' envelope at a speed a margin above
+the start's boundary at each amplitude, which is continuous in the gains and costs one
+batch of runs. Then the search is derivative-free on the bisected boundary (Nelder–Mead or
 Powell, bounded evaluations), with a coarser bisection during the search and the exact
 tolerance for the final figures, which come from :func:`ersa.boundary.flutter_boundary`
 and :func:`ersa.scenarios.run_scenario` on the plain model (an independent check).
@@ -34,12 +37,12 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-from scipy import optimize
 
 from ersa.analysis import classify_response, find_thresholds_batch
 from ersa.boundary import AMPLITUDES, BoundarySettings, flutter_boundary
 from ersa.config import Config
 from ersa.design.parameters import gain_parameters, symbolic_controller
+from ersa.design.tune import restarted_search
 from ersa.errors import ErsaError
 from ersa.flutter.aeromodel import build_model
 from ersa.models.system import BridgeModel
@@ -68,7 +71,7 @@ class NonlinearSettings:
         The buffeting scenario of J9 (300 s at 35 m/s, Tu = 5 %).
     method : {"nelder-mead", "powell"}
     max_evaluations : int
-        Most objective evaluations of the search.
+        Most evaluations of the search on the bisected boundary (after the rate phase).
     initial_step : float
         Relative size of the first simplex (Nelder–Mead) around the start (20 %: on the
         example it found more than 10 %); each restart from the best point halves it.
@@ -87,6 +90,18 @@ class NonlinearSettings:
         The best distinct points of the search that are scored again on the exact
         figures (the search's hold only to its tolerance); the best within the budget
         wins.
+    objective : {"rate", "boundary"}
+        ``"rate"``: first a Nelder–Mead phase on the largest envelope growth rate of the
+        free vibrations at ``1 + rate_margin`` times the start's boundary (one batch of
+        runs per evaluation and continuous in θ), then the search on the bisected
+        boundary from its best points; ``"boundary"``: that search alone (before issue
+        20: +1.3 % at 0.83 J9 in 150 evaluations on the example; the rate phase reached
+        +1.5 % at 0.90 J9 with 80 + 30).
+    rate_margin : float
+        How far above the start's boundary the rate phase asks the vibrations to decay
+        (3.5 %: of 2.5, 3.5 and 4.5 % on the example the best).
+    rate_evaluations : int
+        Most evaluations of the rate phase.
     """
 
     alpha0: tuple[float, ...] = AMPLITUDES
@@ -96,15 +111,20 @@ class NonlinearSettings:
     boundary: BoundarySettings = field(default_factory=BoundarySettings)
     scenario: Scenario = field(default_factory=lambda: Scenario(turbulence_intensity=0.05))
     method: str = "nelder-mead"
-    max_evaluations: int = 150
+    max_evaluations: int = 60
     initial_step: float = 0.2
     tie_weight: float = 0.0
     interpolate: bool = False
     finalists: int = 4
+    objective: str = "rate"
+    rate_margin: float = 0.035
+    rate_evaluations: int = 80
 
     def __post_init__(self) -> None:
         if self.method not in ("nelder-mead", "powell"):
             raise ErsaError(f"method must be nelder-mead or powell, got {self.method!r}")
+        if self.objective not in ("rate", "boundary"):
+            raise ErsaError(f"objective must be rate or boundary, got {self.objective!r}")
         if not (self.energy_budget > 0 and self.search_tol > 0 and self.max_evaluations >= 1):
             raise ErsaError("energy_budget, search_tol and max_evaluations must be positive")
         if not self.alpha0:
@@ -186,6 +206,26 @@ class StageProblem:
                 value = t.lo + (t.hi - t.lo) * (-r_lo) / (r_hi - r_lo)
             out.append(None if value is None else float(value))
         return tuple(out)
+
+    def rates(self, theta: np.ndarray, speeds: Sequence[float]) -> np.ndarray:
+        """The envelope's growth rate [1/s] of the free vibration from each α0 at its speed
+        (a diverged run: the rate of its samples before it left its bounds, else 1/s; no
+        oscillation: ±0.05 1/s by the classifier's verdict)."""
+        b = self.settings.boundary
+        theta = np.asarray(theta, dtype=float)
+        x0s = [self._state(theta, alpha=a) for a in self.settings.alpha0]
+        runs = simulate_batch(self.model, np.asarray(speeds, dtype=float), b.duration, x0s,
+                              settings=self.sim)
+        out = []
+        for run in runs:
+            response = classify_response(run.time, run["alpha"], run.diverged, b.classifier)
+            if math.isfinite(response.growth_rate):
+                out.append(response.growth_rate)
+            elif run.diverged:
+                out.append(1.0)
+            else:
+                out.append(0.05 if response.unstable else -0.05)
+        return np.array(out)
 
     def energy(self, theta: np.ndarray) -> float:
         """J9 [J/m] of the scenario (the controlled run only)."""
@@ -315,23 +355,15 @@ def nonlinear_stage(config: Config, damper=None, settings: NonlinearSettings | N
                 f"{evaluation.energy_ratio:.3f}")
         return evaluation.objective
 
-    n = problem.parameters.start.size
-    step = settings.initial_step
-    while len(problem.history) < settings.max_evaluations:
-        # restarts from the best point with a smaller simplex: the plateaus of the
-        # bisection's resolution stall a single Nelder–Mead run
-        budget = settings.max_evaluations - len(problem.history)
-        start_theta = best[0].theta
-        if settings.method == "nelder-mead":
-            simplex = np.vstack([start_theta] + [start_theta + step * np.eye(n)[k]
-                                                 for k in range(n)])
-            optimize.minimize(objective, start_theta, method="Nelder-Mead",
-                              options={"maxfev": budget, "initial_simplex": simplex,
-                                       "xatol": 2e-3, "fatol": 1e-4})
-        else:
-            optimize.minimize(objective, start_theta, method="Powell",
-                              options={"maxfev": budget, "xtol": 1e-3, "ftol": 1e-4})
-        step *= 0.5
+    if settings.objective == "rate":
+        _rate_phase(problem, best, say)
+    # the tuner's derivative-free search (ersa.design.tune.restarted_search): restarts
+    # from the best point with a smaller simplex, since the plateaus of the bisection's
+    # resolution stall a single Nelder–Mead run
+    restarted_search(objective, lambda: best[0].theta,
+                     max_evaluations=settings.max_evaluations,
+                     initial_step=settings.initial_step, method=settings.method,
+                     count=lambda: len(problem.history))
     p0 = problem.parameters.start
     start = problem.damper.controller
     alpha0 = settings.alpha0
@@ -371,3 +403,142 @@ def nonlinear_stage(config: Config, damper=None, settings: NonlinearSettings | N
     return NonlinearResult(tuned, start, alpha0, boundaries["tuned"], boundaries["start"],
                            energies["tuned"], energies["start"], len(problem.history),
                            time.perf_counter() - started, settings)
+
+
+def tune_gains(config: Config, damper=None, *, alpha0: Sequence[float] = AMPLITUDES,
+               boundary: BoundarySettings | None = None,
+               energy_scenario: Scenario | None = None,
+               progress: Callable[[str], None] | None = None, **_grid) -> NonlinearResult:
+    """Deprecated: the ERA preset of the nonlinear stage (:func:`nonlinear_stage` from the
+    damper's current controller, J9 at most the current's), which replaces the grid of
+    LMI designs scored by their boundary that ``ersa.tune_gains`` was. The grid's
+    arguments (``decay_rates``, ``u_maxes``, ``radii``) are accepted and ignored."""
+    import warnings
+
+    warnings.warn("ersa.tune_gains is deprecated: use ersa.design.nonlinear.nonlinear_stage "
+                  "(ersa design --method tune for the linear tuning)", DeprecationWarning,
+                  stacklevel=2)
+    defaults = NonlinearSettings()
+    settings = NonlinearSettings(
+        alpha0=tuple(alpha0), energy_budget=1.0,
+        boundary=boundary or defaults.boundary,
+        scenario=energy_scenario or defaults.scenario)
+    return nonlinear_stage(config, damper, settings, workers=1, progress=progress)
+
+
+def _rate_phase(problem: StageProblem, best: list, say: Callable[[str], None]) -> None:
+    """Nelder–Mead on the largest envelope growth rate at (1 + margin) × the start's
+    boundary at every amplitude, with J9's excess over the budget as an exact penalty:
+    continuous in θ, where the bisected boundary is a staircase of its tolerance, and one
+    batch of runs per evaluation instead of a bisection's rounds. Its best points are
+    then scored on the bisected boundary (``best[0]`` and ``problem.history``)."""
+    from scipy import optimize
+
+    s = problem.settings
+    targets = (1.0 + s.rate_margin) * problem.reference_v
+    seen: list[tuple[float, np.ndarray]] = []
+
+    def objective(theta: np.ndarray) -> float:
+        ratio = problem.energy(theta) / problem.reference_j9
+        if not math.isfinite(ratio):
+            value = 10.0
+        else:
+            value = float(problem.rates(theta, targets).max()) \
+                + s.penalty * 0.1 * max(0.0, ratio - s.energy_budget)
+        seen.append((value, np.asarray(theta, dtype=float).copy()))
+        return value
+
+    n = problem.parameters.start.size
+    theta0 = np.ones(n)
+    simplex = np.vstack([theta0] + [theta0 + s.initial_step * np.eye(n)[k] for k in range(n)])
+    optimize.minimize(objective, theta0, method="Nelder-Mead",
+                      options={"maxfev": s.rate_evaluations, "initial_simplex": simplex,
+                               "xatol": 1e-3, "fatol": 1e-5})
+    seen.sort(key=lambda item: item[0])
+    say(f"rate phase: {len(seen)} evaluations, least growth rate {seen[0][0]:.4g} 1/s at "
+        f"{100 * s.rate_margin:g} % above the start's boundary")
+    for value, theta in seen[:3]:  # the best few on the boundary itself
+        if any(np.allclose(theta, e.theta) for e in problem.history):
+            continue
+        evaluation = problem.evaluate(theta)
+        if evaluation.objective < best[0].objective:
+            best[0] = evaluation
+            say(f"{len(problem.history)}: min ratio {evaluation.score:.4f}, J9 ratio "
+                f"{evaluation.energy_ratio:.3f} (rate {value:.4g} 1/s)")
+
+
+# ----------------------------------------------------------------- ersa design --method boundary
+def stage_settings(settings) -> NonlinearSettings:
+    """The stage's settings from a :class:`~ersa.design.DesignSettings`: its amplitudes,
+    budget, evaluations and the scenario and run length of its verification."""
+    d = NonlinearSettings()
+    return NonlinearSettings(
+        alpha0=tuple(settings.alpha0), energy_budget=settings.energy_budget,
+        boundary=dataclasses.replace(d.boundary, duration=settings.duration),
+        scenario=Scenario(turbulence_intensity=settings.tu, duration=settings.duration),
+        max_evaluations=settings.evaluations or d.max_evaluations,
+        rate_evaluations=settings.evaluations or d.rate_evaluations)
+
+
+def boundary_stage(config: Config, damper, candidates: dict, stage: NonlinearSettings,
+                   progress: Callable[[str], None] | None = None, *,
+                   workers: int | None = None) -> tuple[str, NonlinearResult, dict]:
+    """The stage of ``ersa design --method boundary`` from the better of ``candidates``
+    (label → controller: ``"current controller"``, ``"linear design"``).
+
+    The linear design is the start only when its J9 is no higher than the current
+    controller's and its boundary is higher at every amplitude (at the search's
+    tolerance). Returns the start's label, the stage's result and its account
+    (``status``, ``objective``, ``constraints`` and ``table``, the Table of the result
+    beside the start's).
+    """
+    say = progress or (lambda _text: None)
+    label = next(iter(candidates))
+    if len(candidates) == 2:
+        label = _better_start(config, damper, candidates, stage, say)
+    start = dataclasses.replace(damper, controller=candidates[label])
+    say(f"boundary stage from the {label}: {stage.rate_evaluations} + "
+        f"{stage.max_evaluations} evaluations, J9 <= {stage.energy_budget:g} x the start's")
+    result = nonlinear_stage(config, start, stage, workers=workers, progress=say)
+    constraints = [_row(f"J9 / J9 of the start (Tu {stage.scenario.turbulence_intensity:g}, "
+                        f"{stage.scenario.duration:g} s)", result.energy_ratio,
+                        stage.energy_budget, lower=False)]
+    constraints += [_row(f"boundary / start's at alpha0 = {a:g}", r, 1.0, lower=True)
+                    for a, r in zip(result.alpha0, result.ratios, strict=True)]
+    table = {**result.summary(), "start": label}
+    del table["controller"]
+    account = {"status": "start kept" if result.controller is result.start else "improved",
+               "objective": {"name": "least ratio of the free-vibration boundary to the "
+                                     "start's", "value": result.score},
+               "constraints": tuple(constraints), "table": table}
+    return label, result, account
+
+
+def _row(name: str, value: float, bound: float, lower: bool) -> dict:
+    met = value >= bound if lower else value <= bound
+    return {"name": name, "model": "nonlinear", "value": float(value), "bound": float(bound),
+            "met": bool(met), "active": bool(abs(value - bound) <= 1e-3 * abs(bound))}
+
+
+def _better_start(config: Config, damper, candidates: dict, stage: NonlinearSettings,
+                  say: Callable[[str], None]) -> str:
+    """The current controller, unless the linear design has no more J9 and a higher
+    boundary at every amplitude (at the search's tolerance)."""
+    figures = {}
+    for label, controller in candidates.items():
+        d = dataclasses.replace(damper, controller=controller)
+        j9 = run_scenario(config, d, stage.scenario).criteria["J9"]
+        figures[label] = [j9, None]
+    (cur, lin) = ("current controller", "linear design")
+    if not figures[lin][0] <= figures[cur][0]:
+        say(f"start: the current controller (the linear design's J9 is "
+            f"{figures[lin][0] / figures[cur][0]:.3g} x its)")
+        return cur
+    coarse = dataclasses.replace(stage.boundary, tol=stage.search_tol)
+    v = {label: flutter_boundary(config, dataclasses.replace(damper, controller=c),
+                                 stage.alpha0, coarse).v_crit
+         for label, c in candidates.items()}
+    better = all(a is not None and (b is None or a > b)
+                 for a, b in zip(v[lin], v[cur], strict=True))
+    say(f"start: the {lin if better else cur} (boundary {v[lin]} against {v[cur]} m/s)")
+    return lin if better else cur

@@ -49,11 +49,11 @@ from ersa.config import Config, DerivativeAero, QuasiSteadyAero, TheodorsenAero
 from ersa.errors import ErsaError
 from ersa.flutter.pk import K_STATIC, aero_transfer, pk_critical_speed
 from ersa.flutter.statespace import FlutterResult, critical_speed
-from ersa.io import atomic_write_text
+from ersa.io import atomic_write_text, warn_once
 from ersa.models.aerodata import cache_dir, fit_constraints, fit_report
 from ersa.models.system import BridgeModel
 from ersa.models.system import build_model as _build_model
-from ersa.rfa.approximation import MAX_LAGS, RationalFunctionApproximation
+from ersa.rfa.approximation import RationalFunctionApproximation
 from ersa.rfa.derivatives import ELEMENTS, FlutterDerivatives
 
 SPEED_TOLERANCE = 0.005
@@ -97,6 +97,8 @@ class Candidate:
         return ", ".join(parts)
 
 
+TRIED_LAGS = 4
+"""Lag counts tried, 1 to this, when ``[aero] lags`` is not given (the simplest that passes)."""
 LADDER = ((0.9, 1.11), 100.0, None), ((0.9, 1.11), 1000.0, (0.2, 5.0))
 """Per lag count, the options tried in order: (band, weight, lag band)."""
 
@@ -125,7 +127,8 @@ class AeroModelRecord:
         largest over the data's points.
     checks : dict
         p-k's and the fit's speeds: ``pk`` and ``fit`` each with ``v_flutter``,
-        ``v_divergence``, ``frequency_hz``, ``v_crit``; ``closed_loop`` per damper.
+        ``v_divergence``, ``frequency_hz``, ``v_crit``; ``closed_loop`` per damper as given
+        and per controlled damper without its controller (``"rmd uncontrolled"``).
     message : str or None
         The one line a command prints when the fit is not accepted.
     """
@@ -157,6 +160,12 @@ class AeroModelRecord:
 
 _MEMORY: dict[str, AeroModelRecord] = {}
 _WARNED: set[str] = set()
+"""The fit's warnings printed in this run (each once per run, and on every run)."""
+
+
+def start_run() -> None:
+    """Begin a new run (one command): the fit's warnings are printed again."""
+    _WARNED.clear()
 
 
 def _summary(result: FlutterResult) -> dict:
@@ -189,6 +198,28 @@ def compare(fit: FlutterResult, pk: FlutterResult) -> str | None:
         return (f"flutter frequency {fit.frequency_hz:.4f} Hz against p-k's "
                 f"{pk.frequency_hz:.4f} Hz")
     return None
+
+
+def check_fit(config: Config, rfa: RationalFunctionApproximation, data: FlutterDerivatives,
+              *, v_range: tuple[float, float] = V_RANGE, v_step: float = V_STEP) -> dict:
+    """The acceptance check of one given RFA (``ersa fit-rfa --section``): the bare deck of
+    ``config`` by state space on ``rfa`` against p-k on the raw derivatives ``data``.
+
+    Returns
+    -------
+    dict
+        ``pk`` and ``fit`` (critical, flutter and divergence speeds [m/s], flutter
+        frequency [Hz]), ``problem`` (why the fit fails the rule of :func:`aero_model`:
+        stable below p-k's first instability, speeds within 0.5 %, frequency within 1 %;
+        None when it passes) and ``accepted``.
+    """
+    raw = dataclasses.replace(config, aero=DerivativeAero(data, data.source or "the table"))
+    pk = pk_critical_speed(raw, None, v_range=v_range, v_step=v_step)
+    fit = critical_speed(_build_model(dataclasses.replace(config, aero=rfa), None),
+                         v_range, v_step)
+    problem = compare(fit, pk)
+    return {"pk": _summary(pk), "fit": _summary(fit), "problem": problem,
+            "accepted": problem is None}
 
 
 def _dense_data(data: FlutterDerivatives, ks: list[float]) -> FlutterDerivatives:
@@ -240,39 +271,46 @@ def element_errors(rfa: RationalFunctionApproximation, data: FlutterDerivatives,
     return at, dict(zip(ELEMENTS, worst.ravel().tolist(), strict=True))
 
 
-def _controlled(config: Config) -> list[str]:
-    return [name for name, damper in config.dampers.items()
-            if getattr(damper, "controller", None) is not None]
+def _structures(config: Config) -> dict:
+    """The structures with dampers whose p-k the fit must reproduce beside the bare deck:
+    each damper of the file as given (a controller: its closed loop) and each controlled
+    one without its controller (design's "uncontrolled" structure), by label."""
+    out = {}
+    for name, damper in config.dampers.items():
+        out[name] = damper
+        if getattr(damper, "controller", None) is not None:
+            out[f"{name} uncontrolled"] = dataclasses.replace(damper, controller=None)
+    return out
 
 
 def _closed_loop_pk(config: Config, v_range, v_step) -> dict:
-    """p-k on the raw derivatives for each damper with a controller, or why not."""
+    """p-k on the raw derivatives for each structure of :func:`_structures`, or why not."""
     out = {}
-    for name in _controlled(config):
+    for label, damper in _structures(config).items():
         try:
-            pk = pk_critical_speed(config, config.damper(name), v_range=v_range,
-                                   v_step=v_step)
+            pk = pk_critical_speed(config, damper, v_range=v_range, v_step=v_step)
         except ErsaError as exc:
-            out[name] = f"not checked: p-k fails ({exc})"
+            out[label] = f"not checked: p-k fails ({exc})"
             continue
         if "untracked_unstable_from" in pk.details:
-            out[name] = ("not checked: p-k does not follow the controller's own modes (a "
-                         "root that is real in still air grows)")
+            out[label] = ("not checked: p-k does not follow the damper's own modes (a "
+                          "root that is real in still air grows)")
             continue
-        out[name] = pk
+        out[label] = pk
     return out
 
 
 def _closed_loop(config: Config, fitted: Config, pks: dict, v_range, v_step) -> dict:
-    """Each controlled damper's p-k and fitted speeds, with ``problem`` (None: agree)."""
+    """Each structure's p-k and fitted speeds, with ``problem`` (None: agree)."""
     out = {}
-    for name, pk in pks.items():
+    structures = _structures(config)
+    for label, pk in pks.items():
         if isinstance(pk, str):
-            out[name] = {"checked": False, "why": pk}
+            out[label] = {"checked": False, "why": pk}
             continue
-        fit = critical_speed(_build_model(fitted, config.damper(name)), v_range, v_step)
-        out[name] = {"checked": True, "pk": _summary(pk), "fit": _summary(fit),
-                     "problem": compare(fit, pk)}
+        fit = critical_speed(_build_model(fitted, structures[label]), v_range, v_step)
+        out[label] = {"checked": True, "pk": _summary(pk), "fit": _summary(fit),
+                      "problem": compare(fit, pk)}
     return out
 
 
@@ -334,14 +372,25 @@ def aero_model(config: Config, *, v_range: tuple[float, float] = V_RANGE,
         raise TypeError(f"unknown aerodynamic model {type(aero).__name__}")
     key = _key(config, v_range, v_step)
     if use_cache and key in _MEMORY:
-        return _MEMORY[key]
+        return _told_for(_MEMORY[key], aero)
     record = _load(config, key, v_range, v_step) if use_cache else None
     if record is None:
         record = _select(config, v_range, v_step, use_cache)
         if use_cache:
             _store(key, record)
     _MEMORY[key] = record
-    return record
+    return _told_for(record, aero)
+
+
+def _told_for(record: AeroModelRecord, aero: DerivativeAero) -> AeroModelRecord:
+    """The cached record in this description's words: the cache is keyed by the data, not
+    by the file or ``accept_fit``, so the messages are stored without the file's name."""
+    loop = record.checks.get("closed_loop_warning")
+    checks = record.checks if loop is None else (
+        record.checks | {"closed_loop_warning": f"{aero.path}: {loop}"})
+    return dataclasses.replace(
+        record, user_accepted=not record.accepted and aero.accept_fit, checks=checks,
+        message=None if record.message is None else f"{aero.path}: {record.message}")
 
 
 def _select(config: Config, v_range, v_step, use_cache: bool,
@@ -357,7 +406,7 @@ def _select(config: Config, v_range, v_step, use_cache: bool,
     ks += [r.details["k_crit"] for r in loops.values() if not isinstance(r, str)
            and r.kind == "flutter" and r.details.get("k_crit")]
     q0 = aero_transfer(aero).q(np.array([K_STATIC]))[0].real
-    counts = [aero.lags] if aero.lags_given else list(range(1, MAX_LAGS + 1))
+    counts = [aero.lags] if aero.lags_given else list(range(1, TRIED_LAGS + 1))
     ladder = [Candidate(n, *rung) for n in counts for rung in LADDER]
     # the user's own weights and lag bounds replace the ladder's
     own = {"band": None} if aero.fit.weight_range is not None else {}
@@ -402,14 +451,13 @@ def _select(config: Config, v_range, v_step, use_cache: bool,
     at, worst = element_errors(report.rfa, aero.data, k_f)
     message = None
     if problem is not None:
-        message = _refusal(aero, checks, tried)
+        message = _refusal(checks, tried, v_range)
     elif loop_problem is not None:
         # the bare deck passes: used, and every run warns of the closed loop
         checks["closed_loop_warning"] = (
-            f"{aero.path}: aero: the checked RFA ({candidate.describe()}) reproduces p-k for "
+            f"aero: the checked RFA ({candidate.describe()}) reproduces p-k for "
             f"the bare deck but not every closed loop: {loop_problem}")
-    return AeroModelRecord(report.rfa, "fitted", problem is None,
-                           problem is not None and aero.accept_fit, candidate.describe(),
+    return AeroModelRecord(report.rfa, "fitted", problem is None, False, candidate.describe(),
                            tuple(tried), at, worst, checks, message,
                            time.perf_counter() - start)
 
@@ -420,13 +468,14 @@ def _distance(fit: FlutterResult, pk: FlutterResult) -> float:
     return abs(fit.v_crit - pk.v_crit) / pk.v_crit
 
 
-def _refusal(aero: DerivativeAero, checks: dict, tried: list[str]) -> str:
+def _refusal(checks: dict, tried: list[str], v_range) -> str:
     def speed(v):
-        return "none" if v is None else f"{v:.2f} m/s"
+        return f"no instability in {v_range[0]:g}-{v_range[1]:g} m/s" if v is None \
+            else f"{v:.2f} m/s"
 
     pk, fit = checks["pk"], checks["fit"]
-    return (f"{aero.path}: aero: no RFA reproduces p-k on the raw derivatives (p-k "
-            f"{speed(pk['v_crit'])}, the closest fit {speed(fit['v_crit'])}; tried "
+    return (f"aero: no RFA reproduces p-k on the raw derivatives (p-k "
+            f"{speed(pk['v_crit'])}, the closest fit: {speed(fit['v_crit'])}; tried "
             f"{len(tried)}: {'; '.join(tried)})")
 
 
@@ -436,8 +485,9 @@ def _store(key: str, record: AeroModelRecord) -> None:
                                   "seconds": record.seconds}
     try:
         atomic_write_text(cache_dir() / "aeromodel" / f"{key}.json", json.dumps(payload))
-    except OSError:  # a read-only cache only costs time
-        pass
+    except (OSError, ErsaError) as exc:  # a cache that cannot be written only costs time
+        warn_once("aeromodel-cache", f"the aerodynamic model's cache was not written ({exc}); "
+                                     "the fit is checked again in the next run")
 
 
 def _load(config: Config, key: str, v_range, v_step) -> AeroModelRecord | None:

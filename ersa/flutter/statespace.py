@@ -107,6 +107,8 @@ def coupled_states(A: np.ndarray, protect: tuple[int, ...] | list[int] = ()) -> 
     ``protect`` (e.g. measured states, which a feedback gain couples).
     """
     keep = list(range(A.shape[0]))
+    if len(keep) == 1:  # a single state has no others to feed back into
+        return np.array(keep, dtype=int)
     # round-off zeros count as zeros (sin π ≈ 1e-16 at ERA's γ = π vertex)
     tiny = 1e-12 * float(np.max(np.abs(A), initial=0.0))
     changed = True
@@ -117,6 +119,11 @@ def coupled_states(A: np.ndarray, protect: tuple[int, ...] | list[int] = ()) -> 
             if np.all(np.abs(A[others, i]) <= tiny):
                 keep.remove(i)
                 changed = True
+    if not keep:  # every coupling is below round-off of the largest entry
+        raise InputError(
+            f"the state matrix spans more than 12 decades (largest entry "
+            f"{np.max(np.abs(A)):.3g}): a gain, mass, stiffness or damping of the description "
+            "is out of scale, and its eigenvalues cannot be computed in double precision")
     return np.array(keep, dtype=int)
 
 

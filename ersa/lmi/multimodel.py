@@ -32,10 +32,14 @@ the design speeds and vertices, nor with a scheduled gain blended between vertic
 poles are then checked independently (numpy, python-control) and the critical speed by
 the flutter analyses.
 
-Numerics: the states keep their SI units (m, rad, m/s, rad/s and the dimensionless lag
-states, all of order one for a bridge deck) and each input is scaled by a unit u_ref that
-balances B against A; a diagonal balancing of A was tried and mis-scales the free arm
-angles of ERA, whose columns of A are zero.
+Numerics: the LMIs are posed in balanced units, x = diag(d) x̃ and u = diag(u_ref) ũ from
+:func:`ersa.numerics.balancing` (a balancing of [[|A|, |B|], [|C|, 0]], so that ERA's free
+arm angles, whose columns of A are zero, are scaled by how the inputs act on them; a
+balancing of A alone gave them units of 10¹²), and the gains are unscaled. In SI units the
+same problems stopped at ``optimal_inaccurate`` on a deck of 14.5 t/m at 81 m/s. The input
+limits enter only by the clipped weights of μ; whether they hold is decided on the
+certified peaks. Only ``optimal`` is a solution (:func:`solve_sdp`), and a problem that
+stops short is retried with more regularisation before it is reported.
 """
 
 from __future__ import annotations
@@ -48,29 +52,44 @@ from typing import Any
 
 import cvxpy as cp
 import numpy as np
-from scipy.linalg import solve_continuous_lyapunov
 
-from ersa.errors import ErsaError
-from ersa.numerics import find_root, solve_convex, solved, status_text
+from ersa.errors import ErsaError, SynthesisInfeasible
+from ersa.numerics import Scaling, balancing, find_root, solve_convex, solved, status_text
 
 _EPS = 1e-7      # strictness margin of the LMIs (scaled units)
-MAX_WEIGHT = 1e6  # (u_max / u_ref)² at most (Clarabel is inaccurate from about 1e8)
+FEASIBLE = ("optimal",)
+"""The solver statuses that are a solution (:func:`ersa.numerics.solved`)."""
 # A little more static regularisation than Clarabel's default (1e-8): without it tight
 # input bounds stop with "insufficient progress" a step from the optimum. The faer linear
 # solver is about three times faster on these small dense SDPs than the default.
 _CLARABEL = {"static_regularization_constant": 1e-7, "direct_solve_method": "faer"}
+# the retry of a problem that stopped short: more regularisation, more iterations
+_ATTEMPTS = (_CLARABEL, {**_CLARABEL, "static_regularization_constant": 1e-5,
+                         "max_iter": 400})
 _KAPPAS = tuple(np.logspace(-6, 2, 9))  # scales of the H2 Lyapunov matrix against Q
 
 
-class SynthesisInfeasible(ErsaError):
-    """A requirement cannot be met; names it and the best feasible value."""
+def solve_sdp(problem: cp.Problem) -> str:
+    """Solve with Clarabel (:func:`ersa.numerics.solve_convex`); a status other than
+    ``"optimal"`` is retried with more regularisation and iterations.
 
-    def __init__(self, requirement: str, requested: float, feasible: float | None,
-                 detail: str) -> None:
-        self.requirement, self.requested, self.feasible = requirement, requested, feasible
-        best = "" if feasible is None else f"; the best feasible value is about {feasible:.4g}"
-        super().__init__(f"LMI design infeasible: {requirement} = {requested:.4g} cannot be "
-                         f"met{best} ({detail})")
+    The one feasibility rule of ersa's convex solves applies (:func:`ersa.numerics.solved`):
+    ``"optimal_inaccurate"`` and a stopped solver are no solution, and no cvxpy warning
+    reaches the user; the caller reports the status (:func:`ersa.numerics.status_text`).
+
+    Returns
+    -------
+    str
+        The status of the last attempt.
+    """
+    status = "not solved"
+    for options in _ATTEMPTS:
+        # a Clarabel build without faer (before 0.9) fails on the setting itself
+        fallback = {k: v for k, v in options.items() if k != "direct_solve_method"}
+        status = solve_convex(problem, options, fallback=fallback)
+        if solved(status):
+            break
+    return status
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,41 +139,35 @@ class _Problem:
 
     def __init__(self, models: Sequence[Any], measured: Sequence[str], vertices: Sequence[Any],
                  u_max: np.ndarray, corners: Sequence[np.ndarray], h2: bool,
-                 h2_outputs: np.ndarray | None, h2_scale: np.ndarray) -> None:
+                 h2_outputs: np.ndarray | None, h2_scale: np.ndarray,
+                 scaling: Scaling | None = None) -> None:
         names: list[str] = []
         for m in sorted(models, key=lambda m: -m.n_states):
             names += [n for n in m.state_names if n not in names]
         order = [n for n in names if n in measured] + [n for n in names if n not in measured]
-        self.names, n_m, n = tuple(order), len(measured), len(order)
+        self.names, n_m = tuple(order), len(measured)
         self.measured_order = tuple(measured)
         idx = [[order.index(s) for s in m.state_names] for m in models]
-        A_mean = np.zeros((n, n))
-        for m, ix in zip(models, idx, strict=True):
-            A_mean[np.ix_(ix, ix)] += np.abs(m.A)
-        # the states keep their SI units (a diagonal balancing of A mis-scales the free
-        # arm angles, whose columns are zero); the inputs are scaled by u_max
-        self.D = np.ones(n)
-        # input unit: the input that accelerates like the initial states do (B u_ref ~ A x0),
-        # whatever the limit asked for; the limit enters by the weights w_i of μ, so a tiny
-        # or huge limit does not spoil the conditioning
+        # states and inputs in balanced units (ersa.numerics.balancing); the input
+        # limit enters by the weights w_i of μ, so a tiny or huge limit does not spoil the
+        # conditioning
+        typical = {}
+        for x0 in corners:
+            for k, name in enumerate(names):
+                typical[name] = max(typical.get(name, 0.0), abs(float(x0[k])))
+        self.scaling = scaling or balancing(models, typical)
+        self.D = self.scaling.of(order)
         u_max = np.asarray(u_max, dtype=float)
         self.u_max = u_max
-        self.u_ref = np.empty(len(u_max))
-        drive = max(float(np.max(np.abs(m.A @ x0[[names.index(n) for n in m.state_names]])))
-                    for m in models for x0 in corners) if corners else 0.0
-        drive = drive or np.linalg.norm(A_mean, 2)
-        for i in range(len(u_max)):
-            col = max(float(np.abs(m.B_u[:, i]).max()) for m in models)
-            self.u_ref[i] = drive / max(col, 1e-300)
+        self.u_ref = np.asarray(self.scaling.input, dtype=float)
         finite = np.isfinite(u_max)
-        wanted = np.where(finite, (np.where(finite, u_max, 1.0) / self.u_ref) ** 2,
-                          1.0 if not finite.any() else 1e6)
-        # a bound far above the input scale is met by any sensible gain, and its weight
-        # would leave mu below the solver's accuracy: it is capped (a stricter bound), and
-        # mu_true converts the certified mu back to the bound asked for
-        self.weights = np.minimum(wanted, MAX_WEIGHT)
-        self.shrink = float(np.max(np.where(finite, self.weights / wanted, 0.0))) \
-            if finite.any() else 1.0
+        # normalised by the largest (μ is then of order one whatever the limits: a limit far
+        # from the balanced unit spoilt the conditioning) and clipped; μ ≤ mu_within is the
+        # limit, and whether it holds is decided on the certified peaks
+        w = (np.where(finite, u_max, 1.0) / self.u_ref) ** 2
+        self.mu_within = float(np.max(w[finite])) if finite.any() else 1.0
+        self.weights = np.where(finite, np.clip(w / self.mu_within, 1e-6, 1.0),
+                                1.0 if not finite.any() else 1e3)
         self.weight = cp.Parameter(len(u_max), pos=True, value=self.weights)
         self.sigma = cp.Parameter(nonneg=True)
         self.sin, self.cos = cp.Parameter(nonneg=True), cp.Parameter(nonneg=True)
@@ -212,7 +225,7 @@ class _Problem:
         self.Qm = Qm
         self.full = cp.Problem(cp.Minimize(self.mu), cons + pole + h2_cons + (
             [self.h2t <= self.h2sq] if h2 else []))
-        within = [self.mu <= 1.0] if np.isfinite(u_max).any() else []
+        within = [self.mu <= self.mu_within] if np.isfinite(u_max).any() else []
         self.h2_least = cp.Problem(cp.Minimize(self.h2t), cons + pole + h2_cons + within) \
             if h2 else None
         # the pole region alone: its LMIs are homogeneous in (Q, Y), so Q ≻ 0 is enough
@@ -227,8 +240,7 @@ class _Problem:
 
     @staticmethod
     def solve(problem: cp.Problem) -> str:
-        # a Clarabel build without faer (before 0.9) fails on the setting itself
-        return solve_convex(problem, _CLARABEL, fallback={"static_regularization_constant": 1e-7})
+        return solve_sdp(problem)
 
 
 def synthesize_multimodel(models: Sequence[Any], *, decay_rate: float = 0.0,
@@ -320,16 +332,23 @@ def _solve_group(lmi: _Problem, decay_rate: float, min_damping: float,
                 found.append((float(lmi.mu.value), kappa))
         lmi.kappa.value = min(found)[1] if found else 1.0
     status = lmi.solve(lmi.full)
+    if not solved(status) and not np.all(lmi.weights == 1.0):
+        # the same LMIs with unit weights: whether the peaks meet the limits is judged below
+        lmi.weight.value = np.ones(len(lmi.weights))
+        status = lmi.solve(lmi.full)
+        lmi.weight.value = lmi.weights
     if not solved(status):
         _diagnose(lmi, decay_rate, min_damping, h2_max, status)
-    mu = float(lmi.mu.value) * lmi.shrink
     limited = np.isfinite(u_max)
+    K, peaks = _gain(lmi)
+    mu = _input_ratio(peaks, u_max) ** 2
     if limited.any() and mu > 1.0 + 1e-6 and lmi.has_h2:
         _h2_infeasible(lmi, h2_max)  # the H2 bound costs more input than allowed
     if limited.any() and mu > 1.0 + 1e-6:
         def within(z: float) -> bool:
             lmi.set(decay_rate, z, h2_max)
-            return solved(lmi.solve(lmi.full)) and float(lmi.mu.value) * lmi.shrink <= 1.0
+            return solved(lmi.solve(lmi.full)) and \
+                _input_ratio(_gain(lmi)[1], u_max) <= 1.0 + 1e-6
         best = _largest_feasible(within, 0.0, min_damping, 1e-3) \
             if min_damping > 0 and within(0.0) else None
         extra = "" if best is None else (f"; within the input bound the largest minimum "
@@ -337,7 +356,18 @@ def _solve_group(lmi: _Problem, decay_rate: float, min_damping: float,
         raise SynthesisInfeasible(
             "max_input", float(np.max(u_max[limited])),
             float(np.sqrt(mu) * np.max(u_max[limited])),
-            "the least input bound that holds on the box of initial states" + extra)
+            "the least input bound that holds on the box of initial states" + extra,
+            proven=False)
+    Q = [(m.label, tuple(lmi.names[g] for g in glob),
+          lmi.D[glob][:, None] * _sym(np.asarray(Qk.value)) * lmi.D[glob][None, :])
+         for m, glob, Qk in lmi.Qk]
+    h2 = None if not lmi.has_h2 else float(math.sqrt(max(float(lmi.h2t.value), 0.0)))
+    return K, Q, mu, peaks, h2, status
+
+
+def _gain(lmi: _Problem) -> tuple[np.ndarray, np.ndarray]:
+    """The solved gain K [SI] on the measurements (in their order) and the certified peak
+    |u_i| [SI] on the invariant ellipsoid."""
     n_m = lmi.n_measured
     Qm = _sym(np.asarray(lmi.Qm.value, dtype=float))
     (Y,) = lmi.Y.values()
@@ -345,12 +375,13 @@ def _solve_group(lmi: _Problem, decay_rate: float, min_damping: float,
     pick = [lmi.names.index(m) for m in lmi.measured_order]  # measured come first
     K = K[:, pick]
     Qm_phys = (lmi.D[:n_m, None] * Qm * lmi.D[None, :n_m])[np.ix_(pick, pick)]
-    peaks = np.sqrt(np.einsum("ij,jk,ik->i", K, Qm_phys, K))
-    Q = [(m.label, tuple(lmi.names[g] for g in glob),
-          lmi.D[glob][:, None] * _sym(np.asarray(Qk.value)) * lmi.D[glob][None, :])
-         for m, glob, Qk in lmi.Qk]
-    h2 = None if not lmi.has_h2 else float(math.sqrt(max(float(lmi.h2t.value), 0.0)))
-    return K, Q, mu, peaks, h2, status
+    return K, np.sqrt(np.einsum("ij,jk,ik->i", K, Qm_phys, K))
+
+
+def _input_ratio(peaks: np.ndarray, u_max: np.ndarray) -> float:
+    """max_i peak_i / u_max,i over the bounded inputs (0 when none is bounded)."""
+    finite = np.isfinite(u_max)
+    return float(np.max(peaks[finite] / u_max[finite])) if finite.any() else 0.0
 
 
 def _reorder(h2_outputs, names, measured):
@@ -417,24 +448,3 @@ def _diagnose(lmi: _Problem, sigma: float, zeta: float, h2_max: float | None,
                               "no gain on these measurements is certified stable at every "
                               "design model: lower the target or design speeds, or measure "
                               "more signals" + solver)
-
-
-def closed_loop_check(model: Any, K: np.ndarray) -> dict:
-    """Independent figures of u = K y on one design model: poles (numpy and
-    python-control), the least damping ratio and decay rate, and the H2 norm w → α by a
-    Lyapunov solve (scipy)."""
-    import control
-
-    A_cl = model.A + model.B_u @ K @ model.C_meas
-    poles = np.linalg.eigvals(A_cl)
-    sys = control.ss(A_cl, model.B_w, np.eye(model.n_states), 0)
-    poles_control = np.asarray(sys.poles())
-    magnitude = np.abs(poles)
-    zeta = np.where(magnitude > 0, -poles.real / np.maximum(magnitude, 1e-300), 1.0)
-    out = {"poles": poles, "poles_control": poles_control,
-           "min_damping": float(zeta.min()), "decay_rate": float(-poles.real.max())}
-    if np.all(poles.real < 0):
-        P = solve_continuous_lyapunov(A_cl, -model.B_w @ model.B_w.T)
-        a = model.state_names.index("alpha")
-        out["h2_alpha"] = float(math.sqrt(max(P[a, a], 0.0)))
-    return out
