@@ -343,16 +343,12 @@ def test_quasi_steady_single_mode_instabilities_in_closed_form(tmp_path, case):
                                             rel=1e-6)
 
 
-@pytest.mark.xfail(strict=True, raises=ersa.ErsaError, reason="known defect, found by the "
-                   "one checked model: the span's RFA carries h and alpha only, while p-k "
-                   "uses the table's lateral derivatives too, so the fit flutters at 19.09 "
-                   "m/s against p-k's 18.07 and the time-domain model is refused (before, "
-                   "it ran 5.7 % high in silence)")
 def test_quasi_steady_derivatives_as_a_scanlan_csv(tmp_path):
     """The checks' path: quasi-steady derivatives tabulated in Scanlan's notation, the
     lateral ones included, and read as measured data give the quasi-steady model's coupled
     flutter speed, by p-k and by the state space (fitted RFA, lateral terms lag-free). A
-    lateral mode near the torsional one takes part and lowers the speed."""
+    lateral mode near the torsional one takes part and lowers the speed; the fit's check
+    keeps the table's lateral derivatives (it once dropped them and flew 5.7 % high)."""
     from ersa.rfa.quasisteady import QuasiSteadyCoefficients
 
     static = {"lift_slope": 4.37, "moment_slope": 1.17, "drag": 0.597, "drag_slope": 0.5,

@@ -215,25 +215,31 @@ def check_fit(config: Config, rfa: RationalFunctionApproximation, data: FlutterD
     """
     raw = dataclasses.replace(config, aero=DerivativeAero(data, data.source or "the table"))
     pk = pk_critical_speed(raw, None, v_range=v_range, v_step=v_step)
-    fit = critical_speed(_build_model(dataclasses.replace(config, aero=rfa), None),
-                         v_range, v_step)
+    fit = critical_speed(_build_model(_with_fit(raw, rfa), None), v_range, v_step)
     problem = compare(fit, pk)
     return {"pk": _summary(pk), "fit": _summary(fit), "problem": problem,
             "accepted": problem is None}
 
 
+def _with_fit(config: Config, rfa: RationalFunctionApproximation) -> Config:
+    """The description (derivatives in ``[aero]``) with ``rfa`` as its fitted RFA: the
+    data stay in place, so a span model whose modes move laterally takes its lateral
+    derivatives from them (:func:`ersa.models.modal.lateral_matrices`), as p-k does."""
+    return dataclasses.replace(config, aero=dataclasses.replace(config.aero, fitted=rfa))
+
+
 def _dense_data(data: FlutterDerivatives, ks: list[float]) -> FlutterDerivatives:
     """The table's interpolant at 31 points even in V* over the data, at the data's own
     points, and at 15 more from 0.7 to 1.4 times each flutter k (within the data): dense
-    where the fit decides a critical speed."""
+    where the fit decides a critical speed. :meth:`FlutterDerivatives.resampled` keeps the
+    lateral derivatives and every per-derivative policy."""
     k = [math.pi / np.linspace(math.pi / data.k_max, math.pi / data.k_min, 31), data.k]
     for k_f in ks:
         near = np.geomspace(0.7 * k_f, 1.4 * k_f, 15)
         k.append(near[(near > data.k_min) & (near < data.k_max)])
     k = np.unique(np.concatenate(k))
-    return FlutterDerivatives.from_transfer_matrix(
-        k, data.interpolate(k), f"{data.source or 'derivatives'} (interpolated at "
-        f"{k.size} points)", extrapolation=data.extrapolation)
+    return data.resampled(k, f"{data.source or 'derivatives'} (interpolated at {k.size} "
+                             "points)")
 
 
 def _fit(config: Config, candidate: Candidate, ks: list[float], q0: np.ndarray,
@@ -423,7 +429,7 @@ def _select(config: Config, v_range, v_step, use_cache: bool,
         except ErsaError as exc:
             tried.append(f"{candidate.describe()}: the fit fails ({exc})")
             continue
-        fitted = dataclasses.replace(config, aero=report.rfa)
+        fitted = _with_fit(config, report.rfa)
         fit = critical_speed(_build_model(fitted, None), v_range, v_step)
         problem = compare(fit, pk)
         closed = {}
