@@ -65,7 +65,10 @@ class Mode:
 def span_weights(x: np.ndarray) -> np.ndarray:
     """Quadrature weights w with Σ w_s f(x_s) = Simpson's ∫ f dx on the stations x.
 
-    Simpson's rule is linear in f, so its weights are its values on the unit vectors.
+    The weights of ``scipy.integrate.simpson`` (uneven spacing; an even number of stations
+    ends with Cartwright's correction of the last interval, as scipy ≥ 1.11 does), in
+    closed form: importing scipy.integrate would cost a span model's every command half
+    a second (tests/test_limits_and_signals.py checks them against scipy).
 
     Examples
     --------
@@ -73,32 +76,31 @@ def span_weights(x: np.ndarray) -> np.ndarray:
     >>> float(span_weights(x) @ x**2)  # exact for a parabola
     2.666...
     """
-    from scipy.integrate import simpson  # not at import: ``import ersa`` stays light
-
     x = np.asarray(x, dtype=float)
     n = x.size
-    if n < 4:  # one panel (or a trapezoid): the unit vectors directly
-        return np.asarray(simpson(np.eye(n), x=x, axis=1)) if n >= 2 else np.zeros(n)
-    # Simpson's rule is local: the weights of each 3-point panel, summed (O(n), where
-    # the unit vectors of all n stations would take an n x n matrix)
+    if n < 2:
+        return np.zeros(n)
+    if n == 2:  # one interval: the trapezoid
+        return np.full(2, (x[1] - x[0]) / 2)
+    # Simpson's rule is local: the weights of each 3-point panel, summed (O(n))
     odd = n if n % 2 else n - 1
     index = np.arange(0, odd - 2, 2)[:, None] + np.arange(3)
     weights = np.zeros(n)
     np.add.at(weights, index, _panel_weights(x[index]))
-    if n % 2 == 0:  # scipy's correction of the last interval (Cartwright), from its 4 points
-        tail = np.asarray(simpson(np.eye(4), x=x[-4:], axis=1))
-        tail[:3] -= _panel_weights(x[None, -4:-1])[0]
-        weights[-4:] += tail
+    if n % 2 == 0:  # Cartwright's correction of the last interval, from its 3 points
+        h0, h1 = x[-2] - x[-3], x[-1] - x[-2]
+        weights[-1] += (2 * h1**2 + 3 * h0 * h1) / (6 * (h0 + h1))
+        weights[-2] += (h1**2 + 3 * h0 * h1) / (6 * h0)
+        weights[-3] -= h1**3 / (6 * h0 * (h0 + h1))
     return weights
 
 
 def _panel_weights(panels: np.ndarray) -> np.ndarray:
-    """Simpson weights of 3-point panels, shape (k, 3), by scipy on the unit vectors."""
-    from scipy.integrate import simpson
-
-    k = panels.shape[0]
-    return np.asarray(simpson(np.broadcast_to(np.eye(3), (k, 3, 3)),
-                              x=np.broadcast_to(panels[:, None, :], (k, 3, 3)), axis=-1))
+    """Simpson weights of 3-point panels x (k, 3) of uneven widths h0, h1, shape (k, 3)."""
+    h0, h1 = panels[:, 1] - panels[:, 0], panels[:, 2] - panels[:, 1]
+    width = h0 + h1
+    return np.column_stack([width / 6 * (2 - h1 / h0), width**3 / (6 * h0 * h1),
+                            width / 6 * (2 - h0 / h1)])
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,6 +155,11 @@ class ModalStructure:
     def shape_at(self, x: float | np.ndarray) -> np.ndarray:
         """The shapes at stations x [m], shape (len(x), 3, n_modes) (a scalar x drops the
         first axis): cubic splines through the file's stations (linear with < 4)."""
+        xs = np.asarray(x, dtype=float)
+        at = np.searchsorted(self.x, np.atleast_1d(xs)).clip(0, self.x.size - 1)
+        if np.array_equal(self.x[at], np.atleast_1d(xs)):  # stations: the file's values,
+            out = self.shapes[at]  # as the spline gives them, without importing scipy
+            return out[0] if xs.ndim == 0 else out
         if "spline" not in self._splines:
             from scipy.interpolate import CubicSpline
 
@@ -162,7 +169,6 @@ class ModalStructure:
             else:
                 self._splines["spline"] = lambda s: np.array(
                     [np.interp(s, self.x, flat[:, j]) for j in range(flat.shape[1])]).T
-        xs = np.asarray(x, dtype=float)
         out = np.asarray(self._splines["spline"](np.atleast_1d(xs)))
         out = out.reshape(-1, 3, self.n_modes)
         return out[0] if xs.ndim == 0 else out

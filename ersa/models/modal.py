@@ -538,7 +538,6 @@ def lateral_transfer(config: Config):
     (P*, H5*, H6*, A5*, A6*) beside the in-plane ones, interpolated in V* and extrapolated
     by their policies as the in-plane ones are (docs/derivatives.md)."""
     from ersa.models.aerodata import aero_derivatives
-    from ersa.rfa.quasisteady import scanlan_to_complex3
 
     aero = config.aero
     if isinstance(aero, QuasiSteadyAero):
@@ -546,14 +545,7 @@ def lateral_transfer(config: Config):
     data = aero_derivatives(aero)
     if not data.lateral:
         return None
-    inplane = data.transfer
-
-    def q(k: float) -> np.ndarray:
-        values = data.lateral_at(float(k))  # k² X*, by each derivative's own policy
-        out = scanlan_to_complex3({n: v for n, v in values.items()}, 1)[0]
-        out[:2, :2] = inplane(k)
-        return out
-    return q
+    return data.transfer3  # one evaluation per call, vectorised in k (p-k's many calls)
 
 
 def lateral_matrices(config: Config, rfa: RationalFunctionApproximation
@@ -572,7 +564,7 @@ def lateral_matrices(config: Config, rfa: RationalFunctionApproximation
     from ersa.models.aerodata import aero_derivatives
 
     k = aero_derivatives(config.aero).k
-    Q = np.array([transfer(kk) for kk in k])
+    Q = transfer(k)
     A = [np.zeros((3, 3)) for _ in range(3)]
     for n in range(3):
         A[n][:2, :2] = getattr(rfa, f"A{n}")

@@ -358,6 +358,30 @@ class FlutterDerivatives:
         values = self._table.evaluate(k)
         return {name: values[:, 8 + i] for i, name in enumerate(self.lateral)}
 
+    def transfer3(self, reduced_frequency: float | np.ndarray) -> np.ndarray:
+        """Q(k) of the 3 × 3 (h/b, α, p/b) form, shape ``k.shape + (3, 3)``: the in-plane
+        and the lateral derivatives (missing ones zero), each interpolated on its own
+        points and extrapolated by its own policy, in one evaluation of the table.
+
+        Examples
+        --------
+        >>> fd = FlutterDerivatives.from_scanlan([0.4, 0.8], H1=[-2.0, -1.0], P1=[1.0, 0.5])
+        >>> q = fd.transfer3(np.array([0.3, 0.5]))
+        >>> q.shape, bool(np.allclose(q[:, :2, :2], fd.interpolate(np.array([0.3, 0.5]))))
+        ((2, 3, 3), True)
+        """
+        from ersa.rfa.quasisteady import scanlan_to_complex3
+
+        k = np.asarray(reduced_frequency, dtype=float)
+        flat = k.ravel()
+        if np.any(~(flat >= 0)):
+            raise ValueError("reduced frequencies must be non-negative numbers")
+        values = self._table.evaluate(flat)  # k² Y of every column
+        out = scanlan_to_complex3({name: values[:, 8 + i] for i, name in
+                                   enumerate(self.lateral)}, flat.size)
+        out[:, :2, :2] = (values[:, 0:8:2] + 1j * values[:, 1:8:2]).reshape(-1, 2, 2)
+        return out.reshape(k.shape + (3, 3))
+
     def transfer(self, k: float) -> np.ndarray:
         """Q(k) = k² c(k), shape (2, 2), interpolated or extrapolated (k ≥ 0).
 
@@ -531,6 +555,8 @@ class _Group:
     pieces: np.ndarray
     y: np.ndarray
     slopes: np.ndarray
+    policies: tuple[np.ndarray, np.ndarray, np.ndarray]
+    """Each column's (policy name, notation power, quasi-steady power), as arrays."""
 
 
 class _Table:
@@ -549,6 +575,7 @@ class _Table:
 
         x_all = (math.pi / np.asarray(k, dtype=float))[::-1]
         y_all = np.asarray(values, dtype=float)[::-1]
+        policies = list(policies)
         groups: dict[bytes, list[int]] = {}
         full = np.ones(x_all.size, dtype=bool)
         for j, name in enumerate(names):
@@ -566,9 +593,10 @@ class _Table:
                 pieces = np.ascontiguousarray(
                     pchip_coefficients(x, y, slopes="parabolic").transpose(1, 0, 2))
                 slopes = np.stack([y[1], y[-2]])  # the neighbours of the two ends
-            self.groups.append(_Group(tuple(columns), x, pieces, y, slopes))
+            own = tuple(np.array([policies[j][i] for j in columns]) for i in range(3))
+            self.groups.append(_Group(tuple(columns), x, pieces, y, slopes, own))
         self.groups.sort(key=lambda g: g.columns[0])
-        self.policies = list(policies)
+        self.policies = policies
         self.width = len(names)
 
     def evaluate(self, k: np.ndarray) -> np.ndarray:
@@ -598,31 +626,37 @@ class _Table:
                     (above, 0, k_max, v_next[1], slopes[0])):
                 if not np.any(side):
                     continue
-                ks = k[side]
-                for local, j in enumerate(cols):
-                    y_next = next_y[local] if x.size > 1 else y[end, local]
-                    out[side, j] = _extrapolate(ks, self.policies[j], (x[end], y[end, local]),
-                                                (next_v, y_next), k_end)
+                y_next = next_y if x.size > 1 else y[end]
+                out[np.ix_(side, cols)] = _extrapolate(
+                    k[side][:, None], group.policies, (x[end], y[end]), (next_v, y_next),
+                    k_end)
         return out
 
 
-def _extrapolate(k: np.ndarray, policy: tuple[str, int, int], end: tuple[float, float],
-                 neighbour: tuple[float, float], k_end: float) -> np.ndarray:
+def _extrapolate(k: np.ndarray, policy: tuple[np.ndarray, np.ndarray, np.ndarray],
+                 end: tuple[float, np.ndarray], neighbour: tuple[float, np.ndarray],
+                 k_end: float) -> np.ndarray:
     """k² Y(k) beyond the data's end point ``end`` = (V*, Y) (``neighbour`` the next point
     inwards, k_end = π/V*_end) by ``policy`` = (name, notation power p, quasi-steady power
-    q), written in k so that k = 0 (V* = ∞) is finite wherever the policy's limit is."""
+    q), written in k so that k = 0 (V* = ∞) is finite wherever the policy's limit is.
+
+    Every argument but V* broadcasts: a group's columns (k of shape (m, 1), the rest per
+    column) are extrapolated at once, each by its own policy."""
     name, p, q = policy
     (v_end, y_end), (v_next, y_next) = end, neighbour
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        if name == "quasi-steady":  # Y ∝ V*^q: Re Q held (q = 2), Im Q ∝ k (q = 1)
-            return y_end * k_end**q * k ** (2 - q)
-        if name == "hold" or v_next == v_end:  # the notation's value Y V*^−p held
-            return y_end * k_end**p * k ** (2 - p)
-        # linear: the notation's value Y V*^−p on the line through the two end points
-        z_end, z_next = y_end * v_end ** (-p), y_next * v_next ** (-p)
-        s = (z_end - z_next) / (v_end - v_next)
-        return math.pi**p * k ** (2 - p) * (z_end - s * v_end) + s * math.pi ** (p + 1) * \
-            k ** (1 - p)
+        # quasi-steady, Y ∝ V*^q: Re Q held (q = 2), Im Q ∝ k (q = 1)
+        quasi = y_end * k_end**q * k ** (2 - q)
+        # hold: the notation's value Y V*^−p held
+        held = y_end * k_end**p * k ** (2 - p)
+        if v_next == v_end:
+            linear = held
+        else:  # the notation's value Y V*^−p on the line through the two end points
+            z_end, z_next = y_end * v_end ** (-p), y_next * v_next ** (-p)
+            s = (z_end - z_next) / (v_end - v_next)
+            linear = math.pi**p * k ** (2 - p) * (z_end - s * v_end) + s * math.pi ** (
+                p + 1) * k ** (1 - p)
+        return np.where(name == "quasi-steady", quasi, np.where(name == "hold", held, linear))
 
 
 def _average_repeats(k: np.ndarray, c: np.ndarray, lateral: dict[str, np.ndarray],

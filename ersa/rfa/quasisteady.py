@@ -91,14 +91,18 @@ class QuasiSteadyCoefficients:
                 "P1": -2 * self.drag / K, "P2": m * across / K, "P3": self.drag_slope / K**2,
                 "P5": across / K}
 
-    def transfer3(self, k: float) -> np.ndarray:
-        """Q(k) = k² c(k) of the 3 × 3 (h/b, α, p/b) form at k = bω/U > 0."""
-        K = np.array([2.0 * max(float(k), 1e-12)])
-        return float(k) ** 2 * scanlan_to_complex3(self.scanlan(K), 1)[0]
+    def transfer3(self, k: float | np.ndarray) -> np.ndarray:
+        """Q(k) = k² c(k) of the 3 × 3 (h/b, α, p/b) form at k = bω/U ≥ 0, shape
+        ``k.shape + (3, 3)``."""
+        k = np.asarray(k, dtype=float)
+        flat = k.ravel()
+        K = 2.0 * np.maximum(flat, 1e-12)
+        q = (flat**2)[:, None, None] * scanlan_to_complex3(self.scanlan(K), flat.size)
+        return q.reshape(k.shape + (3, 3))
 
     def transfer(self, k: float) -> np.ndarray:
         """Q(k) of the in-plane (h/b, α) forces, shape (2, 2)."""
-        return self.transfer3(k)[:2, :2]
+        return self.transfer3(k)[..., :2, :2]
 
     def matrices3(self) -> tuple[np.ndarray, np.ndarray]:
         """A0, A1 of Q(k) = A0 + ik A1 (exact: Q is affine in ik), shape (3, 3)."""
