@@ -4,6 +4,7 @@ conventions of an exported file, and the modal JSON file."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -279,41 +280,46 @@ def test_modal_json_that_is_not_json(tmp_path):
     assert "bridge_modes.json" in str(info.value) and "not a JSON" in str(info.value)
 
 
+def _modal_sines(doc: dict, b: float, waves: int = 8):
+    """Per component (h/b, α, p/b), each mode's amplitudes of sin(nπx/L), n = 1 … waves,
+    by least squares on the file's stations (exact for shapes made of sines), (3, n, waves)."""
+    x = np.asarray(doc["x"], dtype=float)
+    basis = np.sin(np.pi * np.outer(x / x[-1], np.arange(1, waves + 1)))
+    amp = np.zeros((3, len(doc["modes"]), waves))
+    for j, mode in enumerate(doc["modes"]):
+        for c, (key, scale) in enumerate((("h", 1 / b), ("alpha", 1.0), ("p", 1 / b))):
+            if key in mode:
+                amp[c, j] = np.linalg.lstsq(basis, scale * np.asarray(mode[key]),
+                                            rcond=None)[0]
+    return amp
+
+
 def _independent_modal_pk(path_json, rho: float, b: float, c_d: float, c_d_slope: float,
-                          v_bounds: tuple[float, float]) -> float:
-    """Flutter speed of a span of sine modes by a modal p-k in plain numpy: generalised
-    masses as given, strip integrals in closed form (∫ sin_m sin_n = L/2 δ_mn), Theodorsen's
-    closed form for lift and moment, quasi-steady drag (Q_pp = −i (2/π) C_D k,
-    Q_pα = C_D'/π, docs/span.md), the damping part of Q divided by ω."""
+                          v_max: float, v_step: float = 1.0, drop: tuple[str, ...] = ()
+                          ) -> tuple[float, str]:
+    """Flutter speed [m/s] and mode of a span of sine modes by a modal p-k in plain numpy
+    (no ersa): generalised masses as given, strip integrals in closed form
+    (∫ sin_m sin_n dx = L/2 δ_mn), Theodorsen's closed form for lift and moment,
+    quasi-steady drag (Q_pp = −i (2/π) C_D k, Q_pα = C_D'/π, docs/span.md), the classic
+    real p-k form (the damping part of Q divided by ω; equal to ersa's complex form where
+    Re p = 0). Each mode is followed from still air speed by speed by the eigenvector of
+    largest MAC with its own at the speed before (not the nearest eigenvalue), so close
+    pairs cannot merge; the first zero crossing of a mode's damping is refined by brentq
+    on that mode continued from the bracket's lower speed."""
     from independent import theodorsen_transfer
     from scipy.optimize import brentq
 
     doc = json.loads(path_json.read_text())
-    x = np.asarray(doc["x"])
-    span = x[-1]
+    keep = [j for j, m in enumerate(doc["modes"]) if m["name"] not in drop]
+    doc = {"x": doc["x"], "modes": [doc["modes"][j] for j in keep]}
     modes = doc["modes"]
     n = len(modes)
-    # per mode and component (h/b, α, p/b): amplitude and wave number of its sine
-    amp, wave = np.zeros((3, n)), np.zeros((3, n), dtype=int)
-    scale = (1 / b, 1.0, 1 / b)
-    for j, mode in enumerate(modes):
-        for c, key in enumerate(("h", "alpha", "p")):
-            if key in mode:
-                values = np.asarray(mode[key])
-                mid = int(np.argmax(np.abs(values)))
-                w = 1 if abs(values[x.size // 2]) > 1e-9 else 2
-                amp[c, j] = scale[c] * values[mid] / abs(np.sin(w * np.pi * x[mid] / span))
-                wave[c, j] = w
-    S = np.zeros((3, 3, n, n))
-    for a in range(3):
-        for c in range(3):
-            same = wave[a][:, None] == wave[c][None, :]
-            S[a, c] = np.where(same & (wave[a][:, None] > 0), span / 2, 0.0) * \
-                np.outer(amp[a], amp[c])
-    masses = np.array([m["modal_mass"] for m in modes], dtype=float)
+    span = float(doc["x"][-1])
+    amp = _modal_sines(doc, b)
+    S = span / 2 * np.einsum("ajw,ciw->acji", amp, amp)  # S[a, c] = ∫ φs_a φs_cᵀ
+    mass = np.array([m["modal_mass"] for m in modes], dtype=float)
     omega = 2 * np.pi * np.array([m["frequency"] for m in modes])
     zeta = np.array([m["damping_ratio"] for m in modes])
-    M, K, C = np.diag(masses), np.diag(masses * omega**2), np.diag(2 * zeta * omega * masses)
     plate = theodorsen_transfer()
 
     def Q3(k):
@@ -323,37 +329,80 @@ def _independent_modal_pk(path_json, rho: float, b: float, c_d: float, c_d_slope
         q[2, 1] = c_d_slope / np.pi
         return q
 
-    start = int(np.argmax([abs(m.get("alpha", [0.0] * x.size)[x.size // 2]) for m in modes]))
+    def eigen(v, w):
+        A = np.pi * rho * v**2 * b**2 * np.einsum("ac,acij->ij", Q3(w * b / v), S)
+        system = np.block([[np.zeros((n, n)), np.eye(n)],
+                           [-(np.diag(mass * omega**2) - A.real) / mass[:, None],
+                            -(np.diag(2 * zeta * omega * mass) - A.imag / w) / mass[:, None]]])
+        values, vectors = np.linalg.eig(system)
+        up = values.imag > 0
+        shapes = vectors[:n, up]
+        return values[up], shapes / np.linalg.norm(shapes, axis=0)
 
-    def damping(v):
-        p = 1j * omega[start]
-        for _ in range(200):
-            w = abs(p.imag)
-            A = np.pi * rho * v**2 * b**2 * np.einsum("ac,acij->ij", Q3(w * b / v), S)
-            system = np.block([[np.zeros((n, n)), np.eye(n)],
-                               [-np.linalg.solve(M, K - A.real),
-                                -np.linalg.solve(M, C - A.imag / w)]])
-            values = np.linalg.eigvals(system)
-            new = values[np.argmin(np.abs(values - p))]
-            if abs(new - p) < 1e-12 * abs(p):
-                break
-            p = new
-        return p.real
+    def follow(v, p, shape):
+        """One mode at v from its root p and shape at the speed before."""
+        for i in range(500):
+            values, shapes = eigen(v, abs(p.imag))
+            mac = np.abs(shape.conj() @ shapes) ** 2
+            j = int(np.argmax(mac - 1e-6 * np.abs(values - p)))
+            if abs(values[j] - p) < 1e-11 * abs(p):
+                return values[j], shapes[:, j]
+            # relaxed after 50 steps: the iteration of a heavily damped mode oscillates
+            p = values[j] if i < 50 else 0.5 * (p + values[j])
+        raise AssertionError("the independent p-k did not converge")
 
-    return brentq(damping, *v_bounds, xtol=1e-8)
+    values, shapes = eigen(1e-3, 1.0)  # still air (no aerodynamic force at 1 mm/s)
+    order = np.argsort(values.imag)
+    state = [(values[i], shapes[:, i]) for i in order]
+    origin = [modes[int(np.argmax(np.abs(shapes[:, i])))]["name"] for i in order]
+    v_prev = 1e-3
+    for v in np.arange(v_step, v_max + v_step / 2, v_step):
+        new = [follow(v, p, shape) for p, shape in state]
+        grows = [j for j, (p, _) in enumerate(new) if p.real > 0]
+        if grows:
+            j = grows[0]
+            p0, shape0 = state[j]
+            v_crit = brentq(lambda u: follow(u, p0, shape0)[0].real, v_prev, v, xtol=1e-9)
+            return v_crit, origin[j]  # the still-air mode the branch started from
+        state, v_prev = new, v
+    raise AssertionError("no flutter below v_max")
+
+
+def _fe_bridge():
+    from pathlib import Path
+
+    return Path(__file__).parents[1] / "examples"
 
 
 def test_full_bridge_example_against_an_independent_modal_pk():
-    """examples/fe_bridge.toml (modal masses in a JSON file, a torsional mode moving
-    laterally, lift/moment in PoliMi notation and drag on another grid): ersa's flutter
-    speed equals a numpy modal p-k on the plate's closed form; the tables were sampled
-    from it, so the difference is their interpolation."""
-    from pathlib import Path
-
-    root = Path(__file__).parents[1] / "examples"
+    """examples/fe_bridge.toml (12 modes as an FE program exports them, with modal masses
+    in a JSON file, three close pairs 2 % apart, TS1 moving laterally, LS1 twisting,
+    lift/moment in the PoliMi notation and drag on another grid): ersa's p-k equals a
+    numpy modal p-k with eigenvector tracking on the plate's closed form; the tables were
+    sampled from it, so the difference is their interpolation in V*."""
+    root = _fe_bridge()
     config = ersa.load_config(root / "fe_bridge.toml")
-    assert config.structure.generalized_mass(1, 1)[3, 3] == 1056000000  # TS1 as given
-    expected = _independent_modal_pk(root / "fe_bridge_modes.json", 1.25, 12.0, 0.6, 0.25,
-                                     (50.0, 70.0))
-    pk = ersa.pk_critical_speed(config, v_range=(20.0, 100.0), tol=1e-6)
-    assert pk.kind == "flutter" and pk.v_crit == pytest.approx(expected, rel=5e-4)
+    assert config.structure.n_modes == 12
+    assert config.structure.generalized_mass(1, 1)[6, 6] == 1056000000  # TS1 as given
+    expected, mode = _independent_modal_pk(root / "fe_bridge_modes.json", 1.25, 12.0, 0.6,
+                                           0.25, 100.0)
+    assert mode == "TS1"  # the torsional branch, coupled with VS1
+    pk = ersa.pk_critical_speed(config, v_range=(1.0, 100.0), tol=1e-6)
+    assert pk.kind == "flutter" and pk.v_crit == pytest.approx(expected, rel=2e-4)
+    assert not [w for w in pk.warnings if "together" in w]  # the pairs never merged
+    ss = ersa.critical_speed(ersa.build_model(config), (1.0, 100.0), tol=1e-6)
+    assert ss.kind == "flutter" and ss.v_crit == pytest.approx(expected, rel=1e-3)
+
+
+@pytest.mark.parametrize("partners", [("VA1", "VS3", "VA3"), ("VS3",)])
+def test_full_bridge_without_pair_partners_against_the_independent_pk(partners):
+    """Removing one mode of each close pair (``--modes``), or only the flutter mode's
+    partner VS3, ersa's p-k still equals the independent one."""
+    root = _fe_bridge()
+    config = ersa.load_config(root / "fe_bridge.toml")
+    names = [m for m in config.structure.names if m not in partners]
+    config = dataclasses.replace(config, structure=config.structure.select(names))
+    expected, _ = _independent_modal_pk(root / "fe_bridge_modes.json", 1.25, 12.0, 0.6,
+                                        0.25, 150.0, drop=partners)
+    pk = ersa.pk_critical_speed(config, v_range=(1.0, 150.0), tol=1e-6)
+    assert pk.v_crit == pytest.approx(expected, rel=2e-4)
