@@ -46,6 +46,10 @@ machine: each contender is timed several times and the best time kept.
     u and w at 50 stations: the wind synthesis, its projection on the modes, the bare and
     the controlled runs (dt = 0.02 s), models built beforehand. The synthesis's baseline
     is the same field by numpy's Cholesky per frequency.
+(o) ``ersa flutter examples/fe_bridge.toml`` (12 modes in close pairs, modal masses, a 2-lag
+    RFA, the state-space sweep with its tracking and the cached p-k check) as a new process,
+    warm (fit and check cached), as a ratio to ``import numpy, casadi`` in the same run;
+    the cold run once beside it.
 """
 
 from __future__ import annotations
@@ -70,6 +74,7 @@ TARGETS = {
     "robustness_500_seconds": 10.0,
     "tune_seconds": 30.0, "nonlinear_stage_seconds": 180.0,
     "actuated_vs_ideal": 2.0, "margins_seconds": 5.0, "span_scenario_seconds": 2.0,
+    "fe_bridge_flutter_seconds": 1.0,
 }
 SPAN_STATIONS = 50
 """Turbulence stations of benchmark (n)."""
@@ -376,6 +381,12 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         repeats)
     say("(m) multimode flutter, 12 modes and 2 lags")
     _multimode_benchmarks(results, repeats)
+    say("(o) ersa flutter on the full bridge, warm")
+    times.update(fe_bridge_times(1 if quick else 3))
+    ratios["fe_bridge_vs_numpy_casadi"] = (times["fe_bridge_flutter_warm"]
+                                           / times["fe_bridge_numpy_casadi"])
+    ratios["fe_bridge_vs_numpy_casadi_cpu"] = (times["fe_bridge_flutter_warm_cpu"]
+                                               / times["fe_bridge_numpy_casadi_cpu"])
     say("(n) span scenario in spanwise turbulence")
     import tempfile
 
@@ -582,6 +593,40 @@ def startup_times(repeats: int) -> dict[str, float]:
                                                  "--damper", "none"), repeats)}
 
 
+def fe_bridge_times(repeats: int) -> dict[str, float]:
+    """``ersa flutter examples/fe_bridge.toml`` (12 modes, 3 close pairs, 2-lag RFA, the
+    state-space sweep with its tracking and the p-k check) as a new process with the fit
+    and the check cached, against ``python -c "import numpy, casadi"`` (the floor of any
+    command) in the same run: best wall times and the CPU time of the best-of runs [s].
+    The cold run (fit, checks, p-k) is timed once."""
+    import os
+    import resource
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "fe_bridge.toml"
+    with tempfile.TemporaryDirectory() as folder:
+        env = dict(os.environ, ERSA_CACHE_DIR=os.path.join(folder, "cache"))
+
+        def timed(args: list[str], n: int) -> tuple[float, float]:
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            wall = best_time(lambda: subprocess.run([sys.executable, *args], env=env,
+                                                    check=True, capture_output=True), n)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime) / n
+            return wall, cpu
+
+        command = ["-m", "ersa.cli", "flutter", str(example)]
+        cold, cold_cpu = timed(command, 1)  # fits and checks into the cache
+        warm, warm_cpu = timed(command, repeats)
+        floor, floor_cpu = timed(["-c", "import numpy, casadi"], repeats)
+    return {"fe_bridge_flutter_cold": cold, "fe_bridge_flutter_cold_cpu": cold_cpu,
+            "fe_bridge_flutter_warm": warm, "fe_bridge_flutter_warm_cpu": warm_cpu,
+            "fe_bridge_numpy_casadi": floor, "fe_bridge_numpy_casadi_cpu": floor_cpu}
+
+
 def pk_times(repeats: int) -> dict[str, float]:
     """p-k on the 7-point table in-process, and numpy on as many eigenvalue problems of
     the same size (one call each, as the p-k iteration makes them) [s]."""
@@ -780,6 +825,13 @@ def format_report(results: dict) -> str:
                  f"{t['multimode_flutter_12_numpy']:.3f} s, ratio "
                  f"{r['multimode_flutter_vs_numpy']:.2f}; v_crit {mm['ersa']:.2f} against "
                  f"{mm['numpy']:.2f} m/s, {mm['lag_states']} lag states")
+    lines.append(f"(o) ersa flutter examples/fe_bridge.toml, warm "
+                 f"{t['fe_bridge_flutter_warm']:.2f} s (CPU "
+                 f"{t['fe_bridge_flutter_warm_cpu']:.2f} s, target < 1), "
+                 f"{r['fe_bridge_vs_numpy_casadi']:.1f}x `import numpy, casadi` "
+                 f"({r['fe_bridge_vs_numpy_casadi_cpu']:.1f}x in CPU); cold "
+                 f"{t['fe_bridge_flutter_cold']:.1f} s (CPU "
+                 f"{t['fe_bridge_flutter_cold_cpu']:.1f} s)")
     if "span_scenario" in t:
         lines += [f"(n) {results['span_duration_s']:g} s span scenario, "
                   f"{results['span_modes']} modes, ERA, "

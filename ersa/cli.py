@@ -266,12 +266,8 @@ def _fit_at_flutter(config, result) -> dict | None:
 def _flutter(args: argparse.Namespace) -> int:
 
     import ersa
-    from ersa.flutter import (
-        critical_speed,
-        derivative_check,
-        operating_point,
-        pk_critical_speed,
-    )
+    from ersa.flutter import critical_speed, operating_point, pk_critical_speed
+    from ersa.flutter.aeromodel import derivative_check_cached
 
     config, damper = _load(args)
     if getattr(damper, "actuator", None) is not None:
@@ -290,8 +286,8 @@ def _flutter(args: argparse.Namespace) -> int:
         model = ersa.build_model(config, damper, job=None)
         result = critical_speed(model, (lo, hi), args.v_step,
                                 operating_point(model, args.gamma))
-        check = derivative_check(config, damper, result, v_step=args.v_step,
-                                 gamma=args.gamma)
+        check = derivative_check_cached(config, damper, result, v_step=args.v_step,
+                                        gamma=args.gamma)
     fit = _fit_at_flutter(config, result) if args.method == "statespace" else None
     warnings = list(result.warnings)
     if check is not None:

@@ -362,7 +362,8 @@ def _independent_modal_pk(path_json, rho: float, b: float, c_d: float, c_d_slope
         if grows:
             j = grows[0]
             p0, shape0 = state[j]
-            v_crit = brentq(lambda u: follow(u, p0, shape0)[0].real, v_prev, v, xtol=1e-9)
+            v_crit = brentq(lambda u, p0=p0, shape0=shape0: follow(u, p0, shape0)[0].real,
+                            v_prev, v, xtol=1e-9)
             return v_crit, origin[j]  # the still-air mode the branch started from
         state, v_prev = new, v
     raise AssertionError("no flutter below v_max")

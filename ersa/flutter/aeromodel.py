@@ -63,7 +63,7 @@ FREQUENCY_TOLERANCE = 0.01
 V_RANGE = (1.0, 150.0)
 """Speeds [m/s] of the acceptance check (p-k and the fit's state space)."""
 V_STEP = 0.5
-SELECTION_VERSION = "1"
+SELECTION_VERSION = "2"
 
 
 @dataclass(frozen=True)
@@ -325,14 +325,91 @@ def _key(config: Config, v_range, v_step) -> str:
     digest = hashlib.sha256()
     digest.update(np.ascontiguousarray(aero.data.reduced_frequency).tobytes())
     digest.update(np.ascontiguousarray(aero.data.coefficients).tobytes())
+    for name, values in sorted(aero.data.lateral.items()):  # the span's lateral terms
+        digest.update(name.encode() + np.ascontiguousarray(values).tobytes())
+    digest.update(repr((sorted(aero.data.policies.items()), sorted(
+        (n, m.tobytes()) for n, m in aero.data.measured.items()))).encode())
     s = config.section
     digest.update(repr((aero.lags, aero.lags_given, aero.method, aero.fit.key(),
                         aero.data.extrapolation, dataclasses.astuple(s), config.air.density,
                         sorted((n, repr(d)) for n, d in config.dampers.items()),
                         v_range, v_step, SELECTION_VERSION)).encode())
+    structure = config.structure
+    if structure is not None:  # a span's check depends on its modes (issue 21: was left out)
+        for array in (structure.x, structure.shapes, structure.mass, structure.inertia,
+                      structure.lateral_mass):
+            digest.update(b"-" if array is None else np.ascontiguousarray(array).tobytes())
+        digest.update(repr((structure.span, structure.modes)).encode())
     for module in ("aeromodel", "pk", "statespace"):
         digest.update((Path(__file__).parent / f"{module}.py").read_bytes())
     return digest.hexdigest()[:24]
+
+
+PK_MODULES = ("flutter/aeromodel.py", "flutter/pk.py", "flutter/tracking.py",
+              "flutter/modes.py", "flutter/statespace.py", "models/modal.py",
+              "models/system.py", "rfa/derivatives.py", "rfa/notation.py", "structure.py")
+"""The code a cached p-k check depends on (its key hashes their text)."""
+
+
+def _pk_key(config: Config, damper, v_range, v_step, gamma) -> str:
+    digest = hashlib.sha256(_key(config, v_range, v_step).encode())
+    digest.update(repr((damper, gamma, config.static_coefficients,
+                        sorted((n, repr(p)) for n, p in config.placements.items()))).encode())
+    root = Path(__file__).parents[1]
+    for module in PK_MODULES:
+        digest.update((root / module).read_bytes())
+    return digest.hexdigest()[:24]
+
+
+def derivative_check_cached(config: Config, damper, statespace: FlutterResult, *,
+                            v_step: float = 0.5, gamma: float | None = None,
+                            use_cache: bool = True) -> dict | None:
+    """:func:`ersa.flutter.derivative_check` (p-k on the raw derivatives beside the
+    state-space speed), its p-k result cached on disk beside the fit (keyed by the
+    description, the damper, the speeds and the code), so that a warm ``ersa flutter``
+    solves no p-k: on a full bridge p-k costs ten thousand eigenvalue problems.
+
+    The cache keeps the figures the check reports (speeds, kind, frequency, the mode and
+    p-k's warnings); a p-k that fails is not cached (the check reports why)."""
+    if not isinstance(config.aero, DerivativeAero):
+        return None
+    from ersa.flutter.pk import derivative_check
+
+    v_range = statespace.v_range
+    key = _pk_key(config, damper, v_range, v_step, gamma)
+    path = cache_dir() / "pkcheck" / f"{key}.json"
+    pk = _load_pk(path, v_range) if use_cache else None
+    if pk is None:
+        try:
+            pk = pk_critical_speed(config, damper, v_range=v_range, v_step=v_step,
+                                   gamma=gamma)
+        except ErsaError:  # reported by the check itself, which solves it again
+            return derivative_check(config, damper, statespace, v_step=v_step, gamma=gamma)
+        if use_cache:
+            fields = ("v_crit", "frequency_hz", "kind", "v_flutter", "v_divergence",
+                      "critical_mode", "uncertain", "damper")
+            payload = {f: getattr(pk, f) for f in fields} | {
+                "labels": list(pk.labels), "warnings": list(pk.warnings)}
+            try:
+                atomic_write_text(path, json.dumps(payload))
+            except (OSError, ErsaError) as exc:  # only costs time
+                warn_once("pkcheck-cache", f"the p-k check's cache was not written ({exc})")
+    return derivative_check(config, damper, statespace, v_step=v_step, gamma=gamma, pk=pk)
+
+
+def _load_pk(path: Path, v_range) -> FlutterResult | None:
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        return FlutterResult(data["v_crit"], data["frequency_hz"], None, np.zeros(0),
+                             np.zeros((0, len(data["labels"]))), "pk", tuple(v_range),
+                             data["damper"], {"cached": True}, data["kind"],
+                             data["v_flutter"], data["v_divergence"], tuple(data["labels"]),
+                             data["critical_mode"], bool(data["uncertain"]),
+                             tuple(data["warnings"]))
+    except Exception:  # a damaged entry is solved again, never trusted
+        return None
 
 
 def aero_model(config: Config, *, v_range: tuple[float, float] = V_RANGE,
