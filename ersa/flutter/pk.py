@@ -144,6 +144,21 @@ def aero_transfer(aero, derivatives: FlutterDerivatives | None = None,
     raise TypeError(f"unknown aerodynamic model {type(aero).__name__}")
 
 
+def _predicted(history: list, previous: Modes, v: float) -> np.ndarray:
+    """The roots at v extrapolated along the speed from ``previous`` and the speed solved
+    before it (where ``history`` holds both): the start of the iteration on k, one
+    secant step closer than ``previous`` alone. Only the start: each mode still takes the
+    root the assignment from ``previous`` gives it."""
+    speeds = [i for i, (_, modes) in enumerate(history) if modes is previous]
+    if not speeds or speeds[-1] == 0:
+        return previous.values
+    (v0, before), (v1, _) = history[speeds[-1] - 1], history[speeds[-1]]
+    if v1 == v0 or before.values.shape != previous.values.shape or \
+            before.converged is None or not np.all(before.converged & previous.converged):
+        return previous.values
+    return previous.values + (previous.values - before.values) * (v - v1) / (v1 - v0)
+
+
 def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivatives | None = None,
                       *, transfer: TransferFunction | None = None,
                       v_range: tuple[float, float] = (1.0, 100.0), v_step: float = 0.5,
@@ -222,7 +237,7 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
         p = np.array(previous.values, dtype=complex)
         vectors = np.array(previous.vectors, dtype=complex)
         ratio, partner = np.zeros(n), np.arange(n)
-        k = k_of(p, v)
+        k = k_of(_predicted(history, previous, v), v)
         done = np.zeros(n, dtype=bool)
         k_prev = np.full(n, np.nan)
         r_prev = np.full(n, np.nan)
@@ -258,7 +273,11 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
             p[j], done[j] = _secant(lambda kk, index=index: complex(
                 identify(index, np.array([kk]))[0]),
                 lambda pp: float(k_of(np.array([pp]), v)[0]), float(k[j]), max_iterations)
-        return Modes(p, vectors, done), verdict(ratio, partner, vectors)
+        modes = Modes(p, vectors, done)
+        history[:] = [*history[-3:], (v, modes)]
+        return modes, verdict(ratio, partner, vectors)
+
+    history: list = []  # the last few (v, modes) solved, for the start of the next speed
 
     floor = v_step / 2**REFINEMENTS
     encounters = Encounters()
