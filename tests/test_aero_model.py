@@ -248,3 +248,48 @@ def test_a_span_on_measured_derivatives_agrees_with_pk(tmp_path):
     pk = pk_critical_speed(config, None, v_range=V_RANGE)
     study = placement_study(config, "rmd", [812.0], v_range=V_RANGE)
     assert study.bare == pytest.approx(pk.v_crit, rel=0.005)
+
+
+def test_flutter_pk_check_is_cached_by_description_damper_and_speeds(tmp_path, monkeypatch):
+    """``ersa flutter``'s p-k check beside the state space is solved once and then read
+    from the cache: the same figures as an uncached p-k, another entry for another speed
+    range (where the p-k of the check finds no flutter)."""
+    from ersa.flutter import derivative_check
+    from ersa.flutter.aeromodel import derivative_check_cached
+
+    monkeypatch.setenv("ERSA_CACHE_DIR", str(tmp_path / "cache"))
+    config = deck_config(deck_table())
+    model = ersa.build_model(config)
+    result = critical_speed(model, V_RANGE)
+    first = derivative_check_cached(config, None, result)
+    entries = list((tmp_path / "cache" / "pkcheck").glob("*.json"))
+    assert len(entries) == 1
+    fresh = derivative_check(config, None, result)  # p-k solved here, no cache
+    assert first == fresh and first["v_crit_pk"] == pytest.approx(deck_pk().v_crit, rel=1e-12)
+    entries[0].write_text("{damaged")  # a damaged entry is solved again, never trusted
+    assert derivative_check_cached(config, None, result) == fresh
+    assert derivative_check_cached(config, None, result) == fresh  # from the cache
+    low = critical_speed(model, (1.0, 0.5 * fresh["v_crit_pk"]))
+    narrow = derivative_check_cached(config, None, low)
+    assert narrow["v_crit_pk"] is None and narrow == derivative_check(config, None, low)
+    assert len(list((tmp_path / "cache" / "pkcheck").glob("*.json"))) == 2
+
+
+def test_the_fit_cache_tells_a_span_from_its_subset_and_its_lateral_data():
+    """The key of the fit's selection (and of the p-k check) holds the span's modes and the
+    table's lateral derivatives: ``--modes`` on a bridge once reused the whole bridge's
+    checked fit, and two tables differing only in P1* shared one."""
+    import dataclasses
+    from pathlib import Path
+
+    from ersa.flutter.aeromodel import _key
+
+    config = ersa.load_config(Path(__file__).parents[1] / "examples" / "fe_bridge.toml")
+    names = [m for m in config.structure.names if m != "VS3"]
+    subset = dataclasses.replace(config, structure=config.structure.select(names))
+    data = config.aero.data
+    lateral = dict(data.lateral) | {"P1": 1.1 * data.lateral["P1"]}
+    other = dataclasses.replace(config, aero=dataclasses.replace(
+        config.aero, data=dataclasses.replace(data, lateral=lateral)))
+    keys = {_key(c, V_RANGE, 0.5) for c in (config, subset, other)}
+    assert len(keys) == 3
