@@ -50,9 +50,13 @@ machine: each contender is timed several times and the best time kept.
     modes, the loads on the 50 stations of the mode shapes with coherence, u and w, ERA
     (model built, PSDs, RMS, peaks), against 0.5 s; the bare and controlled responses as a
     ratio to the 600 s scenario of (n).
+(p) ``ersa flutter examples/fe_bridge.toml`` (12 modes in close pairs, modal masses, a 2-lag
+    RFA, the state-space sweep with its tracking and the cached p-k check) as a new process,
+    warm (fit and check cached), as a ratio to ``import numpy, casadi`` in the same run;
+    the cold run once beside it.
 (b2) batched scenarios: the example's 3 dampers × wind records through
     ``ersa.run_scenarios`` on 2 threads, 1, and 2 processes (:func:`scenario_batch`);
-(p) a scenario's time against its duration and the span's stations, fitted exponents,
+(q) a scenario's time against its duration and the span's stations, fitted exponents,
     numpy baselines beside (:func:`scenario_growth`).
 """
 
@@ -79,6 +83,7 @@ TARGETS = {
     "tune_seconds": 30.0, "nonlinear_stage_seconds": 180.0,
     "actuated_vs_ideal": 2.0, "margins_seconds": 5.0, "span_scenario_seconds": 2.0,
     "span_buffeting_seconds": 0.5,
+    "fe_bridge_flutter_seconds": 1.0,
 }
 SPAN_STATIONS = 50
 """Turbulence stations of benchmark (n)."""
@@ -387,6 +392,12 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         repeats)
     say("(m) multimode flutter, 12 modes and 2 lags")
     _multimode_benchmarks(results, repeats)
+    say("(p) ersa flutter on the full bridge, warm")
+    times.update(fe_bridge_times(1 if quick else 3))
+    ratios["fe_bridge_vs_numpy_casadi"] = (times["fe_bridge_flutter_warm"]
+                                           / times["fe_bridge_numpy_casadi"])
+    ratios["fe_bridge_vs_numpy_casadi_cpu"] = (times["fe_bridge_flutter_warm_cpu"]
+                                               / times["fe_bridge_numpy_casadi_cpu"])
     say("(n) span scenario in spanwise turbulence")
     import tempfile
 
@@ -426,7 +437,7 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         times["span_buffeting_bare_and_era"]
     results["span_duration_s"] = span_duration
     results["span_modes"] = span.structure.n_modes
-    say("(b2) batched scenarios; (p) scenario time against stations and duration")
+    say("(b2) batched scenarios; (q) scenario time against stations and duration")
     scenario_benchmarks(config, results, quick, repeats)
     results["targets"] = {
         "scenario_vs_solve_ivp": ratios["scenario_vs_solve_ivp"] >= 30,
@@ -619,6 +630,40 @@ def startup_times(repeats: int) -> dict[str, float]:
                 "flutter_statespace_csv": best_time(run(*flutter, deck), repeats),
                 "flutter_example": best_time(run(*flutter, str(ersa.example_path()),
                                                  "--damper", "none"), repeats)}
+
+
+def fe_bridge_times(repeats: int) -> dict[str, float]:
+    """``ersa flutter examples/fe_bridge.toml`` (12 modes, 3 close pairs, 2-lag RFA, the
+    state-space sweep with its tracking and the p-k check) as a new process with the fit
+    and the check cached, against ``python -c "import numpy, casadi"`` (the floor of any
+    command) in the same run: best wall times and the CPU time of the best-of runs [s].
+    The cold run (fit, checks, p-k) is timed once."""
+    import os
+    import resource
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "fe_bridge.toml"
+    with tempfile.TemporaryDirectory() as folder:
+        env = dict(os.environ, ERSA_CACHE_DIR=os.path.join(folder, "cache"))
+
+        def timed(args: list[str], n: int) -> tuple[float, float]:
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            wall = best_time(lambda: subprocess.run([sys.executable, *args], env=env,
+                                                    check=True, capture_output=True), n)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime) / n
+            return wall, cpu
+
+        command = ["-m", "ersa.cli", "flutter", str(example)]
+        cold, cold_cpu = timed(command, 1)  # fits and checks into the cache
+        warm, warm_cpu = timed(command, repeats)
+        floor, floor_cpu = timed(["-c", "import numpy, casadi"], repeats)
+    return {"fe_bridge_flutter_cold": cold, "fe_bridge_flutter_cold_cpu": cold_cpu,
+            "fe_bridge_flutter_warm": warm, "fe_bridge_flutter_warm_cpu": warm_cpu,
+            "fe_bridge_numpy_casadi": floor, "fe_bridge_numpy_casadi_cpu": floor_cpu}
 
 
 def pk_times(repeats: int) -> dict[str, float]:
@@ -819,6 +864,13 @@ def format_report(results: dict) -> str:
                  f"{t['multimode_flutter_12_numpy']:.3f} s, ratio "
                  f"{r['multimode_flutter_vs_numpy']:.2f}; v_crit {mm['ersa']:.2f} against "
                  f"{mm['numpy']:.2f} m/s, {mm['lag_states']} lag states")
+    lines.append(f"(p) ersa flutter examples/fe_bridge.toml, warm "
+                 f"{t['fe_bridge_flutter_warm']:.2f} s (CPU "
+                 f"{t['fe_bridge_flutter_warm_cpu']:.2f} s, target < 1), "
+                 f"{r['fe_bridge_vs_numpy_casadi']:.1f}x `import numpy, casadi` "
+                 f"({r['fe_bridge_vs_numpy_casadi_cpu']:.1f}x in CPU); cold "
+                 f"{t['fe_bridge_flutter_cold']:.1f} s (CPU "
+                 f"{t['fe_bridge_flutter_cold_cpu']:.1f} s)")
     if "span_scenario" in t:
         lines += [f"(n) {results['span_duration_s']:g} s span scenario, "
                   f"{results['span_modes']} modes, ERA, "
@@ -851,13 +903,13 @@ def main(argv: list[str] | None = None) -> None:
         atomic_write_text(argv[0], json.dumps(results, indent=2))
 
 
-# --------------------------------------------------------------- (b2), (p): scenarios
+# --------------------------------------------------------------- (b2), (q): scenarios
 SCENARIO_DURATIONS = (60.0, 300.0, 1200.0, 3600.0)
-"""Durations of benchmark (p) [s]; the numpy RK4 baseline runs the first two."""
+"""Durations of benchmark (q) [s]; the numpy RK4 baseline runs the first two."""
 SCENARIO_STATIONS = (10, 25, 50, 100, 200)
-"""Turbulence stations of benchmark (p)."""
+"""Turbulence stations of benchmark (q)."""
 CHOLESKY_STATIONS = 100
-"""Most stations of (p)'s Cholesky baseline (it grows as n³ per frequency: 43 s at 200)."""
+"""Most stations of (q)'s Cholesky baseline (it grows as n³ per frequency: 43 s at 200)."""
 
 
 def growth_exponent(sizes, seconds) -> float | None:
@@ -961,7 +1013,7 @@ def compiled_share(models, work: Callable[[], object]) -> float:
 
 
 def scenario_growth(config: Config, quick: bool, repeats: int) -> dict:
-    """(p): one ERA scenario (wind record, bare and controlled runs, criteria) against its
+    """(q): one ERA scenario (wind record, bare and controlled runs, criteria) against its
     duration, with one run of :func:`ersa.simulate` and the numpy RK4 loop of the same
     equations (:func:`numpy_rk4`) beside it; and the span scenario of (n) (field of u and
     w, modal loads, 2 runs of 4 modes) against the number of stations, with the field's
@@ -1026,7 +1078,7 @@ def scenario_growth(config: Config, quick: bool, repeats: int) -> dict:
 
 
 def scenario_benchmarks(config: Config, results: dict, quick: bool, repeats: int) -> None:
-    """(b2) and (p) into ``results``."""
+    """(b2) and (q) into ``results``."""
     batch = scenario_batch(config, 30.0 if quick else 300.0, 2 if quick else 6)
     results["scenario_batch"] = batch
     results["times"]["scenario_batch_sequential"] = batch["sequential"]
@@ -1046,7 +1098,7 @@ def _fmt_exponent(p: float | None) -> str:
 
 
 def scenario_report(results: dict) -> list[str]:
-    """The lines of (b2) and (p)."""
+    """The lines of (b2) and (q)."""
     if "scenario_batch" not in results:
         return []
     b, r = results["scenario_batch"], results["ratios"]
@@ -1065,7 +1117,7 @@ def scenario_report(results: dict) -> list[str]:
         f"    CPU in the compiled steps (no GIL) {100 * b['compiled_share']:.0f} % of the "
         f"sequential run's: at most {b['amdahl_2_threads']:.2f}x on 2 threads by Amdahl "
         "(load-independent)",
-        "(p) growth of a scenario",
+        "(q) growth of a scenario",
         f"    ERA scenario at {', '.join(f'{x:g}' for x in d['duration_s'])} s: "
         f"{_fmt_times(d['scenario'])} (exponent {_fmt_exponent(d['exponent_scenario'])})",
         f"      one run {_fmt_times(d['simulate'])} "

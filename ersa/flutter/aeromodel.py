@@ -63,7 +63,7 @@ FREQUENCY_TOLERANCE = 0.01
 V_RANGE = (1.0, 150.0)
 """Speeds [m/s] of the acceptance check (p-k and the fit's state space)."""
 V_STEP = 0.5
-SELECTION_VERSION = "1"
+SELECTION_VERSION = "2"
 
 
 @dataclass(frozen=True)
@@ -215,7 +215,7 @@ def check_fit(config: Config, rfa: RationalFunctionApproximation, data: FlutterD
     """
     raw = dataclasses.replace(config, aero=DerivativeAero(data, data.source or "the table"))
     pk = pk_critical_speed(raw, None, v_range=v_range, v_step=v_step)
-    check = _against_pk(dataclasses.replace(config, aero=rfa), None, pk, v_range, v_step)[1]
+    check = _against_pk(_with_fit(raw, rfa), None, pk, v_range, v_step)[1]
     return check | {"accepted": check["problem"] is None}
 
 
@@ -227,18 +227,25 @@ def _against_pk(fitted: Config, damper, pk: FlutterResult, v_range, v_step
     return fit, {"pk": _summary(pk), "fit": _summary(fit), "problem": compare(fit, pk)}
 
 
+def _with_fit(config: Config, rfa: RationalFunctionApproximation) -> Config:
+    """The description (derivatives in ``[aero]``) with ``rfa`` as its fitted RFA: the
+    data stay in place, so a span model whose modes move laterally takes its lateral
+    derivatives from them (:func:`ersa.models.modal.lateral_matrices`), as p-k does."""
+    return dataclasses.replace(config, aero=dataclasses.replace(config.aero, fitted=rfa))
+
+
 def _dense_data(data: FlutterDerivatives, ks: list[float]) -> FlutterDerivatives:
     """The table's interpolant at 31 points even in V* over the data, at the data's own
     points, and at 15 more from 0.7 to 1.4 times each flutter k (within the data): dense
-    where the fit decides a critical speed."""
+    where the fit decides a critical speed. :meth:`FlutterDerivatives.resampled` keeps the
+    lateral derivatives and every per-derivative policy."""
     k = [math.pi / np.linspace(math.pi / data.k_max, math.pi / data.k_min, 31), data.k]
     for k_f in ks:
         near = np.geomspace(0.7 * k_f, 1.4 * k_f, 15)
         k.append(near[(near > data.k_min) & (near < data.k_max)])
     k = np.unique(np.concatenate(k))
-    return FlutterDerivatives.from_transfer_matrix(
-        k, data.interpolate(k), f"{data.source or 'derivatives'} (interpolated at "
-        f"{k.size} points)", extrapolation=data.extrapolation)
+    return data.resampled(k, f"{data.source or 'derivatives'} (interpolated at {k.size} "
+                             "points)")
 
 
 def _fit(config: Config, candidate: Candidate, ks: list[float], q0: np.ndarray,
@@ -323,14 +330,91 @@ def _key(config: Config, v_range, v_step) -> str:
     digest = hashlib.sha256()
     digest.update(np.ascontiguousarray(aero.data.reduced_frequency).tobytes())
     digest.update(np.ascontiguousarray(aero.data.coefficients).tobytes())
+    for name, values in sorted(aero.data.lateral.items()):  # the span's lateral terms
+        digest.update(name.encode() + np.ascontiguousarray(values).tobytes())
+    digest.update(repr((sorted(aero.data.policies.items()), sorted(
+        (n, m.tobytes()) for n, m in aero.data.measured.items()))).encode())
     s = config.section
     digest.update(repr((aero.lags, aero.lags_given, aero.method, aero.fit.key(),
                         aero.data.extrapolation, dataclasses.astuple(s), config.air.density,
                         sorted((n, repr(d)) for n, d in config.dampers.items()),
                         v_range, v_step, SELECTION_VERSION)).encode())
+    structure = config.structure
+    if structure is not None:  # a span's check depends on its modes (issue 21: was left out)
+        for array in (structure.x, structure.shapes, structure.mass, structure.inertia,
+                      structure.lateral_mass):
+            digest.update(b"-" if array is None else np.ascontiguousarray(array).tobytes())
+        digest.update(repr((structure.span, structure.modes)).encode())
     for module in ("aeromodel", "pk", "statespace"):
         digest.update((Path(__file__).parent / f"{module}.py").read_bytes())
     return digest.hexdigest()[:24]
+
+
+PK_MODULES = ("flutter/aeromodel.py", "flutter/pk.py", "flutter/tracking.py",
+              "flutter/modes.py", "flutter/statespace.py", "models/modal.py",
+              "models/system.py", "rfa/derivatives.py", "rfa/notation.py", "structure.py")
+"""The code a cached p-k check depends on (its key hashes their text)."""
+
+
+def _pk_key(config: Config, damper, v_range, v_step, gamma) -> str:
+    digest = hashlib.sha256(_key(config, v_range, v_step).encode())
+    digest.update(repr((damper, gamma, config.static_coefficients,
+                        sorted((n, repr(p)) for n, p in config.placements.items()))).encode())
+    root = Path(__file__).parents[1]
+    for module in PK_MODULES:
+        digest.update((root / module).read_bytes())
+    return digest.hexdigest()[:24]
+
+
+def derivative_check_cached(config: Config, damper, statespace: FlutterResult, *,
+                            v_step: float = 0.5, gamma: float | None = None,
+                            use_cache: bool = True) -> dict | None:
+    """:func:`ersa.flutter.derivative_check` (p-k on the raw derivatives beside the
+    state-space speed), its p-k result cached on disk beside the fit (keyed by the
+    description, the damper, the speeds and the code), so that a warm ``ersa flutter``
+    solves no p-k: on a full bridge p-k costs ten thousand eigenvalue problems.
+
+    The cache keeps the figures the check reports (speeds, kind, frequency, the mode and
+    p-k's warnings); a p-k that fails is not cached (the check reports why)."""
+    if not isinstance(config.aero, DerivativeAero):
+        return None
+    from ersa.flutter.pk import derivative_check
+
+    v_range = statespace.v_range
+    key = _pk_key(config, damper, v_range, v_step, gamma)
+    path = cache_dir() / "pkcheck" / f"{key}.json"
+    pk = _load_pk(path, v_range) if use_cache else None
+    if pk is None:
+        try:
+            pk = pk_critical_speed(config, damper, v_range=v_range, v_step=v_step,
+                                   gamma=gamma)
+        except ErsaError:  # reported by the check itself, which solves it again
+            return derivative_check(config, damper, statespace, v_step=v_step, gamma=gamma)
+        if use_cache:
+            fields = ("v_crit", "frequency_hz", "kind", "v_flutter", "v_divergence",
+                      "critical_mode", "uncertain", "damper")
+            payload = {f: getattr(pk, f) for f in fields} | {
+                "labels": list(pk.labels), "warnings": list(pk.warnings)}
+            try:
+                atomic_write_text(path, json.dumps(payload))
+            except (OSError, ErsaError) as exc:  # only costs time
+                warn_once("pkcheck-cache", f"the p-k check's cache was not written ({exc})")
+    return derivative_check(config, damper, statespace, v_step=v_step, gamma=gamma, pk=pk)
+
+
+def _load_pk(path: Path, v_range) -> FlutterResult | None:
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        return FlutterResult(data["v_crit"], data["frequency_hz"], None, np.zeros(0),
+                             np.zeros((0, len(data["labels"]))), "pk", tuple(v_range),
+                             data["damper"], {"cached": True}, data["kind"],
+                             data["v_flutter"], data["v_divergence"], tuple(data["labels"]),
+                             data["critical_mode"], bool(data["uncertain"]),
+                             tuple(data["warnings"]))
+    except Exception:  # a damaged entry is solved again, never trusted
+        return None
 
 
 def aero_model(config: Config, *, v_range: tuple[float, float] = V_RANGE,
@@ -427,7 +511,7 @@ def _select(config: Config, v_range, v_step, use_cache: bool,
         except ErsaError as exc:
             tried.append(f"{candidate.describe()}: the fit fails ({exc})")
             continue
-        fitted = dataclasses.replace(config, aero=report.rfa)
+        fitted = _with_fit(config, report.rfa)
         fit, check = _against_pk(fitted, None, pk, v_range, v_step)
         problem = check.pop("problem")
         closed = {}
