@@ -280,9 +280,12 @@ def _flutter(args: argparse.Namespace) -> int:
     check = None
     if args.modes:
         config = _select_modes(config, args.modes)
-    if args.method == "pk":
+    if args.method in ("pk", "pk-full"):  # pk-full: every mode by full eigenproblems
         result = pk_critical_speed(config, damper, v_range=(lo, hi), v_step=args.v_step,
-                                   gamma=args.gamma)
+                                   gamma=args.gamma,
+                                   solver="full" if args.method == "pk-full" else
+                                   "continuation",
+                                   whole_curve=bool(args.whole_curve or args.plot))
     else:
         # the description's one checked RFA (ersa.aero_model); a fit that failed its
         # checks is shown with the warning, not refused: this is its check
@@ -1233,7 +1236,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     flu = sub.add_parser("flutter", help="linear critical wind speed (eigenvalues or p-k)")
     _damper_options(flu, bare=True)
-    flu.add_argument("--method", choices=("statespace", "pk"), default="statespace")
+    flu.add_argument("--method", choices=("statespace", "pk", "pk-full"),
+                     default="statespace",
+                     help="pk follows each mode by continuation and stops at the first "
+                          "flutter; pk-full solves every mode at every speed in full")
+    flu.add_argument("--whole-curve", action="store_true",
+                     help="p-k: sweep the whole speed range (implied by --plot)")
     flu.add_argument("--v-range", type=float, nargs=2, metavar=("LO", "HI"),
                      default=_lazy(_FLUTTER, "v_range"),
                      help="searched wind speeds [m/s] (%(default)s)")

@@ -26,6 +26,7 @@ import numpy as np
 
 from ersa.config import Config, DerivativeAero, QuasiSteadyAero, TheodorsenAero
 from ersa.errors import ErsaError
+from ersa.flutter.continuation import Continued, correct
 from ersa.flutter.modes import oscillatory_growth
 from ersa.flutter.statespace import (
     FlutterResult,
@@ -52,6 +53,9 @@ from ersa.rfa.derivatives import FlutterDerivatives
 
 TransferFunction = Callable[[float], np.ndarray]
 """Q(k) for a reduced frequency k, shape (2, 2) (or (n, 2, 2) for an array of n)."""
+
+SOLVERS = ("continuation", "full")
+"""The p-k solvers of :func:`pk_critical_speed`."""
 
 K_STATIC = 1e-6
 """The reduced frequency that stands for k → 0: Q there is the static stiffness."""
@@ -148,7 +152,8 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
                       *, transfer: TransferFunction | None = None,
                       v_range: tuple[float, float] = (1.0, 100.0), v_step: float = 0.5,
                       gamma: float | None = None, tol: float = 0.01,
-                      max_iterations: int = 100) -> FlutterResult:
+                      max_iterations: int = 100, solver: str = "continuation",
+                      whole_curve: bool = False) -> FlutterResult:
     """Critical wind speed (flutter or static divergence) by the p-k method.
 
     Parameters
@@ -166,6 +171,16 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
         Searched speeds, sweep step and tolerance of the critical speed [m/s].
     max_iterations : int
         Iterations on k per mode and speed before it is reported as not converged.
+    solver : {"continuation", "full"}
+        ``"continuation"`` follows each mode's root in v by its eigenvalue derivative and a
+        Newton corrector on that root alone (:mod:`ersa.flutter.continuation`), a full
+        eigendecomposition only where a step is ambiguous even at the finest speed step;
+        ``"full"`` (``--method pk-full``) iterates every mode on full eigendecompositions at
+        every speed. Both assign the modes by the one tracker and give the same speeds.
+    whole_curve : bool
+        Sweep the whole range. By default the continuation stops at the first sweep speed
+        past the first flutter (the divergence comes from det A(k → 0) over the whole
+        range), so ``speeds`` and ``eigenvalues`` end there; ``"full"`` always sweeps it all.
 
     Examples
     --------
@@ -175,6 +190,8 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
     >>> round(result.v_crit, 1), result.critical_mode, result.details["aero"]
     (39.1, 'torsion 1', 'rfa')
     """
+    if solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     aero = aero_transfer(config.aero, derivatives, transfer)
     if config.structure is not None and transfer is None:
         from ersa.models.modal import lateral_transfer
@@ -193,13 +210,34 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
     coupling = aero_coupling(config, B_f, C_q, q_of(np.array([1.0])).shape[-1])
     speeds = sweep_speeds(v_range, v_step)
 
-    def matrices(v: float, k: np.ndarray) -> np.ndarray:
+    # the forces enter the rate rows and read the coordinates' columns only: the products
+    # are formed on that block
+    rows = _block_index(np.flatnonzero(np.any(coupling != 0, axis=(0, 1, 3))))
+    cols = _block_index(np.flatnonzero(np.any(coupling != 0, axis=(0, 1, 2))))
+    compact = coupling[:, :, rows][:, :, :, cols]
+    n_x = A_s.shape[0]
+
+    def spread(q: np.ndarray) -> np.ndarray:
+        """Σ_ab q_ab W[a, b] for q (..., c, c): the full (..., N, N) matrices."""
+        out = np.zeros(q.shape[:-2] + (n_x, n_x), dtype=complex)
+        block = aero_matrices(q, compact)
+        if isinstance(rows, slice) and isinstance(cols, slice):
+            out[..., rows, cols] = block
+        else:
+            out[..., np.asarray(rows)[:, None], np.asarray(cols)[None, :]] = block
+        return out
+
+    def aero_part(v: float, k: np.ndarray) -> np.ndarray:
+        """A(v, k) − A_s for each k, (m, N, N)."""
         with np.errstate(all="ignore"):  # reported below if not finite
             q = q_of(k)
         if not np.all(np.isfinite(q)):
             raise ErsaError(f"the aerodynamic transfer Q(k) is not finite at k = "
                             f"{float(np.ravel(k)[0]):.4g} ({aero.kind})")
-        return A_s + math.pi * rho * v**2 * b**2 * np.einsum("...ab,abxy->...xy", q, coupling)
+        return spread(math.pi * rho * v**2 * b**2 * q)
+
+    def matrices(v: float, k: np.ndarray) -> np.ndarray:
+        return A_s + aero_part(v, k)
 
     values0, vectors0 = np.linalg.eig(A_s)
     osc = np.flatnonzero(values0.imag > 1e-9)
@@ -211,7 +249,7 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
     def k_of(p: np.ndarray, v: float) -> np.ndarray:
         return np.maximum(np.abs(p.imag) * b / v, K_STATIC)
 
-    solved = [0]  # eigenvalue problems, for ersa bench
+    solved = [0, 0]  # eigenvalue problems and linear solves, for ersa bench
 
     def step(v: float, previous: Modes) -> tuple[Modes, Assignment]:
         """Each mode's p at v continued from ``previous`` (the modes at the speed before)
@@ -262,15 +300,60 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
 
     floor = v_step / 2**REFINEMENTS
     encounters = Encounters()
+    scale = math.pi * rho * b**2
+
+    def slopes_k(v: float, k: np.ndarray) -> np.ndarray:
+        """∂A/∂k by a central difference of Q (Newton's Jacobian only: the roots do not
+        depend on its accuracy)."""
+        h = 1e-5 * k
+        with np.errstate(all="ignore"):
+            q = q_of(np.concatenate([k + h, k - h]))
+        dq = (q[:k.size] - q[k.size:]) / (2 * h)[:, None, None]
+        return spread(scale * v**2 * dq)
+
+    fallbacks = [0]
+
+    def fast(v: float, previous: Modes) -> tuple[Modes, Assignment]:
+        """The modes at v continued from ``previous``: predicted by their tangents and
+        corrected by Newton (ersa.flutter.continuation); accepted when the one tracker
+        assigns the corrected roots to the modes one to one, else the step is halved
+        (continue_modes) and, at the finest step, solved in full (``step``)."""
+        v0 = getattr(previous, "speed", 0.0)
+        p, x = previous.values, previous.vectors
+        if getattr(previous, "slopes", None) is not None:
+            p, x = p + previous.slopes * (v - v0), x + previous.vector_slopes * (v - v0)
+        p, x, slope, vector_slope, ok, count = correct(aero_part, slopes_k, A_s, v, b, p, x,
+                                                       K_STATIC)
+        solved[1] += count
+        pair = (0, 0)
+        if ok.all() and np.all(p.imag > 0):
+            columns, ratio, partner = assign(assignment_cost(previous.values,
+                                                             previous.vectors, p, x))
+            wrong = np.flatnonzero(columns != np.arange(p.size))
+            if wrong.size == 0:
+                return Continued(p, x, ok, v, slope, vector_slope), verdict(ratio, partner, x)
+            pair = (int(wrong[0]), int(columns[wrong[0]]))
+        if abs(v - v0) > floor:  # halve the step (the modes returned are not used)
+            return previous, Assignment(False, pair)
+        fallbacks[0] += 1
+        modes, found = step(v, previous)
+        return Continued(modes.values, modes.vectors, modes.converged, v), found
+
+    solve_at = fast if solver == "continuation" else step
 
     def advance(v0: float, modes: Modes, v1: float) -> Modes:
-        return continue_modes(step, v0, modes, v1, floor, encounters)
+        return continue_modes(solve_at, v0, modes, v1, floor, encounters)
 
-    states, v_prev, modes = [], 0.0, still_air
+    states, v_prev, modes = [], 0.0, Continued(still_air.values, still_air.vectors)
     for v in speeds:
         modes = advance(v_prev, modes, float(v))
         states.append(modes)
         v_prev = float(v)
+        # the question is answered at the first flutter: stop (divergence: det, below)
+        if solver == "continuation" and not whole_curve and \
+                oscillatory_growth(modes.values) > 0:
+            break
+    swept = len(states)
     tracked = np.array([m.values for m in states])
     converged = np.array([m.converged for m in states])
     labels = structural_labels(model, x0, keep, still_air.vectors, still_air.values.imag)
@@ -288,6 +371,11 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
 
     flutter_values = np.array([oscillatory_growth(p) for p in tracked])
     det_values = np.array([np.linalg.det(static(v)) for v in speeds])
+    if swept < speeds.size:  # past the first flutter: only the divergence is searched
+        flutter_values = np.concatenate([flutter_values, np.full(speeds.size - swept,
+                                                                 np.nan)])
+        tracked = np.concatenate([tracked, np.full((speeds.size - swept, tracked.shape[1]),
+                                                   np.nan)])
     details: dict = {"aero": aero.kind}
     real_low = np.linalg.eigvals(static(speeds[0]))
     details["_real_unstable_at_lowest"] = bool(np.any(real_low[real_low.imag == 0].real > 0))
@@ -336,6 +424,13 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
         k_flutter = float(k_of(p[j:j + 1], result.v_flutter)[0])
     details["k_crit"], details["k_flutter"] = k_crit, k_flutter
     details["eigenproblems"] = solved[0]
+    details["pk_solver"] = solver
+    details["linear_solves"] = solved[1]
+    details["full_solves_at_the_floor"] = fallbacks[0]
+    if swept < speeds.size:  # the sweep as solved: up to the first flutter
+        result = dataclasses.replace(result, speeds=speeds[:swept],
+                                     eigenvalues=result.eigenvalues[:swept])
+        speeds, tracked = speeds[:swept], tracked[:swept]
     last = len(speeds) if result.v_crit is None else int(np.searchsorted(speeds, result.v_crit))
     extra = list(encounters.warnings(tracker_labels, "p-k", result))
     stuck = [(labels[j], speeds[:last][~converged[:last, j]]) for j in range(len(labels))
@@ -356,7 +451,11 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
                      + (" lies inside the data" if inside else " lies OUTSIDE the data"))
         if note:
             extra.append(note)
-    grows = _untracked_growth(speeds[:last], tracked[:last], step, matrices, k_of)
+    # p-k follows every root that oscillates in still air: another can only come from a
+    # real still-air root (a controller's), so the continuation looks only then
+    real_roots = values0.size > 2 * osc.size
+    grows = _untracked_growth(speeds[:last], tracked[:last], step, matrices, k_of) \
+        if real_roots or solver == "full" else None
     if grows is not None:
         details["untracked_unstable_from"] = grows
         extra.append(f"a root that does not oscillate without wind (e.g. a heavily damped "
@@ -365,6 +464,26 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
     if not extra:
         return result
     return dataclasses.replace(result, warnings=result.warnings + tuple(extra))
+
+
+def _block_index(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as a slice when it is a contiguous run (fast assignment), else itself."""
+    if index.size and np.all(np.diff(index) == 1):
+        return slice(int(index[0]), int(index[-1]) + 1)
+    return index
+
+
+def aero_matrices(q: np.ndarray, coupling: np.ndarray) -> np.ndarray:
+    """Σ_ab q_ab W[a, b] for complex q (..., c, c) and the real coupling W (c, c, N, N):
+    two real matrix products (an einsum of the complex q with W is ten times slower)."""
+    q = np.asarray(q, dtype=complex)
+    if np.iscomplexobj(coupling):
+        return np.einsum("...ab,abxy->...xy", q, coupling)
+    c, n = coupling.shape[0], coupling.shape[-1]
+    flat = q.reshape(-1, c * c)
+    W = coupling.reshape(c * c, n * n)
+    out = (flat.real @ W) + 1j * (flat.imag @ W)
+    return out.reshape(q.shape[:-2] + (n, n))
 
 
 def aero_coupling(config: Config, B_f: np.ndarray, C_q: np.ndarray, components: int = 2
