@@ -297,7 +297,8 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
     ratios["flutter_pk_vs_numpy_casadi"] = times["flutter_pk_csv"] / times["numpy_casadi"]
     say("(g) p-k in-process")
     times.update(pk_times(repeats + 2))
-    ratios["pk_vs_numpy_eig"] = times["pk_in_process"] / times["numpy_eig_same_problems"]
+    ratios["pk_vs_numpy_eig"] = times["pk_full_in_process"] / times["numpy_eig_same_problems"]
+    ratios["pk_full_vs_continuation"] = times["pk_full_in_process"] / times["pk_in_process"]
     say("(h) lmi design, ERA over 3 speeds x 2 vertices")
     from ersa.design import DesignSettings, design_models, lmi_design, requirements
 
@@ -422,7 +423,104 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         "multimode_flutter_12_modes_under_0.5s": times["multimode_flutter_12"] < 0.5,
         "span_scenario_under_2s": times["span_scenario"] < 2.0,
     }
+    say("(o) p-k and state space against the number of modes")
+    results["mode_growth"] = mode_growth(MODE_COUNTS_QUICK if quick else MODE_COUNTS)
+    growth = results["mode_growth"]
+    results["targets"].update({
+        "pk_48_modes_under_5s": growth["pk_seconds"]["48"] < 5.0
+        if "48" in growth["pk_seconds"] else None,
+        "pk_24_modes_under_1.5s": growth["pk_seconds"]["24"] < 1.5
+        if "24" in growth["pk_seconds"] else None,
+        "statespace_within_1.5x_numpy": max(
+            growth["statespace_vs_numpy"][n] for n in growth["statespace_vs_numpy"]
+            if int(n) >= 12) <= 1.5 if not quick else None})
     return results
+
+
+MODE_COUNTS = (2, 4, 8, 12, 24, 48)
+"""Modes of the sine-mode spans of benchmark (o)."""
+MODE_COUNTS_QUICK = (2, 4, 8)
+
+
+def growth_exponent(counts, seconds, smallest: int = 8) -> float | None:
+    """The exponent a of t ∝ N^a, least squares in log-log over the counts ≥ ``smallest``
+    (the small spans are dominated by fixed costs)."""
+    pairs = [(math.log(n), math.log(t)) for n, t in zip(counts, seconds, strict=True)
+             if n >= smallest and t > 0]
+    if len(pairs) < 2:
+        return None
+    x, y = np.array(pairs).T
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def mode_growth(counts=MODE_COUNTS) -> dict:
+    """(o): p-k (continuation) and the state space on benchmark (m)'s sine-mode spans of
+    ``counts`` modes (1 to 100 m/s in steps of 0.5), each against a numpy baseline of the
+    same work measured in the same run, with the growth exponents.
+
+    - p-k: wall and CPU time of :func:`ersa.flutter.pk_critical_speed`; its baseline is
+      numpy's :func:`numpy.linalg.solve` on as many systems of the same size (stacked per
+      speed, 4 right-hand sides), the floor of the Newton corrector's linear algebra.
+    - state space: :func:`ersa.flutter.critical_speed` on the built model (its Jacobians
+      included; the build is timed apart) against :func:`numpy.linalg.eigvals` of the same
+      A(v) at every sweep speed (one stacked call), and against :func:`numpy.linalg.eig`
+      (eigenvectors too, as tracking the modes needs them).
+    """
+    import tempfile
+
+    import ersa
+    from ersa.flutter import critical_speed, pk_critical_speed
+    from ersa.flutter.statespace import state_matrices, sweep_speeds
+
+    out: dict = {key: {} for key in (
+        "pk_seconds", "pk_cpu_seconds", "pk_numpy_solves_seconds", "pk_vs_numpy",
+        "pk_linear_solves", "pk_v_crit", "statespace_seconds", "statespace_cpu_seconds",
+        "build_seconds", "numpy_eigvals_seconds", "numpy_eig_seconds",
+        "statespace_vs_numpy", "statespace_vs_numpy_eig", "statespace_v_crit", "states")}
+    speeds = sweep_speeds((1.0, 100.0), 0.5)
+    rng = np.random.default_rng(0)
+    for n in counts:
+        key = str(n)
+        with tempfile.TemporaryDirectory() as tmp:
+            config = span_benchmark_config(tmp, n)
+        start, cpu = time.perf_counter(), time.process_time()
+        pk = pk_critical_speed(config)
+        out["pk_seconds"][key] = time.perf_counter() - start
+        out["pk_cpu_seconds"][key] = time.process_time() - cpu
+        solves, size = int(pk.details["linear_solves"]), 2 * len(pk.labels)
+        stack = max(1, len(pk.labels))
+        T = rng.normal(size=(stack, size, size)) + 1j * rng.normal(size=(stack, size, size))
+        rhs = rng.normal(size=(stack, size, 4)) + 0j
+        calls = max(1, solves // stack)
+        out["pk_numpy_solves_seconds"][key] = best_time(
+            lambda T=T, rhs=rhs, calls=calls: [np.linalg.solve(T, rhs) for _ in range(calls)],
+            1)
+        out["pk_vs_numpy"][key] = out["pk_seconds"][key] / out["pk_numpy_solves_seconds"][key]
+        out["pk_linear_solves"][key] = solves
+        out["pk_v_crit"][key] = pk.v_crit
+        start = time.perf_counter()
+        model = ersa.build_model(config)
+        out["build_seconds"][key] = time.perf_counter() - start
+        start, cpu = time.perf_counter(), time.process_time()
+        ss = critical_speed(model, (1.0, 100.0), 0.5)
+        out["statespace_seconds"][key] = time.perf_counter() - start
+        out["statespace_cpu_seconds"][key] = time.process_time() - cpu
+        out["statespace_v_crit"][key] = ss.v_crit
+        keep = [model.state_names.index(name) for name in ss.details["states"]]
+        A = np.array([state_matrices(model, v)[0][np.ix_(keep, keep)] for v in speeds])
+        out["states"][key] = len(keep)
+        out["numpy_eigvals_seconds"][key] = best_time(lambda A=A: np.linalg.eigvals(A), 1)
+        out["numpy_eig_seconds"][key] = best_time(lambda A=A: np.linalg.eig(A), 1)
+        out["statespace_vs_numpy"][key] = (out["statespace_seconds"][key]
+                                           / out["numpy_eigvals_seconds"][key])
+        out["statespace_vs_numpy_eig"][key] = (out["statespace_seconds"][key]
+                                               / out["numpy_eig_seconds"][key])
+    for name in ("pk_seconds", "pk_numpy_solves_seconds", "statespace_seconds",
+                 "numpy_eigvals_seconds"):
+        values = out[name]
+        out[name.replace("seconds", "exponent")] = growth_exponent(
+            [int(n) for n in values], list(values.values()))
+    return out
 
 
 def span_benchmark_config(folder, n_modes: int = 12, stations: int = 49):
@@ -591,12 +689,14 @@ def pk_times(repeats: int) -> dict[str, float]:
 
     with tempfile.TemporaryDirectory() as folder:
         _, config = _sparse_deck(folder)
-    result = pk_critical_speed(config)
+    result = pk_critical_speed(config, solver="full")
     n = int(result.details["eigenproblems"])
     rng = np.random.default_rng(0)
     size = 2 * len(result.labels)
     matrices = rng.normal(size=(n, size, size))
     return {"pk_in_process": best_time(lambda: pk_critical_speed(config), repeats),
+            "pk_full_in_process": best_time(lambda: pk_critical_speed(config, solver="full"),
+                                            repeats),
             "numpy_eig_same_problems": best_time(
                 lambda: [np.linalg.eigvals(m) for m in matrices], repeats),
             "pk_eigenproblems": float(n)}
@@ -751,8 +851,9 @@ def format_report(results: dict) -> str:
               f"({r['flutter_statespace_vs_python']:.1f}x python, fit cached)",
               f"    flutter, the example      {1e3 * t['flutter_example']:8.1f} ms",
               f"(g) p-k in-process          {1e3 * t['pk_in_process']:8.1f} ms "
-              f"({r['pk_vs_numpy_eig']:.1f}x numpy on its {t['pk_eigenproblems']:.0f} "
-              "eigenvalue problems; target 40-90 ms)"]
+              f"(target 40-90 ms); the full sweep {1e3 * t['pk_full_in_process']:.1f} ms, "
+              f"{r['pk_vs_numpy_eig']:.1f}x numpy on its {t['pk_eigenproblems']:.0f} "
+              "eigenvalue problems"]
     ratio = r.get("design_lmi_vs_preset")
     lines.append(f"(h) lmi design, 6 models    {t['design_lmi']:8.2f} s  (target < 2)"
                  + ("" if ratio is None else f", {ratio:.1f}x the ERA preset (e)"))
@@ -788,6 +889,27 @@ def format_report(results: dict) -> str:
                   f"    field (closed-form factor) {1e3 * t['span_field_markov']:7.1f} ms, "
                   f"numpy Cholesky {1e3 * t['span_field_cholesky']:.1f} ms: "
                   f"{r['field_vs_cholesky']:.1f}x"]
+    if "mode_growth" in results:
+        g = results["mode_growth"]
+        lines.append("(o) sine-mode spans, 1-100 m/s by 0.5: seconds (CPU) against modes")
+        lines.append("    modes  p-k (continuation)     numpy solves  ratio   state space"
+                     "            numpy eigvals  ratio  (eig)")
+        for n in g["pk_seconds"]:
+            lines.append(
+                f"    {n:>5}  {g['pk_seconds'][n]:7.3f} ({g['pk_cpu_seconds'][n]:6.3f})"
+                f"  {g['pk_numpy_solves_seconds'][n]:12.3f}  {g['pk_vs_numpy'][n]:5.1f}"
+                f"   {g['statespace_seconds'][n]:7.3f} ({g['statespace_cpu_seconds'][n]:6.3f})"
+                f"  {g['numpy_eigvals_seconds'][n]:13.3f}  {g['statespace_vs_numpy'][n]:5.2f}"
+                f"  ({g['statespace_vs_numpy_eig'][n]:.2f})")
+
+        def exponent(name):
+            value = g.get(name)
+            return "n/a" if value is None else f"{value:.2f}"
+        lines.append(f"    growth exponents (N >= 8): p-k {exponent('pk_exponent')}, its numpy "
+                     f"solves {exponent('pk_numpy_solves_exponent')}; state space "
+                     f"{exponent('statespace_exponent')}, numpy eigvals "
+                     f"{exponent('numpy_eigvals_exponent')} (targets: p-k 48 modes < 5 s, "
+                     "24 < 1.5 s; state space <= 1.5x numpy)")
     return "\n".join(lines)
 
 

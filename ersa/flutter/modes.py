@@ -25,19 +25,22 @@ def mass_matrix(energy: Callable, x0: np.ndarray, rate_index: list[int]) -> np.n
     is exact (no step size), and the matrix needs no access to the symbols.
     """
     n = len(rate_index)
-
-    def value(*indices: int) -> float:
-        x = np.array(x0, dtype=float)
-        for i in indices:
-            x[rate_index[i]] += 1.0
-        return float(energy(x))
-
-    e0 = value()
-    single = [value(i) for i in range(n)]
+    # every point E is needed at: x0, x0 + e_i, x0 + e_i + e_j (i ≤ j), one batch
+    upper = np.triu_indices(n)
+    points = np.tile(np.asarray(x0, dtype=float)[:, None], 1 + n + upper[0].size)
+    rows = np.asarray(rate_index, dtype=int)
+    points[rows, 1 + np.arange(n)] += 1.0
+    pairs = 1 + n + np.arange(upper[0].size)
+    np.add.at(points, (rows[upper[0]], pairs), 1.0)
+    np.add.at(points, (rows[upper[1]], pairs), 1.0)
+    if hasattr(energy, "map"):  # a CasADi function: all points in one call
+        values = np.array(energy.map(points.shape[1])(points), dtype=float).ravel()
+    else:
+        values = np.array([float(energy(p)) for p in points.T])
+    e0, single = values[0], values[1:1 + n]
     M = np.empty((n, n))
-    for i in range(n):
-        for j in range(i, n):
-            M[i, j] = M[j, i] = value(i, j) - single[i] - single[j] + e0
+    M[upper] = values[1 + n:] - single[upper[0]] - single[upper[1]] + e0
+    M.T[upper] = M[upper]
     return M
 
 

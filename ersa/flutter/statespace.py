@@ -55,12 +55,13 @@ def operating_point(model: BridgeModel, gamma: float | None = None) -> np.ndarra
 
 
 def _jacobians(model: BridgeModel) -> ca.Function:
+    """The forward derivative of the model's right-hand side, mapped over one direction
+    per state and wind input: [A B] = ∂f/∂(x, w) at a point, one evaluation.
+
+    Forward AD of the model's function, not a symbolic Jacobian: for a 48-mode span
+    model (146 states) building ``ca.jacobian`` took 1.2–3.5 s, this 0.04 s."""
     if model not in _JACOBIANS:
-        x = ca.SX.sym("x", model.n_states)
-        w, v = ca.SX.sym("w", model.n_wind), ca.SX.sym("v")
-        f = model.rhs(x, w, v)
-        jac = [ca.substitute(e, w, 0.0) for e in (ca.jacobian(f, x), ca.jacobian(f, w), f)]
-        _JACOBIANS[model] = ca.Function("jacobians", [x, v], jac)
+        _JACOBIANS[model] = model.rhs.forward(1).map(model.n_states + model.n_wind)
     return _JACOBIANS[model]
 
 
@@ -68,8 +69,15 @@ def state_matrices(model: BridgeModel, wind_speed: float, state: np.ndarray | No
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A = ∂f/∂x, B = ∂f/∂w (wind fluctuation) and the residual f at the point."""
     x0 = model.initial_state() if state is None else np.asarray(state, dtype=float)
-    A, B, f = _jacobians(model)(x0, wind_speed)
-    return np.array(A), np.array(B), np.array(f).ravel()
+    n, n_w = model.n_states, model.n_wind
+    w0 = np.zeros(n_w)
+    f = np.array(model.rhs(x0, w0, wind_speed)).ravel()
+    seeds = np.eye(n + n_w)
+    columns = n + n_w
+    AB = np.array(_jacobians(model)(
+        np.tile(x0[:, None], columns), np.zeros((n_w, columns)), wind_speed,
+        np.tile(f[:, None], columns), seeds[:n], seeds[n:], np.zeros((1, columns))))
+    return AB[:, :n], AB[:, n:], f
 
 
 def linearize(model: BridgeModel, wind_speed: float, state: np.ndarray | None = None
@@ -465,13 +473,19 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
 def _speed_polynomial(model: BridgeModel, x0: np.ndarray, keep: np.ndarray, v_max: float
                       ) -> Callable[[float], np.ndarray] | None:
     """A(v) = A0 + v A1 + v² A2 when the model's Jacobian is quadratic in the wind speed,
-    as the RFA's terms v² A0, v b A1, v² D and −(v/b) R make it; checked at a fourth speed,
-    None (evaluate the model at every speed) if it is not."""
-    A = [state_matrices(model, v, x0)[0][np.ix_(keep, keep)] for v in (0.0, 1.0, -1.0)]
-    c0, c1, c2 = A[0], 0.5 * (A[1] - A[2]), 0.5 * (A[1] + A[2]) - A[0]
-    check = state_matrices(model, v_max, x0)[0][np.ix_(keep, keep)]
-    scale = max(float(np.max(np.abs(check))), 1e-300)
-    if not np.allclose(c0 + v_max * c1 + v_max**2 * c2, check, rtol=0, atol=1e-12 * scale):
+    as the RFA's terms v² A0, v b A1, v² D and −(v/b) R make it; fitted at 0 and ±v_max
+    (so that round-off is not amplified by v_max²) and checked at a fourth speed, None
+    (evaluate the model at every speed) if it is not."""
+    v_max = max(abs(float(v_max)), 1.0)
+    A = [state_matrices(model, v, x0)[0][np.ix_(keep, keep)] for v in (0.0, v_max, -v_max)]
+    c0 = A[0]
+    c1 = 0.5 * (A[1] - A[2]) / v_max
+    c2 = (0.5 * (A[1] + A[2]) - A[0]) / v_max**2
+    v_check = 0.37 * v_max
+    check = state_matrices(model, v_check, x0)[0][np.ix_(keep, keep)]
+    scale = max(float(np.max(np.abs(check))), float(np.max(np.abs(A[1]))), 1e-300)
+    if not np.allclose(c0 + v_check * c1 + v_check**2 * c2, check, rtol=0,
+                       atol=1e-10 * scale):
         return None
     return lambda v: c0 + v * c1 + v**2 * c2
 
