@@ -474,16 +474,16 @@ def _block_index(index: np.ndarray) -> slice | np.ndarray:
 
 
 def aero_matrices(q: np.ndarray, coupling: np.ndarray) -> np.ndarray:
-    """Σ_ab q_ab W[a, b] for complex q (..., c, c) and the real coupling W (c, c, N, N):
+    """Σ_ab q_ab W[a, b] for complex q (..., c, c) and the real coupling W (c, c, r, s):
     two real matrix products (an einsum of the complex q with W is ten times slower)."""
     q = np.asarray(q, dtype=complex)
     if np.iscomplexobj(coupling):
         return np.einsum("...ab,abxy->...xy", q, coupling)
-    c, n = coupling.shape[0], coupling.shape[-1]
+    c, rows, cols = coupling.shape[0], coupling.shape[2], coupling.shape[3]
     flat = q.reshape(-1, c * c)
-    W = coupling.reshape(c * c, n * n)
+    W = coupling.reshape(c * c, rows * cols)
     out = (flat.real @ W) + 1j * (flat.imag @ W)
-    return out.reshape(q.shape[:-2] + (n, n))
+    return out.reshape(q.shape[:-2] + (rows, cols))
 
 
 def aero_coupling(config: Config, B_f: np.ndarray, C_q: np.ndarray, components: int = 2
