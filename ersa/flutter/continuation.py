@@ -61,15 +61,16 @@ def _real_pair(c1: np.ndarray, c2: np.ndarray, g: np.ndarray) -> tuple[np.ndarra
 
 def correct(aero: Callable[[float, np.ndarray], np.ndarray],
             slopes_k: Callable[[float, np.ndarray], np.ndarray], A_s: np.ndarray, v: float,
-            b: float, p: np.ndarray, x: np.ndarray, k_floor: float
+            b: float, p: np.ndarray, x: np.ndarray, k_floor: float,
+            iterations: int = ITERATIONS
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """Newton on the p-k equations of every mode at speed ``v`` from the guesses ``p`` (m,)
     and ``x`` (N, m) (normalised by lᴴ x = 1 with l = x / ‖x‖² of the guess).
 
     ``aero(v, k)`` is the aerodynamic part A(v, k) − A_s for an array of k, shape
     (m, N, N), proportional to v² at fixed k; ``slopes_k(v, k)`` is ∂A/∂k. Returns the
-    roots, their vectors, dp/dv, dx/dv (at the last iterate solved), which converged (m,)
-    and the number of linear solves made.
+    roots, their vectors, dp/dv, dx/dv (at the last iterate solved), which converged
+    within ``iterations`` (m,) and the number of linear solves made.
     """
     p = np.array(p, dtype=complex)
     x = np.array(x, dtype=complex)
@@ -81,7 +82,7 @@ def correct(aero: Callable[[float, np.ndarray], np.ndarray],
     solved = np.zeros(m, dtype=bool)  # has a tangent
     solves = 0
     norm_s = float(np.linalg.norm(A_s))
-    for _ in range(ITERATIONS):
+    for _ in range(iterations):
         todo = np.flatnonzero(~done)
         if todo.size == 0:
             break

@@ -26,7 +26,7 @@ import numpy as np
 
 from ersa.config import Config, DerivativeAero, QuasiSteadyAero, TheodorsenAero
 from ersa.errors import ErsaError
-from ersa.flutter.continuation import Continued, correct
+from ersa.flutter.continuation import ITERATIONS, Continued, correct
 from ersa.flutter.modes import oscillatory_growth
 from ersa.flutter.statespace import (
     FlutterResult,
@@ -316,25 +316,23 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
     def fast(v: float, previous: Modes) -> tuple[Modes, Assignment]:
         """The modes at v continued from ``previous``: predicted by their tangents and
         corrected by Newton (ersa.flutter.continuation); accepted when the one tracker
-        assigns the corrected roots to the modes one to one, else the step is halved
-        (continue_modes) and, at the finest step, solved in full (``step``)."""
+        assigns the corrected roots to the modes one to one, the step halved where that
+        assignment is not clear (continue_modes); otherwise solved in full (``step``)."""
         v0 = getattr(previous, "speed", 0.0)
         p, x = previous.values, previous.vectors
         if getattr(previous, "slopes", None) is not None:
             p, x = p + previous.slopes * (v - v0), x + previous.vector_slopes * (v - v0)
         p, x, slope, vector_slope, ok, count = correct(aero_part, slopes_k, A_s, v, b, p, x,
-                                                       K_STATIC)
+                                                       K_STATIC, min(ITERATIONS,
+                                                                     max_iterations))
         solved[1] += count
-        pair = (0, 0)
         if ok.all() and np.all(p.imag > 0):
             columns, ratio, partner = assign(assignment_cost(previous.values,
                                                              previous.vectors, p, x))
-            wrong = np.flatnonzero(columns != np.arange(p.size))
-            if wrong.size == 0:
+            if np.all(columns == np.arange(p.size)):
                 return Continued(p, x, ok, v, slope, vector_slope), verdict(ratio, partner, x)
-            pair = (int(wrong[0]), int(columns[wrong[0]]))
-        if abs(v - v0) > floor:  # halve the step (the modes returned are not used)
-            return previous, Assignment(False, pair)
+        # Newton did not converge, or a root went to another mode: this step in full, whose
+        # own assignment then refines the step as before (never costlier than the full sweep)
         fallbacks[0] += 1
         modes, found = step(v, previous)
         return Continued(modes.values, modes.vectors, modes.converged, v), found
@@ -426,7 +424,7 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
     details["eigenproblems"] = solved[0]
     details["pk_solver"] = solver
     details["linear_solves"] = solved[1]
-    details["full_solves_at_the_floor"] = fallbacks[0]
+    details["full_steps"] = fallbacks[0]
     if swept < speeds.size:  # the sweep as solved: up to the first flutter
         result = dataclasses.replace(result, speeds=speeds[:swept],
                                      eigenvalues=result.eigenvalues[:swept])
