@@ -50,7 +50,11 @@ machine: each contender is timed several times and the best time kept.
     modes, the loads on the 50 stations of the mode shapes with coherence, u and w, ERA
     (model built, PSDs, RMS, peaks), against 0.5 s; the bare and controlled responses as a
     ratio to the 600 s scenario of (n).
-(p) p-k (continuation) and the state space on the sine-mode spans of (m) with 2 to 48
+(p) ``ersa flutter examples/fe_bridge.toml`` (12 modes in close pairs, modal masses, a 2-lag
+    RFA, the state-space sweep with its tracking and the cached p-k check) as a new process,
+    warm (fit and check cached), as a ratio to ``import numpy, casadi`` in the same run;
+    the cold run once beside it.
+(q) p-k (continuation) and the state space on the sine-mode spans of (m) with 2 to 48
     modes: times, growth exponents and the ratios to numpy's solves and eigvals of the
     same size in the same run (:func:`mode_growth`).
 """
@@ -78,6 +82,7 @@ TARGETS = {
     "tune_seconds": 30.0, "nonlinear_stage_seconds": 180.0,
     "actuated_vs_ideal": 2.0, "margins_seconds": 5.0, "span_scenario_seconds": 2.0,
     "span_buffeting_seconds": 0.5,
+    "fe_bridge_flutter_seconds": 1.0,
 }
 SPAN_STATIONS = 50
 """Turbulence stations of benchmark (n)."""
@@ -387,6 +392,12 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         repeats)
     say("(m) multimode flutter, 12 modes and 2 lags")
     _multimode_benchmarks(results, repeats)
+    say("(p) ersa flutter on the full bridge, warm")
+    times.update(fe_bridge_times(1 if quick else 3))
+    ratios["fe_bridge_vs_numpy_casadi"] = (times["fe_bridge_flutter_warm"]
+                                           / times["fe_bridge_numpy_casadi"])
+    ratios["fe_bridge_vs_numpy_casadi_cpu"] = (times["fe_bridge_flutter_warm_cpu"]
+                                               / times["fe_bridge_numpy_casadi_cpu"])
     say("(n) span scenario in spanwise turbulence")
     import tempfile
 
@@ -452,7 +463,7 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         "span_scenario_under_2s": times["span_scenario"] < 2.0,
         "span_buffeting_under_0.5s": times["span_buffeting"] < 0.5,
     }
-    say("(p) p-k and state space against the number of modes")
+    say("(q) p-k and state space against the number of modes")
     results["mode_growth"] = mode_growth(MODE_COUNTS_QUICK if quick else MODE_COUNTS)
     growth = results["mode_growth"]
     results["targets"].update({
@@ -467,7 +478,7 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
 
 
 MODE_COUNTS = (2, 4, 8, 12, 24, 48)
-"""Modes of the sine-mode spans of benchmark (p)."""
+"""Modes of the sine-mode spans of benchmark (q)."""
 MODE_COUNTS_QUICK = (2, 4, 8)
 
 
@@ -483,7 +494,7 @@ def growth_exponent(counts, seconds, smallest: int = 8) -> float | None:
 
 
 def mode_growth(counts=MODE_COUNTS) -> dict:
-    """(p): p-k (continuation) and the state space on benchmark (m)'s sine-mode spans of
+    """(q): p-k (continuation) and the state space on benchmark (m)'s sine-mode spans of
     ``counts`` modes (1 to 100 m/s in steps of 0.5), each against a numpy baseline of the
     same work measured in the same run, with the growth exponents.
 
@@ -709,6 +720,40 @@ def startup_times(repeats: int) -> dict[str, float]:
                                                  "--damper", "none"), repeats)}
 
 
+def fe_bridge_times(repeats: int) -> dict[str, float]:
+    """``ersa flutter examples/fe_bridge.toml`` (12 modes, 3 close pairs, 2-lag RFA, the
+    state-space sweep with its tracking and the p-k check) as a new process with the fit
+    and the check cached, against ``python -c "import numpy, casadi"`` (the floor of any
+    command) in the same run: best wall times and the CPU time of the best-of runs [s].
+    The cold run (fit, checks, p-k) is timed once."""
+    import os
+    import resource
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "fe_bridge.toml"
+    with tempfile.TemporaryDirectory() as folder:
+        env = dict(os.environ, ERSA_CACHE_DIR=os.path.join(folder, "cache"))
+
+        def timed(args: list[str], n: int) -> tuple[float, float]:
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            wall = best_time(lambda: subprocess.run([sys.executable, *args], env=env,
+                                                    check=True, capture_output=True), n)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime) / n
+            return wall, cpu
+
+        command = ["-m", "ersa.cli", "flutter", str(example)]
+        cold, cold_cpu = timed(command, 1)  # fits and checks into the cache
+        warm, warm_cpu = timed(command, repeats)
+        floor, floor_cpu = timed(["-c", "import numpy, casadi"], repeats)
+    return {"fe_bridge_flutter_cold": cold, "fe_bridge_flutter_cold_cpu": cold_cpu,
+            "fe_bridge_flutter_warm": warm, "fe_bridge_flutter_warm_cpu": warm_cpu,
+            "fe_bridge_numpy_casadi": floor, "fe_bridge_numpy_casadi_cpu": floor_cpu}
+
+
 def pk_times(repeats: int) -> dict[str, float]:
     """p-k on the 7-point table in-process, and numpy on as many eigenvalue problems of
     the same size (one call each, as the p-k iteration makes them) [s]."""
@@ -910,6 +955,13 @@ def format_report(results: dict) -> str:
                  f"{t['multimode_flutter_12_numpy']:.3f} s, ratio "
                  f"{r['multimode_flutter_vs_numpy']:.2f}; v_crit {mm['ersa']:.2f} against "
                  f"{mm['numpy']:.2f} m/s, {mm['lag_states']} lag states")
+    lines.append(f"(p) ersa flutter examples/fe_bridge.toml, warm "
+                 f"{t['fe_bridge_flutter_warm']:.2f} s (CPU "
+                 f"{t['fe_bridge_flutter_warm_cpu']:.2f} s, target < 1), "
+                 f"{r['fe_bridge_vs_numpy_casadi']:.1f}x `import numpy, casadi` "
+                 f"({r['fe_bridge_vs_numpy_casadi_cpu']:.1f}x in CPU); cold "
+                 f"{t['fe_bridge_flutter_cold']:.1f} s (CPU "
+                 f"{t['fe_bridge_flutter_cold_cpu']:.1f} s)")
     if "span_scenario" in t:
         lines += [f"(n) {results['span_duration_s']:g} s span scenario, "
                   f"{results['span_modes']} modes, ERA, "
@@ -926,7 +978,7 @@ def format_report(results: dict) -> str:
                      f"({t['span_buffeting_bare_and_era']:.3f} s)")
     if "mode_growth" in results:
         g = results["mode_growth"]
-        lines.append("(p) sine-mode spans, 1-100 m/s by 0.5: seconds (CPU) against modes")
+        lines.append("(q) sine-mode spans, 1-100 m/s by 0.5: seconds (CPU) against modes")
         lines.append("    modes  p-k (continuation)     numpy solves  ratio   state space"
                      "            numpy eigvals  ratio  (eig)")
         for n in g["pk_seconds"]:

@@ -161,8 +161,9 @@ def _fit_rfa(args: argparse.Namespace) -> int:
     from ersa.rfa.constraints import mass_ratio
     from ersa.rfa.derivatives import check_convention, unknowns_per_element
 
-    if (args.data is None) == (not args.theodorsen):
-        raise ErsaError("fit-rfa: give either DATA.csv or --theodorsen")
+    if (not args.data) == (not args.theodorsen):
+        raise ErsaError("fit-rfa: give either DATA.csv (or one file per group of columns) "
+                        "or --theodorsen")
     from ersa.rfa.fitting import check_error_points
 
     check_error_points(args.error_at)
@@ -265,12 +266,8 @@ def _fit_at_flutter(config, result) -> dict | None:
 def _flutter(args: argparse.Namespace) -> int:
 
     import ersa
-    from ersa.flutter import (
-        critical_speed,
-        derivative_check,
-        operating_point,
-        pk_critical_speed,
-    )
+    from ersa.flutter import critical_speed, operating_point, pk_critical_speed
+    from ersa.flutter.aeromodel import derivative_check_cached
 
     config, damper = _load(args)
     if getattr(damper, "actuator", None) is not None:
@@ -292,8 +289,8 @@ def _flutter(args: argparse.Namespace) -> int:
         model = ersa.build_model(config, damper, job=None)
         result = critical_speed(model, (lo, hi), args.v_step,
                                 operating_point(model, args.gamma))
-        check = derivative_check(config, damper, result, v_step=args.v_step,
-                                 gamma=args.gamma)
+        check = derivative_check_cached(config, damper, result, v_step=args.v_step,
+                                        gamma=args.gamma)
     fit = _fit_at_flutter(config, result) if args.method == "statespace" else None
     warnings = list(result.warnings)
     if check is not None:
@@ -1204,7 +1201,10 @@ def _check_outputs(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
     inputs: dict[str, Any] = {}
     for dest, role in INPUTS.items():
         path = getattr(args, dest, None)
-        if path is None:
+        if path is None or path == []:
+            continue
+        if isinstance(path, list):  # fit-rfa: one derivative file per group of columns
+            inputs |= {f"{role} {i + 1}": p for i, p in enumerate(path)}
             continue
         inputs[role] = path
         if dest != "data":
@@ -1290,7 +1290,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="span model: also h, alpha and the damper's states at X [m]")
 
     fit = sub.add_parser("fit-rfa", help="fit a rational function approximation (Eq. 18)")
-    fit.add_argument("data", nargs="?", help="flutter derivatives (CSV, complex or Scanlan)")
+    fit.add_argument("data", nargs="*", help="flutter derivatives (CSV: complex, Scanlan or "
+                                             "PoliMi), or one file per group of columns")
     fit.add_argument("--theodorsen", action="store_true", help="fit Theodorsen's flat plate")
     fit.add_argument("--lags", type=int, default=_lazy(_FIT, "lags"),
                      help="number of lag terms N (%(default)s)")
