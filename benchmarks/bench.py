@@ -489,11 +489,11 @@ MODE_COUNTS = (2, 4, 8, 12, 24, 48)
 MODE_COUNTS_QUICK = (2, 4, 8)
 
 
-def growth_exponent(counts, seconds, smallest: int = 8) -> float | None:
-    """The exponent a of t ∝ N^a, least squares in log-log over the counts ≥ ``smallest``
-    (the small spans are dominated by fixed costs)."""
+def growth_exponent(counts, seconds, smallest: float = 0) -> float | None:
+    """The exponent a of t ∝ N^a, least squares in log-log over the sizes ≥ ``smallest``
+    (small spans are dominated by fixed costs); a missing time (None) is skipped."""
     pairs = [(math.log(n), math.log(t)) for n, t in zip(counts, seconds, strict=True)
-             if n >= smallest and t > 0]
+             if n >= smallest and t is not None and t > 0]
     if len(pairs) < 2:
         return None
     x, y = np.array(pairs).T
@@ -566,7 +566,7 @@ def mode_growth(counts=MODE_COUNTS) -> dict:
                  "numpy_eigvals_seconds"):
         values = out[name]
         out[name.replace("seconds", "exponent")] = growth_exponent(
-            [int(n) for n in values], list(values.values()))
+            [int(n) for n in values], list(values.values()), smallest=8)
     return out
 
 
@@ -1035,15 +1035,6 @@ SCENARIO_STATIONS = (10, 25, 50, 100, 200)
 """Turbulence stations of benchmark (q)."""
 CHOLESKY_STATIONS = 100
 """Most stations of (q)'s Cholesky baseline (it grows as n³ per frequency: 43 s at 200)."""
-
-
-def growth_exponent(sizes, seconds) -> float | None:
-    """p of time ∝ size^p, a least-squares line through (log size, log time)."""
-    pairs = [(math.log(n), math.log(t)) for n, t in zip(sizes, seconds, strict=True)
-             if t is not None and t > 0]
-    if len(pairs) < 2:
-        return None
-    return float(np.polyfit(*zip(*pairs, strict=True), 1)[0])
 
 
 def _load() -> list[float]:
