@@ -1,0 +1,439 @@
+"""Optimal-control bound of the free-vibration boundary: the best any controller can do.
+
+For a damper with inputs, :func:`optimal_bound` finds at each initial rotation α0 the
+highest wind speed at which *some* input history within the actuator's limits still makes
+the deck's free vibration decay, on the model ersa builds (the deck, the damper, the RFA
+lag states). Per trial speed v an optimal control problem is solved by direct multiple
+shooting in CasADi (IPOPT):
+
+    minimise   E_deck(T) + W · J9        over u(t) piecewise constant on intervals Δ
+    subject to x(0) = x0(α0), x_{k+1} = F(x_k, u_k, v) (RK4 sub-steps), |u| ≤ u_max,
+               |u_{k+1} − u_k| ≤ r_max Δ,
+
+with E_deck = ½mḣ² + ½Iα̇² + ½k_h h² + ½k_α α² [J/m] (the deck's own energy) and J9 the
+control energy ∫|W_c| dt of Eq. (29) (smoothed for the optimiser, exact in the reports).
+The optimal torques are then replayed open loop through the compiled simulator
+(:func:`ersa.sim.openloop.simulate_inputs`, not the optimiser's integrator) and the α
+response is classified exactly as :func:`ersa.boundary.flutter_boundary` classifies a
+free vibration (:func:`ersa.analysis.classify_response`, over the horizon T). The speed is
+bracketed and bisected (:func:`ersa.analysis.find_threshold`) from the current
+controller's boundary upwards; each problem is warm-started from the solution at the
+nearest speed solved so far, the first from the current controller's own trajectory.
+
+The default torque bound is the current controller's own peak |u| over the horizon of its
+free vibration at its boundary speed (the damper's actuator ``max_input`` where it has one,
+``max_input`` of the settings above both). What the bound proves and does not is in
+docs/design.md ("Optimal-control bound").
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ersa.analysis import ClassifierSettings, classify_response, find_threshold
+from ersa.boundary import AMPLITUDES, BoundarySettings, flutter_boundary
+from ersa.config import Config
+from ersa.errors import InputError
+from ersa.flutter.aeromodel import build_model
+from ersa.models.coordinates import Coordinates
+from ersa.models.damper import Damper
+from ersa.models.deck import deck_kinetic_energy, deck_potential_energy
+from ersa.models.system import BridgeModel
+from ersa.sim.integrators import simulate
+from ersa.sim.openloop import simulate_inputs
+from ersa.sim.result import SimulationResult
+
+__all__ = ["BoundResult", "BoundSettings", "OptimalRun", "optimal_bound", "solve_free_vibration"]
+
+_SMOOTH = 1e-3
+"""Relative smoothing of |W_c| in the optimiser's J9 (√(p² + (ε p_ref)²))."""
+
+
+@dataclass(frozen=True)
+class BoundSettings:
+    """Options of :func:`optimal_bound`.
+
+    Parameters
+    ----------
+    horizon : float
+        Length T of the free vibration the inputs are optimised over [s] (60 s as the
+        issue's prototype).
+    interval : float
+        Length Δ of the control intervals (inputs held) [s].
+    substeps : int
+        RK4 steps of the optimiser's integrator per interval.
+    replay_dt : float
+        Step of the compiled simulator that replays the optimal inputs [s]; Δ must be a
+        whole number of it.
+    max_input, max_rate : tuple of float, optional
+        Bounds |u_i| [input unit] and |u̇_i| [input unit/s], one value or one per input;
+        None: the actuator's, and for ``max_input`` else the current controller's peak.
+    energy_weight : float
+        W, the weight of J9 beside the deck's final energy [-] (both J/m).
+    v_step : float
+        Width of the first bracket above the controller's boundary [m/s].
+    tol : float
+        Bisection tolerance [m/s].
+    max_iterations : int
+        IPOPT's iteration budget per problem.
+    boundary : BoundarySettings
+        Settings of the current controller's boundary (:func:`ersa.flutter_boundary`).
+    classifier : ClassifierSettings
+        Decay criterion, the same as the boundary's by default.
+    """
+
+    horizon: float = 60.0
+    interval: float = 0.25
+    substeps: int = 5
+    replay_dt: float = 0.025
+    max_input: tuple[float, ...] | None = None
+    max_rate: tuple[float, ...] | None = None
+    energy_weight: float = 0.0
+    v_step: float = 8.0
+    tol: float = 0.25
+    max_iterations: int = 200
+    boundary: BoundarySettings = field(default_factory=BoundarySettings)
+    classifier: ClassifierSettings = field(default_factory=ClassifierSettings)
+
+    def __post_init__(self) -> None:
+        for name in ("horizon", "interval", "replay_dt", "v_step", "tol"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise InputError(f"{name} must be a positive number, got {value!r}", name)
+        if not (math.isfinite(self.energy_weight) and self.energy_weight >= 0):
+            raise InputError(f"energy_weight must be >= 0, got {self.energy_weight:g}",
+                             "energy_weight")
+        for name in ("substeps", "max_iterations"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise InputError(f"{name} must be a whole number >= 1, got {value!r}", name)
+        intervals = self.horizon / self.interval
+        if abs(intervals - round(intervals)) > 1e-9 * intervals or round(intervals) < 4:
+            raise InputError(f"the horizon {self.horizon:g} s must be a whole number (>= 4) of "
+                             f"intervals {self.interval:g} s", ("horizon", "interval"))
+        if round(intervals) > 5000:
+            raise InputError(f"{round(intervals)} control intervals; the limit is 5000",
+                             ("horizon", "interval"))
+        ratio = self.interval / self.replay_dt
+        if ratio < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise InputError(f"the interval {self.interval:g} s must be a whole number of "
+                             f"replay steps {self.replay_dt:g} s", ("interval", "replay_dt"))
+        for name in ("max_input", "max_rate"):
+            values = getattr(self, name)
+            if values is not None and not (values and all(
+                    math.isfinite(x) and x > 0 for x in values)):
+                raise InputError(f"{name} must be positive numbers, got {values}", name)
+
+    @property
+    def n_intervals(self) -> int:
+        return int(round(self.horizon / self.interval))
+
+
+@dataclass(frozen=True, eq=False)
+class OptimalRun:
+    """One solved optimal control problem and its replay.
+
+    Attributes
+    ----------
+    speed : float
+        Wind speed v [m/s].
+    states : numpy.ndarray
+        (n_states, N + 1) at the interval boundaries, from the optimiser.
+    inputs : numpy.ndarray
+        (n_inputs, N) held inputs [input unit].
+    final_energy : float
+        E_deck(T) of the optimiser's trajectory [J/m].
+    initial_energy : float
+        E_deck(0) [J/m].
+    replay : SimulationResult
+        The inputs through the compiled simulator.
+    unstable : bool
+        The replayed α response is not decaying (the boundary's criterion).
+    solver_status : str
+        IPOPT's return status.
+    replay_final_energy : float
+        E_deck(T) of the replay [J/m].
+    """
+
+    speed: float
+    states: np.ndarray
+    inputs: np.ndarray
+    final_energy: float
+    initial_energy: float
+    replay: SimulationResult
+    unstable: bool
+    solver_status: str
+    replay_final_energy: float
+
+    @property
+    def J9(self) -> float:
+        """Control energy ∫|W_c| dt of the replay [J/m] (Eq. 29)."""
+        return self.replay.energy()
+
+
+
+@dataclass(frozen=True, eq=False)
+class BoundResult:
+    """The bound at each α0 beside the current controller's boundary."""
+
+    alpha0: tuple[float, ...]
+    v_bound: tuple[float | None, ...]
+    J9: tuple[float | None, ...]
+    v_controller: tuple[float | None, ...]
+    max_input: tuple[tuple[float, ...], ...]
+    damper: str
+    settings: BoundSettings
+    evaluations: tuple[int, ...] = ()
+
+    def summary(self) -> dict:
+        """The figures ``ersa bound --json`` prints."""
+        return {"alpha0": list(self.alpha0), "v_bound": list(self.v_bound),
+                "J9": list(self.J9), "v_controller": list(self.v_controller)}
+
+
+def deck_energy(state: np.ndarray | ca.SX | ca.MX, names: Sequence[str], section
+                ) -> float | ca.SX | ca.MX:
+    """½mḣ² + Sḣα̇ + ½Iα̇² + ½k_h h² + ½k_α α² [J/m] of a state vector named by ``names``."""
+    q = Coordinates(("h", "alpha"))
+    energy = deck_kinetic_energy(q, section) + deck_potential_energy(q, section)
+    fn = ca.Function("deck_energy", [ca.vertcat(q.q, q.qdot)], [energy])
+    index = [list(names).index(n) for n in ("h", "alpha", "h_dot", "alpha_dot")]
+    picked = ca.vertcat(*[state[i] for i in index])
+    value = fn(picked)
+    return float(value) if isinstance(state, np.ndarray) else value
+
+
+_TRANSCRIPTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _interval_function(model: BridgeModel, settings: BoundSettings) -> ca.Function:
+    """F(x, u, v) -> (x after one interval, ∫ smoothed |W_c| dt over it) by RK4 sub-steps."""
+    per_model = _TRANSCRIPTIONS.setdefault(model, {})
+    key = (settings.interval, settings.substeps)
+    if key in per_model:
+        return per_model[key]
+    x, u, v = ca.SX.sym("x", model.n_states), ca.SX.sym("u", len(model.input_names)), \
+        ca.SX.sym("v")
+    p_ref = ca.SX.sym("p_ref")
+    calm = ca.SX.zeros(model.n_wind)
+    h = settings.interval / settings.substeps
+    power = model.output_names.index("power")
+
+    def f(state: ca.SX) -> ca.SX:
+        return model.rhs_open(state, u, calm, v)
+
+    def p(state: ca.SX) -> ca.SX:
+        if model.outputs_open is None:  # the law's power: the best available
+            raw = model.outputs(state, calm, calm, v)[power]
+        else:
+            raw = model.outputs_open(state, u, calm, calm, v)[power]
+        return ca.sqrt(raw ** 2 + (_SMOOTH * p_ref) ** 2)
+    state, work = x, 0
+    for _ in range(settings.substeps):
+        k1 = f(state)
+        k2 = f(state + h / 2 * k1)
+        k3 = f(state + h / 2 * k2)
+        k4 = f(state + h * k3)
+        work += h / 2 * (p(state) + p(state + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)))
+        state = state + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    fn = ca.Function("ocp_interval", [x, u, v, p_ref], [state, work])
+    per_model[key] = fn
+    return fn
+
+
+def solve_free_vibration(model: BridgeModel, speed: float, x0: np.ndarray,
+                         max_input: Sequence[float], settings: BoundSettings,
+                         guess: tuple[np.ndarray, np.ndarray] | None = None,
+                         max_rate: Sequence[float] | None = None) -> OptimalRun:
+    """The inputs within the limits that minimise E_deck(T) + W · J9 from x0 at ``speed``.
+
+    Parameters
+    ----------
+    model : BridgeModel
+    speed : float
+        Mean wind speed v [m/s] (smooth flow).
+    x0 : numpy.ndarray
+        Initial state.
+    max_input : sequence of float
+        |u_i| bound per input [input unit].
+    settings : BoundSettings
+    guess : (states (n, N+1), inputs (m, N)), optional
+        Warm start; else the state is held at x0 and the inputs are zero.
+    max_rate : sequence of float, optional
+        |u̇_i| bound per input [input unit/s].
+
+    Returns
+    -------
+    OptimalRun
+        With the replay through the compiled simulator and its verdict. A problem that
+        IPOPT does not solve to its tolerance keeps its last iterate, clipped to the
+        limits (the replay judges what those inputs do, so the verdict stays honest).
+    """
+    n, m, N = model.n_states, len(model.input_names), settings.n_intervals
+    scale = np.asarray(max_input, dtype=float)
+    F = _interval_function(model, settings)
+    e0 = deck_energy(np.asarray(x0, dtype=float), model.state_names, model.section)
+    if not e0 > 0:
+        raise InputError("the initial state holds no deck energy to remove", "x0")
+    opti = ca.Opti()
+    X = opti.variable(n, N + 1)
+    S = opti.variable(m, N)  # u / max_input, within [-1, 1]
+    U = ca.diag(ca.DM(scale)) @ S
+    opti.subject_to(X[:, 0] == ca.DM(x0))
+    nxt, work = F.map(N)(X[:, :-1], U, speed, e0 / settings.interval)
+    opti.subject_to(X[:, 1:] == nxt)
+    opti.subject_to(opti.bounded(-1, ca.vec(S), 1))
+    if max_rate is not None and N > 1:
+        rate = ca.DM(np.asarray(max_rate, dtype=float) * settings.interval / scale)
+        jump = S[:, 1:] - S[:, :-1]
+        opti.subject_to(opti.bounded(-ca.repmat(rate, 1, N - 1), jump,
+                                     ca.repmat(rate, 1, N - 1)))
+    objective = deck_energy(X[:, -1], model.state_names, model.section)
+    if settings.energy_weight > 0:
+        objective = objective + settings.energy_weight * ca.sum2(work)
+    opti.minimize(objective / e0)
+    if guess is not None:
+        opti.set_initial(X, guess[0])
+        opti.set_initial(S, np.clip(guess[1] / scale[:, None], -1, 1))
+    else:
+        opti.set_initial(X, np.repeat(np.asarray(x0, dtype=float)[:, None], N + 1, axis=1))
+    opti.solver("ipopt", {"print_time": False},
+                {"print_level": 0, "sb": "yes", "max_iter": settings.max_iterations,
+                 "tol": 1e-6, "acceptable_tol": 1e-4})
+    try:
+        solution = opti.solve()
+        status = opti.stats()["return_status"]
+        values = solution.value
+    except RuntimeError:
+        status = opti.stats().get("return_status", "failed")
+        values = opti.debug.value
+    states = np.asarray(values(X)).reshape(n, N + 1)
+    inputs = np.clip(np.asarray(values(U)).reshape(m, N), -scale[:, None], scale[:, None])
+    if max_rate is not None and N > 1:
+        inputs = _rate_limited(inputs, np.asarray(max_rate, dtype=float) * settings.interval)
+    replay = simulate_inputs(model, speed, np.asarray(x0, dtype=float), inputs,
+                             settings.interval, settings.replay_dt)
+    verdict = classify_response(replay.time, replay["alpha"], replay.diverged,
+                                settings.classifier)
+    run = OptimalRun(float(speed), states, inputs,
+                     deck_energy(states[:, -1], model.state_names, model.section), e0,
+                     replay, verdict.unstable, str(status),
+                     deck_energy(replay.states[-1], model.state_names, model.section))
+    return run
+
+
+def _rate_limited(inputs: np.ndarray, max_jump: np.ndarray) -> np.ndarray:
+    """Inputs whose jumps between intervals respect the rate limit (a last iterate may not)."""
+    out = inputs.copy()
+    for k in range(1, out.shape[1]):
+        out[:, k] = np.clip(out[:, k], out[:, k - 1] - max_jump, out[:, k - 1] + max_jump)
+    return out
+
+
+def _per_input(values: Sequence[float] | None, m: int, name: str) -> tuple[float, ...] | None:
+    if values is None:
+        return None
+    values = tuple(float(x) for x in values)
+    if len(values) == 1:
+        return values * m
+    if len(values) != m:
+        raise InputError(f"give one value or {m} (one per input), got {len(values)}", name)
+    return values
+
+
+def _controller_guess(model: BridgeModel, speed: float, x0: np.ndarray,
+                      settings: BoundSettings) -> tuple[SimulationResult, np.ndarray,
+                                                        np.ndarray]:
+    """The current controller's free vibration sampled at the interval boundaries."""
+    run = simulate(model, speed, settings.horizon, x0, dt=settings.replay_dt)
+    every = int(round(settings.interval / settings.replay_dt))
+    index = np.minimum(np.arange(settings.n_intervals + 1) * every, len(run.time) - 1)
+    states = run.states[index].T
+    inputs = np.vstack([run[name][index[:-1]] for name in model.input_names])
+    return run, states, inputs
+
+
+def optimal_bound(config: Config, damper: str | Damper | None = None,
+                  alpha0s: Sequence[float] = AMPLITUDES,
+                  settings: BoundSettings | None = None, *,
+                  progress: Callable[[str], None] | None = None) -> BoundResult:
+    """The optimal-control bound of the free-vibration boundary at each α0.
+
+    Parameters
+    ----------
+    config : Config
+    damper : str or Damper
+        A damper with inputs; its controller gives the comparison boundary, the default
+        torque bound and the first warm start.
+    alpha0s : sequence of float
+        Initial rotations [rad] (Table 1's by default).
+    settings : BoundSettings, optional
+    progress : callable, optional
+        Called with one line per solved problem.
+
+    Returns
+    -------
+    BoundResult
+        ``v_bound`` is the midpoint of the final bracket (None when no speed was found
+        where the optimal inputs make the deck decay, or none where they fail within the
+        bracket's expansions); ``J9`` is that of the optimal solution at the bracket's
+        stable end.
+    """
+    settings = settings or BoundSettings()
+    damper_obj = config.resolve_damper(damper)
+    if config.structure is not None:
+        raise InputError(f"{config.source}: the bound works on section models; this "
+                         "description has a span structure", "config")
+    if damper_obj is None or not damper_obj.inputs:
+        raise InputError(f"{config.source}: the bound needs a damper with inputs "
+                         "(--damper NAME)", "damper")
+    alpha0s = [float(a) for a in alpha0s]
+    if not alpha0s or not all(math.isfinite(a) and 0 < abs(a) <= math.pi / 2 for a in alpha0s):
+        raise InputError(f"the initial amplitudes must be non-zero finite rotations up to "
+                         f"pi/2 rad, got {alpha0s}", "alpha0s")
+    model = build_model(config, damper_obj)
+    m = len(model.input_names)
+    given = _per_input(settings.max_input, m, "max_input")
+    actuator = getattr(damper_obj, "actuator", None)
+    own = None if actuator is None else actuator.bound("max_input", m)
+    rate = _per_input(settings.max_rate, m, "max_rate") or \
+        (None if actuator is None else actuator.bound("max_rate", m))
+    say = progress or (lambda _line: None)
+    controller = flutter_boundary(config, damper_obj, alpha0s, settings.boundary, workers=1)
+    bounds, j9s, limits, counts = [], [], [], []
+    for alpha0, v_c in zip(alpha0s, controller.v_crit, strict=True):
+        x0 = model.initial_state(alpha=alpha0)
+        start = v_c if v_c is not None else settings.boundary.v_range[0]
+        own_run, _, _ = _controller_guess(model, start, x0, settings)
+        limit = given or own or tuple(own_run.peak(name) for name in model.input_names)
+        limit = tuple(max(x, 1e-9) for x in limit)
+        limits.append(limit)
+        solved: dict[float, OptimalRun] = {}
+
+        def unstable(speed: float, x0=x0, limit=limit, solved=solved, alpha0=alpha0) -> bool:
+            if solved:
+                near = solved[min(solved, key=lambda s: abs(s - speed))]
+                guess = (near.states, near.inputs)
+            else:
+                _, states, inputs = _controller_guess(model, speed, x0, settings)
+                guess = (states, inputs)
+            run = solve_free_vibration(model, speed, x0, limit, settings, guess, rate)
+            solved[speed] = run
+            say(f"alpha0 {alpha0:g} rad, v {speed:.3f} m/s: E(T)/E(0) "
+                f"{run.final_energy / run.initial_energy:.3g}, "
+                f"{'unstable' if run.unstable else 'decays'} ({run.solver_status})")
+            return run.unstable
+        found = find_threshold(unstable, start, start + settings.v_step, tol=settings.tol,
+                               max_expand=6, lower_limit=1.0)
+        counts.append(found.n_evaluations)
+        bounds.append(found.value)
+        stable = solved.get(found.lo) if found.bracketed else None
+        j9s.append(None if stable is None else stable.J9)
+    return BoundResult(tuple(alpha0s), tuple(bounds), tuple(j9s), tuple(controller.v_crit),
+                       tuple(limits), model.damper_name, settings, tuple(counts))
