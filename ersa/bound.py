@@ -13,9 +13,12 @@ shooting in CasADi (IPOPT):
 with E_deck = ½mḣ² + ½Iα̇² + ½k_h h² + ½k_α α² [J/m] (the deck's own energy) and J9 the
 control energy ∫|W_c| dt of Eq. (29) (smoothed for the optimiser, exact in the reports).
 The optimal torques are then replayed open loop through the compiled simulator
-(:func:`ersa.sim.openloop.simulate_inputs`, not the optimiser's integrator) and the α
-response is classified exactly as :func:`ersa.boundary.flutter_boundary` classifies a
-free vibration (:func:`ersa.analysis.classify_response`, over the horizon T). The speed is
+(:func:`ersa.sim.openloop.simulate_inputs`, not the optimiser's integrator) and judged by
+the boundary's end-to-start rule (:class:`ersa.analysis.ClassifierSettings`
+``decay_ratio``: the response decays when its amplitude at the end is below 0.9 of the
+start's), with the deck's energy amplitude √E_deck as the amplitude. The envelope fit of
+:func:`ersa.analysis.classify_response` is not used on α here: the optimal torques switch
+between their bounds and add fast wiggles whose extrema it counts as half cycles. The speed is
 bracketed and bisected (:func:`ersa.analysis.find_threshold`) from the current
 controller's boundary upwards; each problem is warm-started from the solution at the
 nearest speed solved so far, the first from the current controller's own trajectory.
@@ -36,7 +39,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ersa.analysis import ClassifierSettings, classify_response, find_threshold
+from ersa.analysis import ClassifierSettings, find_threshold
 from ersa.boundary import AMPLITUDES, BoundarySettings, flutter_boundary
 from ersa.config import Config
 from ersa.errors import InputError
@@ -67,7 +70,9 @@ class BoundSettings:
     interval : float
         Length Δ of the control intervals (inputs held) [s].
     substeps : int
-        RK4 steps of the optimiser's integrator per interval.
+        RK4 steps of the optimiser's integrator per interval. The step must resolve the
+        arms: at 0.1 s the optimiser exploits RK4's error (on the example the replay at
+        0.025 s then leaves 60 % more energy); 0.025 s is converged to 0.2 %.
     replay_dt : float
         Step of the compiled simulator that replays the optimal inputs [s]; Δ must be a
         whole number of it.
@@ -85,13 +90,13 @@ class BoundSettings:
     boundary : BoundarySettings
         Settings of the current controller's boundary (:func:`ersa.flutter_boundary`).
     classifier : ClassifierSettings
-        Decay criterion, the same as the boundary's by default.
+        Its ``decay_ratio`` is the decay criterion (the boundary's, 0.9, by default).
     """
 
     horizon: float = 60.0
     interval: float = 0.25
-    substeps: int = 5
-    replay_dt: float = 0.025
+    substeps: int = 10
+    replay_dt: float = 0.0125
     max_input: tuple[float, ...] | None = None
     max_rate: tuple[float, ...] | None = None
     energy_weight: float = 0.0
@@ -154,7 +159,7 @@ class OptimalRun:
     replay : SimulationResult
         The inputs through the compiled simulator.
     unstable : bool
-        The replayed α response is not decaying (the boundary's criterion).
+        The replay diverged, or √(E_deck(T)/E_deck(0)) ≥ ``classifier.decay_ratio``.
     solver_status : str
         IPOPT's return status.
     replay_final_energy : float
@@ -319,13 +324,14 @@ def solve_free_vibration(model: BridgeModel, speed: float, x0: np.ndarray,
         inputs = _rate_limited(inputs, np.asarray(max_rate, dtype=float) * settings.interval)
     replay = simulate_inputs(model, speed, np.asarray(x0, dtype=float), inputs,
                              settings.interval, settings.replay_dt)
-    verdict = classify_response(replay.time, replay["alpha"], replay.diverged,
-                                settings.classifier)
-    run = OptimalRun(float(speed), states, inputs,
-                     deck_energy(states[:, -1], model.state_names, model.section), e0,
-                     replay, verdict.unstable, str(status),
-                     deck_energy(replay.states[-1], model.state_names, model.section))
-    return run
+    e_end = deck_energy(replay.states[-1], model.state_names, model.section)
+    # the boundary's end/start amplitude rule (ClassifierSettings.decay_ratio) on the
+    # energy's amplitude √E: the envelope fit of α is fooled by the fast wiggles that
+    # bang-bang torques add (spurious extrema), the energy is not
+    unstable = replay.diverged or not math.sqrt(e_end / e0) < settings.classifier.decay_ratio
+    return OptimalRun(float(speed), states, inputs,
+                      deck_energy(states[:, -1], model.state_names, model.section), e0,
+                      replay, bool(unstable), str(status), e_end)
 
 
 def _rate_limited(inputs: np.ndarray, max_jump: np.ndarray) -> np.ndarray:
@@ -412,7 +418,10 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
         start = v_c if v_c is not None else settings.boundary.v_range[0]
         own_run, _, _ = _controller_guess(model, start, x0, settings)
         limit = given or own or tuple(own_run.peak(name) for name in model.input_names)
-        limit = tuple(max(x, 1e-9) for x in limit)
+        if not min(limit) > 0:
+            raise InputError(f"{config.source}: {model.damper_name}'s controller applies no "
+                             f"input at alpha0 = {alpha0:g} rad; give the torque bound",
+                             "max_input")
         limits.append(limit)
         solved: dict[float, OptimalRun] = {}
 

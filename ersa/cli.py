@@ -802,6 +802,55 @@ def _boundary(args: argparse.Namespace) -> int:
     return 0
 
 
+# ------------------------------------------------------------------ bound (optimal control)
+@command("bound")
+def _bound(args: argparse.Namespace) -> int:
+    from ersa.bound import BoundSettings, optimal_bound
+
+    config, damper = _load(args, "the optimal-control bound")
+    settings = BoundSettings(horizon=args.horizon, interval=args.interval,
+                             energy_weight=args.energy_weight, tol=args.tol,
+                             max_input=None if args.max_input is None else tuple(args.max_input),
+                             max_rate=None if args.max_rate is None else tuple(args.max_rate))
+    result = optimal_bound(config, damper, args.alpha0, settings,
+                           progress=None if args.quiet else message)
+    if args.json:
+        emit_json(result.summary())
+        return 0
+    print(f"{'alpha0 [rad]':>12} {'bound [m/s]':>12} {'J9 [J/m]':>11} {'controller [m/s]':>17}"
+          f" {'max |u|':>10}")
+    for a, v, j, c, u in zip(result.alpha0, result.v_bound, result.J9, result.v_controller,
+                             result.max_input, strict=True):
+        print(f"{a:12.4f} {'-' if v is None else f'{v:.2f}':>12} "
+              f"{'-' if j is None else f'{j:.4g}':>11} {'-' if c is None else f'{c:.2f}':>17}"
+              f" {max(u):10.4g}")
+    return 0
+
+
+def _bound_parser(sub: Any) -> None:
+    bou = sub.add_parser("bound", help="optimal-control bound of the boundary: the best any "
+                                       "controller with these limits can do")
+    _damper_options(bou)
+    _alpha0_option(bou)
+    bou.add_argument("--max-input", type=float, nargs="+", metavar="U",
+                     help="|u| bound per input (one or one per input) [input unit]; default "
+                          "the actuator's, else the controller's own peak at each amplitude")
+    bou.add_argument("--max-rate", type=float, nargs="+", metavar="R",
+                     help="|du/dt| bound [input unit/s] (default the actuator's, else none)")
+    bou.add_argument("--horizon", type=float, default=_lazy(_BOUND, "horizon"),
+                     help="optimisation horizon [s] (%(default)s)")
+    bou.add_argument("--interval", type=float, default=_lazy(_BOUND, "interval"),
+                     help="control interval [s] (%(default)s)")
+    bou.add_argument("--energy-weight", type=float, default=_lazy(_BOUND, "energy_weight"),
+                     help="weight W of J9 beside the deck's final energy (%(default)s)")
+    bou.add_argument("--tol", type=float, default=_lazy(_BOUND, "tol"),
+                     help="bisection tolerance [m/s] (%(default)s)")
+    bou.add_argument("--quiet", action="store_true", help="no line per solved problem")
+
+
+_BOUND = "ersa.bound:BoundSettings"
+
+
 @command("design-device")
 def _design_device(args: argparse.Namespace) -> int:
     from ersa.device import Motor, preliminary_design
@@ -1329,6 +1378,8 @@ def build_parser() -> argparse.ArgumentParser:
     bnd.add_argument("--checkpoint", metavar="FILE.json", help="resume from / save to FILE")
     bnd.add_argument("--plot", metavar="FILE.png", help="v_crit against alpha0")
     bnd.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    _bound_parser(sub)
 
     dev = sub.add_parser("design-device", help="preliminary design: generalised system, "
                                                "power and motors (Section 5)")

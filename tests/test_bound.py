@@ -1,0 +1,131 @@
+"""The optimal-control bound (ersa.bound): optimality against feedback laws, the replay
+through the compiled simulator, the command.
+
+The default tests use a coarse problem (20 s horizon, 0.5 s intervals, one amplitude); the
+Table 1 checks and the issue's figures (60 s, 0.25 s, as the prototype of issue 23) are
+slow.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ersa
+from ersa import cli
+from ersa.bound import BoundSettings, deck_energy, optimal_bound, solve_free_vibration
+from ersa.boundary import BoundarySettings, flutter_boundary
+from ersa.paper import TABLE1
+from ersa.sim.openloop import simulate_inputs
+
+EXAMPLE = ersa.example_path()
+TUNED = Path(__file__).parents[1] / "examples" / "era_tuned_controller.toml"
+COARSE = BoundSettings(horizon=20.0, interval=0.5, substeps=20, tol=1.0)
+
+
+@pytest.fixture(scope="module")
+def config():
+    return ersa.load_config(EXAMPLE)
+
+
+def test_zero_schedule_replays_the_uncontrolled_run(config):
+    """Zero inputs held through simulate_inputs are the closed loop without a controller
+    (a second path through ersa.simulate, the same RK4 step)."""
+    model = ersa.build_model(config, "era")
+    free = ersa.build_model(config, "era", controller=None)
+    x0 = model.initial_state(alpha=0.05)
+    replay = simulate_inputs(model, 40.0, x0, np.zeros((2, 40)), 0.5, 0.0125)
+    reference = ersa.simulate(free, 40.0, 20.0, x0, dt=0.0125)
+    assert replay.time[-1] == pytest.approx(20.0)
+    assert np.allclose(replay.states, reference.states, rtol=1e-9, atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def at_controller_boundary(config):
+    """The coarse optimal problem at 0.1745 rad at the paper's gains' boundary speed, with
+    the controller's own peak torque, beside the controller's run."""
+    alpha0 = 0.1745
+    v_c = flutter_boundary(config, "era", [alpha0], BoundarySettings(), workers=1).v_crit[0]
+    model = ersa.build_model(config, "era")
+    x0 = model.initial_state(alpha=alpha0)
+    own = ersa.simulate(model, v_c, COARSE.horizon, x0, dt=COARSE.replay_dt)
+    limit = (own.peak("M1"), own.peak("M2"))
+    run = solve_free_vibration(model, v_c, x0, limit, COARSE)
+    return model, own, run, limit
+
+
+def test_optimal_final_energy_is_at_most_the_controllers(at_controller_boundary):
+    """The controller's torques are admissible (its own peak is the bound), so the optimum
+    leaves the deck no more energy than the controller does over the same horizon; and it
+    makes the deck decay at the controller's boundary (a bound below it would be a bug)."""
+    model, own, run, limit = at_controller_boundary
+    e_own = deck_energy(own.states[-1], model.state_names, model.section)
+    assert run.solver_status == "Solve_Succeeded"
+    assert run.replay_final_energy <= e_own * (1 + 1e-3)
+    assert run.replay_final_energy < run.initial_energy
+    assert not run.unstable
+    assert np.all(np.abs(run.inputs) <= np.array(limit)[:, None] * (1 + 1e-9))
+
+
+def test_optimal_torques_replayed_give_the_same_final_energy(at_controller_boundary):
+    """The optimal torques through the compiled simulator (RK4 at 0.0125 s) against the
+    optimiser's own integrator (RK4 at 0.025 s): the same final deck energy within 1 %."""
+    _, _, run, _ = at_controller_boundary
+    assert run.replay_final_energy == pytest.approx(run.final_energy, rel=0.01)
+    assert run.J9 > 0
+
+
+def test_bound_command_json(config):
+    """`ersa bound --json`: the four lists in the order of --alpha0 (a tiny problem)."""
+    import contextlib
+    import io
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+        code = cli.main(["bound", str(EXAMPLE), "--damper", "era", "--alpha0", "0.1745",
+                         "--horizon", "4", "--interval", "0.5", "--tol", "4", "--quiet",
+                         "--json"])
+    assert code == 0
+    data = json.loads(out.getvalue())
+    assert set(data) == {"alpha0", "v_bound", "J9", "v_controller"}
+    assert data["alpha0"] == [0.1745] and len(data["v_bound"]) == 1
+    assert data["v_controller"][0] == pytest.approx(42.15, abs=0.1)  # the boundary's Table 1
+    assert data["v_bound"][0] >= data["v_controller"][0]
+
+
+def test_bad_settings_are_one_line_errors(config):
+    with pytest.raises(ersa.InputError, match="whole number"):
+        BoundSettings(horizon=3.0, interval=0.7)
+    with pytest.raises(ersa.InputError, match="energy_weight"):
+        BoundSettings(energy_weight=-1.0)
+    with pytest.raises(ersa.InputError, match="inputs"):
+        optimal_bound(config, "none", [0.1], COARSE)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["paper", "tuned"])
+def test_bound_is_above_feedback_boundaries_at_table1(config, controller):
+    """At every Table 1 amplitude the bound (each controller's own peak torque) is at or
+    above that controller's boundary."""
+    damper = config.damper("era")
+    if controller == "tuned":
+        from ersa.models.system import replace_controller
+
+        damper = replace_controller(damper, ersa.load_controller(TUNED), str(TUNED))
+    settings = BoundSettings(horizon=30.0, interval=0.5, substeps=20, tol=0.5)
+    result = optimal_bound(config, damper, TABLE1["alpha0"], settings)
+    for v_bound, v_c in zip(result.v_bound, result.v_controller, strict=True):
+        assert v_c is not None and v_bound is not None
+        assert v_bound >= v_c
+
+
+@pytest.mark.slow
+def test_issue_figures_with_the_prototypes_settings(config):
+    """Issue 23's prototype (60 s, 0.25 s, the paper's peak torque): at least 47.5 m/s at
+    0.0873 rad and 43.5 m/s at 0.1745 rad (it found 48.23 and 44.07)."""
+    result = optimal_bound(config, "era", [0.0873, 0.1745], BoundSettings(tol=0.5))
+    assert result.v_bound[0] >= 47.5
+    assert result.v_bound[1] >= 43.5
