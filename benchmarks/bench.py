@@ -34,6 +34,8 @@ machine: each contender is timed several times and the best time kept.
     multiple of (c) measured in the same run;
 (j) with ``all_studies`` (``ersa bench --all``): the ERA nonlinear stage at its defaults,
     as a multiple of one boundary at Table 1's amplitudes measured in the same run;
+(o) with ``all_studies``: one optimal-control bound (:mod:`ersa.bound`) at one amplitude,
+    full bisection, and the time per optimal control problem;
 (k) the scenario of (a) through an actuator with every item (saturation, rate limit, lag,
     delay, sampling, sensor noise; docs/actuators.md) against the ideal one of (a);
 (l) ``ersa margins`` of ERA through that actuator (delay and gain margins, critical speed
@@ -207,7 +209,7 @@ def numpy_rk4(rhs, x0: np.ndarray, t: np.ndarray, u: np.ndarray, v: float) -> np
 
 def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None = None,
                    all_studies: bool = False) -> dict:
-    """Measure (a)–(i), (k)–(n) and (mc), and (j) with ``all_studies``; ``quick``
+    """Measure (a)–(i), (k)–(n) and (mc), and (j), (o) with ``all_studies``; ``quick``
     shortens the runs for smoke tests."""
     import dataclasses
 
@@ -358,6 +360,17 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
                                       "energy_ratio": stage.energy_ratio,
                                       "evaluations": stage.evaluations}
         ratios["stage_vs_boundary"] = times["nonlinear_stage"] / times["boundary_table1"]
+        say("(o) optimal-control bound at one amplitude (a few minutes)")
+        from ersa.bound import BoundSettings, optimal_bound
+
+        bound_settings = BoundSettings(horizon=4.0 if quick else 20.0, tol=1.0)
+        start = time.perf_counter()
+        bound = optimal_bound(config, "era", [0.1745], bound_settings)
+        times["bound_one_amplitude"] = time.perf_counter() - start
+        results["bound"] = {"alpha0": 0.1745, "horizon": bound_settings.horizon,
+                            "v_bound": bound.v_bound[0], "v_controller": bound.v_controller[0],
+                            "problems": bound.evaluations[0]}
+        times["bound_per_problem"] = times["bound_one_amplitude"] / max(1, bound.evaluations[0])
     say("(k) the scenario through an actuator")
     from ersa.actuator import Actuator
     from ersa.margins import MarginSettings, compute_margins
@@ -770,6 +783,12 @@ def format_report(results: dict) -> str:
                      f"{r['stage_vs_boundary']:.0f}x a boundary; v/v_start "
                      f"{min(stage['ratios']):.4f} to {max(stage['ratios']):.4f} at J9 ratio "
                      f"{stage['energy_ratio']:.3f}")
+    if "bound_one_amplitude" in t:
+        b = results["bound"]
+        lines.append(f"(o) optimal-control bound  {t['bound_one_amplitude']:8.1f} s for "
+                     f"{b['problems']} problems ({t['bound_per_problem']:.1f} s each, "
+                     f"{b['horizon']:g} s horizon): {b['v_bound']} m/s beside the "
+                     f"controller's {b['v_controller']} m/s at alpha0 = {b['alpha0']:g} rad")
     if "actuated_scenario" in t:
         lines += [f"(k) scenario through the actuator {1e3 * t['actuated_scenario']:8.1f} ms, "
                   f"{r['actuated_vs_ideal']:.2f}x the ideal (target <= 2x)",

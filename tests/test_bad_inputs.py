@@ -300,6 +300,7 @@ COMMAND_ARGS = {  # what a command line needs besides CONFIG (short runs)
     "verify": ["--duration", "2"],
     "placement": ["--positions", "100"],
     "design": ["--no-verify"],
+    "bound": ["--horizon", "2", "--interval", "0.5", "--alpha0", "0.1"],
 }
 
 
@@ -317,6 +318,19 @@ def test_command_reports_the_loaders_error(corpus, command):
                         files=corpus)
     assert [line for line in err.splitlines() if line.startswith("ersa:")] == [
         f"ersa: error: {message}"]
+
+
+@pytest.mark.parametrize(("options", "words"), [
+    (["--horizon", "3", "--interval", "0.7"], ("--horizon / --interval", "whole number")),
+    (["--max-input", "1", "2", "3"], ("--max-input", "got 3")),
+    (["--max-input", "-5"], ("--max-input", "positive")),
+    (["--energy-weight", "-1"], ("--energy-weight", ">= 0")),
+    (["--alpha0", "0"], ("--alpha0", "non-zero")),
+    (["--damper", "none"], ("good.toml", "needs a damper")),
+])
+def test_bound_refuses_bad_options(corpus, options, words):
+    """ersa bound: each bad option is one line naming it, before any optimisation."""
+    check_refused(["bound", corpus / "good.toml", *options, "--json"], words, files=corpus)
 
 
 def test_fit_rfa_reports_the_section_loaders_error(corpus):
