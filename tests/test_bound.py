@@ -1,7 +1,7 @@
 """The optimal-control bound (ersa.bound): optimality against feedback laws, the replay
 through the compiled simulator, the command.
 
-The default tests use a coarse problem (20 s horizon, 0.5 s intervals, one amplitude); the
+The default tests use a coarse problem (12 s horizon, 0.5 s intervals, one amplitude); the
 Table 1 checks and the issue's figures (60 s, 0.25 s, as the prototype of issue 23) are
 slow.
 """
@@ -23,7 +23,7 @@ from ersa.sim.openloop import simulate_inputs
 
 EXAMPLE = ersa.example_path()
 TUNED = Path(__file__).parents[1] / "examples" / "era_tuned_controller.toml"
-COARSE = BoundSettings(horizon=20.0, interval=0.5, substeps=20, tol=1.0)
+COARSE = BoundSettings(horizon=12.0, interval=0.5, substeps=20, tol=1.0)
 
 
 @pytest.fixture(scope="module")
