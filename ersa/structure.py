@@ -4,9 +4,12 @@ and damping, and where along the span a damper sits (docs/span.md).
 ``[structure] model = "modal"`` replaces the section's two frequencies by the bridge's
 modes. The mode-shape file holds a column ``x`` [m] (stations from 0 to the span) and
 ``NAME.h`` [m], ``NAME.alpha`` [rad] and ``NAME.p`` [m] per mode (per unit modal
-coordinate), and optionally the per-station ``mass`` [kg/m] and ``inertia``
-[kg m²/m] that override the section's uniform values. Spanwise integrals are taken by
-Simpson's rule on the file's stations (:func:`span_weights`).
+coordinate), and optionally the per-station ``mass`` [kg/m], ``inertia`` [kg m²/m] and
+``lateral_mass`` [kg/m] that override the section's uniform values. Spanwise integrals are
+taken by Simpson's rule on the file's stations (:func:`span_weights`). A mode may carry the
+generalised mass [kg] and stiffness an FE program computed (``modal_mass``,
+``modal_stiffness``), which then replace the integrals of m(x), I(x); the whole
+description may instead come from one modal JSON file (:func:`read_modal_json`).
 """
 
 from __future__ import annotations
@@ -43,11 +46,15 @@ COMPONENTS = ("h", "alpha", "p")
 
 @dataclass(frozen=True)
 class Mode:
-    """One mode of the structure: natural frequency [Hz] and damping ratio [-]."""
+    """One mode of the structure: natural frequency [Hz], damping ratio [-] and, where an
+    FE program gave them, its generalised mass [kg] and stiffness [N/m per unit modal
+    coordinate squared, i.e. kg/s²] (None: integrated from m(x), I(x); ω² M)."""
 
     name: str
     frequency: float
     damping_ratio: float = 0.0
+    modal_mass: float | None = None
+    modal_stiffness: float | None = None
 
     @property
     def omega(self) -> float:
@@ -58,7 +65,10 @@ class Mode:
 def span_weights(x: np.ndarray) -> np.ndarray:
     """Quadrature weights w with Σ w_s f(x_s) = Simpson's ∫ f dx on the stations x.
 
-    Simpson's rule is linear in f, so its weights are its values on the unit vectors.
+    The weights of ``scipy.integrate.simpson`` (uneven spacing; an even number of stations
+    ends with Cartwright's correction of the last interval, as scipy ≥ 1.11 does), in
+    closed form: importing scipy.integrate would cost a span model's every command half
+    a second (tests/test_limits_and_signals.py checks them against scipy).
 
     Examples
     --------
@@ -66,32 +76,31 @@ def span_weights(x: np.ndarray) -> np.ndarray:
     >>> float(span_weights(x) @ x**2)  # exact for a parabola
     2.666...
     """
-    from scipy.integrate import simpson  # not at import: ``import ersa`` stays light
-
     x = np.asarray(x, dtype=float)
     n = x.size
-    if n < 4:  # one panel (or a trapezoid): the unit vectors directly
-        return np.asarray(simpson(np.eye(n), x=x, axis=1)) if n >= 2 else np.zeros(n)
-    # Simpson's rule is local: the weights of each 3-point panel, summed (O(n), where
-    # the unit vectors of all n stations would take an n x n matrix)
+    if n < 2:
+        return np.zeros(n)
+    if n == 2:  # one interval: the trapezoid
+        return np.full(2, (x[1] - x[0]) / 2)
+    # Simpson's rule is local: the weights of each 3-point panel, summed (O(n))
     odd = n if n % 2 else n - 1
     index = np.arange(0, odd - 2, 2)[:, None] + np.arange(3)
     weights = np.zeros(n)
     np.add.at(weights, index, _panel_weights(x[index]))
-    if n % 2 == 0:  # scipy's correction of the last interval (Cartwright), from its 4 points
-        tail = np.asarray(simpson(np.eye(4), x=x[-4:], axis=1))
-        tail[:3] -= _panel_weights(x[None, -4:-1])[0]
-        weights[-4:] += tail
+    if n % 2 == 0:  # Cartwright's correction of the last interval, from its 3 points
+        h0, h1 = x[-2] - x[-3], x[-1] - x[-2]
+        weights[-1] += (2 * h1**2 + 3 * h0 * h1) / (6 * (h0 + h1))
+        weights[-2] += (h1**2 + 3 * h0 * h1) / (6 * h0)
+        weights[-3] -= h1**3 / (6 * h0 * (h0 + h1))
     return weights
 
 
 def _panel_weights(panels: np.ndarray) -> np.ndarray:
-    """Simpson weights of 3-point panels, shape (k, 3), by scipy on the unit vectors."""
-    from scipy.integrate import simpson
-
-    k = panels.shape[0]
-    return np.asarray(simpson(np.broadcast_to(np.eye(3), (k, 3, 3)),
-                              x=np.broadcast_to(panels[:, None, :], (k, 3, 3)), axis=-1))
+    """Simpson weights of 3-point panels x (k, 3) of uneven widths h0, h1, shape (k, 3)."""
+    h0, h1 = panels[:, 1] - panels[:, 0], panels[:, 2] - panels[:, 1]
+    width = h0 + h1
+    return np.column_stack([width / 6 * (2 - h1 / h0), width**3 / (6 * h0 * h1),
+                            width / 6 * (2 - h0 / h1)])
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,6 +122,9 @@ class ModalStructure:
         Per-station values [kg/m, kg m²/m] from the file; None uses the section's.
     path : str
         The mode-shape file.
+    lateral_mass : numpy.ndarray or None
+        Mass per length [kg/m] that moves with the lateral component p at the stations;
+        None uses ``mass`` (the section's m).
     """
 
     span: float
@@ -123,6 +135,7 @@ class ModalStructure:
     inertia: np.ndarray | None = None
     path: str = ""
     _splines: dict = field(default_factory=dict, repr=False)
+    lateral_mass: np.ndarray | None = None
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -142,6 +155,11 @@ class ModalStructure:
     def shape_at(self, x: float | np.ndarray) -> np.ndarray:
         """The shapes at stations x [m], shape (len(x), 3, n_modes) (a scalar x drops the
         first axis): cubic splines through the file's stations (linear with < 4)."""
+        xs = np.asarray(x, dtype=float)
+        at = np.searchsorted(self.x, np.atleast_1d(xs)).clip(0, self.x.size - 1)
+        if np.array_equal(self.x[at], np.atleast_1d(xs)):  # stations: the file's values,
+            out = self.shapes[at]  # as the spline gives them, without importing scipy
+            return out[0] if xs.ndim == 0 else out
         if "spline" not in self._splines:
             from scipy.interpolate import CubicSpline
 
@@ -151,7 +169,6 @@ class ModalStructure:
             else:
                 self._splines["spline"] = lambda s: np.array(
                     [np.interp(s, self.x, flat[:, j]) for j in range(flat.shape[1])]).T
-        xs = np.asarray(x, dtype=float)
         out = np.asarray(self._splines["spline"](np.atleast_1d(xs)))
         out = out.reshape(-1, 3, self.n_modes)
         return out[0] if xs.ndim == 0 else out
@@ -164,8 +181,13 @@ class ModalStructure:
 
     def generalized_mass(self, mass: float, inertia: float,
                          static_unbalance: float = 0.0) -> np.ndarray:
-        """M_ij = ∫ m (φh_i φh_j + φp_i φp_j) + S (φh_i φα_j + φα_i φh_j) + I φα_i φα_j dx
-        [kg], from the deck's kinetic energy ½ m ḣ² + S ḣ α̇ + ½ I α̇² (+ ½ m ṗ²) per length.
+        """M_ij = ∫ m φh_i φh_j + m_p φp_i φp_j + S (φh_i φα_j + φα_i φh_j) + I φα_i φα_j dx
+        [kg], from the deck's kinetic energy ½ m ḣ² + S ḣ α̇ + ½ I α̇² + ½ m_p ṗ² per length
+        (m_p: ``lateral_mass``, else m).
+
+        A mode with a given ``modal_mass`` takes it as M_ii, and its couplings M_ij are zero:
+        an FE program's modes are orthogonal in its full mass matrix, which the strip
+        integral of the deck alone would not reproduce (cables, towers, lateral parts).
 
         Examples
         --------
@@ -178,11 +200,17 @@ class ModalStructure:
         3.0
         """
         m, i = self.per_length(mass, inertia)
+        m_p = m if self.lateral_mass is None else self.lateral_mass
         w = self.weights
         h, a, p = self.shapes[:, 0, :], self.shapes[:, 1, :], self.shapes[:, 2, :]
         cross = h.T @ ((w * static_unbalance)[:, None] * a)
-        return (h.T @ ((w * m)[:, None] * h) + p.T @ ((w * m)[:, None] * p)
-                + a.T @ ((w * i)[:, None] * a) + cross + cross.T)
+        M = (h.T @ ((w * m)[:, None] * h) + p.T @ ((w * m_p)[:, None] * p)
+             + a.T @ ((w * i)[:, None] * a) + cross + cross.T)
+        for j, mode in enumerate(self.modes):
+            if mode.modal_mass is not None:
+                M[j, :] = M[:, j] = 0.0
+                M[j, j] = mode.modal_mass
+        return M
 
     def strip_integral(self, left: int, right: int) -> np.ndarray:
         """∫ φ_left,i φ_right,j dx [m] for the components indexed in :data:`COMPONENTS`."""
@@ -239,7 +267,7 @@ class ModalStructure:
         index = [self.names.index(n) for n in names]
         return ModalStructure(self.span, self.x, self.shapes[:, :, index],
                               tuple(self.modes[i] for i in index), self.mass, self.inertia,
-                              self.path)
+                              self.path, lateral_mass=self.lateral_mass)
 
     def dominant(self, component: str) -> int | None:
         """Index of the first mode (lowest frequency) whose largest share of kinetic energy
@@ -341,8 +369,13 @@ def _cell(path: str, line: int, column: str, text: str) -> float:
     return value
 
 
-def read_mode_shapes(path: str | Path, span: float, modes: dict[str, tuple[float, float]],
-                     source: str = "") -> ModalStructure:
+PER_STATION = ("mass", "inertia", "lateral_mass")
+"""Optional per-station columns of a mode-shape file [kg/m, kg m²/m, kg/m]."""
+
+
+def read_mode_shapes(path: str | Path, span: float, modes: dict[str, tuple],
+                     source: str = "", scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+                     ) -> ModalStructure:
     """Read and check a mode-shape CSV (rows are counted as lines of the file).
 
     Parameters
@@ -352,9 +385,14 @@ def read_mode_shapes(path: str | Path, span: float, modes: dict[str, tuple[float
     span : float
         L [m]; the stations must run from 0 to L.
     modes : dict
-        Frequency [Hz] and damping ratio of each mode of the ``[structure.modes]`` table.
+        Frequency [Hz], damping ratio and optionally modal mass [kg] and stiffness
+        [kg/s²] of each mode of the ``[structure.modes]`` table (the fields of
+        :class:`Mode` after its name).
     source : str
         The description file, named when a mode of the table is not in the CSV.
+    scale : tuple of 3 floats
+        Factors that turn the file's h, α, p into ersa's (h down [m], α nose-up [rad],
+        p downwind [m]): −1 for an opposite direction, π/180 for degrees.
     """
     from ersa.io import read_text  # regular files only, bounded, never blocking
 
@@ -384,14 +422,14 @@ def read_mode_shapes(path: str | Path, span: float, modes: dict[str, tuple[float
             raise ConfigError(path, f"row {header_line}, column {j}",
                               f"duplicate column {name!r}")
         seen.add(name)
-        if name in ("mass", "inertia"):
+        if name in PER_STATION:
             columns.append((name, None))
             continue
         mode, dot, component = name.rpartition(".")
         if not dot or not mode or component not in COMPONENTS:
             raise ConfigError(path, f"row {header_line}, column {j}",
-                              f"column {name!r} must be NAME.h, NAME.alpha, NAME.p, mass "
-                              "or inertia")
+                              f"column {name!r} must be NAME.h, NAME.alpha, NAME.p, mass, "
+                              "inertia or lateral_mass")
         columns.append((mode, component))
     names = list(dict.fromkeys(m for m, c in columns if c is not None))
     for name in names:
@@ -408,7 +446,7 @@ def read_mode_shapes(path: str | Path, span: float, modes: dict[str, tuple[float
         raise ConfigError(path, "", "needs at least two stations (rows)")
     x = np.empty(len(data))
     shapes = np.zeros((len(data), 3, len(names)))
-    extra = {"mass": np.empty(len(data)), "inertia": np.empty(len(data))}
+    extra = {name: np.empty(len(data)) for name in PER_STATION}
     for r, (line, row) in enumerate(data):
         if len(row) != len(header):
             raise ConfigError(path, f"row {line}",
@@ -433,47 +471,216 @@ def read_mode_shapes(path: str | Path, span: float, modes: dict[str, tuple[float
     if abs(x[-1] - span) > tol:
         raise ConfigError(path, f"row {data[-1][0]}, column x",
                           f"the stations must end at the span {span:g} m, got {x[-1]:g}")
+    shapes *= np.asarray(scale, dtype=float)[None, :, None]  # ersa's directions and units
     for j, name in enumerate(names):
-        peak = float(np.max(np.abs(shapes[:, :, j])))
-        if peak == 0:
-            raise ConfigError(path, f"column {name}.*", f"mode {name!r} is zero everywhere")
-        if not SHAPE_RANGE[0] <= peak <= SHAPE_RANGE[1]:
-            raise ConfigError(path, f"column {name}.*",
-                              f"mode {name!r} peaks at {peak:.3g}; a shape (per unit modal "
-                              f"coordinate) must peak between {SHAPE_RANGE[0]:g} and "
-                              f"{SHAPE_RANGE[1]:g}: rescale the mode")
+        _check_peak(path, f"column {name}.*", name, shapes[:, :, j])
     ordered = tuple(Mode(n, *modes[n]) for n in names)
-    return ModalStructure(float(span), x, shapes, ordered,
-                          extra["mass"] if "mass" in seen else None,
-                          extra["inertia"] if "inertia" in seen else None, path)
+    given = {name: extra[name] if name in seen else None for name in PER_STATION}
+    return ModalStructure(float(span), x, shapes, ordered, given["mass"], given["inertia"],
+                          path, lateral_mass=given["lateral_mass"])
+
+
+def _check_peak(path: str, where: str, name: str, shape: np.ndarray) -> None:
+    """A mode's largest |value| (in ersa's units) must lie in :data:`SHAPE_RANGE`."""
+    peak = float(np.max(np.abs(shape)))
+    if peak == 0:
+        raise ConfigError(path, where, f"mode {name!r} is zero everywhere")
+    if not SHAPE_RANGE[0] <= peak <= SHAPE_RANGE[1]:
+        raise ConfigError(path, where, f"mode {name!r} peaks at {peak:.3g}; a shape (per unit "
+                                       f"modal coordinate) must peak between "
+                                       f"{SHAPE_RANGE[0]:g} and {SHAPE_RANGE[1]:g}: rescale "
+                                       f"the mode")
+
+
+CONVENTIONS = {
+    "h": {"down": 1.0, "up": -1.0},
+    "alpha": {"nose-up": 1.0, "nose-down": -1.0},
+    "p": {"downwind": 1.0, "upwind": -1.0},
+    "alpha_unit": {"rad": 1.0, "deg": math.pi / 180.0},
+}
+"""``[structure.conventions]``: the directions and unit of an exported file, ersa's first."""
+
+
+def _conventions(reader) -> tuple[float, float, float]:
+    """Factors from a file's h, α, p to ersa's (docs/span.md, "Signs and units")."""
+    table = reader.table("conventions", optional=True)
+    if table is None:
+        return (1.0, 1.0, 1.0)
+    table.known |= set(CONVENTIONS)
+    factors = {key: options[table.string(key, tuple(options), next(iter(options)))]
+               for key, options in CONVENTIONS.items()}
+    table.finish()
+    return (factors["h"], factors["alpha"] * factors["alpha_unit"], factors["p"])
+
+
+def _mode_entry(table, normalised: bool) -> tuple:
+    """(frequency, damping ratio, modal mass, modal stiffness) of a [structure.modes.NAME]
+    table or a mode of a modal JSON file (a reader of either)."""
+    mass = table.number("modal_mass", "positive", default=None)
+    if normalised and mass is not None:
+        raise table.error("modal_mass", "the shapes are mass-normalised (mass_normalised = "
+                                        "true): their modal mass is 1 kg")
+    if normalised:
+        mass = 1.0
+    stiffness = table.number("modal_stiffness", "positive", default=None)
+    if stiffness is not None and mass is None:
+        raise table.error("modal_stiffness", "needs modal_mass (or mass_normalised = true): "
+                                             "the frequency is sqrt(K/M)/2π")
+    frequency = table.number("frequency", "positive", default=None)
+    if stiffness is not None:
+        derived = math.sqrt(stiffness / mass) / (2 * math.pi)
+        if frequency is not None and abs(frequency / derived - 1) > FREQUENCY_TOLERANCE:
+            raise table.error("frequency", f"{frequency:g} Hz disagrees with sqrt(modal_"
+                                           f"stiffness/modal_mass)/2π = {derived:.6g} Hz")
+        frequency = derived
+    elif frequency is None:
+        raise table.error("frequency", "is missing (or give modal_mass and modal_stiffness)")
+    if frequency > MAX_FREQUENCY:
+        key = "frequency" if stiffness is None else "modal_stiffness"
+        raise table.error(key, f"the frequency must be at most {MAX_FREQUENCY:g} Hz, got "
+                               f"{frequency:g}")
+    damping = table.number("damping_ratio", "nonnegative", default=0.0)
+    if damping >= 1:
+        raise table.error("damping_ratio", f"must be below 1 (critical damping), got "
+                                           f"{damping:g}")
+    table.finish()
+    return (frequency, damping, mass, stiffness)
+
+
+FREQUENCY_TOLERANCE = 5e-3
+"""Relative difference allowed between a mode's frequency and sqrt(K/M)/2π when both are
+given (an FE export rounds its frequencies)."""
 
 
 def read_structure(reader) -> ModalStructure:
-    """A ``[structure]`` table (a :class:`ersa.config.TableReader`) and its CSV."""
+    """A ``[structure]`` table (a :class:`ersa.config.TableReader`) and its mode file: a
+    mode-shape CSV with ``[structure.modes.NAME]`` tables, or a modal JSON file."""
     reader.string("model", choices=("modal",))
     span = reader.number("span", "positive")
     if not SPAN_RANGE[0] <= span <= SPAN_RANGE[1]:
         raise reader.error("span", f"must lie between {SPAN_RANGE[0]:g} and {SPAN_RANGE[1]:g} m, "
                                    f"got {span:g}")
-    relative = Path(reader.string("mode_shapes"))
+    normalised = reader.boolean("mass_normalised", False)
+    lateral = reader.number("lateral_mass", "positive", default=None)
+    scale = _conventions(reader)
+    if reader.has("modal_file") == reader.has("mode_shapes"):
+        raise reader.error("mode_shapes", "give either mode_shapes (a CSV, with "
+                                          "[structure.modes.NAME] tables) or modal_file (a "
+                                          "modal JSON file), not both" if
+                           reader.has("modal_file") else "is missing (or give modal_file)")
+    key = "modal_file" if reader.has("modal_file") else "mode_shapes"
+    relative = Path(reader.string(key))
     path = relative if relative.is_absolute() else Path(reader.source).parent / relative
     if not path.exists():
-        raise reader.error("mode_shapes", f"file {str(path)!r} does not exist")
-    modes_reader = reader.table("modes")
-    modes: dict[str, tuple[float, float]] = {}
-    for name in list(modes_reader.data):
-        table = modes_reader.table(name)
-        modes[name] = (table.number("frequency", "positive"),
-                       table.number("damping_ratio", "nonnegative", default=0.0))
-        if modes[name][0] > MAX_FREQUENCY:
-            raise table.error("frequency", f"must be at most {MAX_FREQUENCY:g} Hz, got "
-                                           f"{modes[name][0]:g}")
-        if modes[name][1] >= 1:
-            raise table.error("damping_ratio", f"must be below 1 (critical damping), got "
-                                               f"{modes[name][1]:g}")
-        table.finish()
-    if not modes:
-        raise modes_reader.error("", "needs at least one [structure.modes.NAME] table")
-    modes_reader.finish()
-    reader.finish()
-    return read_mode_shapes(path, span, modes, reader.source)
+        raise reader.error(key, f"file {str(path)!r} does not exist")
+    if key == "modal_file":
+        if reader.has("modes"):
+            raise reader.error("modes", "the modal file gives the modes: drop the "
+                                        "[structure.modes] tables")
+        reader.finish()
+        structure = read_modal_json(path, span, normalised, scale, reader_type=type(reader))
+    else:
+        modes_reader = reader.table("modes")
+        modes: dict[str, tuple] = {}
+        for name in list(modes_reader.data):
+            modes[name] = _mode_entry(modes_reader.table(name), normalised)
+        if not modes:
+            raise modes_reader.error("", "needs at least one [structure.modes.NAME] table")
+        modes_reader.finish()
+        reader.finish()
+        structure = read_mode_shapes(path, span, modes, reader.source, scale)
+    if lateral is not None:
+        if structure.lateral_mass is not None:
+            raise reader.error("lateral_mass", f"{path} already gives lateral_mass per station")
+        structure = ModalStructure(structure.span, structure.x, structure.shapes,
+                                   structure.modes, structure.mass, structure.inertia,
+                                   structure.path,
+                                   lateral_mass=np.full(structure.x.size, lateral))
+    return structure
+
+
+MODAL_JSON_LIMIT = 20_000_000
+"""Largest modal JSON file read (20 MB)."""
+
+
+def read_modal_json(path: str | Path, span: float, normalised: bool = False,
+                    scale: tuple[float, float, float] = (1.0, 1.0, 1.0), *,
+                    reader_type: type) -> ModalStructure:
+    """A span's modes from one JSON file, as FE post-processors (and wawi's ``m``, ``k``)
+    give them: per mode its frequency, damping, generalised mass (and stiffness) and its
+    shape at the stations (docs/span.md, "A modal JSON file").
+
+    Layout::
+
+        {"comment": "...",                         # optional
+         "x": [0.0, ..., L],                       # stations [m]
+         "mass": [...], "inertia": [...], "lateral_mass": [...],   # optional, per station
+         "modes": [{"name": "VS1", "frequency": 0.1, "damping_ratio": 0.005,
+                    "modal_mass": 1.4e7, "modal_stiffness": 5.5e6,
+                    "h": [...], "alpha": [...], "p": [...]}, ...]}
+
+    ``m``, ``k`` and ``xi`` are accepted for ``modal_mass``, ``modal_stiffness`` and
+    ``damping_ratio``; missing components are zero. Every problem is one
+    :class:`ConfigError` naming the file and the key (``modes[2].h``). ``reader_type`` is
+    :class:`ersa.config.TableReader` (passed in: the description layer's modules below
+    ``ersa.config`` do not import it); :func:`ersa.load_config` reads the file through
+    ``[structure] modal_file``.
+    """
+    import json
+
+    from ersa.io import read_bytes
+
+    TableReader = reader_type  # noqa: N806 (a class)
+
+    source = str(path)
+    raw = read_bytes(Path(path), MODAL_JSON_LIMIT)
+    try:
+        data = json.loads(raw.decode("utf-8-sig"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise ConfigError(source, "", f"not a JSON text file ({str(exc)[:120]})") from None
+    root = TableReader(data, source)
+    comment = root.raw("comment", default="")  # JSON has no comments: a string key for one
+    if not isinstance(comment, str):
+        raise root.error("comment", "must be a string")
+    x = root.array("x", (None,), check="nonnegative")
+    if x.size < 2:
+        raise root.error("x", "needs at least two stations")
+    if x.size > MAX_STATIONS:
+        raise root.error("x", f"{x.size} stations; the limit is {MAX_STATIONS}")
+    if np.any(np.diff(x) <= 0):
+        bad = int(np.flatnonzero(np.diff(x) <= 0)[0]) + 1
+        raise root.error(f"x[{bad}]", f"stations must increase, got {x[bad]:g} after "
+                                      f"{x[bad - 1]:g}")
+    if abs(x[0]) > 1e-9 * span or abs(x[-1] - span) > 1e-9 * span:
+        raise root.error("x", f"the stations must run from 0 to the span {span:g} m, got "
+                              f"{x[0]:g} to {x[-1]:g}")
+    per_station = {name: root.array(name, (x.size,), default=None, check="positive")
+                   for name in PER_STATION}
+    entries = root.raw("modes")
+    if not isinstance(entries, list) or not entries:
+        raise root.error("modes", "must be a non-empty list of modes")
+    root.finish()
+    names: list[str] = []
+    modes, shapes = [], np.zeros((x.size, 3, len(entries)))
+    for j, entry in enumerate(entries):
+        table = TableReader(entry, source, f"modes[{j}]")
+        for alias, key in (("m", "modal_mass"), ("k", "modal_stiffness"),
+                           ("xi", "damping_ratio")):
+            if alias in table.data:
+                if key in table.data:
+                    raise table.error(alias, f"give {key} or {alias}, not both")
+                table.data[key] = table.data.pop(alias)
+        name = table.string("name")
+        if name in names or not name or "." in name:
+            raise table.error("name", f"must be a unique name without a dot, got {name!r}")
+        names.append(name)
+        for c, component in enumerate(COMPONENTS):
+            values = table.array(component, (x.size,), default=None)
+            if values is not None:
+                shapes[:, c, j] = values
+        shapes[:, :, j] *= np.asarray(scale, dtype=float)[None, :]  # ersa's directions, units
+        _check_peak(source, f"modes[{j}]", name, shapes[:, :, j])
+        modes.append(Mode(name, *_mode_entry(table, normalised)))
+    return ModalStructure(float(span), x, shapes, tuple(modes), per_station["mass"],
+                          per_station["inertia"], source,
+                          lateral_mass=per_station["lateral_mass"])
