@@ -9,6 +9,12 @@ only when it reproduces p-k on the raw derivatives** (docs/derivatives.md, docs/
   instability (the sweep starts at 1 m/s, where the aerodynamic forces vanish);
 * its flutter and divergence speeds are within :data:`SPEED_TOLERANCE` (0.5 %) of p-k's,
   its flutter frequency within :data:`FREQUENCY_TOLERANCE` (1 %);
+* its modes are p-k's from still air to flutter (:func:`compare_modes`): frequencies
+  within :data:`MODE_FREQUENCY_TOLERANCE` (2 %), damping ratios within
+  :data:`MODE_DAMPING_TOLERANCE`, so that an aerodynamic mass A2 that moves a still-air
+  frequency is refused even when the flutter speed is right; such a candidate is followed
+  by the same options without the aerodynamic mass (A2 = 0); and its A2 keeps the mass
+  bound (:func:`mass_problem`);
 * for each damper of the description with a controller, the closed loop's critical speed
   is compared with p-k's with that damper (0.5 %): a candidate that passes every loop is
   preferred; else the first that passes the bare deck is used with a warning on every run
@@ -54,16 +60,32 @@ from ersa.models.aerodata import cache_dir, fit_constraints, fit_report
 from ersa.models.system import BridgeModel
 from ersa.models.system import build_model as _build_model
 from ersa.rfa.approximation import RationalFunctionApproximation
+from ersa.rfa.constraints import FitConstraints
 from ersa.rfa.derivatives import ELEMENTS, FlutterDerivatives
 
 SPEED_TOLERANCE = 0.005
 """Largest relative difference of the fit's flutter and divergence speeds from p-k's."""
 FREQUENCY_TOLERANCE = 0.01
 """Largest relative difference of the fit's flutter frequency from p-k's."""
+MODE_FREQUENCY_TOLERANCE = 0.02
+"""Largest relative difference of a mode's frequency from p-k's at the speeds of
+:data:`MODE_CHECK_FRACTIONS` (still air included)."""
+MODE_DAMPING_TOLERANCE = (0.01, 0.25)
+"""(absolute, relative): the largest difference of a mode's damping ratio from p-k's,
+``absolute + relative · |ζ_pk|`` (p-k's damping is itself approximate off flutter)."""
+MODE_CHECK_FRACTIONS = (0.0, 0.25, 0.5, 0.75, 0.95)
+"""Where the modes are compared: these fractions of the way from the lowest speed of the
+sweep (still air: the aerodynamic forces vanish, only the fit's A2 mass remains) to p-k's
+first instability (or the end of the sweep)."""
+MODE_DAMPING_LIMIT = 0.1
+"""A mode p-k damps more than this is not compared there: p-k evaluates Q at the real k of
+a damped root, and its frequency then departs from the exact root's by about 0.8 ζ²
+(on Theodorsen's plate, p-k on the closed form against the state space on a 4-lag RFA:
+0.9 % at ζ = 0.11, 3.1-3.6 % at 0.22, 6.3 % at 0.39-0.43)."""
 V_RANGE = (1.0, 150.0)
 """Speeds [m/s] of the acceptance check (p-k and the fit's state space)."""
 V_STEP = 0.5
-SELECTION_VERSION = "1"
+SELECTION_VERSION = "2"
 
 
 @dataclass(frozen=True)
@@ -81,12 +103,16 @@ class Candidate:
     lag_band : (float, float) or None
         Lag bounds as factors of the lowest and highest flutter k (None: the fit's
         default box).
+    mass_term : bool
+        False: A2 = 0, tried after a fit whose modes do not reproduce p-k's (its
+        aerodynamic mass moves a still-air frequency).
     """
 
     lags: int
     band: tuple[float, float] | None = (0.9, 1.11)
     weight: float = 100.0
     lag_band: tuple[float, float] | None = None
+    mass_term: bool = True
 
     def describe(self) -> str:
         parts = [f"{self.lags} lag{'s' if self.lags > 1 else ''}"]
@@ -94,6 +120,8 @@ class Candidate:
             parts.append(f"weight {self.weight:g} on {self.band[0]:g}-{self.band[1]:g} k_f")
         if self.lag_band:
             parts.append(f"lags in {self.lag_band[0]:g}-{self.lag_band[1]:g} k_f")
+        if not self.mass_term:
+            parts.append("no aerodynamic mass (A2 = 0)")
         return ", ".join(parts)
 
 
@@ -200,24 +228,108 @@ def compare(fit: FlutterResult, pk: FlutterResult) -> str | None:
     return None
 
 
+def compare_modes(fit: FlutterResult, pk: FlutterResult) -> str | None:
+    """Why the fit's modes differ from p-k's below the first instability (None: agree).
+
+    Each mode p-k follows from still air (by its label, "heave 1", "torsion 1", a damper's
+    mode …; the fit's aerodynamic lag roots have labels of their own) is compared at the
+    sweep speeds nearest :data:`MODE_CHECK_FRACTIONS` of the way from the lowest speed to
+    p-k's first instability: its frequency within :data:`MODE_FREQUENCY_TOLERANCE` (2 %)
+    and its damping ratio within :data:`MODE_DAMPING_TOLERANCE` (0.01 + 25 %) of p-k's.
+    At the lowest speed the forces of the table vanish (p-k gives the structure's
+    frequencies) while the fit keeps its aerodynamic mass πρb⁴ S A2 S, which is what this
+    catches. Modes p-k damps more than :data:`MODE_DAMPING_LIMIT`, or did not converge,
+    are left out.
+    """
+    speeds = np.asarray(pk.speeds, dtype=float)
+    if speeds.shape != np.shape(fit.speeds) or not np.allclose(speeds, fit.speeds):
+        raise ValueError("the two sweeps must have the same speeds")
+    end = speeds[-1] if pk.v_crit is None else min(pk.v_crit, speeds[-1])
+    below = np.flatnonzero(speeds <= end)
+    if below.size == 0:
+        return None
+    picks = sorted({int(below[np.argmin(np.abs(speeds[below] - (speeds[0] + f * (
+        end - speeds[0]))))]) for f in MODE_CHECK_FRACTIONS})
+    f_pk, z_pk = pk.frequencies_hz, pk.damping_ratios
+    f_fit, z_fit = fit.frequencies_hz, fit.damping_ratios
+    absolute, relative = MODE_DAMPING_TOLERANCE
+    frequency: list[tuple[float, str]] = []  # (error / tolerance, the line) past 1
+    damping: list[tuple[float, str]] = []
+    for j, label in enumerate(pk.labels):
+        if label not in fit.labels:
+            return f"mode {label} of p-k has no counterpart in the fit's model"
+        m = list(fit.labels).index(label)
+        for i in picks:
+            if not (np.isfinite(pk.eigenvalues[i, j]) and abs(z_pk[i, j]) <= MODE_DAMPING_LIMIT
+                    and f_pk[i, j] > 0):
+                continue
+            at = f"mode {label} at {speeds[i]:.2f} m/s"
+            ratio = abs(f_fit[i, m] - f_pk[i, j]) / (MODE_FREQUENCY_TOLERANCE * f_pk[i, j])
+            if ratio > 1:
+                frequency.append((ratio, f"{at}: {f_fit[i, m]:.4f} Hz against p-k's "
+                                         f"{f_pk[i, j]:.4f} Hz (tolerance "
+                                         f"{100 * MODE_FREQUENCY_TOLERANCE:g} %)"))
+            ratio = abs(z_fit[i, m] - z_pk[i, j]) / (absolute + relative * abs(z_pk[i, j]))
+            if ratio > 1:
+                damping.append((ratio, f"{at}: damping ratio {z_fit[i, m]:.4f} against "
+                                       f"p-k's {z_pk[i, j]:.4f} (tolerance {absolute:g} + "
+                                       f"{100 * relative:g} %)"))
+    worst = max(frequency or damping, default=None)  # the largest frequency error first
+    return None if worst is None else worst[1]
+
+
+def mass_problem(rfa: RationalFunctionApproximation, constraints: FitConstraints
+                 ) -> str | None:
+    """Why the fit's aerodynamic mass breaks the physical bound sym(A2) ⪯ (1 − margin) μ
+    of :class:`~ersa.rfa.constraints.FitConstraints` (None: it keeps it, or no bound)."""
+    bound = constraints.mass_bound()
+    if constraints.no_mass_term:
+        return None if not np.any(rfa.A2) else "A2 is not zero although mass_term = false"
+    if bound is None:
+        return None
+    a2 = np.asarray(rfa.A2, dtype=float)
+    excess = float(np.max(np.linalg.eigvalsh(0.5 * (a2 + a2.T) - bound)))
+    if excess > 1e-6 * float(np.max(np.abs(bound))):
+        return (f"the aerodynamic mass leaves less than {constraints.mass_margin:g} of the "
+                f"section's (sym(A2) exceeds the bound by {excess:.3g})")
+    return None
+
+
+def fit_problem(fit: FlutterResult, pk: FlutterResult, rfa: RationalFunctionApproximation,
+                constraints: FitConstraints) -> str | None:
+    """Why the bare deck's state space on ``rfa`` fails the acceptance rule against p-k
+    on the raw derivatives (None: accepted): the critical speeds (:func:`compare`), the
+    modes across the sweep (:func:`compare_modes`) and the mass bound
+    (:func:`mass_problem`), in that order."""
+    return compare(fit, pk) or compare_modes(fit, pk) or mass_problem(rfa, constraints)
+
+
 def check_fit(config: Config, rfa: RationalFunctionApproximation, data: FlutterDerivatives,
-              *, v_range: tuple[float, float] = V_RANGE, v_step: float = V_STEP) -> dict:
+              *, v_range: tuple[float, float] = V_RANGE, v_step: float = V_STEP,
+              constraints: FitConstraints | None = None) -> dict:
     """The acceptance check of one given RFA (``ersa fit-rfa --section``): the bare deck of
     ``config`` by state space on ``rfa`` against p-k on the raw derivatives ``data``.
+
+    ``constraints`` hold the mass bound checked (default: the section's with the
+    description's ``mass_margin``).
 
     Returns
     -------
     dict
         ``pk`` and ``fit`` (critical, flutter and divergence speeds [m/s], flutter
-        frequency [Hz]), ``problem`` (why the fit fails the rule of :func:`aero_model`:
-        stable below p-k's first instability, speeds within 0.5 %, frequency within 1 %;
-        None when it passes) and ``accepted``.
+        frequency [Hz]), ``problem`` (why the fit fails the rule of :func:`aero_model`,
+        :func:`fit_problem`: stable below p-k's first instability, speeds within 0.5 %,
+        flutter frequency within 1 %, every mode's frequency within 2 % and damping
+        within 0.01 + 25 % from still air to flutter, the mass bound; None when it
+        passes) and ``accepted``.
     """
     raw = dataclasses.replace(config, aero=DerivativeAero(data, data.source or "the table"))
+    if constraints is None:
+        constraints = fit_constraints(raw.aero, config.section, config.air)
     pk = pk_critical_speed(raw, None, v_range=v_range, v_step=v_step)
     fit = critical_speed(_build_model(dataclasses.replace(config, aero=rfa), None),
                          v_range, v_step)
-    problem = compare(fit, pk)
+    problem = fit_problem(fit, pk, rfa, constraints)
     return {"pk": _summary(pk), "fit": _summary(fit), "problem": problem,
             "accepted": problem is None}
 
@@ -254,8 +366,11 @@ def _fit(config: Config, candidate: Candidate, ks: list[float], q0: np.ndarray,
     if ks and constraints.lag_bounds is None and candidate.lag_band:
         changes["lag_bounds"] = (candidate.lag_band[0] * min(ks),
                                  candidate.lag_band[1] * max(ks))
+    if not candidate.mass_term:
+        changes["no_mass_term"] = True
     constraints = dataclasses.replace(constraints, **changes)
-    return fit_report(data, candidate.lags, aero.method, constraints, use_cache, quiet=True)
+    return fit_report(data, candidate.lags, aero.method, constraints, use_cache,
+                      quiet=True), constraints
 
 
 def element_errors(rfa: RationalFunctionApproximation, data: FlutterDerivatives,
@@ -417,15 +532,29 @@ def _select(config: Config, v_range, v_step, use_cache: bool,
     tried: list[str] = []
     best = None  # the closest candidate
     bare_only = None  # the first that passes the bare deck's checks, not every loop's
-    for candidate in ladder:
+    position = 0
+    while position < len(ladder):
+        candidate = ladder[position]
+        position += 1
         try:
-            report = _fit(config, candidate, ks, q0, use_cache)
+            report, constraints = _fit(config, candidate, ks, q0, use_cache)
         except ErsaError as exc:
             tried.append(f"{candidate.describe()}: the fit fails ({exc})")
             continue
         fitted = dataclasses.replace(config, aero=report.rfa)
         fit = critical_speed(_build_model(fitted, None), v_range, v_step)
         problem = compare(fit, pk)
+        if problem is None:
+            problem = compare_modes(fit, pk)
+            if problem is not None and not constraints.no_mass_term:
+                # the speeds are right but a mode is not (the fit's A2 mass shifts it):
+                # the same options without the aerodynamic mass, tried next (with the
+                # quasi-steady extrapolation the table's forces vanish in still air, and
+                # so do the fit's when A2 = 0)
+                massless = dataclasses.replace(candidate, mass_term=False)
+                if massless not in ladder:
+                    ladder.insert(position, massless)
+            problem = problem or mass_problem(report.rfa, constraints)
         closed = {}
         loop_problem = None
         if problem is None:
