@@ -213,7 +213,7 @@ def _fit_rfa(args: argparse.Namespace) -> int:
         from ersa.flutter.aeromodel import check_fit
 
         message("flutter check of the fit: state space on it against p-k on the data")
-        summary["flutter_check"] = check_fit(config, fit.rfa, data)
+        summary["flutter_check"] = check_fit(config, fit.rfa, data, constraints=constraints)
     if args.json:
         emit_json(summary)
         return 0

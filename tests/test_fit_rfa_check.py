@@ -26,8 +26,10 @@ def test_fit_rfa_prints_the_fits_flutter_check(tmp_path, capsys, lags):
     fit_v = check["fit"]["v_crit"]
     if check["accepted"]:  # within 0.5 % of p-k, so within 1 % of the determinant
         assert fit_v == pytest.approx(u_det, rel=0.01)
-    else:  # rejected: it misses p-k by more than the rule, and the text says why
-        assert fit_v is None or abs(fit_v - check["pk"]["v_crit"]) > 0.005 * check["pk"]["v_crit"]
+    else:  # rejected: it misses p-k's speed by more than the rule, or a mode's frequency or
+        # damping (the line names the mode), and the text says why
+        assert fit_v is None or abs(fit_v - check["pk"]["v_crit"]) > \
+            0.005 * check["pk"]["v_crit"] or check["problem"].startswith("mode ")
         assert check["problem"]
     assert main(argv) == 0
     text = capsys.readouterr().out

@@ -17,7 +17,7 @@ import pytest
 
 import ersa
 from ersa.config import DerivativeAero
-from ersa.flutter import critical_speed
+from ersa.flutter import critical_speed, pk_critical_speed
 from ersa.flutter.modes import LAG_LABEL, lag_participation, mode_labels
 from ersa.rfa import FlutterDerivatives
 from ersa.rfa.theodorsen import flat_plate_transfer
@@ -82,15 +82,20 @@ def deck_table() -> FlutterDerivatives:
 
 
 @pytest.mark.slow  # about 4 min a case: a cold 4-lag fit with its p-k checks
-@pytest.mark.xfail(strict=True, reason="known defect, found here: the 4-lag fit that "
-                   "reproduces p-k's flutter and divergence shifts the still-air torsion "
-                   "frequency of this deck to 0.258 Hz (0.190 structural) through its "
-                   "aerodynamic mass; the acceptance rule of ersa.aero_model does not yet "
-                   "check the still-air frequencies")
 @pytest.mark.parametrize("damper", [None, "rmd"])
 def test_the_4_lag_fit_of_a_deck_labels_its_lag_root_apart(damper):
     """The paper's deck (f = 0.100 / 0.190 Hz) with a 4-lag fit of the issue's table:
-    its root near 0 Hz is the lag pair, and heave and torsion keep their numbers."""
+    its root near 0 Hz is the lag pair, and heave and torsion keep their numbers and
+    their still-air frequencies.
+
+    The 4-lag fit that reproduced p-k's flutter and divergence used to be accepted with
+    an aerodynamic mass A2 that moved the still-air torsion frequency to 0.258 Hz; the
+    acceptance rule now compares the modes from still air on (ersa.aero_model). The
+    expectation is independent of the fit: at 1 m/s the table's forces vanish
+    ('quasi-steady' extrapolation, so the raw data carry no aerodynamic mass), and the
+    bare deck's frequencies are its section's, √(k/m)/2π and √(k_α/I)/2π with
+    k = m (2π f_h)², k_α = I (2π f_α)²; with the RMD, p-k on the raw table at 1 m/s.
+    """
     config = ersa.load_config(ersa.example_path())
     config = dataclasses.replace(config, aero=DerivativeAero(deck_table(), "deck.csv",
                                                              lags=4, lags_given=True))
@@ -98,7 +103,16 @@ def test_the_4_lag_fit_of_a_deck_labels_its_lag_root_apart(damper):
     frequencies = result.eigenvalues[0].imag / (2 * math.pi)
     labels = dict(zip(result.labels, frequencies, strict=True))
     assert "heave 2" not in labels and "torsion 2" not in labels
-    assert labels["heave 1"] == pytest.approx(config.section.frequency_vertical, rel=0.05)
-    assert labels["torsion 1"] == pytest.approx(config.section.frequency_torsional, rel=0.05)
+    s = config.section
+    if damper is None:
+        k_h = s.mass * (2 * math.pi * s.frequency_vertical) ** 2
+        k_a = s.inertia * (2 * math.pi * s.frequency_torsional) ** 2
+        still = {"heave 1": math.sqrt(k_h / s.mass) / (2 * math.pi),
+                 "torsion 1": math.sqrt(k_a / s.inertia) / (2 * math.pi)}
+    else:
+        pk = pk_critical_speed(config, damper, v_range=(1.0, 150.0))
+        still = dict(zip(pk.labels, pk.frequencies_hz[0], strict=True))
+    assert labels["heave 1"] == pytest.approx(still["heave 1"], rel=0.02)
+    assert labels["torsion 1"] == pytest.approx(still["torsion 1"], rel=0.02)
     lag = [f for name, f in labels.items() if name.startswith(LAG_LABEL)]
     assert lag and all(f < 0.01 for f in lag)
