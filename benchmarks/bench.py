@@ -46,6 +46,14 @@ machine: each contender is timed several times and the best time kept.
     u and w at 50 stations: the wind synthesis, its projection on the modes, the bare and
     the controlled runs (dt = 0.02 s), models built beforehand. The synthesis's baseline
     is the same field by numpy's Cholesky per frequency.
+(o) the same span in the frequency domain (:mod:`ersa.buffeting`): 2000 frequencies, 12
+    modes, the loads on the 50 stations of the mode shapes with coherence, u and w, ERA
+    (model built, PSDs, RMS, peaks), against 0.5 s; the bare and controlled responses as a
+    ratio to the 600 s scenario of (n).
+(p) ``ersa flutter examples/fe_bridge.toml`` (12 modes in close pairs, modal masses, a 2-lag
+    RFA, the state-space sweep with its tracking and the cached p-k check) as a new process,
+    warm (fit and check cached), as a ratio to ``import numpy, casadi`` in the same run;
+    the cold run once beside it.
 """
 
 from __future__ import annotations
@@ -70,9 +78,13 @@ TARGETS = {
     "robustness_500_seconds": 10.0,
     "tune_seconds": 30.0, "nonlinear_stage_seconds": 180.0,
     "actuated_vs_ideal": 2.0, "margins_seconds": 5.0, "span_scenario_seconds": 2.0,
+    "span_buffeting_seconds": 0.5,
+    "fe_bridge_flutter_seconds": 1.0,
 }
 SPAN_STATIONS = 50
 """Turbulence stations of benchmark (n)."""
+BUFFETING_FREQUENCIES = 2000
+"""Frequencies of benchmark (o)."""
 
 
 def point_damper(config: Config, name: str = "era", position: float = 0.4,
@@ -376,6 +388,12 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         repeats)
     say("(m) multimode flutter, 12 modes and 2 lags")
     _multimode_benchmarks(results, repeats)
+    say("(p) ersa flutter on the full bridge, warm")
+    times.update(fe_bridge_times(1 if quick else 3))
+    ratios["fe_bridge_vs_numpy_casadi"] = (times["fe_bridge_flutter_warm"]
+                                           / times["fe_bridge_numpy_casadi"])
+    ratios["fe_bridge_vs_numpy_casadi_cpu"] = (times["fe_bridge_flutter_warm_cpu"]
+                                               / times["fe_bridge_numpy_casadi_cpu"])
     say("(n) span scenario in spanwise turbulence")
     import tempfile
 
@@ -395,6 +413,24 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
     times["span_field_markov"] = best_time(lambda: field("markov"), repeats)
     times["span_field_cholesky"] = best_time(lambda: field("cholesky"), repeats)
     ratios["field_vs_cholesky"] = times["span_field_cholesky"] / times["span_field_markov"]
+    say("(o) frequency-domain buffeting of the span")
+    from ersa.buffeting import buffeting_response
+
+    with tempfile.TemporaryDirectory() as tmp:  # the mode shapes on 50 stations
+        fd_span = point_damper(span_benchmark_config(tmp, 4 if quick else 12, SPAN_STATIONS))
+    fd_grid = np.geomspace(1e-3, 1.0, BUFFETING_FREQUENCIES)
+    fd_settings = FieldSettings(components=("u", "w"))
+
+    def frequency_domain(damper):
+        return buffeting_response(fd_span, damper, 35.0, 0.05, settings=fd_settings,
+                                  frequencies=fd_grid, duration=span_duration)
+    frequency_domain("era")  # imports
+    times["span_buffeting"] = best_time(lambda: frequency_domain("era"), repeats)
+    # bare and controlled, as the scenario of (n) runs both
+    times["span_buffeting_bare_and_era"] = best_time(
+        lambda: [frequency_domain(d) for d in (None, "era")], repeats)
+    ratios["scenario_vs_buffeting"] = times["span_scenario"] / \
+        times["span_buffeting_bare_and_era"]
     results["span_duration_s"] = span_duration
     results["span_modes"] = span.structure.n_modes
     results["targets"] = {
@@ -421,6 +457,7 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         "margins_under_5s": times["margins"] < 5.0,
         "multimode_flutter_12_modes_under_0.5s": times["multimode_flutter_12"] < 0.5,
         "span_scenario_under_2s": times["span_scenario"] < 2.0,
+        "span_buffeting_under_0.5s": times["span_buffeting"] < 0.5,
     }
     return results
 
@@ -580,6 +617,40 @@ def startup_times(repeats: int) -> dict[str, float]:
                 "flutter_statespace_csv": best_time(run(*flutter, deck), repeats),
                 "flutter_example": best_time(run(*flutter, str(ersa.example_path()),
                                                  "--damper", "none"), repeats)}
+
+
+def fe_bridge_times(repeats: int) -> dict[str, float]:
+    """``ersa flutter examples/fe_bridge.toml`` (12 modes, 3 close pairs, 2-lag RFA, the
+    state-space sweep with its tracking and the p-k check) as a new process with the fit
+    and the check cached, against ``python -c "import numpy, casadi"`` (the floor of any
+    command) in the same run: best wall times and the CPU time of the best-of runs [s].
+    The cold run (fit, checks, p-k) is timed once."""
+    import os
+    import resource
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "fe_bridge.toml"
+    with tempfile.TemporaryDirectory() as folder:
+        env = dict(os.environ, ERSA_CACHE_DIR=os.path.join(folder, "cache"))
+
+        def timed(args: list[str], n: int) -> tuple[float, float]:
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            wall = best_time(lambda: subprocess.run([sys.executable, *args], env=env,
+                                                    check=True, capture_output=True), n)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime) / n
+            return wall, cpu
+
+        command = ["-m", "ersa.cli", "flutter", str(example)]
+        cold, cold_cpu = timed(command, 1)  # fits and checks into the cache
+        warm, warm_cpu = timed(command, repeats)
+        floor, floor_cpu = timed(["-c", "import numpy, casadi"], repeats)
+    return {"fe_bridge_flutter_cold": cold, "fe_bridge_flutter_cold_cpu": cold_cpu,
+            "fe_bridge_flutter_warm": warm, "fe_bridge_flutter_warm_cpu": warm_cpu,
+            "fe_bridge_numpy_casadi": floor, "fe_bridge_numpy_casadi_cpu": floor_cpu}
 
 
 def pk_times(repeats: int) -> dict[str, float]:
@@ -780,6 +851,13 @@ def format_report(results: dict) -> str:
                  f"{t['multimode_flutter_12_numpy']:.3f} s, ratio "
                  f"{r['multimode_flutter_vs_numpy']:.2f}; v_crit {mm['ersa']:.2f} against "
                  f"{mm['numpy']:.2f} m/s, {mm['lag_states']} lag states")
+    lines.append(f"(p) ersa flutter examples/fe_bridge.toml, warm "
+                 f"{t['fe_bridge_flutter_warm']:.2f} s (CPU "
+                 f"{t['fe_bridge_flutter_warm_cpu']:.2f} s, target < 1), "
+                 f"{r['fe_bridge_vs_numpy_casadi']:.1f}x `import numpy, casadi` "
+                 f"({r['fe_bridge_vs_numpy_casadi_cpu']:.1f}x in CPU); cold "
+                 f"{t['fe_bridge_flutter_cold']:.1f} s (CPU "
+                 f"{t['fe_bridge_flutter_cold_cpu']:.1f} s)")
     if "span_scenario" in t:
         lines += [f"(n) {results['span_duration_s']:g} s span scenario, "
                   f"{results['span_modes']} modes, ERA, "
@@ -788,6 +866,12 @@ def format_report(results: dict) -> str:
                   f"    field (closed-form factor) {1e3 * t['span_field_markov']:7.1f} ms, "
                   f"numpy Cholesky {1e3 * t['span_field_cholesky']:.1f} ms: "
                   f"{r['field_vs_cholesky']:.1f}x"]
+    if "span_buffeting" in t:
+        lines.append(f"(o) frequency-domain buffeting, {BUFFETING_FREQUENCIES} frequencies, "
+                     f"{results['span_modes']} modes, {SPAN_STATIONS} stations, u and w, ERA: "
+                     f"{t['span_buffeting']:.3f} s (target < 0.5); the scenario of (n) "
+                     f"takes {r['scenario_vs_buffeting']:.2f}x the bare + ERA responses "
+                     f"({t['span_buffeting_bare_and_era']:.3f} s)")
     return "\n".join(lines)
 
 
