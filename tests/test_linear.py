@@ -114,6 +114,10 @@ ALLOWED = {
     # not a model: the aerodynamic loop with symbolic RFA coefficients θ on top of the
     # structure's linearisation taken from ersa.models.linear
     "ersa/robustness.py",
+    # not a model: the outputs (inputs, signals, rates) as functions of the coordinates and
+    # their time derivatives, so that a rate includes the air forces of the motion; the
+    # motion's own matrices come from ersa.models.linear
+    "ersa/buffeting.py",
 }
 
 
