@@ -34,7 +34,7 @@ machine: each contender is timed several times and the best time kept.
     multiple of (c) measured in the same run;
 (j) with ``all_studies`` (``ersa bench --all``): the ERA nonlinear stage at its defaults,
     as a multiple of one boundary at Table 1's amplitudes measured in the same run;
-(o) with ``all_studies``: one optimal-control bound (:mod:`ersa.bound`) at one amplitude,
+(s) with ``all_studies``: one optimal-control bound (:mod:`ersa.bound`) at one amplitude,
     full bisection, and the time per optimal control problem;
 (k) the scenario of (a) through an actuator with every item (saturation, rate limit, lag,
     delay, sampling, sensor noise; docs/actuators.md) against the ideal one of (a);
@@ -228,7 +228,7 @@ def numpy_rk4(rhs, x0: np.ndarray, t: np.ndarray, u: np.ndarray, v: float) -> np
 
 def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None = None,
                    all_studies: bool = False) -> dict:
-    """Measure (a)–(i), (k)–(n) and (mc), and (j), (o) with ``all_studies``; ``quick``
+    """Measure (a)–(i), (k)–(n) and (mc), and (j), (s) with ``all_studies``; ``quick``
     shortens the runs for smoke tests."""
     import dataclasses
 
@@ -380,7 +380,7 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
                                       "energy_ratio": stage.energy_ratio,
                                       "evaluations": stage.evaluations}
         ratios["stage_vs_boundary"] = times["nonlinear_stage"] / times["boundary_table1"]
-        say("(o) optimal-control bound at one amplitude (a few minutes)")
+        say("(s) optimal-control bound at one amplitude (a few minutes)")
         from ersa.bound import BoundSettings, optimal_bound
 
         bound_settings = BoundSettings(horizon=4.0 if quick else 20.0, tol=1.0)
@@ -973,7 +973,7 @@ def format_report(results: dict) -> str:
                      f"{stage['energy_ratio']:.3f}")
     if "bound_one_amplitude" in t:
         b = results["bound"]
-        lines.append(f"(o) optimal-control bound  {t['bound_one_amplitude']:8.1f} s for "
+        lines.append(f"(s) optimal-control bound  {t['bound_one_amplitude']:8.1f} s for "
                      f"{b['problems']} problems ({t['bound_per_problem']:.1f} s each, "
                      f"{b['horizon']:g} s horizon): {b['v_bound']} m/s beside the "
                      f"controller's {b['v_controller']} m/s at alpha0 = {b['alpha0']:g} rad")
