@@ -143,23 +143,21 @@ def test_tune_gains_is_a_deprecated_preset_of_the_nonlinear_stage(example, monke
     assert seen["settings"].scenario.turbulence_intensity == 0.2
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "defect in ersa.lmi: largest_decay_rate reads a Clarabel 'solver error' as infeasible, "
-    "and near this edge Clarabel errors on feasible problems (0.04195 errors, 0.04295 is "
-    "optimal; SCS solves both), so the edge moves with the model's last bit: the one "
-    "linearisation (ersa.models.linear, last-bit changes of A at v = 35 m/s) moves it "
-    "from 0.0449 to 0.0439"))
 def test_largest_decay_rate_is_the_edge_of_feasibility(example):
-    """The search on one parametrised LMI against fresh problems on each side of its edge."""
+    """The search on one parametrised LMI against fresh problems on each side of its edge,
+    each solved by ersa's one SDP rule (Clarabel, retried when it stops with an error: near
+    this edge it once stopped on a feasible problem, and the edge then moved with the
+    model's last bit)."""
+    from ersa.lmi.multimodel import solve_sdp
     from ersa.lmi.synthesis import _problem, largest_decay_rate
-    from ersa.numerics import solve_convex, solved
+    from ersa.numerics import solved
 
     model = design_model(example, "era", 1.0, 35.0)  # the heave mode caps the decay rate
     best = largest_decay_rate(model, 2.0, tol=1e-3)
     assert 0.0 < best < 2.0
     for rate, feasible in ((best - 2e-3, True), (best + 2e-3, False)):
         problem, _, _ = _problem(model, LMISettings(decay_rate=rate), ("decay",))
-        assert solved(solve_convex(problem)) is feasible
+        assert solved(solve_sdp(problem)) is feasible
 
 
 class _InaccurateProblem:

@@ -32,6 +32,7 @@ from ersa.config import Config
 from ersa.controllers import GainScheduled
 from ersa.errors import InputError, LMIInfeasible
 from ersa.lmi.model import DesignModel, design_model
+from ersa.lmi.multimodel import solve_sdp
 from ersa.models.damper import Damper
 from ersa.numerics import find_root, solve_convex, solved, status_text
 
@@ -191,7 +192,9 @@ def largest_decay_rate(model: DesignModel, upper: float, tol: float = 1e-3) -> f
 
     def infeasible(rate: float) -> float:  # ±1: the search narrows onto the switch
         sigma.value = rate
-        return -1.0 if solved(solve_convex(problem)) else 1.0
+        # retried as every SDP of ersa.lmi is: near the edge Clarabel may stop with an error
+        # on a feasible problem, which is no proof of infeasibility
+        return -1.0 if solved(solve_sdp(problem)) else 1.0
 
     found = find_root(infeasible, 0.0, upper, f_lo=-1.0, xtol=tol)
     return found.hi if found.uncertain else found.lo
