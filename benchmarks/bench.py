@@ -34,6 +34,8 @@ machine: each contender is timed several times and the best time kept.
     multiple of (c) measured in the same run;
 (j) with ``all_studies`` (``ersa bench --all``): the ERA nonlinear stage at its defaults,
     as a multiple of one boundary at Table 1's amplitudes measured in the same run;
+(s) with ``all_studies``: one optimal-control bound (:mod:`ersa.bound`) at one amplitude,
+    full bisection, and the time per optimal control problem;
 (k) the scenario of (a) through an actuator with every item (saturation, rate limit, lag,
     delay, sampling, sensor noise; docs/actuators.md) against the ideal one of (a);
 (l) ``ersa margins`` of ERA through that actuator (delay and gain margins, critical speed
@@ -49,6 +51,21 @@ machine: each contender is timed several times and the best time kept.
     u and w at 50 stations: the wind synthesis, its projection on the modes, the bare and
     the controlled runs (dt = 0.02 s), models built beforehand. The synthesis's baseline
     is the same field by numpy's Cholesky per frequency.
+(o) the same span in the frequency domain (:mod:`ersa.buffeting`): 2000 frequencies, 12
+    modes, the loads on the 50 stations of the mode shapes with coherence, u and w, ERA
+    (model built, PSDs, RMS, peaks), against 0.5 s; the bare and controlled responses as a
+    ratio to the 600 s scenario of (n).
+(p) ``ersa flutter examples/fe_bridge.toml`` (12 modes in close pairs, modal masses, a 2-lag
+    RFA, the state-space sweep with its tracking and the cached p-k check) as a new process,
+    warm (fit and check cached), as a ratio to ``import numpy, casadi`` in the same run;
+    the cold run once beside it.
+(b2) batched scenarios: the example's 3 dampers × wind records through
+    ``ersa.run_scenarios`` on 2 threads, 1, and 2 processes (:func:`scenario_batch`);
+(q) a scenario's time against its duration and the span's stations, fitted exponents,
+    numpy baselines beside (:func:`scenario_growth`).
+(r) p-k (continuation) and the state space on the sine-mode spans of (m) with 2 to 48
+    modes: times, growth exponents and the ratios to numpy's solves and eigvals of the
+    same size in the same run (:func:`mode_growth`).
 """
 
 from __future__ import annotations
@@ -73,9 +90,13 @@ TARGETS = {
     "robustness_500_seconds": 10.0,
     "tune_seconds": 30.0, "nonlinear_stage_seconds": 180.0,
     "actuated_vs_ideal": 2.0, "margins_seconds": 5.0, "span_scenario_seconds": 2.0,
+    "span_buffeting_seconds": 0.5,
+    "fe_bridge_flutter_seconds": 1.0,
 }
 SPAN_STATIONS = 50
 """Turbulence stations of benchmark (n)."""
+BUFFETING_FREQUENCIES = 2000
+"""Frequencies of benchmark (o)."""
 
 
 def point_damper(config: Config, name: str = "era", position: float = 0.4,
@@ -210,7 +231,7 @@ def numpy_rk4(rhs, x0: np.ndarray, t: np.ndarray, u: np.ndarray, v: float) -> np
 
 def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None = None,
                    all_studies: bool = False) -> dict:
-    """Measure (a)–(i), (k)–(n) and (mc), and (j) with ``all_studies``; ``quick``
+    """Measure (a)–(i), (k)–(n) and (mc), and (j), (s) with ``all_studies``; ``quick``
     shortens the runs for smoke tests."""
     import dataclasses
 
@@ -300,7 +321,8 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
     ratios["flutter_pk_vs_numpy_casadi"] = times["flutter_pk_csv"] / times["numpy_casadi"]
     say("(g) p-k in-process")
     times.update(pk_times(repeats + 2))
-    ratios["pk_vs_numpy_eig"] = times["pk_in_process"] / times["numpy_eig_same_problems"]
+    ratios["pk_vs_numpy_eig"] = times["pk_full_in_process"] / times["numpy_eig_same_problems"]
+    ratios["pk_full_vs_continuation"] = times["pk_full_in_process"] / times["pk_in_process"]
     say("(h) lmi design, ERA over 3 speeds x 2 vertices")
     from ersa.design import DesignSettings, design_models, lmi_design, requirements
 
@@ -361,6 +383,17 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
                                       "energy_ratio": stage.energy_ratio,
                                       "evaluations": stage.evaluations}
         ratios["stage_vs_boundary"] = times["nonlinear_stage"] / times["boundary_table1"]
+        say("(s) optimal-control bound at one amplitude (a few minutes)")
+        from ersa.bound import BoundSettings, optimal_bound
+
+        bound_settings = BoundSettings(horizon=4.0 if quick else 20.0, tol=1.0)
+        start = time.perf_counter()
+        bound = optimal_bound(config, "era", [0.1745], bound_settings)
+        times["bound_one_amplitude"] = time.perf_counter() - start
+        results["bound"] = {"alpha0": 0.1745, "horizon": bound_settings.horizon,
+                            "v_bound": bound.v_bound[0], "v_controller": bound.v_controller[0],
+                            "problems": bound.evaluations[0]}
+        times["bound_per_problem"] = times["bound_one_amplitude"] / max(1, bound.evaluations[0])
     say("(k) the scenario through an actuator")
     from ersa.actuator import Actuator
     from ersa.margins import MarginSettings, compute_margins
@@ -379,6 +412,12 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         repeats)
     say("(m) multimode flutter, 12 modes and 2 lags")
     _multimode_benchmarks(results, repeats)
+    say("(p) ersa flutter on the full bridge, warm")
+    times.update(fe_bridge_times(1 if quick else 3))
+    ratios["fe_bridge_vs_numpy_casadi"] = (times["fe_bridge_flutter_warm"]
+                                           / times["fe_bridge_numpy_casadi"])
+    ratios["fe_bridge_vs_numpy_casadi_cpu"] = (times["fe_bridge_flutter_warm_cpu"]
+                                               / times["fe_bridge_numpy_casadi_cpu"])
     say("(n) span scenario in spanwise turbulence")
     import tempfile
 
@@ -398,8 +437,28 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
     times["span_field_markov"] = best_time(lambda: field("markov"), repeats)
     times["span_field_cholesky"] = best_time(lambda: field("cholesky"), repeats)
     ratios["field_vs_cholesky"] = times["span_field_cholesky"] / times["span_field_markov"]
+    say("(o) frequency-domain buffeting of the span")
+    from ersa.buffeting import buffeting_response
+
+    with tempfile.TemporaryDirectory() as tmp:  # the mode shapes on 50 stations
+        fd_span = point_damper(span_benchmark_config(tmp, 4 if quick else 12, SPAN_STATIONS))
+    fd_grid = np.geomspace(1e-3, 1.0, BUFFETING_FREQUENCIES)
+    fd_settings = FieldSettings(components=("u", "w"))
+
+    def frequency_domain(damper):
+        return buffeting_response(fd_span, damper, 35.0, 0.05, settings=fd_settings,
+                                  frequencies=fd_grid, duration=span_duration)
+    frequency_domain("era")  # imports
+    times["span_buffeting"] = best_time(lambda: frequency_domain("era"), repeats)
+    # bare and controlled, as the scenario of (n) runs both
+    times["span_buffeting_bare_and_era"] = best_time(
+        lambda: [frequency_domain(d) for d in (None, "era")], repeats)
+    ratios["scenario_vs_buffeting"] = times["span_scenario"] / \
+        times["span_buffeting_bare_and_era"]
     results["span_duration_s"] = span_duration
     results["span_modes"] = span.structure.n_modes
+    say("(b2) batched scenarios; (q) scenario time against stations and duration")
+    scenario_benchmarks(config, results, quick, repeats)
     results["targets"] = {
         "scenario_vs_solve_ivp": ratios["scenario_vs_solve_ivp"] >= 30,
         "scenario_vs_numpy_rk4": ratios["scenario_vs_numpy_rk4"] >= 50,
@@ -424,8 +483,107 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         "margins_under_5s": times["margins"] < 5.0,
         "multimode_flutter_12_modes_under_0.5s": times["multimode_flutter_12"] < 0.5,
         "span_scenario_under_2s": times["span_scenario"] < 2.0,
+        "span_buffeting_under_0.5s": times["span_buffeting"] < 0.5,
+        "scenario_batch_speedup_1.8x": ratios["scenario_batch_speedup"] >= 1.8,
     }
+    say("(r) p-k and state space against the number of modes")
+    results["mode_growth"] = mode_growth(MODE_COUNTS_QUICK if quick else MODE_COUNTS)
+    growth = results["mode_growth"]
+    results["targets"].update({
+        "pk_48_modes_under_5s": growth["pk_seconds"]["48"] < 5.0
+        if "48" in growth["pk_seconds"] else None,
+        "pk_24_modes_under_1.5s": growth["pk_seconds"]["24"] < 1.5
+        if "24" in growth["pk_seconds"] else None,
+        "statespace_within_1.5x_numpy": max(
+            growth["statespace_vs_numpy"][n] for n in growth["statespace_vs_numpy"]
+            if int(n) >= 12) <= 1.5 if not quick else None})
     return results
+
+
+MODE_COUNTS = (2, 4, 8, 12, 24, 48)
+"""Modes of the sine-mode spans of benchmark (r)."""
+MODE_COUNTS_QUICK = (2, 4, 8)
+
+
+def growth_exponent(counts, seconds, smallest: float = 0) -> float | None:
+    """The exponent a of t ∝ N^a, least squares in log-log over the sizes ≥ ``smallest``
+    (small spans are dominated by fixed costs); a missing time (None) is skipped."""
+    pairs = [(math.log(n), math.log(t)) for n, t in zip(counts, seconds, strict=True)
+             if n >= smallest and t is not None and t > 0]
+    if len(pairs) < 2:
+        return None
+    x, y = np.array(pairs).T
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def mode_growth(counts=MODE_COUNTS) -> dict:
+    """(r): p-k (continuation) and the state space on benchmark (m)'s sine-mode spans of
+    ``counts`` modes (1 to 100 m/s in steps of 0.5), each against a numpy baseline of the
+    same work measured in the same run, with the growth exponents.
+
+    - p-k: wall and CPU time of :func:`ersa.flutter.pk_critical_speed`; its baseline is
+      numpy's :func:`numpy.linalg.solve` on as many systems of the same size (stacked per
+      speed, 4 right-hand sides), the floor of the Newton corrector's linear algebra.
+    - state space: :func:`ersa.flutter.critical_speed` on the built model (its Jacobians
+      included; the build is timed apart) against :func:`numpy.linalg.eigvals` of the same
+      A(v) at every sweep speed (one stacked call), and against :func:`numpy.linalg.eig`
+      (eigenvectors too, as tracking the modes needs them).
+    """
+    import tempfile
+
+    import ersa
+    from ersa.flutter import critical_speed, pk_critical_speed
+    from ersa.flutter.statespace import state_matrices, sweep_speeds
+
+    out: dict = {key: {} for key in (
+        "pk_seconds", "pk_cpu_seconds", "pk_numpy_solves_seconds", "pk_vs_numpy",
+        "pk_linear_solves", "pk_v_crit", "statespace_seconds", "statespace_cpu_seconds",
+        "build_seconds", "numpy_eigvals_seconds", "numpy_eig_seconds",
+        "statespace_vs_numpy", "statespace_vs_numpy_eig", "statespace_v_crit", "states")}
+    speeds = sweep_speeds((1.0, 100.0), 0.5)
+    rng = np.random.default_rng(0)
+    for n in counts:
+        key = str(n)
+        with tempfile.TemporaryDirectory() as tmp:
+            config = span_benchmark_config(tmp, n)
+        start, cpu = time.perf_counter(), time.process_time()
+        pk = pk_critical_speed(config)
+        out["pk_seconds"][key] = time.perf_counter() - start
+        out["pk_cpu_seconds"][key] = time.process_time() - cpu
+        solves, size = int(pk.details["linear_solves"]), 2 * len(pk.labels)
+        stack = max(1, len(pk.labels))
+        T = rng.normal(size=(stack, size, size)) + 1j * rng.normal(size=(stack, size, size))
+        rhs = rng.normal(size=(stack, size, 4)) + 0j
+        calls = max(1, solves // stack)
+        out["pk_numpy_solves_seconds"][key] = best_time(
+            lambda T=T, rhs=rhs, calls=calls: [np.linalg.solve(T, rhs) for _ in range(calls)],
+            1)
+        out["pk_vs_numpy"][key] = out["pk_seconds"][key] / out["pk_numpy_solves_seconds"][key]
+        out["pk_linear_solves"][key] = solves
+        out["pk_v_crit"][key] = pk.v_crit
+        start = time.perf_counter()
+        model = ersa.build_model(config)
+        out["build_seconds"][key] = time.perf_counter() - start
+        start, cpu = time.perf_counter(), time.process_time()
+        ss = critical_speed(model, (1.0, 100.0), 0.5)
+        out["statespace_seconds"][key] = time.perf_counter() - start
+        out["statespace_cpu_seconds"][key] = time.process_time() - cpu
+        out["statespace_v_crit"][key] = ss.v_crit
+        keep = [model.state_names.index(name) for name in ss.details["states"]]
+        A = np.array([state_matrices(model, v)[0][np.ix_(keep, keep)] for v in speeds])
+        out["states"][key] = len(keep)
+        out["numpy_eigvals_seconds"][key] = best_time(lambda A=A: np.linalg.eigvals(A), 1)
+        out["numpy_eig_seconds"][key] = best_time(lambda A=A: np.linalg.eig(A), 1)
+        out["statespace_vs_numpy"][key] = (out["statespace_seconds"][key]
+                                           / out["numpy_eigvals_seconds"][key])
+        out["statespace_vs_numpy_eig"][key] = (out["statespace_seconds"][key]
+                                               / out["numpy_eig_seconds"][key])
+    for name in ("pk_seconds", "pk_numpy_solves_seconds", "statespace_seconds",
+                 "numpy_eigvals_seconds"):
+        values = out[name]
+        out[name.replace("seconds", "exponent")] = growth_exponent(
+            [int(n) for n in values], list(values.values()), smallest=8)
+    return out
 
 
 def span_benchmark_config(folder, n_modes: int = 12, stations: int = 49):
@@ -570,19 +728,59 @@ def startup_times(repeats: int) -> dict[str, float]:
 
     with tempfile.TemporaryDirectory() as folder:
         deck, _ = _sparse_deck(folder)
-        env = dict(os.environ, ERSA_CACHE_DIR=os.path.join(folder, "cache"))
+        # compiled bytecode, as an installed package has it: a session that forbids writing
+        # it (PYTHONDONTWRITEBYTECODE) would time Python compiling every module instead
+        env = dict(os.environ, ERSA_CACHE_DIR=os.path.join(folder, "cache"),
+                   PYTHONPYCACHEPREFIX=os.path.join(folder, "pyc"))
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
 
         def run(*args: str) -> Callable[[], object]:
             return lambda: subprocess.run([sys.executable, *args], env=env, check=True,
                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         flutter = ("-m", "ersa.cli", "flutter")
         run(*flutter, deck)()  # fits once, into the cache
+        run(*flutter, deck, "--method", "pk")()  # and writes the bytecode
+        run(*flutter, str(ersa.example_path()), "--damper", "none")()
         return {"python_pass": best_time(run("-c", "pass"), repeats),
                 "numpy_casadi": best_time(run("-c", "import numpy, casadi"), repeats),
                 "flutter_pk_csv": best_time(run(*flutter, deck, "--method", "pk"), repeats),
                 "flutter_statespace_csv": best_time(run(*flutter, deck), repeats),
                 "flutter_example": best_time(run(*flutter, str(ersa.example_path()),
                                                  "--damper", "none"), repeats)}
+
+
+def fe_bridge_times(repeats: int) -> dict[str, float]:
+    """``ersa flutter examples/fe_bridge.toml`` (12 modes, 3 close pairs, 2-lag RFA, the
+    state-space sweep with its tracking and the p-k check) as a new process with the fit
+    and the check cached, against ``python -c "import numpy, casadi"`` (the floor of any
+    command) in the same run: best wall times and the CPU time of the best-of runs [s].
+    The cold run (fit, checks, p-k) is timed once."""
+    import os
+    import resource
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "fe_bridge.toml"
+    with tempfile.TemporaryDirectory() as folder:
+        env = dict(os.environ, ERSA_CACHE_DIR=os.path.join(folder, "cache"))
+
+        def timed(args: list[str], n: int) -> tuple[float, float]:
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            wall = best_time(lambda: subprocess.run([sys.executable, *args], env=env,
+                                                    check=True, capture_output=True), n)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime) / n
+            return wall, cpu
+
+        command = ["-m", "ersa.cli", "flutter", str(example)]
+        cold, cold_cpu = timed(command, 1)  # fits and checks into the cache
+        warm, warm_cpu = timed(command, repeats)
+        floor, floor_cpu = timed(["-c", "import numpy, casadi"], repeats)
+    return {"fe_bridge_flutter_cold": cold, "fe_bridge_flutter_cold_cpu": cold_cpu,
+            "fe_bridge_flutter_warm": warm, "fe_bridge_flutter_warm_cpu": warm_cpu,
+            "fe_bridge_numpy_casadi": floor, "fe_bridge_numpy_casadi_cpu": floor_cpu}
 
 
 def pk_times(repeats: int) -> dict[str, float]:
@@ -594,12 +792,14 @@ def pk_times(repeats: int) -> dict[str, float]:
 
     with tempfile.TemporaryDirectory() as folder:
         _, config = _sparse_deck(folder)
-    result = pk_critical_speed(config)
+    result = pk_critical_speed(config, solver="full")
     n = int(result.details["eigenproblems"])
     rng = np.random.default_rng(0)
     size = 2 * len(result.labels)
     matrices = rng.normal(size=(n, size, size))
     return {"pk_in_process": best_time(lambda: pk_critical_speed(config), repeats),
+            "pk_full_in_process": best_time(lambda: pk_critical_speed(config, solver="full"),
+                                            repeats),
             "numpy_eig_same_problems": best_time(
                 lambda: [np.linalg.eigvals(m) for m in matrices], repeats),
             "pk_eigenproblems": float(n)}
@@ -754,8 +954,9 @@ def format_report(results: dict) -> str:
               f"({r['flutter_statespace_vs_python']:.1f}x python, fit cached)",
               f"    flutter, the example      {1e3 * t['flutter_example']:8.1f} ms",
               f"(g) p-k in-process          {1e3 * t['pk_in_process']:8.1f} ms "
-              f"({r['pk_vs_numpy_eig']:.1f}x numpy on its {t['pk_eigenproblems']:.0f} "
-              "eigenvalue problems; target 40-90 ms)"]
+              f"(target 40-90 ms); the full sweep {1e3 * t['pk_full_in_process']:.1f} ms, "
+              f"{r['pk_vs_numpy_eig']:.1f}x numpy on its {t['pk_eigenproblems']:.0f} "
+              "eigenvalue problems"]
     ratio = r.get("design_lmi_vs_preset")
     lines.append(f"(h) lmi design, 6 models    {t['design_lmi']:8.2f} s  (target < 2)"
                  + ("" if ratio is None else f", {ratio:.1f}x the ERA preset (e)"))
@@ -773,6 +974,12 @@ def format_report(results: dict) -> str:
                      f"{r['stage_vs_boundary']:.0f}x a boundary; v/v_start "
                      f"{min(stage['ratios']):.4f} to {max(stage['ratios']):.4f} at J9 ratio "
                      f"{stage['energy_ratio']:.3f}")
+    if "bound_one_amplitude" in t:
+        b = results["bound"]
+        lines.append(f"(s) optimal-control bound  {t['bound_one_amplitude']:8.1f} s for "
+                     f"{b['problems']} problems ({t['bound_per_problem']:.1f} s each, "
+                     f"{b['horizon']:g} s horizon): {b['v_bound']} m/s beside the "
+                     f"controller's {b['v_controller']} m/s at alpha0 = {b['alpha0']:g} rad")
     if "actuated_scenario" in t:
         lines += [f"(k) scenario through the actuator {1e3 * t['actuated_scenario']:8.1f} ms, "
                   f"{r['actuated_vs_ideal']:.2f}x the ideal (target <= 2x)",
@@ -783,6 +990,13 @@ def format_report(results: dict) -> str:
                  f"{t['multimode_flutter_12_numpy']:.3f} s, ratio "
                  f"{r['multimode_flutter_vs_numpy']:.2f}; v_crit {mm['ersa']:.2f} against "
                  f"{mm['numpy']:.2f} m/s, {mm['lag_states']} lag states")
+    lines.append(f"(p) ersa flutter examples/fe_bridge.toml, warm "
+                 f"{t['fe_bridge_flutter_warm']:.2f} s (CPU "
+                 f"{t['fe_bridge_flutter_warm_cpu']:.2f} s, target < 1), "
+                 f"{r['fe_bridge_vs_numpy_casadi']:.1f}x `import numpy, casadi` "
+                 f"({r['fe_bridge_vs_numpy_casadi_cpu']:.1f}x in CPU); cold "
+                 f"{t['fe_bridge_flutter_cold']:.1f} s (CPU "
+                 f"{t['fe_bridge_flutter_cold_cpu']:.1f} s)")
     if "span_scenario" in t:
         lines += [f"(n) {results['span_duration_s']:g} s span scenario, "
                   f"{results['span_modes']} modes, ERA, "
@@ -791,6 +1005,34 @@ def format_report(results: dict) -> str:
                   f"    field (closed-form factor) {1e3 * t['span_field_markov']:7.1f} ms, "
                   f"numpy Cholesky {1e3 * t['span_field_cholesky']:.1f} ms: "
                   f"{r['field_vs_cholesky']:.1f}x"]
+    if "span_buffeting" in t:
+        lines.append(f"(o) frequency-domain buffeting, {BUFFETING_FREQUENCIES} frequencies, "
+                     f"{results['span_modes']} modes, {SPAN_STATIONS} stations, u and w, ERA: "
+                     f"{t['span_buffeting']:.3f} s (target < 0.5); the scenario of (n) "
+                     f"takes {r['scenario_vs_buffeting']:.2f}x the bare + ERA responses "
+                     f"({t['span_buffeting_bare_and_era']:.3f} s)")
+    lines += scenario_report(results)
+    if "mode_growth" in results:
+        g = results["mode_growth"]
+        lines.append("(r) sine-mode spans, 1-100 m/s by 0.5: seconds (CPU) against modes")
+        lines.append("    modes  p-k (continuation)     numpy solves  ratio   state space"
+                     "            numpy eigvals  ratio  (eig)")
+        for n in g["pk_seconds"]:
+            lines.append(
+                f"    {n:>5}  {g['pk_seconds'][n]:7.3f} ({g['pk_cpu_seconds'][n]:6.3f})"
+                f"  {g['pk_numpy_solves_seconds'][n]:12.3f}  {g['pk_vs_numpy'][n]:5.1f}"
+                f"   {g['statespace_seconds'][n]:7.3f} ({g['statespace_cpu_seconds'][n]:6.3f})"
+                f"  {g['numpy_eigvals_seconds'][n]:13.3f}  {g['statespace_vs_numpy'][n]:5.2f}"
+                f"  ({g['statespace_vs_numpy_eig'][n]:.2f})")
+
+        def exponent(name):
+            value = g.get(name)
+            return "n/a" if value is None else f"{value:.2f}"
+        lines.append(f"    growth exponents (N >= 8): p-k {exponent('pk_exponent')}, its numpy "
+                     f"solves {exponent('pk_numpy_solves_exponent')}; state space "
+                     f"{exponent('statespace_exponent')}, numpy eigvals "
+                     f"{exponent('numpy_eigvals_exponent')} (targets: p-k 48 modes < 5 s, "
+                     "24 < 1.5 s; state space <= 1.5x numpy)")
     return "\n".join(lines)
 
 
@@ -844,6 +1086,228 @@ def main(argv: list[str] | None = None) -> None:
     print(format_report(results))
     if argv:
         atomic_write_text(argv[0], json.dumps(results, indent=2))
+
+
+# --------------------------------------------------------------- (b2), (q): scenarios
+SCENARIO_DURATIONS = (60.0, 300.0, 1200.0, 3600.0)
+"""Durations of benchmark (q) [s]; the numpy RK4 baseline runs the first two."""
+SCENARIO_STATIONS = (10, 25, 50, 100, 200)
+"""Turbulence stations of benchmark (q)."""
+CHOLESKY_STATIONS = 100
+"""Most stations of (q)'s Cholesky baseline (it grows as n³ per frequency: 43 s at 200)."""
+
+
+def _load() -> list[float]:
+    import os
+
+    return [round(v, 2) for v in os.getloadavg()]
+
+
+def _scenario_chunk(path: str, jobs: list) -> list:
+    """Work of one process of the process-pool contender of (b2)."""
+    import ersa
+    from ersa.scenarios import run_scenarios
+
+    return run_scenarios(ersa.load_config(path), jobs, threads=1)
+
+
+def scenario_batch(config: Config, duration: float, seeds: int) -> dict:
+    """(b2): the example's 3 dampers × ``seeds`` wind records (a Monte Carlo over the
+    records, as ``ersa compare`` runs them) through :func:`ersa.scenarios.run_scenarios` on
+    2 threads, on 1 (sequential), and split between 2 worker processes (their start-up
+    included), with the load average before and after; whether the batched results equal
+    the sequential ones bit for bit."""
+    import ersa
+    from ersa.scenarios import Scenario, run_scenarios
+    from ersa.workers import process_pool
+
+    jobs = [(name, Scenario(duration=duration, turbulence_intensity=0.05, seed=seed))
+            for seed in range(1, seeds + 1) for name in config.dampers]
+    run_scenarios(config, jobs[:len(config.dampers)], threads=1)  # build and compile
+    out: dict = {"scenarios": len(jobs), "load_before": _load()}
+    start, cpu = time.perf_counter(), time.process_time()
+    sequential = run_scenarios(config, jobs, threads=1)
+    out["sequential"] = time.perf_counter() - start
+    out["sequential_cpu"] = time.process_time() - cpu
+    start, cpu = time.perf_counter(), time.process_time()
+    batched = run_scenarios(config, jobs, threads=2)
+    out["threads_2"] = time.perf_counter() - start
+    out["threads_2_cpu"] = time.process_time() - cpu
+    start = time.perf_counter()
+    with process_pool(2) as pool:
+        halves = [pool.submit(_scenario_chunk, config.source, jobs[i::2]) for i in (0, 1)]
+        processes = [f.result() for f in halves]
+    out["processes_2"] = time.perf_counter() - start
+    out["load_after"] = _load()
+    models = [ersa.build_model(config, d) for d in (None, *config.dampers)]
+    out["compiled_share"] = compiled_share(models, lambda: run_scenarios(config, jobs,
+                                                                          threads=1))
+    # Amdahl: what 2 threads can pay at most when only the compiled steps run in parallel
+    # (numpy's large array operations also release the GIL, so the true bound is higher)
+    out["amdahl_2_threads"] = 1.0 / (1.0 - out["compiled_share"] / 2)
+    out["identical"] = all(
+        np.array_equal(a.controlled.states, b.controlled.states, equal_nan=True)
+        and np.array_equal(a.uncontrolled.states, b.uncontrolled.states, equal_nan=True)
+        and a.criteria == b.criteria for a, b in zip(sequential, batched, strict=True))
+    by_process = [r for i in (0, 1) for r in processes[i]]
+    out["processes_identical"] = all(
+        np.array_equal(a.controlled.states, b.controlled.states, equal_nan=True)
+        for a, b in zip([*sequential[0::2], *sequential[1::2]], by_process, strict=True))
+    return out
+
+
+def compiled_share(models, work: Callable[[], object]) -> float:
+    """The share of the CPU time of ``work()`` (run on this thread) spent inside the
+    compiled steps of ``models``, which run without the GIL: a measure of what threads can
+    pay that the load of a shared machine does not change (both are this thread's CPU
+    times)."""
+    from ersa.sim import compiled, integrators
+
+    spent = [0.0]
+    wrapped = []
+    for model in models:
+        for function in integrators._CACHE.get(model, {}).values():
+            if isinstance(function, compiled.NativeFunction):
+                inner = function._eval
+
+                def timed(*args, inner=inner):
+                    start = time.thread_time()
+                    try:
+                        return inner(*args)
+                    finally:
+                        spent[0] += time.thread_time() - start
+                function._eval = timed
+                wrapped.append((function, inner))
+    try:
+        start = time.thread_time()  # not the process's: OpenBLAS's idle threads spin
+        work()
+        total = time.thread_time() - start
+    finally:
+        for function, inner in wrapped:
+            function._eval = inner
+    return spent[0] / total if total > 0 else math.nan
+
+
+def scenario_growth(config: Config, quick: bool, repeats: int) -> dict:
+    """(q): one ERA scenario (wind record, bare and controlled runs, criteria) against its
+    duration, with one run of :func:`ersa.simulate` and the numpy RK4 loop of the same
+    equations (:func:`numpy_rk4`) beside it; and the span scenario of (n) (field of u and
+    w, modal loads, 2 runs of 4 modes) against the number of stations, with the field's
+    numpy Cholesky baseline beside it. Times against size, and fitted exponents."""
+    import tempfile
+
+    import ersa
+    from ersa.scenarios import Scenario, run_scenario
+    from ersa.sim import SimulationSettings, simulate
+    from ersa.wind.field import FieldSettings, generate_field
+
+    durations = SCENARIO_DURATIONS[:2] if quick else SCENARIO_DURATIONS
+    model = ersa.build_model(config, "era")
+    rhs = numpy_era_rhs(config)
+    x0 = model.initial_state()
+    by_duration: dict = {"duration_s": list(durations), "scenario": [], "simulate": [],
+                         "numpy_rk4": []}
+    for duration in durations:
+        scenario = Scenario(duration=duration, turbulence_intensity=0.2)
+        run_scenario(config, "era", scenario)  # compiles this duration's chunks
+        by_duration["scenario"].append(best_time(
+            lambda s=scenario: run_scenario(config, "era", s), repeats))
+        wind = scenario.wind()
+        by_duration["simulate"].append(best_time(lambda w=wind, d=duration: simulate(
+            model, 35.0, d, x0, wind=w.samples, settings=SimulationSettings()), repeats))
+        numpy_time = None
+        if duration <= (60.0 if quick else 300.0):  # its Python loop: 9 ms per simulated s
+            numpy_time = best_time(lambda w=wind: numpy_rk4(rhs, x0, w.t, w.u, 35.0), 1)
+        by_duration["numpy_rk4"].append(numpy_time)
+    by_duration["ratio_numpy_to_simulate"] = [
+        None if n is None else n / t for n, t in zip(by_duration["numpy_rk4"],
+                                                      by_duration["simulate"], strict=True)]
+    for key in ("scenario", "simulate", "numpy_rk4"):
+        by_duration[f"exponent_{key}"] = growth_exponent(durations, by_duration[key])
+
+    stations_list = SCENARIO_STATIONS[:2] if quick else SCENARIO_STATIONS
+    span_duration = 30.0 if quick else 120.0
+    with tempfile.TemporaryDirectory() as tmp:
+        span = point_damper(span_benchmark_config(tmp, 4))
+    models = tuple(ersa.build_model(span, d, turbulence="modal") for d in (None, "era"))
+    by_stations: dict = {"stations": list(stations_list), "duration_s": span_duration,
+                         "modes": span.structure.n_modes, "scenario": [], "field": [],
+                         "field_cholesky": []}
+    for n in stations_list:
+        x = np.linspace(0.0, span.structure.span, n)
+        span_scenario(span, models, x, span_duration)  # compiles
+        by_stations["scenario"].append(best_time(
+            lambda x=x: span_scenario(span, models, x, span_duration), repeats))
+        for key, method in (("field", "markov"), ("field_cholesky", "cholesky")):
+            if method == "cholesky" and n > CHOLESKY_STATIONS:
+                by_stations[key].append(None)
+                continue
+            by_stations[key].append(best_time(lambda x=x, m=method: generate_field(
+                35.0, 0.05, span_duration, 0.02, x, 1,
+                FieldSettings(components=("u", "w"), method=m)), repeats))
+    by_stations["ratio_cholesky_to_field"] = [
+        None if c is None else c / f
+        for c, f in zip(by_stations["field_cholesky"], by_stations["field"], strict=True)]
+    for key in ("scenario", "field", "field_cholesky"):
+        by_stations[f"exponent_{key}"] = growth_exponent(stations_list, by_stations[key])
+    return {"by_duration": by_duration, "by_stations": by_stations}
+
+
+def scenario_benchmarks(config: Config, results: dict, quick: bool, repeats: int) -> None:
+    """(b2) and (q) into ``results``."""
+    batch = scenario_batch(config, 30.0 if quick else 300.0, 2 if quick else 6)
+    results["scenario_batch"] = batch
+    results["times"]["scenario_batch_sequential"] = batch["sequential"]
+    results["times"]["scenario_batch_threads"] = batch["threads_2"]
+    results["times"]["scenario_batch_processes"] = batch["processes_2"]
+    results["ratios"]["scenario_batch_speedup"] = batch["sequential"] / batch["threads_2"]
+    results["ratios"]["scenario_processes_speedup"] = batch["sequential"] / batch["processes_2"]
+    results["scenario_growth"] = scenario_growth(config, quick, repeats)
+
+
+def _fmt_times(seconds) -> str:
+    return ", ".join("–" if t is None else f"{1e3 * t:.0f}" for t in seconds) + " ms"
+
+
+def _fmt_exponent(p: float | None) -> str:
+    return "–" if p is None else f"{p:.2f}"
+
+
+def scenario_report(results: dict) -> list[str]:
+    """The lines of (b2) and (q)."""
+    if "scenario_batch" not in results:
+        return []
+    b, r = results["scenario_batch"], results["ratios"]
+    d = results["scenario_growth"]["by_duration"]
+    s = results["scenario_growth"]["by_stations"]
+    ratios = ", ".join("–" if x is None else f"{x:.0f}x" for x in d["ratio_numpy_to_simulate"])
+    return [
+        f"(b2) {b['scenarios']} scenarios (3 dampers x wind records), load {b['load_before']}"
+        f" -> {b['load_after']}:",
+        f"    sequential {b['sequential']:.2f} s, 2 threads {b['threads_2']:.2f} s "
+        f"({r['scenario_batch_speedup']:.2f}x, target >= 1.8x, identical: {b['identical']}),"
+        f" 2 processes {b['processes_2']:.2f} s ({r['scenario_processes_speedup']:.2f}x, "
+        f"start-up included, identical: {b['processes_identical']})",
+        f"    process CPU: sequential {b['sequential_cpu']:.2f} s, 2 threads "
+        f"{b['threads_2_cpu']:.2f} s",
+        f"    CPU in the compiled steps (no GIL) {100 * b['compiled_share']:.0f} % of the "
+        f"sequential run's: at most {b['amdahl_2_threads']:.2f}x on 2 threads by Amdahl "
+        "(load-independent)",
+        "(q) growth of a scenario",
+        f"    ERA scenario at {', '.join(f'{x:g}' for x in d['duration_s'])} s: "
+        f"{_fmt_times(d['scenario'])} (exponent {_fmt_exponent(d['exponent_scenario'])})",
+        f"      one run {_fmt_times(d['simulate'])} "
+        f"(exponent {_fmt_exponent(d['exponent_simulate'])}); numpy RK4 "
+        f"{_fmt_times(d['numpy_rk4'])} (exponent {_fmt_exponent(d['exponent_numpy_rk4'])}),"
+        f" numpy / ersa {ratios}",
+        f"    span scenario, {s['modes']} modes, {s['duration_s']:g} s, at "
+        f"{', '.join(str(n) for n in s['stations'])} stations: {_fmt_times(s['scenario'])} "
+        f"(exponent {_fmt_exponent(s['exponent_scenario'])})",
+        f"      field {_fmt_times(s['field'])} (exponent {_fmt_exponent(s['exponent_field'])});"
+        f" numpy Cholesky {_fmt_times(s['field_cholesky'])} (exponent "
+        f"{_fmt_exponent(s['exponent_field_cholesky'])}), Cholesky / ersa "
+        + ", ".join("–" if x is None else f"{x:.1f}x" for x in s["ratio_cholesky_to_field"]),
+    ]
 
 
 if __name__ == "__main__":

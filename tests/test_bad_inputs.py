@@ -211,6 +211,72 @@ CONFIGS: dict[str, tuple[object, tuple[str, ...]]] = {
 
 SPECIAL = {"missing": None, "folder": None, "dev_zero": None, "fifo": None, "huge": None}
 
+def _span(structure: dict | None = None, modes: dict | None = None, aero: dict | None = None
+          ) -> dict:
+    """The shipped span example (its mode-shape file by absolute path) with changes."""
+    data = tomllib.loads(Path(ersa.example_path("great_belt_span.toml")).read_text())
+    data.pop("dampers", None)
+    data["structure"]["mode_shapes"] = str(ersa.example_path("great_belt_span_modes.csv"))
+    data["structure"].update(structure or {})
+    for name, table in (modes or {}).items():
+        data["structure"]["modes"][name] = table
+    if aero is not None:
+        data["aero"] = aero
+    return data
+
+
+_DERIVATIVES_CSV = str(ersa.example_path("great_belt_derivatives.csv"))
+# issue 21: modal input as FE programs give it, derivative tables as published
+CONFIGS.update({
+    "modal_mass_negative": (_span(modes={"VS1": {"frequency": 0.1, "modal_mass": -1.0}}),
+                            ("structure.modes.VS1.modal_mass", "positive")),
+    "modal_mass_text": (_span(modes={"VS1": {"frequency": 0.1, "modal_mass": "heavy"}}),
+                        ("structure.modes.VS1.modal_mass", "number")),
+    "modal_stiffness_alone": (_span(modes={"TS1": {"modal_stiffness": 1e6}}),
+                              ("structure.modes.TS1.modal_stiffness", "needs modal_mass")),
+    "modal_frequency_disagrees": (_span(modes={"TS1": {"frequency": 0.3, "modal_mass": 1e6,
+                                                       "modal_stiffness": 1e6}}),
+                                  ("structure.modes.TS1.frequency", "disagrees")),
+    "modal_no_frequency": (_span(modes={"TS1": {"modal_mass": 1e6}}),
+                           ("structure.modes.TS1.frequency", "is missing")),
+    "mass_normalised_and_modal_mass": (_span({"mass_normalised": True},
+                                             {"VS1": {"frequency": 0.1, "modal_mass": 2.0}}),
+                                       ("structure.modes.VS1.modal_mass", "mass-normalised")),
+    "modal_mode_typo": (_span(modes={"VS1": {"frequency": 0.1, "modal_mas": 2.0}}),
+                        ("structure.modes.VS1.modal_mas: unknown key",
+                         "did you mean modal_mass?")),
+    "lateral_mass_zero": (_span({"lateral_mass": 0.0}), ("structure.lateral_mass",
+                                                          "positive")),
+    "conventions_bad": (_span({"conventions": {"h": "sideways"}}),
+                        ("structure.conventions.h", "one of", "down, up")),
+    "conventions_typo": (_span({"conventions": {"alpha_units": "deg"}}),
+                         ("structure.conventions.alpha_units: unknown key",)),
+    "modal_file_and_shapes": (_span({"modal_file": "modes.json"}),
+                              ("structure.mode_shapes", "not both")),
+    "modal_file_missing": (dict(_span(), structure={"model": "modal", "span": 1624.0,
+                                                    "modal_file": "no_such_modes.json"}),
+                           ("structure.modal_file", "does not exist")),
+    "extrapolation_unknown_derivative": (_span(aero={
+        "model": "derivatives", "derivatives": _DERIVATIVES_CSV,
+        "extrapolation": {"default": "hold", "H9": "hold"}}),
+        ("aero.extrapolation.H9", "unknown derivative")),
+    "extrapolation_bad_policy": (_span(aero={
+        "model": "derivatives", "derivatives": _DERIVATIVES_CSV,
+        "extrapolation": {"h4": "freeze"}}), ("aero.extrapolation.h4", "one of")),
+    "extrapolation_bad_notation": (_span(aero={
+        "model": "derivatives", "derivatives": _DERIVATIVES_CSV,
+        "extrapolation": {"notation": "zasso"}}), ("aero.extrapolation.notation", "polimi")),
+    "derivatives_list_missing": (_span(aero={
+        "model": "derivatives", "derivatives": [_DERIVATIVES_CSV, "no_such_table.csv"]}),
+        ("aero.derivatives[1]", "does not exist")),
+    "derivatives_list_numbers": (_span(aero={"model": "derivatives", "derivatives": [1, 2]}),
+                                 ("aero.derivatives", "list of them")),
+    "derivatives_twice": (_span(aero={"model": "derivatives",
+                                      "derivatives": [_DERIVATIVES_CSV, _DERIVATIVES_CSV]}),
+                          ("great_belt_derivatives.csv", "also given by")),
+})
+
+
 
 @pytest.fixture(scope="module")
 def corpus(tmp_path_factory) -> Path:
@@ -300,6 +366,7 @@ COMMAND_ARGS = {  # what a command line needs besides CONFIG (short runs)
     "verify": ["--duration", "2"],
     "placement": ["--positions", "100"],
     "design": ["--no-verify"],
+    "bound": ["--horizon", "2", "--interval", "0.5", "--alpha0", "0.1"],
 }
 
 
@@ -317,6 +384,19 @@ def test_command_reports_the_loaders_error(corpus, command):
                         files=corpus)
     assert [line for line in err.splitlines() if line.startswith("ersa:")] == [
         f"ersa: error: {message}"]
+
+
+@pytest.mark.parametrize(("options", "words"), [
+    (["--horizon", "3", "--interval", "0.7"], ("--horizon / --interval", "whole number")),
+    (["--max-input", "1", "2", "3"], ("--max-input", "got 3")),
+    (["--max-input", "-5"], ("--max-input", "positive")),
+    (["--energy-weight", "-1"], ("--energy-weight", ">= 0")),
+    (["--alpha0", "0"], ("--alpha0", "non-zero")),
+    (["--damper", "none"], ("good.toml", "needs a damper")),
+])
+def test_bound_refuses_bad_options(corpus, options, words):
+    """ersa bound: each bad option is one line naming it, before any optimisation."""
+    check_refused(["bound", corpus / "good.toml", *options, "--json"], words, files=corpus)
 
 
 def test_fit_rfa_reports_the_section_loaders_error(corpus):
@@ -479,6 +559,15 @@ DERIVATIVE_FILES = {
     "too_many_rows": ((HEADER + "".join(f"{0.001 * (i + 1):.6f},1,0.1,1,0.1,1,0.1,1,0.1\n"
                                         for i in range(20000))).encode(), ("rows", "limit")),
 }
+
+
+# issue 21: empty cells (not measured there) are read; a column or row without any value is not
+DERIVATIVE_FILES.update({
+    "empty_column": (b"V*,H1,A2\n2,-1,\n4,-2,\n6,-3,\n8,-4,\n10,-5,\n",
+                     ("row 1, column A2", "every cell empty")),
+    "empty_row": (b"V*,H1,A2\n2,-1,0.1\n4,,\n6,-3,0.2\n", ("row 3", "no derivative value")),
+    "empty_abscissa": (b"V*,H1,A2\n2,-1,0.1\n,-2,0.1\n", ("row 3, column V*", "finite")),
+})
 
 
 def _derivative_path(corpus: Path, name: str) -> Path:
@@ -1201,7 +1290,7 @@ def _results_with_cache(monkeypatch, cache: Path, description: Path) -> dict:
     """flutter on a derivative table (the RFA cache) and simulate (the JIT cache) with the
     cache at ``cache``, each from a fresh process's caches in memory."""
     from ersa.flutter import aeromodel
-    from ersa.models import aerodata
+    from ersa.models import aerodata, system
     from ersa.sim import compiled
 
     monkeypatch.setenv("ERSA_CACHE_DIR", str(cache))
@@ -1211,6 +1300,7 @@ def _results_with_cache(monkeypatch, cache: Path, description: Path) -> dict:
         monkeypatch.setattr(aerodata, "_MEMORY", {})
         monkeypatch.setattr(aeromodel, "_MEMORY", {})
         monkeypatch.setattr(compiled, "_LOADED", {})
+        monkeypatch.setattr(system, "_MODELS", {})  # the models with their compiled steps
         monkeypatch.setattr(ersa.io, "_WARNED_ONCE", set())
         code, out, err = run([*argv, "--json"])
         assert code == 0 and "ersa: error" not in err and "Traceback" not in err, err

@@ -11,6 +11,7 @@ import pytest
 
 import ersa
 from ersa.cli import load_benchmarks, main
+from ersa.models.system import clear_model_cache
 from ersa.sim import SimulationSettings, simulate, simulate_batch
 from ersa.sim import compiled as jit
 from ersa.wind import generate_wind
@@ -94,11 +95,14 @@ def test_no_compiler_falls_back_with_one_warning(turbulent, monkeypatch, capsys)
 def test_compiled_library_is_cached_by_content(example, tmp_path, monkeypatch):
     monkeypatch.setenv("ERSA_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(jit, "_LOADED", {})  # forget what this process has loaded
+    clear_model_cache()  # and the models it has built, with their compiled steps
     model = ersa.build_model(example, "memd")
     simulate(model, 30.0, 5.0, {"alpha": 0.01}, dt=0.01)
     built = sorted(p.name for p in (tmp_path / "jit").glob("*.so"))
     assert built
+    clear_model_cache()
     other = ersa.build_model(example, "memd")  # a new model object, the same equations
+    assert other is not model
     jit._LOADED.clear()
     simulate(other, 30.0, 5.0, {"alpha": 0.01}, dt=0.01)
     assert sorted(p.name for p in (tmp_path / "jit").glob("*.so")) == built
@@ -128,7 +132,8 @@ def test_bench_quick_reports_every_figure(capsys):
     for key in ("ersa_compiled", "ersa_uncompiled", "numpy_rk4", "solve_ivp_rk45",
                 "sequential_100", "batched_100", "critical_speed", "rfa_fit", "design_lmi",
                 "robustness_500", "tune_design", "span_scenario", "span_field_markov",
-                "span_field_cholesky", "aero_model_cold_10_points"):
+                "span_field_cholesky", "aero_model_cold_10_points", "span_buffeting",
+                "span_buffeting_bare_and_era"):
         assert math.isfinite(times[key])
     # every ratio is formed from the times reported beside it, in the same run
     for ratio, (slow, fast) in {"scenario_vs_solve_ivp": ("solve_ivp_rk45", "ersa_compiled"),
@@ -138,7 +143,10 @@ def test_bench_quick_reports_every_figure(capsys):
                                 "robustness_vs_critical_speed": ("critical_speed_x500",
                                                                  "robustness_500"),
                                 "field_vs_cholesky": ("span_field_cholesky",
-                                                      "span_field_markov")}.items():
+                                                      "span_field_markov"),
+                                "scenario_vs_buffeting": ("span_scenario",
+                                                          "span_buffeting_bare_and_era")
+                                }.items():
         assert ratios[ratio] == pytest.approx(times[slow] / times[fast], rel=1e-12)
     # the tuning's outcome is reported as found (its success is tests/test_tune.py's job)
     assert isinstance(data["tune_success"], bool) and data["tune_status"]

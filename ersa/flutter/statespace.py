@@ -450,13 +450,19 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
 def _speed_polynomial(model: BridgeModel, x0: np.ndarray, keep: np.ndarray, v_max: float
                       ) -> Callable[[float], np.ndarray] | None:
     """A(v) = A0 + v A1 + v² A2 when the model's Jacobian is quadratic in the wind speed,
-    as the RFA's terms v² A0, v b A1, v² D and −(v/b) R make it; checked at a fourth speed,
-    None (evaluate the model at every speed) if it is not."""
-    A = [state_matrices(model, v, x0)[0][np.ix_(keep, keep)] for v in (0.0, 1.0, -1.0)]
-    c0, c1, c2 = A[0], 0.5 * (A[1] - A[2]), 0.5 * (A[1] + A[2]) - A[0]
-    check = state_matrices(model, v_max, x0)[0][np.ix_(keep, keep)]
-    scale = max(float(np.max(np.abs(check))), 1e-300)
-    if not np.allclose(c0 + v_max * c1 + v_max**2 * c2, check, rtol=0, atol=1e-12 * scale):
+    as the RFA's terms v² A0, v b A1, v² D and −(v/b) R make it; fitted at 0 and ±v_max
+    (so that round-off is not amplified by v_max²) and checked at a fourth speed, None
+    (evaluate the model at every speed) if it is not."""
+    v_max = max(abs(float(v_max)), 1.0)
+    A = [state_matrices(model, v, x0)[0][np.ix_(keep, keep)] for v in (0.0, v_max, -v_max)]
+    c0 = A[0]
+    c1 = 0.5 * (A[1] - A[2]) / v_max
+    c2 = (0.5 * (A[1] + A[2]) - A[0]) / v_max**2
+    v_check = 0.37 * v_max
+    check = state_matrices(model, v_check, x0)[0][np.ix_(keep, keep)]
+    scale = max(float(np.max(np.abs(check))), float(np.max(np.abs(A[1]))), 1e-300)
+    if not np.allclose(c0 + v_check * c1 + v_check**2 * c2, check, rtol=0,
+                       atol=1e-10 * scale):
         return None
     return lambda v: c0 + v * c1 + v**2 * c2
 

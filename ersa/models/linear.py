@@ -76,14 +76,45 @@ def jacobians(model: BridgeModel, kind: str) -> ca.Function:
     if kind not in per_model:
         name, inputs, by = KINDS[kind]
         function: ca.Function = getattr(model, name)
-        symbols = {n: ca.SX.sym(n, function.size1_in(i)) for i, n in enumerate(inputs)}
-        value = function(*symbols.values())
-        out = function.name_out(0)
-        per_model[kind] = ca.Function(
-            f"{name}_jacobians", list(symbols.values()),
-            [ca.jacobian(value, symbols[n]) for n in by] + [value], list(inputs),
-            [f"d{out}_d{n}" for n in by] + [out])
+        per_model[kind] = _forward_jacobians(function, inputs, by, f"{name}_jacobians")
     return per_model[kind]
+
+
+def _forward_jacobians(function: ca.Function, inputs: tuple[str, ...], by: tuple[str, ...],
+                       name: str) -> ca.Function:
+    """The Jacobians of ``function``'s (first) output by the inputs ``by``, then its value:
+    forward AD mapped over one unit direction per differentiated input component, one
+    evaluation. A symbolic ``ca.jacobian`` of the expanded expression cost 1.2-3.5 s to
+    build for a 48-mode span (146 states); this about 0.05 s, the same values."""
+    sizes = [function.size1_in(i) for i in range(len(inputs))]
+    symbols = [ca.MX.sym(n, size) for n, size in zip(inputs, sizes, strict=True)]
+    value = function(*symbols)
+    value = value[0] if isinstance(value, (list, tuple)) else value
+    out = function.name_out(0)
+    columns = sum(sizes[inputs.index(n)] for n in by)
+    n_out = function.n_out()
+    if columns == 0:
+        blocks = [ca.MX(function.size1_out(0), 0) for _ in by]
+    else:
+        seeds, offset = [], 0
+        for n, size in zip(inputs, sizes, strict=True):
+            seed = np.zeros((size, columns))
+            if n in by:
+                seed[:, offset:offset + size] = np.eye(size)
+                offset += size
+            seeds.append(ca.DM(seed))
+        nominal = [ca.MX(function.sparsity_out(i)) for i in range(n_out)]
+        forward = function.forward(1).map(columns)
+        result = forward(*[ca.repmat(s_, 1, columns) for s_ in symbols],
+                         *[ca.repmat(v, 1, columns) for v in nominal], *seeds)
+        derivative = result[0] if isinstance(result, (list, tuple)) else result
+        blocks, offset = [], 0
+        for n in by:
+            size = sizes[inputs.index(n)]
+            blocks.append(derivative[:, offset:offset + size])
+            offset += size
+    return ca.Function(name, symbols, blocks + [value], list(inputs),
+                       [f"d{out}_d{n}" for n in by] + [out])
 
 
 def _state(model: BridgeModel, state: np.ndarray | None) -> np.ndarray:
