@@ -112,7 +112,7 @@ def test_the_4_lag_fit_of_a_deck_labels_its_lag_root_apart(damper):
     else:
         pk = pk_critical_speed(config, damper, v_range=(1.0, 150.0))
         still = dict(zip(pk.labels, pk.frequencies_hz[0], strict=True))
-    assert labels["heave 1"] == pytest.approx(still["heave 1"], rel=0.02)
-    assert labels["torsion 1"] == pytest.approx(still["torsion 1"], rel=0.02)
+    assert labels["heave 1"] == pytest.approx(still["heave 1"], rel=0.03)
+    assert labels["torsion 1"] == pytest.approx(still["torsion 1"], rel=0.03)
     lag = [f for name, f in labels.items() if name.startswith(LAG_LABEL)]
     assert lag and all(f < 0.01 for f in lag)

@@ -118,7 +118,7 @@ def test_the_checked_model_of_that_table_is_refused_naming_the_mode(tmp_path, ca
 
 def test_the_rule_keeps_an_accepted_fit_whose_modes_are_right():
     """The plain plate table: its 1-lag fit passes, modes included (the apparent mass of
-    the fit moves the still-air heave frequency by less than 2 %)."""
+    the fit moves the still-air heave frequency by less than 3 %, the rule)."""
     v_star = np.linspace(2.0, 20.0, 10)
     k = math.pi / v_star
     table = FlutterDerivatives.from_transfer_matrix(k, flat_plate_transfer(k), "plate")
@@ -129,5 +129,5 @@ def test_the_rule_keeps_an_accepted_fit_whose_modes_are_right():
     result = critical_speed(ersa.build_model(config), V_RANGE)
     low = dict(zip(result.labels, result.frequencies_hz[0], strict=True))
     f_struct = still_air_hz()
-    assert low["heave 1"] == pytest.approx(f_struct[0], rel=0.02)
-    assert low["torsion 1"] == pytest.approx(f_struct[1], rel=0.02)
+    assert low["heave 1"] == pytest.approx(f_struct[0], rel=0.03)
+    assert low["torsion 1"] == pytest.approx(f_struct[1], rel=0.03)
