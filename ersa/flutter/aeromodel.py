@@ -244,8 +244,7 @@ def compare_modes(fit: FlutterResult, pk: FlutterResult) -> str | None:
     are left out.
     """
     speeds = np.asarray(pk.speeds, dtype=float)
-    if speeds.shape != np.shape(fit.speeds) or not np.allclose(speeds, fit.speeds):
-        raise ValueError("the two sweeps must have the same speeds")
+    fit_speeds = np.asarray(fit.speeds, dtype=float)
     end = speeds[-1] if pk.v_crit is None else min(pk.v_crit, speeds[-1])
     below = np.flatnonzero(speeds <= end)
     if below.size == 0:
@@ -253,7 +252,14 @@ def compare_modes(fit: FlutterResult, pk: FlutterResult) -> str | None:
     picks = sorted({int(below[np.argmin(np.abs(speeds[below] - (speeds[0] + f * (
         end - speeds[0]))))]) for f in MODE_CHECK_FRACTIONS})
     f_pk, z_pk = pk.frequencies_hz, pk.damping_ratios
-    f_fit, z_fit = fit.frequencies_hz, fit.damping_ratios
+    # p-k by continuation stops past its first flutter and refines near crossings, so the
+    # fit's sweep is read at p-k's speeds (linear in speed between its own)
+    def at_pk(values: np.ndarray) -> np.ndarray:
+        values = np.asarray(values, dtype=float)
+        return np.column_stack([np.interp(speeds, fit_speeds, values[:, m])
+                                for m in range(values.shape[1])])
+
+    f_fit, z_fit = at_pk(fit.frequencies_hz), at_pk(fit.damping_ratios)
     absolute, relative = MODE_DAMPING_TOLERANCE
     frequency: list[tuple[float, str]] = []  # (error / tolerance, the line) past 1
     damping: list[tuple[float, str]] = []
