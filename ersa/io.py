@@ -213,9 +213,13 @@ def check_writable(path: str | Path | None) -> None:
     probe = temporary_name(parent / "ersa-probe")
     try:  # the only reliable test (root passes every access check): write a probe
         os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
-        os.unlink(probe)
     except OSError as exc:
         raise ErsaError(f"{path}: cannot write there ({exc.strerror})") from None
+    finally:  # also when a signal's exception lands between the create and the removal
+        try:
+            os.unlink(probe)
+        except OSError:
+            pass
 
 
 _WARNED_ONCE: set[str] = set()
