@@ -218,12 +218,16 @@ def input_limits(path: Path, damper: str) -> np.ndarray:
 
 
 def box_input_ratio(models, table: dict, u_max: np.ndarray, alpha0: float = BOX_ALPHA,
-                    samples: int = 3000) -> float:
+                    max_samples: int = 400_000) -> float:
     """max_i,t |u_i(t)| / u_max,i of the free response from α(0) = α0 (all else at rest)
     over ``models``: the peak the input limit of ``ersa design`` bounds on its box of
     initial states (an LMI certificate bounds it from above). By the modal expansion
-    u(t) = K V e^{Λt} V⁻¹ x0 on a grid to 8 time constants of the slowest pole, plus t = 0
-    and the first 0.1 s finely (stiff poles); inf where a loop is unstable."""
+    u(t) = K V e^{Λt} V⁻¹ x0 on a uniform grid of 16 samples per period of the fastest
+    oscillating pole (the first 0.1 s at 1 ms, for stiff real poles) up to 8 time
+    constants of the slowest pole, at most ``max_samples``, then the largest sample
+    refined between its neighbours; inf where a loop is unstable. (A fixed 3000-point
+    grid to an hour missed the crests of a 3.6 s oscillation when a slow lag pole set
+    the horizon: r 0.96 where a march gives 1.11.)"""
     finite = np.isfinite(u_max)
     if not finite.any():
         return 0.0
@@ -241,9 +245,25 @@ def box_input_ratio(models, table: dict, u_max: np.ndarray, alpha0: float = BOX_
         x0[m.state_names.index("alpha")] = alpha0
         c = np.linalg.solve(V, x0)
         T = min(8.0 / -lam.real.max(), 3600.0)
-        t = np.concatenate([np.linspace(0.0, 0.1, 200), np.linspace(0.1, T, samples)])
-        u = ((Kx @ V) * c[None, :]) @ np.exp(lam[:, None] * t[None, :])
-        worst = max(worst, float(np.max(np.abs(u.real[finite]).max(axis=1) / u_max[finite])))
+        step = max(math.pi / (8 * max(float(np.abs(lam.imag).max()), 1e-9)), T / max_samples)
+        W = (Kx @ V) * c[None, :]
+        for i in np.flatnonzero(finite):
+            def response(t, a=W[i], lam=lam):
+                return np.abs((a @ np.exp(lam[:, None] * t[None, :])).real)
+            # the horizon: where the envelope sum |a_k| e^{Re l_k t} falls below the
+            # peak of the first 30 s (nothing later can exceed it), at most T
+            first = float(response(np.arange(0.0, min(30.0, T), min(step, 1e-2))).max())
+            later = np.geomspace(1.0, max(T, 1.0), 400)
+            envelope = np.abs(W[i]) @ np.exp(lam.real[:, None] * later[None, :])
+            below = np.flatnonzero(envelope <= first)
+            horizon = min(T, float(later[below[0]]) if below.size else T)
+            t = np.concatenate([np.linspace(0.0, 0.1, 101),
+                                np.arange(0.1, horizon + step, step)])
+            u = response(t)
+            j = int(np.argmax(u))
+            fine = np.linspace(t[max(j - 1, 0)], t[min(j + 1, t.size - 1)], 201)
+            top = max(float(u[j]), float(response(fine).max()), first)
+            worst = max(worst, top / u_max[i])
     return worst
 
 

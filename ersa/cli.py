@@ -698,9 +698,12 @@ def _design(args: argparse.Namespace) -> int:
                    f"({result.status}) for {args.config}\n")
         atomic_write_text(args.out, comment + toml_dumps({"controller": summary["controller"]}))
         message(f"wrote {args.out}")
+    failed = (result.verification or {}).get("failed")
+    if failed:  # the design is kept (written, printed) with its verification's failure
+        message(f"verification FAILED: {failed}")
     if args.json:
         emit_json(summary)
-        return 0
+        return 1 if failed else 0
     print(toml_dumps({"controller": summary["controller"]}).strip())
     v = result.critical_speed
     value = result.objective.get("value")
@@ -726,7 +729,9 @@ def _design(args: argparse.Namespace) -> int:
                  for k in ("v_crit_design", "v_crit_current")}
         print(f"  robust, {row['label']:<12} critical speed {shown['v_crit_design']} m/s "
               f"(before the design: {shown['v_crit_current']} m/s)")
-    if result.verification:
+    if failed:
+        print(f"verification FAILED: {failed}")
+    elif result.verification:
         ver = result.verification
         print(f"verification against the {ver['against']}: linear speed "
               f"{'not worse' if ver['linear_not_worse'] else 'WORSE'}, boundary "
@@ -736,7 +741,7 @@ def _design(args: argparse.Namespace) -> int:
             print(f"  scenario {row['name']:<30} {row['value']:12.5g}  limit "
                   f"{'-' if row['limit'] is None else format(row['limit'], '.5g')}"
                   + ("  EXCEEDED" if row["exceeded"] else ""))
-    return 0
+    return 1 if failed else 0
 
 
 def _print_boundary_stage(table: dict | None) -> None:

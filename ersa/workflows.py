@@ -14,6 +14,7 @@ from typing import Any
 from ersa.config import Config
 from ersa.design.api import DesignResult, design_controller
 from ersa.design.requirements import DesignSettings
+from ersa.errors import ErsaError
 from ersa.verification import verify_against_current
 
 __all__ = ["design_and_verify", "scenario_limits"]
@@ -41,7 +42,8 @@ def design_and_verify(config: Config, damper: Any = None,
     -------
     DesignResult
         With ``verification`` filled in (:func:`ersa.verification.verify_against_current`),
-        or empty when ``settings.verify`` is False.
+        or empty when ``settings.verify`` is False; where the verification fails, the
+        design all the same, with ``verification = {"failed": reason, "flags": [...]}``.
     """
     settings = settings or DesignSettings()
     current = config.resolve_damper(damper, default=True)
@@ -54,11 +56,19 @@ def design_and_verify(config: Config, damper: Any = None,
     if not settings.verify:
         return result
     designed = dataclasses.replace(current, controller=result.controller)
-    verification = verify_against_current(
-        config, current, designed, alpha0=settings.alpha0,
-        turbulence_intensity=settings.tu, duration=settings.duration,
-        limits=scenario_limits(result), j9_at_most_current=settings.objective == "min-energy",
-        progress=progress)
+    try:
+        verification = verify_against_current(
+            config, current, designed, alpha0=settings.alpha0,
+            turbulence_intensity=settings.tu, duration=settings.duration,
+            limits=scenario_limits(result),
+            j9_at_most_current=settings.objective == "min-energy", progress=progress)
+    except Exception as exc:  # noqa: BLE001 - interrupts are BaseException and pass
+        # the design is computed: a verification that cannot finish is reported with it,
+        # flagged, and does not discard it
+        what = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if not isinstance(exc, ErsaError):
+            what = f"internal error, {type(exc).__name__}: {what}"
+        verification = {"failed": what, "flags": [f"verification failed: {what}"]}
     return dataclasses.replace(result, verification=verification)
 
 

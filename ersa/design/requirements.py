@@ -131,6 +131,12 @@ class DesignSettings:
         states within the damper's own limit (with ``max_input`` it is always held; else
         it is reported with the largest box within the limit). ``auto`` sets it where the
         LMIs certify the damper's limit only on a smaller box, or none.
+    relax_decay : bool, optional
+        ``tune`` (and ``auto``'s tuning): where no start meets the decay rate, cap it at
+        each design model by half the open loop's slowest stable decay there
+        (:func:`ersa.design.tune.relaxed_decay`: a pole the damper barely reaches, such as
+        an aerodynamic lag's), and say so in the status. By default True when
+        ``decay_rate`` is not given (a default cannot be wrong silently), else False.
     gain_weight : float
         ``eq12`` only: weight of the gain-size penalty of the vertex LMIs (0: feasibility).
     """
@@ -167,8 +173,11 @@ class DesignSettings:
     seed: int = 0
     lmi_start: bool = True
     box_bound: bool = False
+    relax_decay: bool | None = None
 
     def __post_init__(self) -> None:
+        if self.relax_decay is None:  # before the default fills decay_rate in
+            object.__setattr__(self, "relax_decay", self.decay_rate is None)
         if self.method is None:
             object.__setattr__(self, "method", "tune" if self.objective in (
                 "max-speed", "min-energy") else "auto")

@@ -643,6 +643,9 @@ def verify_h2(models: Sequence[LinearModel], settings: TuneSettings, start: Stru
 # RMS, or phi itself (max-speed), with the input, stroke and drift bounds of the
 # verification scenario as constraints.
 
+THETA_BOUND = 1e3
+"""Largest |θ_k| of the search: θ_k = 1 moves the loop by the open loop's largest |λ|."""
+
 PENALTY = 20.0
 """Weight of a violated requirement (relative) against the objective (exact penalty)."""
 
@@ -655,7 +658,42 @@ POWER_SAMPLES = 1500
 
 class NoGainFound(ErsaError):
     """The tuner found no gain meeting the requirements from any of its starts. This is not
-    a proof that none exists (only an LMI certificate proves infeasibility)."""
+    a proof that none exists (only an LMI certificate proves infeasibility).
+
+    ``kind`` names what no start met: ``"requirements"`` (the damping and decay of the
+    poles) or ``"bounds"`` (the scenario's and the box's input, stroke and drift bounds)."""
+
+    def __init__(self, message: str, kind: str = "requirements") -> None:
+        super().__init__(message)
+        self.kind = kind
+
+
+RELAXED_DECAY_SHARE = 0.5
+"""``relax_decay``: a design model's decay requirement is at most this share of the open
+loop's slowest stable decay there (:func:`relaxed_decay`)."""
+
+
+def relaxed_decay(A: np.ndarray, decay: float) -> float:
+    """The decay requirement [1/s] of a design model whose default one no gain met:
+    ``decay``, or :data:`RELAXED_DECAY_SHARE` × the decay of the open loop's slowest stable
+    pole if that is less. Such a pole is often one the damper barely reaches (the real
+    pole of an aerodynamic lag, fitted on a measured table: heave and the lag state at
+    about 0 Hz), which keeps its open-loop decay under any gain within the input limit;
+    the guards' rule (the open loop's own decay) with a margin, since the loop may slow
+    it a little. ``decay`` where the open loop has no stable pole.
+
+    Examples
+    --------
+    >>> relaxed_decay(np.diag([-0.0016, -0.5]), 0.02)
+    0.0008
+    >>> relaxed_decay(np.diag([-0.1, 0.3]), 0.02)
+    0.02
+    """
+    lam = np.linalg.eigvals(A).real
+    stable = lam[lam < 0]
+    if not stable.size:
+        return float(decay)
+    return float(min(decay, RELAXED_DECAY_SHARE * -float(stable.max())))
 
 
 @dataclass(frozen=True, eq=False)
@@ -705,14 +743,13 @@ def violation(loops: Sequence[_Loop], theta: np.ndarray, min_damping: float,
     return worst, grad
 
 
-def box_input_peaks(loops: Sequence[_Loop], theta: np.ndarray, corners: Sequence[dict],
-                    samples: int = 1500) -> np.ndarray:
+def box_input_peaks(loops: Sequence[_Loop], theta: np.ndarray, corners: Sequence[dict]
+                    ) -> np.ndarray:
     """max over the loops, the corners x0 and t ≥ 0 of each |u_i(t)| [SI] in the free
     response ẋ = A(θ) x from x(0) = x0: the peak the input limit bounds on the box of
     initial states, of which an LMI certificate (the invariant ellipsoid) is an upper
-    bound. By the modal expansion u(t) = K V e^{Λt} V⁻¹ x0 on a grid of the first second
-    (fast poles) and then to 8 time constants of the slowest pole; inf where a loop is not
-    stable or its eigenvectors are singular."""
+    bound. By the modal expansion u(t) = K V e^{Λt} V⁻¹ x0 (:func:`modal_peak`); inf
+    where a loop is not stable or its eigenvectors are singular."""
     m = loops[0].G.shape[1]
     peak = np.zeros(m)
     for loop in loops:
@@ -720,21 +757,75 @@ def box_input_peaks(loops: Sequence[_Loop], theta: np.ndarray, corners: Sequence
         lam, V = np.linalg.eig(loop.matrix(theta))
         if lam.real.max() >= 0 or np.linalg.cond(V) > 1e12:
             return np.full(m, math.inf)
-        T = min(8.0 / -lam.real.max(), 3600.0)
-        t = np.concatenate([np.linspace(0.0, 1.0, 100), np.linspace(1.0, max(T, 1.0), samples)])
-        E = np.exp(lam[:, None] * t[None, :])
         KV = K @ V
         names = loop.model.state_names
         for corner in corners:  # by state name: the models' lag states may differ
             c = np.linalg.solve(V, np.array([corner.get(n, 0.0) for n in names]))
             W = KV * c[None, :]
-            u = np.abs((W @ E).real)
-            for i in range(m):  # refined between the grid's neighbours of its largest
-                j = int(np.argmax(u[i]))
-                fine = np.linspace(t[max(j - 1, 0)], t[min(j + 1, t.size - 1)], 41)
-                ui = np.abs((W[i] @ np.exp(lam[:, None] * fine[None, :])).real).max()
-                peak[i] = max(peak[i], u[i, j], float(ui))
+            for i in range(m):
+                peak[i] = max(peak[i], modal_peak(lam, W[i]))
     return peak
+
+
+PEAK_SAMPLES_PER_HALF_PERIOD = 8
+"""Samples of :func:`modal_peak` per half period of the fastest significant mode: the
+sampled maximum of a sinusoid lies within 1 − cos(π/16) = 1.9 % of its crest, which the
+refinement of every sample within :data:`PEAK_REFINED` of the maximum then closes."""
+
+PEAK_REFINED = 0.03
+"""Samples within this share of the sampled maximum are refined (:func:`modal_peak`)."""
+
+
+def modal_peak(lam: np.ndarray, a: np.ndarray, *, max_samples: int = 200_000) -> float:
+    """sup over t ≥ 0 of |Re Σ_k a_k e^{λ_k t}| for stable poles λ (Re λ < 0).
+
+    The time axis is sampled in chunks whose step resolves the fastest mode still
+    significant there (:data:`PEAK_SAMPLES_PER_HALF_PERIOD`; a mode decayed below 1e-3 of
+    the peak no longer sets the step, so stiff poles cost only their own short time), and
+    the march stops where the envelope Σ_k |a_k| e^{Re λ_k t} falls below the peak found:
+    nothing later can exceed it. So a slow mode (an aerodynamic lag's real pole) extends
+    the horizon without the old fixed grid's loss of the oscillating modes' crests. The
+    largest samples are then refined between their neighbours."""
+    a = np.asarray(a, dtype=complex)
+    keep = np.abs(a) > 0
+    lam, a = np.asarray(lam)[keep], a[keep]
+    if not a.size:
+        return 0.0
+    sigma, size = lam.real, np.abs(a)
+
+    def u(t: np.ndarray) -> np.ndarray:
+        return np.abs((a @ np.exp(lam[:, None] * t[None, :])).real)
+
+    peak = float(u(np.zeros(1))[0])
+    reference = max(peak, 1e-3 * float(size.sum()))
+    candidates: list[tuple[float, float, float]] = [(peak, 0.0, 0.0)]  # (|u|, t, step)
+    t0, used, chunk = 0.0, 0, 256
+    while used < max_samples:
+        level = size * np.exp(sigma * t0)
+        if level.sum() <= peak:  # the envelope: no later time can exceed the peak
+            break
+        significant = level > 1e-3 * max(peak, reference)
+        fastest = float(np.max(np.abs(lam[significant]))) if significant.any() else 0.0
+        # a step resolving the fastest significant mode, and at least 1/50 of the
+        # slowest significant decay's time constant (the envelope's horizon)
+        slow = float(np.min(-sigma[significant])) if significant.any() else 1.0
+        step = min(math.pi / (PEAK_SAMPLES_PER_HALF_PERIOD * max(fastest, 1e-12)),
+                   0.02 / max(slow, 1e-12))
+        t = t0 + step * np.arange(1, chunk + 1)
+        values = u(t)
+        top = float(values.max())
+        if top >= (1 - PEAK_REFINED) * peak:
+            for j in np.flatnonzero(values >= (1 - PEAK_REFINED) * max(peak, top)):
+                candidates.append((float(values[j]), float(t[j]), step))
+        peak = max(peak, top)
+        t0, used = float(t[-1]), used + chunk
+    best = peak
+    candidates = [c for c in candidates if c[0] >= (1 - PEAK_REFINED) * peak]
+    for _, tc, step in sorted(candidates, reverse=True)[:16]:
+        if step > 0:
+            fine = np.linspace(max(tc - step, 0.0), tc + step, 41)
+            best = max(best, float(u(fine).max()))
+    return best
 
 
 def violation_value(loops: Sequence[_Loop], theta: np.ndarray, min_damping: float,
@@ -1072,7 +1163,13 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
     guard_decay = [min(req.decay_rate, max(-float(np.max(np.linalg.eigvals(g.A).real)), 0.0))
                    + 0.0 for g in guards]  # + 0.0: no −0
     slack = 1e-9 * radius  # a marginal mode of the open loop stays marginal
+    # the decay of each design model: the requirement's, or (relax_decay, where no start
+    # met the default one) capped by the open loop's slowest stable pole there
+    model_decay = [float(req.decay_rate)] * len(models)
     unit = 0.01 * float(np.median([np.median(np.abs(np.linalg.eigvals(m.A))) for m in models]))
+    # the search stops below −margin: half a unit, or (decay relaxed) half the least
+    # relaxed decay, which a pole the damper barely reaches cannot pass by any gain
+    margin = [0.5 * unit]
     u_max = np.asarray(req.max_input, dtype=float)
     max_stroke, max_drift = settings.max_stroke, settings.max_drift
     box = ", ".join(f"|{k}| <= {abs(v):g}" for k, v in req.corners[0].items())
@@ -1085,8 +1182,16 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
     def parts(theta, gradients: bool = True):
         """φ of the design models and of the guards (≤ 0: met), with gradients (zero
         without ``gradients``: the poles alone, by numpy, for the penalty's values)."""
-        v, g = (violation if gradients else violation_value)(
-            loops, theta, req.min_damping, req.decay_rate)
+        if len(set(model_decay)) == 1:
+            v, g = (violation if gradients else violation_value)(
+                loops, theta, req.min_damping, model_decay[0])
+        else:
+            v, g = -math.inf, np.zeros(n_p)
+            for loop, decay in zip(loops, model_decay, strict=True):
+                a, b = (violation if gradients else violation_value)(
+                    [loop], theta, req.min_damping, decay)
+                if a > v:
+                    v, g = a, b
         vg, gg = -math.inf, np.zeros(n_p)
         for loop, decay in zip(guard_loops, guard_decay, strict=True):
             a, b = (violation if gradients else violation_value)([loop], theta, 0.0, decay)
@@ -1095,10 +1200,13 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
         return v, g, vg - slack, gg
 
     def phi(theta):
-        """The search's φ: below −½ unit when the design models are below it and the
-        guards below 0."""
+        """The search's φ: below −margin when the design models are below it and the
+        guards below 0; inf beyond :data:`THETA_BOUND` (no physical gain lies there, and
+        the H2 and peak figures of such loops are rounding)."""
+        if np.max(np.abs(theta)) > THETA_BOUND:
+            return math.inf, np.zeros(n_p)
         v, g, vg, gg = parts(theta)
-        return (vg - 0.5 * unit, gg) if vg - 0.5 * unit > v else (v, g)
+        return (vg - margin[0], gg) if vg - margin[0] > v else (v, g)
 
     def meets(theta) -> bool:
         v, _, vg, _ = parts(theta)
@@ -1155,6 +1263,8 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
 
     def penalised(theta) -> tuple[float, np.ndarray]:
         def value(th):
+            if np.max(np.abs(th)) > THETA_BOUND:
+                return math.inf
             v, _, vg, _ = parts(th, gradients=False)
             pen = max(0.0, v / unit) + max(0.0, vg / unit)
             fig = figures(th)
@@ -1183,23 +1293,40 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
             return None
         return fig
 
+    def search():
+        """Every start by BFGS on φ: those that meet the requirements, and the best."""
+        found, best = [], (math.inf, None, "")
+        for label, theta0 in starts:
+            theta, value, _ = bfgs(lambda th: phi(th), theta0, max_iter=150,
+                                   stop=lambda f: f < -margin[0])
+            if value < best[0]:
+                best = (value, theta, label)
+            if meets(theta) and figures(theta) is not None:
+                found.append((label, theta))
+        return found, best
+
     results = []
-    feasible = []
-    best_phi = (math.inf, None, "")
-    for label, theta0 in starts:
-        theta, value, _ = bfgs(lambda th: phi(th), theta0, max_iter=150,
-                               stop=lambda f: f < -0.5 * unit)
-        if value < best_phi[0]:
-            best_phi = (value, theta, label)
-        if meets(theta) and figures(theta) is not None:
-            feasible.append((label, theta))
+    feasible, best_phi = search()
+    relaxed_note = ""
+    if not feasible and getattr(settings, "relax_decay", False):
+        relaxed = [relaxed_decay(m.A, req.decay_rate) for m in models]
+        if relaxed != model_decay:
+            relaxed_note = (f"the default decay rate {req.decay_rate:g} 1/s, met by no start, "
+                            f"relaxed to {RELAXED_DECAY_SHARE:g} x the open loop's slowest "
+                            "stable pole: " + ", ".join(
+                                f"{d:.3g} 1/s at {m.label}" for m, d in
+                                zip(models, relaxed, strict=True) if d < req.decay_rate))
+            say(f"tune: {relaxed_note}")
+            model_decay[:] = relaxed
+            margin[0] = min(0.5 * unit, 0.5 * min(relaxed))
+            feasible, best_phi = search()
     if not feasible:
         worst = best_phi[0]
         raise NoGainFound(
             f"tune: no gain found after {len(starts)} starts ("
             + ", ".join(label for label, _ in starts if not label.startswith("random"))
             + f", {settings.starts} random) that meets damping {req.min_damping:g} and decay "
-            f"{req.decay_rate:g} 1/s at every design model: the best, from the "
+            f"{_decay_words(model_decay)} 1/s at every design model: the best, from the "
             f"{best_phi[2]}, leaves max(Re l + decay, Re l + zeta |l|) = {worst:+.4g} 1/s. "
             "This is not a proof that no gain exists; try more --starts, another "
             "--structure or lower requirements")
@@ -1231,7 +1358,7 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
                          if v > lim * (1 + 1e-6))
         raise NoGainFound(f"tune: no gain found after {len(starts)} starts that meets the "
                           f"scenario's bounds as well ({rows}); this is not a proof that "
-                          "none exists: relax the bound or try more --starts")
+                          "none exists: relax the bound or try more --starts", "bounds")
     p = theta * scale
     controller = struct.parameters.build([float(v) for v in p])
     constraints = []
@@ -1242,7 +1369,7 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
                             "value": value, "bound": decay, "kind": "lower",
                             "active": bool(abs(value - decay) < 1e-3),
                             "met": bool(value >= decay - 1e-9 - slack)})
-    for loop in loops:  # numpy's poles of the result, independently of phi's scipy
+    for loop, decay_m in zip(loops, model_decay, strict=True):  # numpy's poles, not phi's
         lam = np.linalg.eigvals(loop.matrix(theta))
         zeta = float(np.min(damping_ratios(lam)))
         decay = float(-np.max(lam.real))
@@ -1251,10 +1378,12 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
                             "bound": req.min_damping, "kind": "lower", "active":
                             bool(abs(zeta - req.min_damping) < 1e-3),
                             "met": bool(zeta >= req.min_damping - 1e-9)})
-        constraints.append({"name": "decay_rate", "model": label_m, "value": decay,
-                            "bound": req.decay_rate, "kind": "lower", "active":
-                            bool(abs(decay - req.decay_rate) < 1e-3),
-                            "met": bool(decay >= req.decay_rate - 1e-9)})
+        constraints.append({"name": "decay_rate" + (" (relaxed)" if decay_m < req.decay_rate
+                                                    else ""),
+                            "model": label_m, "value": decay,
+                            "bound": decay_m, "kind": "lower", "active":
+                            bool(abs(decay - decay_m) < 1e-3),
+                            "met": bool(decay >= decay_m - 1e-9)})
     for name, value, limit in bounds(fig):
         where = "every design model (free response)" if "from the box" in name \
             else scen_loop.model.label + " (scenario, H2)"
@@ -1276,8 +1405,18 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
                "box_input_peak": fig["box_input"].tolist(),
                "box_within_limit": _box_within(req, fig["box_input"])}
     say(f"tune: best from the {label}; {names[objective]} {summary['value']}")
-    return {"controller": controller, "status": "tuned (not certified)",
+    if relaxed_note:
+        summary["relaxed_decay"] = relaxed_note
+    return {"controller": controller, "status": "tuned (not certified)"
+            + (f"; {relaxed_note}" if relaxed_note else ""),
             "objective": summary, "constraints": tuple(constraints)}
+
+
+def _decay_words(decays: Sequence[float]) -> str:
+    """The decay requirement of the design models in words: one value, or each."""
+    if len(set(decays)) == 1:
+        return f"{decays[0]:g}"
+    return "(" + ", ".join(f"{d:.3g}" for d in decays) + ")"
 
 
 def _box_within(req, peaks: np.ndarray) -> dict[str, float]:
