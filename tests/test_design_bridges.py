@@ -82,3 +82,22 @@ def test_box_input_ratio_is_the_free_responses_peak_over_the_limit(bench):
         best, x = max(best, abs(0.6 * x[1])), step @ x
     ratio = bench.box_input_ratio([model], table, np.array([0.01]))
     assert ratio == pytest.approx(best / 0.01, rel=5e-3)
+
+
+def test_box_input_ratio_keeps_the_crests_beside_a_slow_pole(bench):
+    """A slow real pole (−0.0013 1/s, as the lag pole of bluff30's fit) sets an hour's
+    horizon beside a lightly damped 0.28 Hz oscillation: the ratio against a 0.01 s
+    exponential march (a fixed 3000-point grid had missed the crests by 10 %)."""
+    from scipy import linalg
+
+    A = np.array([[-0.006, 1.75, 0.0], [-1.75, -0.006, 0.0], [0.0, 0.0, -0.0013]])
+    names = ("alpha", "b", "c")
+    model = SimpleNamespace(A=A, B_u=np.zeros((3, 1)), C_meas=np.eye(3),
+                            measurement_names=names, vertex=None, state_names=names)
+    K = np.array([[1.0, 0.3, 2.0]])
+    table = {"type": "state-feedback", "measurements": list(names), "gain": K.tolist()}
+    step, x, best = linalg.expm(A * 1e-2), np.array([0.0349, 0.0, 0.0]), 0.0
+    for _ in range(60000):
+        best, x = max(best, abs(float(K[0] @ x))), step @ x
+    assert bench.box_input_ratio([model], table, np.array([0.01])) == \
+        pytest.approx(best / 0.01, rel=1e-3)

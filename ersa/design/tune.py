@@ -1143,11 +1143,13 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
 
     def figures(theta, final: bool = False):
         """The scenario's figures and the peak of each input in the free response from the
-        box of initial states at every design model (the bound the LMI certifies)."""
+        box of initial states at every design model (the bound the LMI certifies) and at
+        the guards: from still air up (a loop within the limit at the design speeds
+        exceeded it by 27 % in still air, light deck x MEMD)."""
         fig = scenario_figures(theta, final)
         if fig is not None and (hold_box or final):
-            fig["box_input"] = box_input_peaks(loops, theta, corners) if bounded.any() \
-                else np.zeros(bounded.size)
+            fig["box_input"] = box_input_peaks(loops + guard_loops, theta, corners) \
+                if bounded.any() else np.zeros(bounded.size)
         return fig
     # guards: still air and a quarter of the highest design speed, where a loop tuned
     # near the target may be unstable. There the decay is required up to the open loop's
@@ -1385,7 +1387,7 @@ def design_tune(models: Sequence[LinearModel], settings, damper, section, req,
                             bool(abs(decay - decay_m) < 1e-3),
                             "met": bool(decay >= decay_m - 1e-9)})
     for name, value, limit in bounds(fig):
-        where = "every design model (free response)" if "from the box" in name \
+        where = "every design model and guard (free response)" if "from the box" in name \
             else scen_loop.model.label + " (scenario, H2)"
         constraints.append({"name": name, "model": where,
                             "value": value, "bound": limit, "kind": "upper",
