@@ -474,6 +474,12 @@ def _line(row: dict) -> str:
             + (f"  ({row['ersa_message']})" if row.get("ersa_message") else ""))
 
 
+def _within_box(row: dict) -> bool:
+    """ersa's design keeps r <= 1 on the whole box (to the march's 1e-6)."""
+    r = row.get("ersa_box_input_ratio")
+    return r is not None and r <= 1 + 1e-6
+
+
 def report(rows: list[dict]) -> str:
     """The table and the success counts against both baselines: the Nelder–Mead that
     ignores the input limit, and the fair one that respects it (r ≤ 1)."""
@@ -485,6 +491,14 @@ def report(rows: list[dict]) -> str:
         extra = [r for r in rows if r["ersa_found"] and not r[f"{tag}_found"]]
         lines.append(f"ersa found {len(both)} of the {len(base)} pairs {name} found "
                      f"(and {len(extra)} more); {len(rows)} pairs")
+    # the fair baseline's own rule for ersa too: r <= 1 on the whole box (the lmi method
+    # may certify its limit on a smaller box only, which its own check counts as met)
+    fair = [r for r in rows if r["fair_found"]]
+    strict = [r for r in rows if r["ersa_found"] and _within_box(r)]
+    lines.append(f"within the limit on the whole box (r <= 1, the fair baseline's rule): "
+                 f"ersa found {sum(1 for r in strict if r['fair_found'])} of the {len(fair)} "
+                 f"pairs the fair baseline found (and "
+                 f"{sum(1 for r in strict if not r['fair_found'])} more)")
     times = [r["ersa_seconds"] for r in rows]
     cpu = [r["ersa_cpu_seconds"] for r in rows if "ersa_cpu_seconds" in r]
     if times:
