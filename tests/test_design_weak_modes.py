@@ -157,3 +157,43 @@ def test_a_failing_verification_keeps_the_design(tmp_path, monkeypatch, capsys):
     assert keys and all(np.allclose(np.asarray(written[k], dtype=float),
                                     np.asarray(expected[k], dtype=float), rtol=1e-9)
                         for k in keys)
+
+
+def test_a_proven_unreachable_decay_is_relaxed_only_when_it_is_the_default(weak_models):
+    """The slow state made exactly unreachable (nothing drives it; it still drives heave):
+    the PBH test proves the decay 0.02 1/s unmet at its pole, and names the decay rate.
+    By default the LMIs' decay becomes half the slowest stable open-loop decay over the
+    design models (numpy's eigenvalues: here the slow pole's, 0.0008 1/s), and the test
+    passes; an asked decay, or an unstable unreachable mode, stays refused."""
+    from ersa.design.api import _relaxed_for_unreached
+    from ersa.design.lmi import unreached_mode
+    from ersa.errors import SynthesisInfeasible
+
+    config, damper, models = weak_models
+    cut = []
+    for m in models:
+        A = m.A.copy()
+        A[-1, :-1] = 0.0  # no input, state or wind reaches the slow state
+        cut.append(dataclasses.replace(m, A=A))
+    default = DesignSettings(method="auto")
+    req = requirements(default, damper, config.section)
+    with pytest.raises(SynthesisInfeasible) as info:
+        unreached_mode(cut, req)
+    assert info.value.proven and info.value.requirement == "decay_rate"
+    relaxed, note = _relaxed_for_unreached(cut, req, default, info.value)
+    expected = min(min(0.02, 0.5 * -max(v.real for v in np.linalg.eigvals(m.A) if v.real < 0))
+                   for m in cut)
+    assert expected == pytest.approx(-0.5 * SLOW, rel=1e-9)
+    assert relaxed.decay_rate == pytest.approx(expected, rel=1e-12) and "relaxed" in note
+    unreached_mode(cut, relaxed)  # no proof any more
+    asked = DesignSettings(method="auto", decay_rate=0.02)
+    with pytest.raises(SynthesisInfeasible):
+        _relaxed_for_unreached(cut, requirements(asked, damper, config.section), asked,
+                               info.value)
+    unstable = [dataclasses.replace(m, A=m.A + np.diag([0.0] * (m.n_states - 1) + [0.002]))
+                for m in cut]  # the slow pole at +0.0004 1/s: no feedback moves it
+    with pytest.raises(SynthesisInfeasible) as again:
+        unreached_mode(unstable, req)
+    assert again.value.requirement == "stability"
+    with pytest.raises(SynthesisInfeasible):
+        _relaxed_for_unreached(unstable, req, default, again.value)

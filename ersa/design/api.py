@@ -200,6 +200,7 @@ def design_controller(config: Config, damper: Any = None,
         perturbed = _perturbed_aero(config, damper_obj, settings, say)
         models += _perturbed_models(config, passive, perturbed, speeds, models)
     req = requirements(settings, damper_obj, config.section)
+    relax_note = ""  # the default decay, relaxed where a PBH certificate proves it unmet
     start = time.perf_counter()
     if settings.structure == "eq12":
         controller, status, objective, constraints = _eq12(config, damper_obj, settings,
@@ -209,7 +210,11 @@ def design_controller(config: Config, damper: Any = None,
 
         say(f"lmi: {len(models)} models, min damping {req.min_damping:g}, decay "
             f"{req.decay_rate:g} 1/s, |u| <= {', '.join(f'{u:g}' for u in req.max_input)}")
-        unreached_mode(models, req)  # a PBH certificate: no feedback can meet the request
+        try:
+            unreached_mode(models, req)  # a PBH certificate: no feedback can meet the request
+        except SynthesisInfeasible as exc:
+            req, relax_note = _relaxed_for_unreached(models, req, settings, exc)
+            say(f"lmi: {relax_note}")
         try:
             result, req_lmi = _lmi_stage(models, req, scheduled, settings, damper_obj,
                                          speeds, uncontrolled["divergence"], config,
@@ -245,6 +250,8 @@ def design_controller(config: Config, damper: Any = None,
         controller, status, objective, constraints = _tune(models, settings, damper_obj, req,
                                                            config, say)
     solve_seconds = time.perf_counter() - start
+    if relax_note:
+        status = f"{status}; {relax_note}"
     designed = dataclasses.replace(damper_obj, controller=controller)
     say("linear critical speed: state space and p-k")
     speeds_found = linear_critical_speeds(config, designed)
@@ -255,6 +262,33 @@ def design_controller(config: Config, damper: Any = None,
         robust = _robust_summary(config, designed, perturbed, settings, speeds_found)
     return DesignResult(damper_obj.name, controller, status, objective, tuple(constraints),
                         speeds_found, solve_seconds, req, settings, tuple(models), {}, robust)
+
+
+def _relaxed_for_unreached(models, req: Requirements, settings: DesignSettings,
+                           proof: SynthesisInfeasible) -> tuple[Requirements, str]:
+    """The requirements where the PBH test proved the default decay rate unreachable: a
+    stable mode that the damper's inputs do not reach (or its measurements do not see)
+    keeps its own decay under any feedback. With ``settings.relax_decay`` (no decay rate
+    asked), the decay becomes the least over the design models of
+    :func:`ersa.design.tune.relaxed_decay` (half the open loop's slowest stable decay),
+    if the test then passes; else ``proof`` is raised (the damping, or stability, is what
+    cannot be met, or the decay was asked)."""
+    from ersa.design.lmi import unreached_mode
+    from ersa.design.tune import relaxed_decay
+
+    if not settings.relax_decay:
+        raise proof
+    decay = min(relaxed_decay(m.A, req.decay_rate) for m in models)
+    if decay >= req.decay_rate:
+        raise proof
+    relaxed = dataclasses.replace(req, decay_rate=decay)
+    try:
+        unreached_mode(models, relaxed)
+    except SynthesisInfeasible:
+        raise proof from None
+    return relaxed, (f"the default decay rate {req.decay_rate:g} 1/s cannot be met ("
+                     f"{proof.detail}); relaxed to {decay:.3g} 1/s, half the open loop's "
+                     "slowest stable decay")
 
 
 def _lmi_stage(models, req: Requirements, scheduled: bool, settings: DesignSettings,

@@ -102,9 +102,13 @@ def unreached_mode(models: Sequence[LinearModel], req: Requirements,
             seen = np.linalg.norm(C @ v) / (np.linalg.norm(v) * max(np.linalg.norm(C), 1e-300))
             if min(reach, seen) < tol:
                 what = "inputs do not reach it" if reach < tol else "measurements do not see it"
+                # name what the mode misses: stability, its damping, or (damped enough,
+                # a real pole near the axis) the decay rate
+                missed = "stability" if value.real >= 0 else (
+                    "min_damping" if zeta < req.min_damping else "decay_rate")
                 raise SynthesisInfeasible(
-                    "min_damping" if value.real < 0 else "stability",
-                    req.min_damping if value.real < 0 else 0.0, None,
+                    missed, {"stability": 0.0, "min_damping": req.min_damping,
+                             "decay_rate": req.decay_rate}[missed], None,
                     f"the mode at {abs(value.imag) / (2 * math.pi):.4g} Hz (eigenvalue "
                     f"{value.real:+.4g}{value.imag:+.4g}j 1/s) at {model.label}: the damper's "
                     f"{what}, a node of the mode at the damper", proven=True)
