@@ -25,8 +25,7 @@ from ersa.performance import ACTUATOR_CRITERIA, critical_speed_gain, performance
 from ersa.sim.integrators import SimulationSettings, simulate
 from ersa.sim.result import SimulationResult
 from ersa.wind.records import WindRecord
-from ersa.wind.synthesis import SCENARIO_CUTOFF, generate_wind
-from ersa.wind.synthesis import _record_grid as record_grid
+from ersa.wind.synthesis import SCENARIO_CUTOFF, generate_wind, record_grid
 
 
 @dataclass(frozen=True)

@@ -269,3 +269,20 @@ def test_bad_synthesis_arguments():
         Davenport().density(-0.1, V, SIGMA)
     with pytest.raises(SimulationError, match="sigma must be finite and not negative"):
         Davenport().density(0.1, V, -1.0)
+
+
+def test_record_grid_is_the_simulation_grid_and_refuses_what_a_record_refuses():
+    """The public grid of a record: t = 0, dt, …, round(T/dt) dt and σ = Tu v (Eq. 23),
+    the same samples as a generated record; bad inputs name their parameter."""
+    from ersa.wind import record_grid
+
+    v, sigma, t = record_grid(35.0, 0.05, 10.0, 0.3)
+    assert (v, sigma) == (35.0, pytest.approx(1.75, rel=1e-15))
+    assert t.size == 34 and t[-1] == pytest.approx(9.9, rel=1e-15)  # round(10 / 0.3) = 33
+    np.testing.assert_array_equal(t, generate_wind(35.0, 0.05, 10.0, 0.3, seed=1).t)
+    for args, parameter in (((0.0, 0.05, 10.0, 0.1), "mean_speed"),
+                            ((35.0, 1.5, 10.0, 0.1), "turbulence_intensity"),
+                            ((35.0, 0.05, 0.05, 0.1), "dt")):
+        with pytest.raises(SimulationError) as error:
+            record_grid(*args)
+        assert error.value.parameter == parameter

@@ -40,6 +40,7 @@ from ersa.wind.synthesis import (
     default_band,
     fft_synthesis,
     generate_wind,
+    record_grid,
     shinozuka,
     shinozuka_frequencies,
 )
@@ -50,5 +51,6 @@ __all__ = [
     "SHINOZUKA_FREQUENCIES", "SPECTRA", "Spectrum", "VERTICAL_SPECTRA", "VON_KARMAN_CONSTANT",
     "VonKarman", "VonKarmanVertical", "WindField", "WindRecord", "admittance_by_name",
     "band_spectrum", "coherence", "default_band", "fft_synthesis", "fit_admittance",
-    "generate_field", "generate_wind", "shinozuka", "shinozuka_frequencies", "spectrum_by_name",
+    "generate_field", "generate_wind", "record_grid", "shinozuka", "shinozuka_frequencies",
+    "spectrum_by_name",
 ]

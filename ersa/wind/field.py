@@ -48,7 +48,7 @@ from ersa.wind.synthesis import (
     _finite,
     _generator,
     _positive,
-    _record_grid,
+    record_grid,
 )
 
 __all__ = ["COHERENCE_DECAY", "FieldSettings", "VERTICAL_RATIO", "WindField", "coherence",
@@ -320,7 +320,7 @@ def generate_field(mean_speed: float, turbulence_intensity: float, duration: flo
     ((6001, 3), 3.5, 1.75)
     """
     settings = FieldSettings() if settings is None else settings
-    v, sigma, t = _record_grid(mean_speed, turbulence_intensity, duration, dt)
+    v, sigma, t = record_grid(mean_speed, turbulence_intensity, duration, dt)
     x = np.asarray(stations, dtype=float).reshape(-1)
     if x.size < 1 or not np.all(np.isfinite(x)):
         raise SimulationError("stations must be one or more finite positions [m]", "stations")

@@ -73,9 +73,22 @@ MAX_TURBULENCE_INTENSITY = 1.0
 the quasi-steady buffeting load (Eq. 21) and Taylor's frozen turbulence mean nothing."""
 
 
-def _record_grid(mean_speed: float, turbulence_intensity: float, duration: float,
+def record_grid(mean_speed: float, turbulence_intensity: float, duration: float,
                  dt: float) -> tuple[float, float, np.ndarray]:
-    """Checked (v, σ, t): t = 0, dt, …, round(T / dt) dt, the grid of ``ersa.simulate``."""
+    """The checked grid of a wind record: (v [m/s], σ = Tu v [m/s], t [s]) with
+    t = 0, dt, …, round(T / dt) dt, the grid of ``ersa.simulate``.
+
+    Every record (one point, :func:`generate_wind`; a spanwise field,
+    :func:`ersa.wind.generate_field`) and a batch of scenarios before it builds anything
+    (:func:`ersa.scenarios.run_scenarios`) check their inputs through it, so that they
+    refuse the same inputs with the same message.
+
+    Raises
+    ------
+    SimulationError
+        A speed, duration or step not positive and finite, Tu outside 0 to
+        :data:`MAX_TURBULENCE_INTENSITY`, or more than ``MAX_SAMPLES`` samples.
+    """
     v = _positive(mean_speed, "mean speed", " m/s", "mean_speed")
     tu = _finite(turbulence_intensity, "turbulence intensity", "turbulence_intensity")
     if not 0 <= tu <= MAX_TURBULENCE_INTENSITY:  # beyond, sigma exceeds the mean speed
@@ -229,7 +242,7 @@ def shinozuka(spectrum: Spectrum | str, mean_speed: float, turbulence_intensity:
     (601, 1.75, True)
     """
     spectrum = _spectrum(spectrum)
-    v, sigma, t = _record_grid(mean_speed, turbulence_intensity, duration, dt)
+    v, sigma, t = record_grid(mean_speed, turbulence_intensity, duration, dt)
     low, high = default_band(duration, dt)
     f_min = low if f_min is None else f_min
     f_max = high if f_max is None else f_max
@@ -300,7 +313,7 @@ def fft_synthesis(spectrum: Spectrum | str, mean_speed: float, turbulence_intens
     (36001, 3.5)
     """
     spectrum = _spectrum(spectrum)
-    v, sigma, t = _record_grid(mean_speed, turbulence_intensity, duration, dt)
+    v, sigma, t = record_grid(mean_speed, turbulence_intensity, duration, dt)
     nyquist = 0.5 / float(dt)
     f_max = min(nyquist, F_MAX_CAP) if f_max is None else _positive(f_max, "f_max", " Hz", "f_max")
     if f_max > nyquist * (1 + 1e-12):
@@ -363,7 +376,7 @@ def generate_wind(mean_speed: float, turbulence_intensity: float, duration: floa
     spectrum = _spectrum(spectrum)
     if method not in ("auto", "shinozuka", "fft"):
         raise SimulationError(f"method must be auto, shinozuka or fft, got {method!r}")
-    n = _record_grid(mean_speed, turbulence_intensity, duration, dt)[2].size  # checks first
+    n = record_grid(mean_speed, turbulence_intensity, duration, dt)[2].size  # checks first
     if method == "auto":
         method = "shinozuka" if n <= AUTO_SHINOZUKA_SAMPLES else "fft"
     synthesise = shinozuka if method == "shinozuka" else fft_synthesis
