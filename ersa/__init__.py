@@ -57,7 +57,6 @@ from ersa.errors import (
 from ersa.models import BridgeModel, Coordinates, euler_lagrange
 from ersa.paper import PAPER_GAINS
 from ersa.rfa.approximation import RationalFunctionApproximation
-from ersa.sim import SimulationResult, SimulationSettings, simulate, simulate_batch
 
 __version__ = "0.1.0"
 
@@ -72,6 +71,8 @@ _LAZY = {
     **dict.fromkeys(("critical_speed", "pk_critical_speed", "calibrate"), "ersa.flutter"),
     **dict.fromkeys(("fit_rfa", "flat_plate_derivatives", "read_derivatives"), "ersa.rfa"),
     **dict.fromkeys(("generate_wind", "WindRecord"), "ersa.wind"),
+    **dict.fromkeys(("SimulationResult", "SimulationSettings", "simulate", "simulate_batch"),
+                   "ersa.sim"),
     **dict.fromkeys(("run_scenario", "run_scenarios", "compare_dampers", "Scenario"),
                    "ersa.scenarios"),
     **dict.fromkeys(("flutter_boundary", "BoundarySettings"), "ersa.boundary"),

@@ -756,6 +756,10 @@ def _print_boundary_stage(table: dict | None) -> None:
 
 
 def _design_parser(sub) -> None:
+    des = sub.add_parser("design", help="design a controller for any damper (lmi, tune, or "
+                                        "the nonlinear stage on the boundary)")
+    if not _built(des):  # another command runs: no import of the design's requirements
+        return
     from ersa.design.requirements import (
         METHODS,
         OBJECTIVES,
@@ -769,8 +773,6 @@ def _design_parser(sub) -> None:
     # ersa.robustness every command would pay at start-up
     d = argparse.Namespace(**{f.name: f.default_factory() if f.default is dataclasses.MISSING
                               else f.default for f in dataclasses.fields(DesignSettings)})
-    des = sub.add_parser("design", help="design a controller for any damper (lmi, tune, or "
-                                        "the nonlinear stage on the boundary)")
     _damper_options(des, controller=False)
     des.add_argument("--method", choices=METHODS, default=None,
                      help="lmi (certified), tune, or boundary (the nonlinear stage); default: "
@@ -1153,6 +1155,7 @@ _MOTOR = "ersa.device:Motor"
 _DEVICE = "ersa.device:preliminary_design"
 _VERIFY = "ersa.verification:verify_design"
 _SWEEP = "ersa.boundary:flutter_boundary"
+_MARGINS = "ersa.margins:MarginSettings"
 
 
 class _Lazy:
@@ -1321,14 +1324,58 @@ def _robustness_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=None, help="random seed (1)")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from ersa.margins import MarginSettings
+class _Unbuilt(_Parser):
+    """The parser of a command that does not run: its name and help (for ``ersa --help``)
+    without its options, which are neither built nor their defaults' owners imported."""
 
+    def add_argument(self, *args: Any, **kwargs: Any) -> None:  # type: ignore[override]
+        return None
+
+    def add_mutually_exclusive_group(self, **kwargs: Any) -> _Unbuilt:  # type: ignore[override]
+        return self
+
+    def add_argument_group(self, *args: Any, **kwargs: Any) -> _Unbuilt:  # type: ignore[override]
+        return self
+
+
+def _built(parser: argparse.ArgumentParser) -> bool:
+    """Whether ``parser`` is that of the command that runs (or of every command)."""
+    return not isinstance(parser, _Unbuilt)
+
+
+class _Commands(argparse._SubParsersAction):
+    """The subcommands: with ``only`` set, the other commands' parsers are :class:`_Unbuilt`
+    (start-up: ``ersa flutter`` builds 1 of 20 parsers)."""
+
+    only: str | None = None
+
+    def add_parser(self, name: str, **kwargs: Any) -> argparse.ArgumentParser:
+        if self.only is not None and name != self.only:
+            kwargs["formatter_class"] = argparse.HelpFormatter
+            parser_class, self._parser_class = self._parser_class, _Unbuilt
+            try:
+                return super().add_parser(name, **kwargs)
+            finally:
+                self._parser_class = parser_class
+        return super().add_parser(name, **kwargs)
+
+
+def chosen_command(argv: Sequence[str] | None) -> str | None:
+    """The command that ``argv`` runs, if it names one of ours (else None: every parser is
+    built, for ``ersa --help`` and for argparse's own error)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    return argv[0] if argv and argv[0] in COMMANDS else None
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The command line's parser: every command's options, or with ``command`` that
+    command's alone (the others keep their name and help)."""
     parser = _Parser(
         prog="ersa", description="Bridge-deck flutter analysis and active flutter control "
                                  "with mass dampers.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
-                                parser_class=_CommandParser)
+                                parser_class=_CommandParser, action=_Commands)
+    sub.only = command
 
     sim = sub.add_parser("simulate", help="free vibration in smooth flow (RK4 or CVODES)")
     _damper_options(sim, bare=True)
@@ -1555,11 +1602,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     mar = sub.add_parser("margins", help="delay and gain margins through the actuator")
     _damper_options(mar)
-    mar.add_argument("--v", type=float, default=MarginSettings.v,
+    mar.add_argument("--v", type=float, default=_lazy(_MARGINS, "v"),
                      help="wind speed [m/s] (90 %% of the critical speed)")
-    mar.add_argument("--pade-order", type=int, default=MarginSettings.pade_order,
-                     help=f"Padé order of the delay ({MarginSettings.pade_order})")
-    mar.add_argument("--gamma", type=float, default=MarginSettings.gamma,
+    mar.add_argument("--pade-order", type=int, default=_lazy(_MARGINS, "pade_order"),
+                     help="Padé order of the delay (%(default)s)")
+    mar.add_argument("--gamma", type=float, default=_lazy(_MARGINS, "gamma"),
                      help="arm angle of the linearisation [rad]")
     mar.add_argument("--plot", metavar="FILE.png", help="critical speed against delay")
     mar.add_argument("--json", action="store_true", help="print one JSON object")
@@ -1669,7 +1716,7 @@ def _process_seconds() -> float:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; returns the exit code (2 for bad input, 1 for internal errors,
     130/143 when interrupted by SIGINT/SIGTERM)."""
-    parser = build_parser()
+    parser = build_parser(chosen_command(argv))
     try:
         args = parse_args(parser, argv)
     except SystemExit as exc:  # argparse's usage errors (2) and --help (0)

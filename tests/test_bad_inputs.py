@@ -1362,7 +1362,7 @@ def test_every_number_option_refuses_nan_and_infinity(corpus, monkeypatch):
     wrote NaN columns), in one line naming the option, before any work."""
     options = _float_options()
     parser = cli.build_parser()
-    monkeypatch.setattr(cli, "build_parser", lambda: parser)  # one parser for 300 lines
+    monkeypatch.setattr(cli, "build_parser", lambda command=None: parser)  # one for 300 lines
     assert len(options) > 60 and ("simulate", "--stations", 1) in options
     for command, option, count in options:
         for value in ("nan", "inf", "-inf", "NaN"):

@@ -57,6 +57,43 @@ def test_flutter_imports_nothing_heavy(tmp_path):
         assert loaded == [], f"flutter {' '.join(args)} imported {loaded}"
 
 
+def test_one_command_parser_equals_the_full_one():
+    """``ersa COMMAND`` builds that command's parser alone: the same options, defaults,
+    types and help as the parser of every command, for every command."""
+    from ersa import cli
+
+    full = cli.build_parser()
+
+    def described(parser):
+        return [(tuple(a.option_strings), a.dest, a.nargs, a.type, a.choices, a.required,
+                 str(a.default), a.help) for a in parser._actions]
+
+    for command in sorted(cli.COMMANDS):
+        assert cli.chosen_command([command, "x.toml"]) == command
+        one = cli.build_parser(command)
+        assert described(cli._subparser(one, command)) == \
+            described(cli._subparser(full, command)), command
+        assert cli._subparser(one, command).format_help() == \
+            cli._subparser(full, command).format_help()
+    assert cli.chosen_command(["--help"]) is None and cli.chosen_command([]) is None
+    assert cli.chosen_command(["no-such-command"]) is None
+
+
+def test_flutter_builds_no_other_commands_and_imports_only_its_own(tmp_path):
+    """``ersa flutter`` on the example imports neither the simulation, the margins, the
+    design's requirements nor numpy.random (a model build needs no random numbers)."""
+    unneeded = ("ersa.sim", "ersa.margins", "ersa.design", "numpy.random", "ersa.scenarios")
+    env = dict(os.environ, ERSA_CACHE_DIR=str(tmp_path / "cache"))
+    script = ("import json, sys\nfrom ersa.cli import main\n"
+              "assert main(sys.argv[1:]) == 0\n"
+              f"print(json.dumps(sorted(m for m in {unneeded!r} if m in sys.modules)))\n")
+    done = subprocess.run([sys.executable, "-c", script, "flutter", str(ersa.example_path()),
+                           "--damper", "era"], env=env, capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout.strip().splitlines()[-1]) == []
+
+
 @pytest.mark.parametrize("name", ["ersa", "ersa.flutter", "ersa.cli"])
 def test_modules_import_nothing_heavy(name):
     done = subprocess.run([sys.executable, "-c", f"import sys, {name}; print(sorted(m for m in "

@@ -335,3 +335,39 @@ def test_a_divergence_below_flutter_on_a_table_has_no_flutter_k(tmp_path, capsys
     assert result["k_crit"] == 0.0 and result["k_flutter"] is None
     assert any("outside the data" in w and "flutter frequency" not in w
                for w in result["warnings"])
+
+
+def test_clear_minima_is_the_brute_force_assignment_where_it_is_clear():
+    """The sweep's fast step against the assignment of least total cost over every
+    permutation (itertools, an independent solver), and its clarity by hand: it gives
+    those columns exactly when each mode's cost is at most CLEAR_RATIO times its best
+    other candidate's, and None otherwise (the general path decides)."""
+    import itertools
+
+    from ersa.flutter.tracking import CLEAR_RATIO, clear_minima
+
+    rng = np.random.default_rng(11)
+    seen = {"clear": 0, "none": 0}
+    for trial in range(400):
+        n, m = int(rng.integers(1, 4)), int(rng.integers(3, 6))
+        cost = rng.uniform(0.0, 1.0, (n, m))
+        if trial % 2:  # make most rows clear: one candidate much nearer per mode
+            picks = rng.permutation(m)[:n]
+            cost[np.arange(n), picks] *= rng.uniform(0.0, 0.8)
+        if trial % 7 == 0:
+            cost[:, 0] = np.inf  # a conjugate: never a candidate
+        best = min(itertools.permutations(range(m), n),
+                   key=lambda p: sum(cost[i, j] for i, j in enumerate(p)))
+        clear = True
+        for i, j in enumerate(best):
+            others = [cost[i, k] for k in range(m) if k != j]
+            own = cost[i, j]
+            clear &= own <= 1e-9 or own <= CLEAR_RATIO * min(others)
+        columns = clear_minima(cost)
+        if clear:
+            assert columns is not None and tuple(columns) == best, (cost, best)
+            seen["clear"] += 1
+        else:
+            assert columns is None, (cost, columns)
+            seen["none"] += 1
+    assert min(seen.values()) > 50  # both paths exercised

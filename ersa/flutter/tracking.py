@@ -111,6 +111,24 @@ def assign(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return tuple(a.reshape(shape[:-1]) for a in (columns, ratio, partner))
 
 
+def clear_minima(cost: np.ndarray) -> np.ndarray | None:
+    """The columns :func:`assign` gives one cost matrix (n modes, m candidates) when every
+    mode's own minimum is a different candidate and each is clear (cost at most
+    :data:`CLEAR_RATIO` times its second smallest, the best other candidate's), else None
+    (then :func:`assign` and :func:`verdict` tell the pair apart). The same decision as
+    theirs, without their general bookkeeping: the step of a sweep that nothing perturbs."""
+    n, m = cost.shape
+    if m < 2:
+        return None
+    columns = np.argmin(cost, axis=1)
+    if np.unique(columns).size < n:
+        return None
+    own = cost[np.arange(n), columns]
+    second = np.partition(cost, 1, axis=1)[:, 1]  # the own minimum is the smallest
+    ratio = np.where(own <= 1e-9, 0.0, own / np.maximum(second, 1e-300))
+    return columns if float(np.max(ratio, initial=0.0)) <= CLEAR_RATIO else None
+
+
 def verdict(ratio: np.ndarray, partner: np.ndarray, vectors: np.ndarray | None
             ) -> Assignment:
     """The :class:`Assignment` of one set of modes from :func:`assign`'s ratio and
@@ -208,8 +226,11 @@ def track_sweep(speeds: np.ndarray, eigen: Callable[[float], tuple[np.ndarray, n
         values, vectors = eigen(v)
         if np.count_nonzero(values.imag >= 0) < previous.values.size:  # not for a real A
             return previous, Assignment(True)
-        columns, ratio, partner = assign(
-            assignment_cost(previous.values, previous.vectors, values, vectors))
+        cost = assignment_cost(previous.values, previous.vectors, values, vectors)
+        columns = clear_minima(cost)
+        if columns is not None:  # the usual step, at a few numpy calls
+            return Modes(values[columns], vectors[:, columns]), Assignment(True)
+        columns, ratio, partner = assign(cost)
         found = verdict(ratio, partner, vectors[:, columns])
         return Modes(values[columns], vectors[:, columns]), found
 

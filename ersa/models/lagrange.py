@@ -29,6 +29,19 @@ class EquationsOfMotion:
     potential: ca.SX
 
 
+def _scattered_points(shape: tuple[int, int], seed: int, bound: float) -> np.ndarray:
+    """Pseudo-random points uniform in [−bound, bound] (SplitMix64 of a counter, the
+    seed's stream): numpy.random's import (tens of ms) is not paid by every model build."""
+    with np.errstate(over="ignore"):  # the hash wraps modulo 2⁶⁴ by design
+        z = (np.arange(1, 1 + shape[0] * shape[1], dtype=np.uint64)
+             + np.uint64(seed) * np.uint64(0x632BE59BD9B4E019)) * np.uint64(0x9E3779B97F4A7C15)
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        z = z ^ (z >> np.uint64(31))
+    unit = (z >> np.uint64(11)).astype(float) * 2.0**-53  # 53 random bits in [0, 1)
+    return (bound * (2.0 * unit - 1.0)).reshape(shape)
+
+
 def fold_constant_entries(matrix: ca.SX, symbols: ca.SX, samples: int = 24,
                           seed: int = 0) -> ca.SX:
     """Replace entries that do not vary with ``symbols`` by their constant value.
@@ -39,9 +52,8 @@ def fold_constant_entries(matrix: ca.SX, symbols: ca.SX, samples: int = 24,
     them is an identity in disguise and becomes a constant, which keeps the structural
     zeros of the mass matrix and shortens the generated code.
     """
-    rng = np.random.default_rng(seed)
     entries = ca.Function("entries", [symbols], [ca.vec(matrix)])
-    points = rng.uniform(-4 * np.pi, 4 * np.pi, (samples, symbols.numel()))
+    points = _scattered_points((samples, symbols.numel()), seed, 4 * np.pi)
     values = np.hstack([np.array(entries(p)) for p in points])  # (entries, samples)
     folded = ca.SX(matrix)
     rows = matrix.size1()
