@@ -149,3 +149,45 @@ def test_too_many_steps_are_refused_before_anything_is_built(example):
         run_scenarios(example, [("era", Scenario(duration=300.0, dt=1e-9))])
     with pytest.raises(ersa.ErsaError, match="steps; the limit"):
         prepare(ersa.build_model(example, "era"), 1e9, SimulationSettings())
+
+
+def test_the_p_k_check_reads_the_selections_sweep(tmp_path, monkeypatch):
+    """A cold ``ersa flutter`` on a derivative table solves the bare deck's p-k once: the
+    check over 1–100 m/s reads the selection's over 1–150 m/s, which stopped at its first
+    flutter inside 1–100. Its figures equal those of a p-k solved over 1–100 m/s alone."""
+    from sparse_tables import sparse_table
+
+    from ersa.flutter import aeromodel, critical_speed, pk_critical_speed
+
+    sparse_table("plate").to_csv(tmp_path / "table.csv", notation="scanlan")
+    s = ersa.load_config(ersa.example_path()).section
+    (tmp_path / "deck.toml").write_text(
+        f"[section]\nmass = {s.mass}\ninertia = {s.inertia}\nhalf_width = {s.half_width}\n"
+        f"frequency_vertical = {s.frequency_vertical}\n"
+        f"frequency_torsional = {s.frequency_torsional}\n"
+        '[aero]\nmodel = "derivatives"\nderivatives = "table.csv"\n')
+    monkeypatch.setenv("ERSA_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(aeromodel, "_MEMORY", {})
+    monkeypatch.setattr(aeromodel, "_SWEEPS", {})
+    config = ersa.load_config(tmp_path / "deck.toml")
+    alone = pk_critical_speed(config, None, v_range=(1.0, 100.0), v_step=0.5)
+    calls = []
+    solve = aeromodel.pk_critical_speed
+    monkeypatch.setattr(aeromodel, "pk_critical_speed",
+                        lambda *a, **k: calls.append(k.get("v_range")) or solve(*a, **k))
+    model = ersa.build_model(config, None, job=None)  # the selection: p-k over 1-150
+    selection_calls = len(calls)
+    assert (1.0, 150.0) in calls
+    result = critical_speed(model, (1.0, 100.0), 0.5)
+    check = aeromodel.derivative_check_cached(config, None, result, v_step=0.5)
+    assert len(calls) == selection_calls  # no second p-k
+    assert alone.v_crit is not None and alone.v_crit < 100.0
+    assert check["v_crit_pk"] == alone.v_crit and check["kind_pk"] == alone.kind
+    assert check["pk_warnings"] == list(alone.warnings)
+    shared = aeromodel._shared_sweep(config, None, (1.0, 100.0), 0.5, None)
+    for name in ("v_crit", "v_flutter", "v_divergence", "frequency_hz", "critical_mode",
+                 "labels", "uncertain", "message"):
+        assert getattr(shared, name) == getattr(alone, name), name
+    # not shared where the narrower sweep differs: a range ending before the flutter
+    assert aeromodel._shared_sweep(config, None, (1.0, 0.5 * alone.v_crit), 0.5, None) is None
+    assert aeromodel._shared_sweep(config, None, (2.0, 100.0), 0.5, None) is None

@@ -509,6 +509,8 @@ def derivative_check_cached(config: Config, damper, statespace: FlutterResult, *
     key = _pk_key(config, damper, v_range, v_step, gamma)
     path = cache_dir() / "pkcheck" / f"{key}.json"
     pk = _load_pk(path, v_range) if use_cache else None
+    if pk is None and use_cache:
+        pk = _shared_sweep(config, damper, v_range, v_step, gamma)
     if pk is None:
         try:
             pk = pk_critical_speed(config, damper, v_range=v_range, v_step=v_step,
@@ -525,6 +527,33 @@ def derivative_check_cached(config: Config, damper, statespace: FlutterResult, *
             except (OSError, ErsaError) as exc:  # only costs time
                 warn_once("pkcheck-cache", f"the p-k check's cache was not written ({exc})")
     return derivative_check(config, damper, statespace, v_step=v_step, gamma=gamma, pk=pk)
+
+
+_SWEEPS: dict[str, FlutterResult] = {}
+"""The bare deck's p-k of the aerodynamic model's selection (:func:`_select`, over
+:data:`V_RANGE`), by :func:`_pk_key`: the p-k check of the same description in the same
+process reads it instead of solving p-k again (:func:`_shared_sweep`)."""
+
+
+def _shared_sweep(config: Config, damper, v_range, v_step: float, gamma
+                  ) -> FlutterResult | None:
+    """The selection's p-k as the p-k over ``v_range`` would give it, where the two are
+    the same: the bare deck (no damper, no arm angle) at the same step from the same lowest
+    speed, and the selection's continuation stopped at its first flutter inside
+    ``v_range`` with any divergence inside it too. The narrower sweep then visits the same
+    speeds up to that stop, and its determinant the same brackets: the same speeds, kind,
+    mode and warnings."""
+    if damper is not None or gamma is not None or v_step != V_STEP or \
+            float(v_range[0]) != V_RANGE[0] or float(v_range[1]) > V_RANGE[1]:
+        return None
+    wide = _SWEEPS.get(_pk_key(config, None, V_RANGE, V_STEP, None))
+    if wide is None or wide.unstable_at_lowest_speed or wide.v_flutter is None:
+        return None
+    hi = float(v_range[1])
+    if wide.speeds.size == 0 or float(wide.speeds[-1]) > hi or \
+            (wide.v_divergence is not None and wide.v_divergence > hi):
+        return None
+    return dataclasses.replace(wide, v_range=(float(v_range[0]), hi), details=dict(wide.details))
 
 
 def _load_pk(path: Path, v_range) -> FlutterResult | None:
@@ -613,6 +642,8 @@ def _select(config: Config, v_range, v_step, use_cache: bool,
     start = time.perf_counter()
     aero: DerivativeAero = config.aero
     pk = pk_critical_speed(config, None, v_range=v_range, v_step=v_step)
+    if (tuple(v_range), v_step) == (V_RANGE, V_STEP):  # for the p-k check: not solved twice
+        _SWEEPS[_pk_key(config, None, V_RANGE, V_STEP, None)] = pk
     k_f = pk.details.get("k_crit") if pk.kind == "flutter" else None
     loops = _closed_loop_pk(config, v_range, v_step)
     ks = [k_f] if k_f else []
