@@ -319,6 +319,8 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
     ratios["flutter_statespace_vs_python"] = (times["flutter_statespace_csv"]
                                               / times["python_pass"])
     ratios["flutter_pk_vs_numpy_casadi"] = times["flutter_pk_csv"] / times["numpy_casadi"]
+    ratios["flutter_era_vs_numpy_casadi"] = (times["flutter_example_era_median"]
+                                             / times["numpy_casadi_runs_median"])
     say("(g) p-k in-process")
     times.update(pk_times(repeats + 2))
     ratios["pk_vs_numpy_eig"] = times["pk_full_in_process"] / times["numpy_eig_same_problems"]
@@ -473,6 +475,7 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         times["lmi_synthesis"] < 2.0,
         "flutter_csv_under_0.5s": max(times["flutter_pk_csv"],
                                       times["flutter_statespace_csv"]) < 0.5,
+        "flutter_era_median_under_0.5s": times["flutter_example_era_median"] < 0.5,
         "pk_under_0.09s": times["pk_in_process"] < 0.09,
         "design_lmi_under_2s": times["design_lmi"] < 2.0,
         "robustness_500_under_10s": times["robustness_500"] < 10.0,
@@ -719,7 +722,6 @@ def _sparse_deck(folder) -> tuple[str, Config]:
 def startup_times(repeats: int) -> dict[str, float]:
     """Best wall times of new processes [s]: python alone, numpy + casadi, and
     ``ersa flutter`` (p-k and state space on a table, the fit cached; the example)."""
-    import os
     import subprocess
     import sys
     import tempfile
@@ -728,25 +730,59 @@ def startup_times(repeats: int) -> dict[str, float]:
 
     with tempfile.TemporaryDirectory() as folder:
         deck, _ = _sparse_deck(folder)
-        # compiled bytecode, as an installed package has it: a session that forbids writing
-        # it (PYTHONDONTWRITEBYTECODE) would time Python compiling every module instead
-        env = dict(os.environ, ERSA_CACHE_DIR=os.path.join(folder, "cache"),
-                   PYTHONPYCACHEPREFIX=os.path.join(folder, "pyc"))
-        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env = _process_env(folder)
 
         def run(*args: str) -> Callable[[], object]:
             return lambda: subprocess.run([sys.executable, *args], env=env, check=True,
                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         flutter = ("-m", "ersa.cli", "flutter")
+        example = str(ersa.example_path())
         run(*flutter, deck)()  # fits once, into the cache
         run(*flutter, deck, "--method", "pk")()  # and writes the bytecode
-        run(*flutter, str(ersa.example_path()), "--damper", "none")()
-        return {"python_pass": best_time(run("-c", "pass"), repeats),
-                "numpy_casadi": best_time(run("-c", "import numpy, casadi"), repeats),
-                "flutter_pk_csv": best_time(run(*flutter, deck, "--method", "pk"), repeats),
-                "flutter_statespace_csv": best_time(run(*flutter, deck), repeats),
-                "flutter_example": best_time(run(*flutter, str(ersa.example_path()),
-                                                 "--damper", "none"), repeats)}
+        run(*flutter, example, "--damper", "none")()
+        out = {"python_pass": best_time(run("-c", "pass"), repeats),
+               "numpy_casadi": best_time(run("-c", "import numpy, casadi"), repeats),
+               "flutter_pk_csv": best_time(run(*flutter, deck, "--method", "pk"), repeats),
+               "flutter_statespace_csv": best_time(run(*flutter, deck), repeats),
+               "flutter_example": best_time(run(*flutter, example, "--damper", "none"),
+                                            repeats)}
+        # the issue's command: median and best wall, and CPU, beside the floor's
+        for name, args in (("flutter_example_era", (*flutter, example, "--damper", "era")),
+                           ("numpy_casadi_runs", ("-c", "import numpy, casadi"))):
+            walls, cpus = _process_runs(args, env, max(repeats, 3))
+            out |= {f"{name}_median": float(np.median(walls)), f"{name}_best": min(walls),
+                    f"{name}_cpu_median": float(np.median(cpus))}
+        return out
+
+
+def _process_env(folder: str) -> dict[str, str]:
+    """The environment of a timed new process: caches in ``folder``, and compiled bytecode
+    as an installed package has it (a session that forbids writing it,
+    ``PYTHONDONTWRITEBYTECODE``, would time Python compiling every module instead)."""
+    import os
+
+    env = dict(os.environ, ERSA_CACHE_DIR=os.path.join(folder, "cache"),
+               PYTHONPYCACHEPREFIX=os.path.join(folder, "pyc"))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
+
+
+def _process_runs(args, env: dict[str, str], n: int) -> tuple[list[float], list[float]]:
+    """Wall and CPU (user + system) times [s] of ``n`` new processes ``python ARGS``."""
+    import os
+    import subprocess
+    import sys
+
+    walls, cpus = [], []
+    for _ in range(n):
+        before, start = os.times(), time.perf_counter()
+        subprocess.run([sys.executable, *args], env=env, check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        walls.append(time.perf_counter() - start)
+        after = os.times()
+        cpus.append(after.children_user + after.children_system
+                    - before.children_user - before.children_system)
+    return walls, cpus
 
 
 def fe_bridge_times(repeats: int) -> dict[str, float]:
@@ -755,7 +791,6 @@ def fe_bridge_times(repeats: int) -> dict[str, float]:
     and the check cached, against ``python -c "import numpy, casadi"`` (the floor of any
     command) in the same run: best wall times and the CPU time of the best-of runs [s].
     The cold run (fit, checks, p-k) is timed once."""
-    import os
     import resource
     import subprocess
     import sys
@@ -764,7 +799,7 @@ def fe_bridge_times(repeats: int) -> dict[str, float]:
 
     example = Path(__file__).resolve().parents[1] / "examples" / "fe_bridge.toml"
     with tempfile.TemporaryDirectory() as folder:
-        env = dict(os.environ, ERSA_CACHE_DIR=os.path.join(folder, "cache"))
+        env = _process_env(folder)
 
         def timed(args: list[str], n: int) -> tuple[float, float]:
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -953,6 +988,12 @@ def format_report(results: dict) -> str:
               f"    flutter, state space, CSV {1e3 * t['flutter_statespace_csv']:8.1f} ms "
               f"({r['flutter_statespace_vs_python']:.1f}x python, fit cached)",
               f"    flutter, the example      {1e3 * t['flutter_example']:8.1f} ms",
+              f"    flutter, the example, ERA {1e3 * t['flutter_example_era_median']:8.1f} ms "
+              f"median wall (best {1e3 * t['flutter_example_era_best']:.1f}, CPU "
+              f"{1e3 * t['flutter_example_era_cpu_median']:.1f}; target < 500 ms), "
+              f"{r['flutter_era_vs_numpy_casadi']:.2f}x `import numpy, casadi` "
+              f"({1e3 * t['numpy_casadi_runs_median']:.1f} ms median, CPU "
+              f"{1e3 * t['numpy_casadi_runs_cpu_median']:.1f})",
               f"(g) p-k in-process          {1e3 * t['pk_in_process']:8.1f} ms "
               f"(target 40-90 ms); the full sweep {1e3 * t['pk_full_in_process']:.1f} ms, "
               f"{r['pk_vs_numpy_eig']:.1f}x numpy on its {t['pk_eigenproblems']:.0f} "

@@ -191,3 +191,6 @@ def test_the_p_k_check_reads_the_selections_sweep(tmp_path, monkeypatch):
     # not shared where the narrower sweep differs: a range ending before the flutter
     assert aeromodel._shared_sweep(config, None, (1.0, 0.5 * alone.v_crit), 0.5, None) is None
     assert aeromodel._shared_sweep(config, None, (2.0, 100.0), 0.5, None) is None
+    monkeypatch.setattr(aeromodel, "_SWEEPS", {})  # a new process: the check's own cache
+    again = aeromodel.derivative_check_cached(config, None, result, v_step=0.5)
+    assert len(calls) == selection_calls and again == check

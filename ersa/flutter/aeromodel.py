@@ -509,15 +509,14 @@ def derivative_check_cached(config: Config, damper, statespace: FlutterResult, *
     key = _pk_key(config, damper, v_range, v_step, gamma)
     path = cache_dir() / "pkcheck" / f"{key}.json"
     pk = _load_pk(path, v_range) if use_cache else None
-    if pk is None and use_cache:
-        pk = _shared_sweep(config, damper, v_range, v_step, gamma)
     if pk is None:
+        pk = _shared_sweep(config, damper, v_range, v_step, gamma) if use_cache else None
         try:
-            pk = pk_critical_speed(config, damper, v_range=v_range, v_step=v_step,
-                                   gamma=gamma)
+            pk = pk or pk_critical_speed(config, damper, v_range=v_range, v_step=v_step,
+                                         gamma=gamma)
         except ErsaError:  # reported by the check itself, which solves it again
             return derivative_check(config, damper, statespace, v_step=v_step, gamma=gamma)
-        if use_cache:
+        if use_cache:  # the shared sweep too: a warm run solves no p-k
             fields = ("v_crit", "frequency_hz", "kind", "v_flutter", "v_divergence",
                       "critical_mode", "uncertain", "damper")
             payload = {f: getattr(pk, f) for f in fields} | {
