@@ -121,7 +121,8 @@ def clear_minima(cost: np.ndarray) -> np.ndarray | None:
     if m < 2:
         return None
     columns = np.argmin(cost, axis=1)
-    if np.unique(columns).size < n:
+    ordered = np.sort(columns)
+    if np.any(ordered[1:] == ordered[:-1]):  # two modes want one root
         return None
     own = cost[np.arange(n), columns]
     second = np.partition(cost, 1, axis=1)[:, 1]  # the own minimum is the smallest
