@@ -225,8 +225,10 @@ def track_sweep(speeds: np.ndarray, eigen: Callable[[float], tuple[np.ndarray, n
 
     def step(v: float, previous: Modes) -> tuple[Modes, Assignment]:
         values, vectors = eigen(v)
-        if np.count_nonzero(values.imag >= 0) < previous.values.size:  # not for a real A
+        upper = np.flatnonzero(values.imag >= 0)  # the conjugates are never candidates
+        if upper.size < previous.values.size:  # not for a real A
             return previous, Assignment(True)
+        values, vectors = values[upper], vectors[:, upper]
         cost = assignment_cost(previous.values, previous.vectors, values, vectors)
         columns = clear_minima(cost)
         if columns is not None:  # the usual step, at a few numpy calls
