@@ -567,16 +567,25 @@ def mode_growth(counts=MODE_COUNTS) -> dict:
         start = time.perf_counter()
         model = ersa.build_model(config)
         out["build_seconds"][key] = time.perf_counter() - start
-        start, cpu = time.perf_counter(), time.process_time()
+        # best of 3 (2 from 24 modes) for the state space and its baselines alike, taken
+        # in turn: a shared machine's load then weighs on all three the same
         ss = critical_speed(model, (1.0, 100.0), 0.5)
-        out["statespace_seconds"][key] = time.perf_counter() - start
-        out["statespace_cpu_seconds"][key] = time.process_time() - cpu
-        out["statespace_v_crit"][key] = ss.v_crit
         keep = [model.state_names.index(name) for name in ss.details["states"]]
         A = np.array([state_matrices(model, v)[0][np.ix_(keep, keep)] for v in speeds])
+        walls, cpus, eigvals_walls, eig_walls = [], [], [], []
+        for _ in range(3 if n < 24 else 2):
+            start, cpu = time.perf_counter(), time.process_time()
+            ss = critical_speed(model, (1.0, 100.0), 0.5)
+            walls.append(time.perf_counter() - start)
+            cpus.append(time.process_time() - cpu)
+            eigvals_walls.append(best_time(lambda A=A: np.linalg.eigvals(A), 1))
+            eig_walls.append(best_time(lambda A=A: np.linalg.eig(A), 1))
+        out["statespace_seconds"][key] = min(walls)
+        out["statespace_cpu_seconds"][key] = min(cpus)
+        out["statespace_v_crit"][key] = ss.v_crit
         out["states"][key] = len(keep)
-        out["numpy_eigvals_seconds"][key] = best_time(lambda A=A: np.linalg.eigvals(A), 1)
-        out["numpy_eig_seconds"][key] = best_time(lambda A=A: np.linalg.eig(A), 1)
+        out["numpy_eigvals_seconds"][key] = min(eigvals_walls)
+        out["numpy_eig_seconds"][key] = min(eig_walls)
         out["statespace_vs_numpy"][key] = (out["statespace_seconds"][key]
                                            / out["numpy_eigvals_seconds"][key])
         out["statespace_vs_numpy_eig"][key] = (out["statespace_seconds"][key]
@@ -1152,12 +1161,14 @@ def _scenario_chunk(path: str, jobs: list) -> list:
     return run_scenarios(ersa.load_config(path), jobs, threads=1)
 
 
-def scenario_batch(config: Config, duration: float, seeds: int) -> dict:
+def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3) -> dict:
     """(b2): the example's 3 dampers × ``seeds`` wind records (a Monte Carlo over the
     records, as ``ersa compare`` runs them) through :func:`ersa.scenarios.run_scenarios` on
     2 threads, on 1 (sequential), and split between 2 worker processes (their start-up
     included), with the load average before and after; whether the batched results equal
-    the sequential ones bit for bit."""
+    the sequential ones bit for bit. Sequential and threads are timed back to back
+    ``rounds`` times (the pair of the best batched time is reported, with the spread of the
+    speed-ups over the rounds and the load at each)."""
     import ersa
     from ersa.scenarios import Scenario, run_scenarios
     from ersa.workers import process_pool
@@ -1165,15 +1176,20 @@ def scenario_batch(config: Config, duration: float, seeds: int) -> dict:
     jobs = [(name, Scenario(duration=duration, turbulence_intensity=0.05, seed=seed))
             for seed in range(1, seeds + 1) for name in config.dampers]
     run_scenarios(config, jobs[:len(config.dampers)], threads=1)  # build and compile
-    out: dict = {"scenarios": len(jobs), "load_before": _load()}
-    start, cpu = time.perf_counter(), time.process_time()
-    sequential = run_scenarios(config, jobs, threads=1)
-    out["sequential"] = time.perf_counter() - start
-    out["sequential_cpu"] = time.process_time() - cpu
-    start, cpu = time.perf_counter(), time.process_time()
-    batched = run_scenarios(config, jobs, threads=2)
-    out["threads_2"] = time.perf_counter() - start
-    out["threads_2_cpu"] = time.process_time() - cpu
+    out: dict = {"scenarios": len(jobs), "load_before": _load(), "rounds": []}
+    for _ in range(rounds):  # back to back, so that each pair sees about the same load
+        start, cpu = time.perf_counter(), time.process_time()
+        sequential = run_scenarios(config, jobs, threads=1)
+        seconds, seconds_cpu = time.perf_counter() - start, time.process_time() - cpu
+        start, cpu = time.perf_counter(), time.process_time()
+        batched = run_scenarios(config, jobs, threads=2)
+        out["rounds"].append({"sequential": seconds, "sequential_cpu": seconds_cpu,
+                              "threads_2": time.perf_counter() - start,
+                              "threads_2_cpu": time.process_time() - cpu, "load": _load()[0]})
+    best = min(out["rounds"], key=lambda r: r["threads_2"])
+    out |= {k: best[k] for k in ("sequential", "sequential_cpu", "threads_2", "threads_2_cpu")}
+    speedups = [r["sequential"] / r["threads_2"] for r in out["rounds"]]
+    out["speedup_min"], out["speedup_max"] = min(speedups), max(speedups)
     start = time.perf_counter()
     with process_pool(2) as pool:
         halves = [pool.submit(_scenario_chunk, config.source, jobs[i::2]) for i in (0, 1)]
@@ -1296,7 +1312,8 @@ def scenario_growth(config: Config, quick: bool, repeats: int) -> dict:
 
 def scenario_benchmarks(config: Config, results: dict, quick: bool, repeats: int) -> None:
     """(b2) and (q) into ``results``."""
-    batch = scenario_batch(config, 30.0 if quick else 300.0, 2 if quick else 6)
+    batch = scenario_batch(config, 30.0 if quick else 300.0, 2 if quick else 6,
+                           1 if quick else 3)
     results["scenario_batch"] = batch
     results["times"]["scenario_batch_sequential"] = batch["sequential"]
     results["times"]["scenario_batch_threads"] = batch["threads_2"]
@@ -1329,6 +1346,9 @@ def scenario_report(results: dict) -> list[str]:
         f"({r['scenario_batch_speedup']:.2f}x, target >= 1.8x, identical: {b['identical']}),"
         f" 2 processes {b['processes_2']:.2f} s ({r['scenario_processes_speedup']:.2f}x, "
         f"start-up included, identical: {b['processes_identical']})",
+        f"    over {len(b['rounds'])} back-to-back rounds: {b['speedup_min']:.2f}x to "
+        f"{b['speedup_max']:.2f}x at loads "
+        + ", ".join(f"{x['load']:.1f}" for x in b["rounds"]),
         f"    process CPU: sequential {b['sequential_cpu']:.2f} s, 2 threads "
         f"{b['threads_2_cpu']:.2f} s",
         f"    CPU in the compiled steps (no GIL) {100 * b['compiled_share']:.0f} % of the "

@@ -182,3 +182,33 @@ def test_printed_eq2_coordinates_would_destabilise_the_papers_gains(example):
         assert np.max(printed.real) > 0.05  # measured about 0.11 1/s at every speed
         right = np.linalg.eigvals(state_matrices(ersa.build_model(example, era), v)[0])
         assert np.max(right.real) < 0
+
+
+def test_fold_constant_entries_folds_identities_and_keeps_what_varies():
+    """The identities the energies leave (e²(sin²γ + cos²γ), b cos α − b cos α) become
+    their constants, what varies stays symbolic, and the sample points cover several turns
+    of every symbol (uniform on ±4π, the seed's own stream, numpy.random not needed)."""
+    import casadi as ca
+
+    from ersa.models.lagrange import _scattered_points, fold_constant_entries
+
+    g, a = ca.SX.sym("g"), ca.SX.sym("a")
+    e, b = 0.7, 12.3
+    matrix = ca.vertcat(ca.horzcat(e**2 * (ca.sin(g) ** 2 + ca.cos(g) ** 2), ca.sin(g)),
+                        ca.horzcat(b * ca.cos(a) - b * ca.cos(a), a * g))
+    folded = fold_constant_entries(matrix, ca.vertcat(g, a))
+    check = ca.Function("check", [g, a], [folded])
+    for point in ((0.3, -1.1), (2.0, 5.0)):
+        value = np.array(check(*point))
+        np.testing.assert_allclose(value, [[e**2, np.sin(point[0])],
+                                           [0.0, point[0] * point[1]]], rtol=1e-14, atol=1e-15)
+    assert ca.depends_on(folded[1, 1], g) and ca.depends_on(folded[0, 1], g)
+    assert not ca.depends_on(folded[0, 0], ca.vertcat(g, a)) and folded[1, 0].is_zero()
+    points = _scattered_points((4000, 3), 0, 4 * np.pi)
+    assert np.all(np.abs(points) <= 4 * np.pi)
+    # uniform: mean 0 and variance (8π)²/12, each column, and the columns uncorrelated
+    np.testing.assert_allclose(points.mean(axis=0), 0.0, atol=0.4)
+    np.testing.assert_allclose(points.var(axis=0), (8 * np.pi) ** 2 / 12, rtol=0.06)
+    assert np.max(np.abs(np.corrcoef(points.T) - np.eye(3))) < 0.06
+    assert not np.array_equal(points, _scattered_points((4000, 3), 1, 4 * np.pi))
+    np.testing.assert_array_equal(points, _scattered_points((4000, 3), 0, 4 * np.pi))
