@@ -1351,7 +1351,6 @@ class _Commands(argparse._SubParsersAction):
 
     def add_parser(self, name: str, **kwargs: Any) -> argparse.ArgumentParser:
         if self.only is not None and name != self.only:
-            kwargs["formatter_class"] = argparse.HelpFormatter
             parser_class, self._parser_class = self._parser_class, _Unbuilt
             try:
                 return super().add_parser(name, **kwargs)
