@@ -42,7 +42,12 @@ import numpy as np
 
 from ersa.config import Config
 from ersa.errors import ErsaError, InputError
-from ersa.flutter.pk import aero_coupling, aero_transfer, structural_matrices
+from ersa.flutter.pk import (
+    aero_coupling,
+    aero_transfer,
+    generalised_coupling,
+    structural_matrices,
+)
 from ersa.flutter.statespace import operating_point
 from ersa.models.aero import station_buffeting
 from ersa.models.coordinates import Coordinates, Motion
@@ -80,9 +85,11 @@ class BuffetingResult:
     psd : numpy.ndarray
         One-sided auto-spectra S_yy(f) of the outputs, shape (n_f, n_y) [unit²/Hz];
         :meth:`cross_spectra` gives the matrix S_y(f) = T S_F T^H.
-    transfer, force_psd : numpy.ndarray
-        T(ω) from the generalised forces to the outputs (n_f, n_y, n_F) and the forces'
-        cross-spectral matrix S_F(f) (n_f, n_F, n_F).
+    jacobians, coordinate_transfer, force_psd : numpy.ndarray
+        The outputs' Jacobians J_j by the jets of the coordinates (J + 1, n_y, n_q), the
+        coordinates' transfer H_q(ω) from the generalised forces (n_f, n_q, n_F) and the
+        forces' cross-spectral matrix S_F(f) (n_f, n_F, n_F); :meth:`transfer` gives
+        T(ω) = Σ_j (iω)^j J_j H_q(ω).
     units : dict
         Unit of each output.
     rms, peak_factor, peak : dict
@@ -109,7 +116,8 @@ class BuffetingResult:
     duration: float
     power: dict = field(default_factory=dict)
     modal: dict = field(default_factory=dict)
-    transfer: np.ndarray | None = None
+    jacobians: np.ndarray | None = None
+    coordinate_transfer: np.ndarray | None = None
     force_psd: np.ndarray | None = None
 
     def spectrum(self, name: str) -> np.ndarray:
@@ -120,10 +128,18 @@ class BuffetingResult:
         """The cross-spectral matrix S_y(f) = T S_F T^H of ``names`` (all outputs by
         default), shape (n_f, n, n) [unit²/Hz]: computed on request, as n_y² per
         frequency may be large on a span with many stations."""
+        T = self.transfer(names)
+        return T @ self.force_psd @ np.conj(np.swapaxes(T, 1, 2))
+
+    def transfer(self, names=None) -> np.ndarray:
+        """T(ω) from the generalised forces to the outputs ``names`` (all by default),
+        shape (n_f, n, n_F): computed on request (n_y n_F values per frequency)."""
         rows = list(range(len(self.names))) if names is None else \
             [self.names.index(n) for n in names]
-        T = self.transfer[:, rows]
-        return T @ self.force_psd @ np.conj(np.swapaxes(T, 1, 2))
+        omega = 2 * math.pi * self.frequencies_hz
+        powers = (1j * omega[:, None]) ** np.arange(self.jacobians.shape[0])
+        C = np.einsum("fj,jyq->fyq", powers, self.jacobians[:, rows])
+        return C @ self.coordinate_transfer
 
     def summary(self) -> dict:
         """The JSON object of ``ersa buffeting --json``."""
@@ -294,10 +310,11 @@ def _span_outputs(model, stations: np.ndarray, x0: np.ndarray) -> _Outputs:
     jac = np.zeros((JET_ORDER + 1, len(rows) + n + n_in, n))
     for i, (row, suffix) in enumerate(rows):
         jac[2 if suffix else 0, i] = row
+    model_units = model.units  # a property that assembles its dict
     for i, name in enumerate(model.coordinate_names):
         jac[0, len(rows) + i, i] = 1.0
         names.append(name)
-        units[name] = model.units.get(name, "-")
+        units[name] = model_units.get(name, "-")
     values = np.zeros(len(names) + n_in)
     if n_in:  # the devices' inputs: the control law linearised in (q, q̇)
         K, u0 = control_gain(model, x0), np.array(model.control(x0))
@@ -309,7 +326,7 @@ def _span_outputs(model, stations: np.ndarray, x0: np.ndarray) -> _Outputs:
         for name in model.input_names:
             names.append(name)
             base = name.rsplit("_", 1)[0] if name not in model.units else name
-            units[name] = model.units.get(name, model.units.get(base, "-"))
+            units[name] = model_units.get(name, model_units.get(base, "-"))
     return _Outputs(tuple(names), units, jac, None, (), np.zeros((JET_ORDER + 1, n)), values)
 
 
@@ -446,18 +463,16 @@ def buffeting_response(config: Config, damper=None, wind_speed: float = 35.0,
             raise InputError("the frequency grid needs two or more positive frequencies [Hz]",
                              "frequencies")
     omega = 2 * math.pi * f
-    with np.errstate(all="ignore"):
-        A = matrices(omega)
-    if not np.all(np.isfinite(A)):
+    with np.errstate(all="ignore"):  # the generalised self-excited forces Q_m(ω) q
+        k = omega * b / v
+        Q_m = pref * np.einsum("fab,abmn->fmn", q_of(k).reshape(k.size, components, components),
+                               generalised_coupling(config, components))
+    if not np.all(np.isfinite(Q_m)):
         raise ErsaError(f"the aerodynamic transfer Q(k) is not finite on the grid ({aero.kind})")
-    n_x = A_s.shape[0]
-    H = np.linalg.solve(1j * omega[:, None, None] * np.eye(n_x) - A, B_f)  # (n_f, n_x, n_f)
+    q_index = [model.index(c) for c in model.coordinate_names]
+    Hq = _coordinate_transfer(A_s, B_f, C_q, Q_m, omega, q_index)  # (n_f, n_q, n_forces)
     S_F = _force_spectra(config, model, v, tu, f, duration, settings, admittance, spectra,
                          scale_to_band)
-    n_q = len(model.coordinate_names)
-    coords = np.zeros((n_q, n_x))
-    coords[np.arange(n_q), [model.index(c) for c in model.coordinate_names]] = 1.0
-    Hq = coords @ H  # (n_f, n_q, n_forces)
     if span:
         xs = np.atleast_1d(np.asarray(
             [model.modal.reference] if stations is None else stations, dtype=float))
@@ -467,12 +482,9 @@ def buffeting_response(config: Config, damper=None, wind_speed: float = 35.0,
         outputs = _span_outputs(model, xs, x0)
     else:
         outputs = _section_outputs(model, x0)
-    powers = (1j * omega[:, None]) ** np.arange(JET_ORDER + 1)  # (n_f, jets)
-    T = np.zeros((f.size, len(outputs.names), Hq.shape[2]), dtype=complex)
-    for j, J in enumerate(outputs.jacobians):
-        if np.any(J):  # most outputs use one or two of the jets
-            T += powers[:, j, None, None] * (J @ Hq)
-    diag = np.einsum("fye,fed,fyd->fy", T, S_F, T.conj(), optimize=True).real
+    # S_F = L Lᵀ (real symmetric, often singular: eigh, not Cholesky), W = H_q L
+    W = Hq @ _factor(S_F)
+    diag = _auto_spectra(outputs.jacobians, W, omega)
     m0 = np.trapezoid(diag, f, axis=0)
     m2 = np.trapezoid(diag * omega[:, None] ** 2, f, axis=0)
     names = outputs.names
@@ -484,19 +496,106 @@ def buffeting_response(config: Config, damper=None, wind_speed: float = 35.0,
                                                                   strict=True)}
     power = {}
     if outputs.power is not None:
-        jets = np.einsum("fj,qe->fjqe", powers, np.eye(n_q)).reshape(f.size, -1, n_q)
-        Tj = np.einsum("fkq,fqe->fke", jets, Hq)
-        cov = np.trapezoid(np.einsum("fke,fed,fld->fkl", Tj, S_F, Tj.conj()).real, f, axis=0)
-        stats = _gaussian_power(outputs, cov)
+        stats = _gaussian_power(outputs, _jet_covariance(W, omega, f))
         for i, name in enumerate(outputs.power_names):
             power[name] = {"mean": float(stats["mean"][i]), "rms": float(stats["rms"][i]),
                            "energy": float(stats["mean"][i] * duration)}
     modal = {}
     if span:  # H at ω → 0 with the static Q (lstsq: a free damper coordinate is singular)
         static = np.linalg.lstsq(-matrices(np.array([1e-9]))[0].real, B_f, rcond=None)[0]
-        modal = _variance_split(coords @ static, S_F, f, outputs, m0)
+        modal = _variance_split(static[q_index], np.trapezoid(S_F, f, axis=0), outputs, m0)
     return BuffetingResult(f, names, diag, outputs.units, rms, g, peak, v, tu,
-                           model.damper_name, float(duration), power, modal, T, S_F)
+                           model.damper_name, float(duration), power, modal,
+                           outputs.jacobians, Hq, S_F)
+
+
+def _coordinate_transfer(A_s: np.ndarray, B_f: np.ndarray, C_q: np.ndarray, Q_m: np.ndarray,
+                         omega: np.ndarray, rows: list[int]) -> np.ndarray:
+    """H_q(ω), the coordinates' (``rows`` of the state) response to the generalised forces.
+
+    The air enters only through the forces, A(ω) = A_s + B_f Q_m(ω) C_q, so with the
+    structure's G_0(ω) = (iωI − A_s)⁻¹ B_f the response is x = G_0 (I − Q_m C_q G_0)⁻¹ f:
+    one n_F × n_F solve per frequency (2 × 2 on a section) instead of n_x × n_x. G_0
+    comes from the complex Schur form A_s = Z T Zᴴ, once, by back substitution over all
+    frequencies at once (a defective A_s, e.g. a free rotor, is no harder). Where iω
+    comes within 10⁻⁹ of an eigenvalue of A_s (an undamped structure on the grid) the
+    full system is solved instead."""
+    from scipy.linalg import schur
+
+    n_x = A_s.shape[0]
+    T, Z = schur(A_s.astype(complex), output="complex")
+    gap = 1j * omega[:, None] - np.diag(T)[None, :]  # (n_f, n_x)
+    scale = max(float(np.max(np.abs(np.diag(T)), initial=0.0)), 1e-300)
+    if np.min(np.abs(gap)) < 1e-9 * scale:
+        A = A_s + B_f @ Q_m @ C_q
+        H = np.linalg.solve(1j * omega[:, None, None] * np.eye(n_x) - A, B_f)
+        return H[:, rows, :]
+    rhs = Z.conj().T @ B_f  # (n_x, n_F)
+    n_f, n_F = omega.size, B_f.shape[1]
+    Y = np.empty((n_f, n_x, n_F), dtype=complex)
+    for i in range(n_x - 1, -1, -1):  # (iω − T_ii) y_i = rhs_i + Σ_(j>i) T_ij y_j
+        # a 1-d @ stacked product: no threaded BLAS call, which a loaded machine stalls
+        Y[:, i] = (rhs[i] + T[i, i + 1:] @ Y[:, i + 1:]) / gap[:, i, None]
+
+    def project(C: np.ndarray) -> np.ndarray:  # C G_0, (n_f, rows of C, n_F)
+        return (C @ Z) @ Y
+
+    M = np.eye(n_F) - Q_m @ project(C_q)
+    # H_q = G_0,q M⁻¹, as Mᵀ H_qᵀ = G_0,qᵀ
+    G0_rows = project(np.eye(n_x)[rows])
+    return np.swapaxes(np.linalg.solve(np.swapaxes(M, 1, 2), np.swapaxes(G0_rows, 1, 2)), 1, 2)
+
+
+def _factor(S: np.ndarray) -> np.ndarray:
+    """L with L Lᵀ = S for a stack of real symmetric positive semi-definite matrices."""
+    w, V = np.linalg.eigh(S)
+    return V * np.sqrt(np.clip(w, 0.0, None))[..., None, :]
+
+
+def _auto_spectra(jacobians: np.ndarray, W: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """S_yy = Σ_e |(T L)_ye|², T = Σ_j (iω)^j J_j H_q, for every output, (n_f, n_y).
+
+    Most outputs use one jet j (h@x, its acceleration, a coordinate): their S_yy is
+    ω^2j |J_j[y] W|², and rows that repeat across jets (h@x and h_ddot@x) are computed
+    once. The others (a control law in q and q̇) sum their jets per frequency."""
+    n_j, n_y, _ = jacobians.shape
+    used = np.any(jacobians != 0, axis=2)  # (n_j, n_y)
+    out = np.zeros((omega.size, n_y))
+    rows, where, multi = {}, [], []
+    for y in range(n_y):
+        jets = np.flatnonzero(used[:, y])
+        if jets.size > 1:
+            multi.append(y)
+        elif jets.size == 1:
+            key = jacobians[jets[0], y].tobytes()
+            where.append((y, int(jets[0]), rows.setdefault(key, len(rows))))
+    if rows:
+        R = np.frombuffer(b"".join(rows), dtype=float).reshape(len(rows), -1)
+        RW = R @ W  # (n_f, n_unique, n_e)
+        base = np.sum(RW.real**2 + RW.imag**2, axis=2)
+        for y, j, u in where:
+            out[:, y] = omega ** (2 * j) * base[:, u]
+    if multi:
+        powers = (1j * omega[:, None]) ** np.arange(n_j)
+        C = np.einsum("fj,jyq->fyq", powers, jacobians[:, multi])
+        CW = C @ W
+        out[:, multi] = np.sum(CW.real**2 + CW.imag**2, axis=2)
+    return out
+
+
+def _jet_covariance(W: np.ndarray, omega: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """The covariance of the jets (q, q̇, …, q^(JET_ORDER)) of the Gaussian response:
+    E[q^(j) q^(l)ᵀ] = ∫ Re[(iω)^j (−iω)^l W Wᴴ] df, ((J+1) n_q)²."""
+    G = W @ np.conj(np.swapaxes(W, 1, 2))  # (n_f, n_q, n_q)
+    n_q, n = G.shape[1], JET_ORDER + 1
+    cov = np.zeros((n, n_q, n, n_q))
+    for j in range(n):
+        for m in range(j, n):
+            block = np.trapezoid(((1j * omega) ** j * (-1j * omega) ** m)[:, None, None]
+                                 * G, f, axis=0).real
+            cov[j, :, m, :] = block
+            cov[m, :, j, :] = block.T
+    return cov.reshape(n * n_q, n * n_q)
 
 
 def _force_spectra(config: Config, model, v: float, tu: float, f: np.ndarray, duration: float,
@@ -563,16 +662,17 @@ def coherent_sum(phi: np.ndarray, x: np.ndarray, r: np.ndarray) -> np.ndarray:
     return total + np.swapaxes(total, 1, 2) - (phi.T @ phi)[None]
 
 
-def _variance_split(static: np.ndarray, S_F: np.ndarray, f: np.ndarray, outputs: _Outputs,
+def _variance_split(static: np.ndarray, S_band: np.ndarray, outputs: _Outputs,
                     m0: np.ndarray) -> dict:
     """Background and resonant parts of each output's variance (Davenport's split).
 
     The background part is the quasi-static response to the same loads, T(0) S_F T(0)^H
-    integrated over the band (T(0) the transfer at ω → 0, with the static aeroelastic
-    stiffness: no dynamic amplification); the resonant part is the rest of the variance.
+    integrated over the band, i.e. T(0) (∫ S_F df) T(0)^H (T(0) the transfer at ω → 0,
+    with the static aeroelastic stiffness: no dynamic amplification; ``static`` that of
+    the coordinates, ``S_band`` = ∫ S_F df); the resonant part is the rest of the variance.
     Accelerations have no background part."""
-    T0 = np.einsum("yq,qe->ye", outputs.jacobians[0], static)
-    background = np.trapezoid(np.einsum("ye,fed,yd->fy", T0, S_F, T0.conj()).real, f, axis=0)
+    T0 = outputs.jacobians[0] @ static
+    background = np.einsum("ye,ed,yd->y", T0, S_band, T0)
     return {"background": dict(zip(outputs.names, map(float, background), strict=True)),
             "resonant": dict(zip(outputs.names, map(float, m0 - background), strict=True))}
 
@@ -584,11 +684,26 @@ def rfa_check(config: Config, damper=None, wind_speed: float = 35.0,
     """The same response from the RFA's state space, beside the exact derivatives'.
 
     The time-domain model (RFA lag states, Eq. 21 linearised) is linearised at the
-    operating point (:func:`ersa.flutter.statespace.linearize`) and its frequency response
+    operating point (:func:`ersa.flutter.statespace.linearize`, the one linearisation of
+    :mod:`ersa.models.linear`, as the exact path's structure) and its frequency response
     to the gusts (python-control ``frequency_response``) replaces H(ω); the input spectra
-    are the same. Returns, per coordinate of the section, both RMS values and their
-    relative difference, and the largest relative difference of the α PSD over the
-    frequencies where it exceeds 10⁻⁴ of its peak.
+    are the same.
+
+    The two are compared where the fit was made and accepted: on the frequencies whose
+    k = ωb/v lies in the fitted data's range (:func:`ersa.flutter.aeromodel.fit_quality`;
+    the whole grid for a given RFA). Outside it neither is data: the exact path holds the
+    table's extrapolation (``[aero] extrapolation``), the RFA its own rational function,
+    and the low-frequency gusts below the table's lowest k carry much of the quasi-static
+    variance (docs/turbulence.md §6).
+
+    Returns
+    -------
+    dict
+        ``rms_rfa``, ``rms_exact`` and ``relative_difference`` per coordinate of the section,
+        over the fitted band ``band_hz`` [Hz]; ``relative_difference_all`` over the whole
+        grid; ``outside_share``, the exact variance's fraction outside the band; and
+        ``psd_alpha_max_relative_difference``, the largest relative difference of the α PSD
+        in the band where it exceeds 10⁻⁴ of its peak.
 
     Examples
     --------
@@ -600,34 +715,50 @@ def rfa_check(config: Config, damper=None, wind_speed: float = 35.0,
     import control
 
     from ersa.flutter.aeromodel import build_model as checked_model
+    from ersa.flutter.aeromodel import fit_quality
     from ersa.flutter.statespace import linearize
 
     if config.structure is not None:
         raise ErsaError(f"{config.source}: structure: the RFA check is for the section")
-    exact = exact or buffeting_response(config, damper, wind_speed, turbulence_intensity,
+    v = float(wind_speed)
+    exact = exact or buffeting_response(config, damper, v, turbulence_intensity,
                                         settings=settings, duration=duration,
                                         admittance=admittance, gamma=gamma)
     model = checked_model(config, damper, turbulence=settings.components)
     x0 = operating_point(model, gamma)
-    system = linearize(model, float(wind_speed), x0)
+    system = linearize(model, v, x0)
     f = exact.frequencies_hz
     omega = 2 * math.pi * f
     G = np.moveaxis(np.asarray(control.frequency_response(system, omega).complex), -1, 0)
     G = G.reshape(f.size, system.noutputs, system.ninputs)
-    inputs = gust_spectra(settings, float(wind_speed), float(turbulence_intensity), f,
-                          duration, config.section.half_width, admittance)
+    inputs = gust_spectra(settings, v, float(turbulence_intensity), f, duration,
+                          config.section.half_width, admittance)
     S_in = np.stack([inputs[c] for c in settings.components], axis=-1)
-    out = {"rms_rfa": {}, "rms_exact": {}, "relative_difference": {}}
+    quality = fit_quality(config)
+    b = config.section.half_width
+    band = (float(f[0]), float(f[-1])) if quality is None else \
+        tuple(sorted(float(k) * v / (2 * math.pi * b) for k in quality["k_range"]))
+    inside = (f >= band[0]) & (f <= band[1])
+    out = {"band_hz": list(band), "rms_rfa": {}, "rms_exact": {}, "relative_difference": {},
+           "relative_difference_all": {}, "outside_share": {}}
+
+    def relative(a: float, b_: float) -> float:
+        return abs(a - b_) / b_ if b_ > 0 else 0.0
+
     for name in model.coordinate_names:
         i = model.index(name)
         s = np.sum(np.abs(G[:, i, :]) ** 2 * S_in, axis=-1)
-        rms = float(math.sqrt(np.trapezoid(s, f)))
-        out["rms_rfa"][name], out["rms_exact"][name] = rms, exact.rms[name]
-        out["relative_difference"][name] = abs(rms - exact.rms[name]) / exact.rms[name] \
+        s_exact = exact.spectrum(name)
+        rms = math.sqrt(np.trapezoid(s[inside], f[inside]))
+        rms_exact = math.sqrt(np.trapezoid(s_exact[inside], f[inside]))
+        out["rms_rfa"][name], out["rms_exact"][name] = rms, rms_exact
+        out["relative_difference"][name] = relative(rms, rms_exact)
+        out["relative_difference_all"][name] = relative(
+            math.sqrt(np.trapezoid(s, f)), exact.rms[name])
+        out["outside_share"][name] = 1.0 - rms_exact**2 / exact.rms[name] ** 2 \
             if exact.rms[name] > 0 else 0.0
         if name == "alpha":
-            s_exact = exact.spectrum("alpha")
-            keep = s_exact > 1e-4 * s_exact.max()
+            keep = inside & (s_exact > 1e-4 * s_exact.max())
             out["psd_alpha_max_relative_difference"] = float(
                 np.max(np.abs(s[keep] / s_exact[keep] - 1.0)))
     return out

@@ -75,7 +75,7 @@ def test_sdof_under_white_noise_matches_the_closed_form(tmp_path):
     s_force = (2 * config.air.density * v * s.half_width * 0.1) ** 2 * level  # (ρvB C_L)² S_u
     assert result.rms["h"] == pytest.approx(math.sqrt(s_force / (4 * k * c)), rel=1e-3)
     assert result.rms["h_dot"] == pytest.approx(math.sqrt(s_force / (4 * m * c)), rel=1e-3)
-    assert result.rms["alpha"] == 0.0
+    assert result.rms["alpha"] < 1e-12  # uncoupled: zero to rounding
     # the zero-upcrossing rate of a lightly damped oscillator's displacement is f_n
     expected = math.sqrt(2 * math.log(s.frequency_vertical * 3600.0))
     expected += 0.5772156649015329 / expected
@@ -219,18 +219,43 @@ def test_rfa_state_space_gives_the_same_psd_on_its_own_q():
         assert check["psd_alpha_max_relative_difference"] < 1e-9
 
 
-@pytest.mark.slow  # fitting the RFA to the table takes minutes on a loaded machine
-def test_rfa_check_on_measured_derivatives_reports_the_fit_error(tmp_path):
-    """On the example's derivative table the RFA is a fit: σ_α differs by its error
-    (measured 0.4–1.5 %), which the check reports; it is not zero."""
+def _measured_config(tmp_path):
+    """The example with its derivative table (sampled from the paper's RFA, Eq. 25, at
+    k = 0.157 to 1.571) in place of the RFA: the fit is ersa's own."""
     text = Path(str(EXAMPLE)).read_text()
     csv = Path(str(EXAMPLE)).parent / "great_belt_derivatives.csv"
     start, end = text.index("[aero]"), text.index("[aero.static]")
     path = tmp_path / "measured.toml"
     path.write_text(text[:start] + f'[aero]\nmodel = "derivatives"\nderivatives = "{csv}"\n\n'
                     + text[end:])
-    check = rfa_check(ersa.load_config(path), "rmd")
-    assert 1e-4 < check["relative_difference"]["alpha"] < 0.02
+    return ersa.load_config(path)
+
+
+@pytest.mark.slow  # fitting the RFA to the table takes minutes on a loaded machine
+def test_rfa_check_on_measured_derivatives_agrees_within_one_percent_in_the_fitted_band(
+        tmp_path):
+    """Where the fit was made (k in the table's range: 0.056 to 0.56 Hz at 35 m/s) the RFA
+    state space and the exact derivatives give the same RMS within 1 %, for every
+    coordinate with and without each damper. Over the whole 1 Hz band they differ by up
+    to 1.5 % (ERA's σ_α): below the table's lowest k the exact path holds the table's
+    quasi-steady extrapolation (Re Q kept at its k = 0.157 value), while the fit follows
+    the RFA the table was sampled from: with that RFA as Q(k) (the truth, from outside the
+    fit) the whole band agrees with the fit's within 0.3 % (measured 0.11-0.23 %)."""
+    from ersa.flutter.aeromodel import aero_model
+
+    config = _measured_config(tmp_path)
+    paper = ersa.load_config(EXAMPLE).aero
+    fit = aero_model(config).rfa
+    for damper in (None, "era", "rmd", "memd"):
+        check = rfa_check(config, damper)
+        assert check["band_hz"] == pytest.approx([0.0565, 0.5645], rel=1e-3)
+        assert max(check["relative_difference"].values()) < 0.01, check
+        assert 0.1 < check["outside_share"]["h"] < 0.4  # the gusts below the table
+        truth = buffeting_response(config, damper, transfer=paper.evaluate)
+        fitted = buffeting_response(config, damper, transfer=fit.evaluate)
+        for name in ("h", "alpha"):
+            assert fitted.rms[name] == pytest.approx(truth.rms[name], rel=3e-3)
+    assert check["relative_difference_all"]["h"] > 0.01  # the extrapolation, not the fit
 
 
 def test_cli_json_has_the_issues_keys(capsys):

@@ -502,17 +502,23 @@ def aero_coupling(config: Config, B_f: np.ndarray, C_q: np.ndarray, components: 
                   ) -> np.ndarray:
     """W[a, b] with A(k) = A_s + πρv²b² Σ_ab Q_ab(k) W[a, b], shape (c, c, n_x, n_x).
 
-    For the section W[a, b] = (B_f S)[:, a] (S C_q)[b, :], S = diag(1/b, 1); for a span
-    model W[a, b] = B_f I_ab C_q with the strip integrals I_ab = ∫ φs,a φs,b dx
-    (docs/span.md), so each iteration stays one eigenvalue problem of the structure's size.
+    W[a, b] = B_f X[a, b] C_q with X of :func:`generalised_coupling`, so each iteration
+    stays one eigenvalue problem of the structure's size.
     """
+    return np.einsum("xm,abmn,ny->abxy", B_f, generalised_coupling(config, components), C_q)
+
+
+def generalised_coupling(config: Config, components: int = 2) -> np.ndarray:
+    """X[a, b], shape (c, c, n_F, n_F): the generalised self-excited forces are
+    πρv²b² Σ_ab Q_ab(k) X[a, b] q on the generalised coordinates q (h, α; a span's modal
+    coordinates). For the section X[a, b] = S e_a e_bᵀ S, S = diag(1/b, 1); for a span
+    model the strip integrals I_ab = ∫ φs,a φs,b dx (docs/span.md)."""
     if config.structure is not None:
         from ersa.flutter.multimode import strip_integrals
 
-        integrals = strip_integrals(config, components)
-        return np.einsum("xm,abmn,ny->abxy", B_f, integrals, C_q)
+        return strip_integrals(config, components)
     S = np.diag([1.0 / config.section.half_width, 1.0])
-    return np.einsum("xa,by->abxy", B_f @ S, S @ C_q)
+    return np.einsum("ma,bn->abmn", S, S)
 
 
 def _untracked_growth(speeds: np.ndarray, tracked: np.ndarray, step, matrices, k_of
