@@ -145,6 +145,17 @@ def best_time(fn: Callable[[], object], repeats: int = 3) -> float:
     return min(times)
 
 
+def best_cpu_time(fn: Callable[[], object], repeats: int = 3) -> float:
+    """The best CPU time (all threads of the process) of ``repeats`` calls [s]: on a shared
+    machine the wall time measures the load as much as the code."""
+    times = []
+    for _ in range(repeats):
+        start = time.process_time()
+        fn()
+        times.append(time.process_time() - start)
+    return min(times)
+
+
 def numpy_era_rhs(config: Config) -> Callable[[np.ndarray, float, float], np.ndarray]:
     """The ERA closed loop with RFA and buffeting written out by hand in numpy: the
     baseline's right-hand side f(x, w, v), Eqs. (8)–(12), (19)–(21).
@@ -418,8 +429,65 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
                                            / times["fe_bridge_numpy_casadi"])
     ratios["fe_bridge_vs_numpy_casadi_cpu"] = (times["fe_bridge_flutter_warm_cpu"]
                                                / times["fe_bridge_numpy_casadi_cpu"])
+    span_benchmarks(results, quick, repeats, say)
+    say("(b2) batched scenarios; (q) scenario time against stations and duration")
+    scenario_benchmarks(config, results, quick, repeats)
+    results["targets"] = {
+        "scenario_vs_solve_ivp": ratios["scenario_vs_solve_ivp"] >= 30,
+        "scenario_vs_numpy_rk4": ratios["scenario_vs_numpy_rk4"] >= 50,
+        "scenario_under_20ms": times["ersa_compiled"] < 0.020,
+        "batch_speedup": ratios["batch_speedup"] >= 1.5,
+        "critical_speed_under_0.2s": times["critical_speed"] < 0.2,
+        "rfa_fit_under_3s": times["rfa_fit"] < 3.0,
+        "aero_model_cold_10_points_cpu_under_3s": times["aero_model_cold_10_points_cpu"] < 3.0,
+        "cold_flutter_7_points_cpu_under_3s": None if times["flutter_cold_7_points_cpu"] is None
+        else times["flutter_cold_7_points_cpu"] < 3.0,
+        "lmi_under_2s": None if times["lmi_synthesis"] is None else
+        times["lmi_synthesis"] < 2.0,
+        "flutter_csv_under_0.5s": max(times["flutter_pk_csv"],
+                                      times["flutter_statespace_csv"]) < 0.5,
+        "pk_under_0.09s": times["pk_in_process"] < 0.09,
+        "design_lmi_under_2s": times["design_lmi"] < 2.0,
+        "robustness_500_under_10s": times["robustness_500"] < 10.0,
+        "tune_under_30s": times["tune_design"] < 30.0 and results["tune_success"],
+        "nonlinear_stage_under_3min": times["nonlinear_stage"] < 180.0 if all_studies
+        else None,
+        "actuated_within_2x": ratios["actuated_vs_ideal"] <= 2.0,
+        "margins_under_5s": times["margins"] < 5.0,
+        "multimode_flutter_12_modes_under_0.5s": times["multimode_flutter_12"] < 0.5,
+        "span_scenario_under_2s": times["span_scenario"] < 2.0,
+        "span_buffeting_under_0.5s": times["span_buffeting"] < 0.5,
+        "span_buffeting_cpu_under_0.5s": times["span_buffeting_cpu"] < 0.5,
+        "scenario_batch_speedup_1.8x": ratios["scenario_batch_speedup"] >= 1.8,
+    }
+    say("(r) p-k and state space against the number of modes")
+    results["mode_growth"] = mode_growth(MODE_COUNTS_QUICK if quick else MODE_COUNTS)
+    growth = results["mode_growth"]
+    results["targets"].update({
+        "pk_48_modes_under_5s": growth["pk_seconds"]["48"] < 5.0
+        if "48" in growth["pk_seconds"] else None,
+        "pk_24_modes_under_1.5s": growth["pk_seconds"]["24"] < 1.5
+        if "24" in growth["pk_seconds"] else None,
+        "statespace_within_1.5x_numpy": max(
+            growth["statespace_vs_numpy"][n] for n in growth["statespace_vs_numpy"]
+            if int(n) >= 12) <= 1.5 if not quick else None})
+    return results
+
+
+MODE_COUNTS = (2, 4, 8, 12, 24, 48)
+"""Modes of the sine-mode spans of benchmark (r)."""
+MODE_COUNTS_QUICK = (2, 4, 8)
+
+
+def span_benchmarks(results: dict, quick: bool, repeats: int,
+                    say: Callable[[str], None] = lambda _text: None) -> None:
+    """(n) the span scenario in spanwise turbulence and (o) the same span in the frequency
+    domain, measured in the same run (wall and CPU time), into ``results``."""
+    times, ratios = results["times"], results["ratios"]
     say("(n) span scenario in spanwise turbulence")
     import tempfile
+
+    import ersa
 
     with tempfile.TemporaryDirectory() as tmp:  # quick: a smoke test of 4 modes
         span = point_damper(span_benchmark_config(tmp, 4 if quick else 12))
@@ -448,61 +516,29 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
     def frequency_domain(damper):
         return buffeting_response(fd_span, damper, 35.0, 0.05, settings=fd_settings,
                                   frequencies=fd_grid, duration=span_duration)
+    from ersa.models.system import clear_model_cache
+
+    def cold():  # the structural model built too (the model cache emptied first)
+        clear_model_cache()
+        return frequency_domain("era")
     frequency_domain("era")  # imports
+    times["span_buffeting_cold_cpu"] = best_cpu_time(cold, repeats)
+    frequency_domain("era")  # the model cached again
     times["span_buffeting"] = best_time(lambda: frequency_domain("era"), repeats)
+    times["span_buffeting_cpu"] = best_cpu_time(lambda: frequency_domain("era"), repeats)
     # bare and controlled, as the scenario of (n) runs both
     times["span_buffeting_bare_and_era"] = best_time(
         lambda: [frequency_domain(d) for d in (None, "era")], repeats)
+    times["span_buffeting_bare_and_era_cpu"] = best_cpu_time(
+        lambda: [frequency_domain(d) for d in (None, "era")], repeats)
+    times["span_scenario_cpu"] = best_cpu_time(
+        lambda: span_scenario(span, models, stations, span_duration), repeats)
     ratios["scenario_vs_buffeting"] = times["span_scenario"] / \
         times["span_buffeting_bare_and_era"]
+    ratios["scenario_vs_buffeting_cpu"] = times["span_scenario_cpu"] / \
+        times["span_buffeting_bare_and_era_cpu"]
     results["span_duration_s"] = span_duration
     results["span_modes"] = span.structure.n_modes
-    say("(b2) batched scenarios; (q) scenario time against stations and duration")
-    scenario_benchmarks(config, results, quick, repeats)
-    results["targets"] = {
-        "scenario_vs_solve_ivp": ratios["scenario_vs_solve_ivp"] >= 30,
-        "scenario_vs_numpy_rk4": ratios["scenario_vs_numpy_rk4"] >= 50,
-        "scenario_under_20ms": times["ersa_compiled"] < 0.020,
-        "batch_speedup": ratios["batch_speedup"] >= 1.5,
-        "critical_speed_under_0.2s": times["critical_speed"] < 0.2,
-        "rfa_fit_under_3s": times["rfa_fit"] < 3.0,
-        "aero_model_cold_10_points_cpu_under_3s": times["aero_model_cold_10_points_cpu"] < 3.0,
-        "cold_flutter_7_points_cpu_under_3s": None if times["flutter_cold_7_points_cpu"] is None
-        else times["flutter_cold_7_points_cpu"] < 3.0,
-        "lmi_under_2s": None if times["lmi_synthesis"] is None else
-        times["lmi_synthesis"] < 2.0,
-        "flutter_csv_under_0.5s": max(times["flutter_pk_csv"],
-                                      times["flutter_statespace_csv"]) < 0.5,
-        "pk_under_0.09s": times["pk_in_process"] < 0.09,
-        "design_lmi_under_2s": times["design_lmi"] < 2.0,
-        "robustness_500_under_10s": times["robustness_500"] < 10.0,
-        "tune_under_30s": times["tune_design"] < 30.0 and results["tune_success"],
-        "nonlinear_stage_under_3min": times["nonlinear_stage"] < 180.0 if all_studies
-        else None,
-        "actuated_within_2x": ratios["actuated_vs_ideal"] <= 2.0,
-        "margins_under_5s": times["margins"] < 5.0,
-        "multimode_flutter_12_modes_under_0.5s": times["multimode_flutter_12"] < 0.5,
-        "span_scenario_under_2s": times["span_scenario"] < 2.0,
-        "span_buffeting_under_0.5s": times["span_buffeting"] < 0.5,
-        "scenario_batch_speedup_1.8x": ratios["scenario_batch_speedup"] >= 1.8,
-    }
-    say("(r) p-k and state space against the number of modes")
-    results["mode_growth"] = mode_growth(MODE_COUNTS_QUICK if quick else MODE_COUNTS)
-    growth = results["mode_growth"]
-    results["targets"].update({
-        "pk_48_modes_under_5s": growth["pk_seconds"]["48"] < 5.0
-        if "48" in growth["pk_seconds"] else None,
-        "pk_24_modes_under_1.5s": growth["pk_seconds"]["24"] < 1.5
-        if "24" in growth["pk_seconds"] else None,
-        "statespace_within_1.5x_numpy": max(
-            growth["statespace_vs_numpy"][n] for n in growth["statespace_vs_numpy"]
-            if int(n) >= 12) <= 1.5 if not quick else None})
-    return results
-
-
-MODE_COUNTS = (2, 4, 8, 12, 24, 48)
-"""Modes of the sine-mode spans of benchmark (r)."""
-MODE_COUNTS_QUICK = (2, 4, 8)
 
 
 def growth_exponent(counts, seconds, smallest: float = 0) -> float | None:
@@ -1006,11 +1042,16 @@ def format_report(results: dict) -> str:
                   f"numpy Cholesky {1e3 * t['span_field_cholesky']:.1f} ms: "
                   f"{r['field_vs_cholesky']:.1f}x"]
     if "span_buffeting" in t:
-        lines.append(f"(o) frequency-domain buffeting, {BUFFETING_FREQUENCIES} frequencies, "
-                     f"{results['span_modes']} modes, {SPAN_STATIONS} stations, u and w, ERA: "
-                     f"{t['span_buffeting']:.3f} s (target < 0.5); the scenario of (n) "
-                     f"takes {r['scenario_vs_buffeting']:.2f}x the bare + ERA responses "
-                     f"({t['span_buffeting_bare_and_era']:.3f} s)")
+        lines += [f"(o) frequency-domain buffeting, {BUFFETING_FREQUENCIES} frequencies, "
+                  f"{results['span_modes']} modes, {SPAN_STATIONS} stations, u and w, ERA:",
+                  f"    one response {t['span_buffeting']:.3f} s wall, "
+                  f"{t['span_buffeting_cpu']:.3f} s CPU (target < 0.5); with the model "
+                  f"built {t['span_buffeting_cold_cpu']:.3f} s CPU",
+                  f"    the scenario of (n) takes {r['scenario_vs_buffeting']:.1f}x the bare + "
+                  f"ERA responses in wall time ({t['span_buffeting_bare_and_era']:.3f} s), "
+                  f"{r['scenario_vs_buffeting_cpu']:.1f}x in CPU time "
+                  f"({t['span_scenario_cpu']:.2f} s against "
+                  f"{t['span_buffeting_bare_and_era_cpu']:.3f} s)"]
     lines += scenario_report(results)
     if "mode_growth" in results:
         g = results["mode_growth"]

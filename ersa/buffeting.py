@@ -240,6 +240,40 @@ class _Outputs:
     values: np.ndarray  # (n_y,): the outputs at the operating point (a mean offset)
 
 
+def _jets(names: tuple[str, ...]) -> tuple[Coordinates, list[ca.SX], Callable]:
+    """Coordinates ``names`` with their jets (q, q̇, q̈, …, q^(JET_ORDER)) and the time
+    derivative d/dt along any motion, exact up to the jets' order."""
+    n = len(names)
+    q = Coordinates(names)
+    jets = [q.q, q.qdot] + [ca.SX.sym(f"q{j}", n) for j in range(2, JET_ORDER + 1)]
+
+    def d_dt(expression: ca.SX) -> ca.SX:
+        return sum((ca.jtimes(expression, jets[j], jets[j + 1]) for j in range(JET_ORDER)),
+                   ca.SX.zeros(expression.shape))
+    return q, jets, d_dt
+
+
+def _span_power(config: Config, model, x0: np.ndarray
+                ) -> tuple[ca.Function | None, tuple[str, ...], np.ndarray]:
+    """A span's power terms of its damper (the devices' sum, [W]) as a function of the
+    jets of the model's coordinates, their names, and the jets at the operating point."""
+    from ersa.models.modal import device_coordinates, device_power
+
+    names = model.coordinate_names
+    point = np.zeros((JET_ORDER + 1, len(names)))
+    point[0] = x0[:len(names)]
+    damper = model.damper
+    if damper is None:
+        return None, (), point
+    q, jets, d_dt = _jets(names)
+    devices, _ = device_coordinates(config, damper, q)
+    laws = [damper.control_law(d.coordinates, config.section) for d in devices]
+    terms = device_power(damper, devices, laws, jets[2], d_dt, config.section)
+    power_names = tuple("power" if k == "control" else f"power_{k}" for k in terms)
+    return (ca.Function("power", [ca.vertcat(*jets)], [ca.vertcat(*terms.values())]),
+            power_names, point)
+
+
 def _section_outputs(model, x0: np.ndarray) -> _Outputs:
     """h, α, the damper's coordinates, their rates and accelerations, its inputs and
     signals, as the section model names them, from the damper's own expressions on jets
@@ -251,13 +285,7 @@ def _section_outputs(model, x0: np.ndarray) -> _Outputs:
     damper, section = model.damper, model.section
     names = model.coordinate_names
     n = len(names)
-    q = Coordinates(names)
-    jets = [q.q, q.qdot] + [ca.SX.sym(f"q{j}", n) for j in range(2, JET_ORDER + 1)]
-
-    def d_dt(expression: ca.SX) -> ca.SX:
-        return sum((ca.jtimes(expression, jets[j], jets[j + 1]) for j in range(JET_ORDER)),
-                   ca.SX.zeros(expression.shape))
-
+    q, jets, d_dt = _jets(names)
     out_names: list[str] = []
     values: list[ca.SX] = []
     power = None
@@ -287,9 +315,10 @@ def _section_outputs(model, x0: np.ndarray) -> _Outputs:
                     y0.ravel())
 
 
-def _span_outputs(model, stations: np.ndarray, x0: np.ndarray) -> _Outputs:
+def _span_outputs(config: Config, model, stations: np.ndarray, x0: np.ndarray) -> _Outputs:
     """h, α (and p) at the stations, their accelerations, the model's coordinates (modal
-    and the damper's) and the devices' inputs (their control law, linearised)."""
+    and the damper's), the devices' inputs (their control law, linearised) and the
+    damper's power (summed over its devices, as the time-domain span model's)."""
     info = model.modal
     modes = info.modes
     n = len(model.coordinate_names)
@@ -327,7 +356,8 @@ def _span_outputs(model, stations: np.ndarray, x0: np.ndarray) -> _Outputs:
             names.append(name)
             base = name.rsplit("_", 1)[0] if name not in model.units else name
             units[name] = model_units.get(name, model_units.get(base, "-"))
-    return _Outputs(tuple(names), units, jac, None, (), np.zeros((JET_ORDER + 1, n)), values)
+    power, power_names, point = _span_power(config, model, x0)
+    return _Outputs(tuple(names), units, jac, power, power_names, point, values)
 
 
 def _frequency_grid(A_s: np.ndarray, f_min: float, f_max: float, n: int,
@@ -479,7 +509,7 @@ def buffeting_response(config: Config, damper=None, wind_speed: float = 35.0,
         if np.any(xs < 0) or np.any(xs > config.structure.span):
             raise InputError(f"stations must lie on the span, 0 to {config.structure.span:g} m",
                              "stations")
-        outputs = _span_outputs(model, xs, x0)
+        outputs = _span_outputs(config, model, xs, x0)
     else:
         outputs = _section_outputs(model, x0)
     # S_F = L Lᵀ (real symmetric, often singular: eigh, not Cholesky), W = H_q L

@@ -385,3 +385,47 @@ def test_compare_both_puts_the_frequency_domain_beside_the_scenarios(capsys):
     table = capsys.readouterr().out
     for row in ("| J3 |", "| J3_frequency |", "| J9_frequency |", "| J10_rms |", "| J11 |"):
         assert row in table
+
+
+def _variance(c, r, power):
+    """∫ ω^(2 power) c H_q S_F H_qᴴ cᴴ df for a row c(ω) on the coordinates (numpy)."""
+    omega = 2 * math.pi * r.frequencies_hz
+    t = np.einsum("fq,fqe->fe", c, r.coordinate_transfer)
+    s = np.einsum("fe,fed,fd->f", t, r.force_psd, t.conj()).real
+    return float(np.trapezoid(omega ** (2 * power) * s, r.frequencies_hz))
+
+
+def test_span_control_power_is_the_devices_gaussian_sum():
+    """A span's control power is the damper's Eq. (29) summed over its devices, each times
+    its length ℓ, for the Gaussian response: written here in numpy from the coordinates'
+    response. RMD at mid-span (ℓ = 200 m): W = ℓ I_c |γ̈ γ̇|, E|W| = (2/π) ℓ I_c σ_γ̇ σ_γ̈
+    and RMS ℓ I_c σ_γ̇ σ_γ̈ (a stationary γ̇ and γ̈ are uncorrelated). Two MEMD devices
+    (ℓ = 150 m each): u_k = (P + iωD) α(x_k), E|W| = Σ_k (2/π) ℓ m_c σ_u̇k σ_ük."""
+    config = ersa.load_config(SPAN)
+    st = config.structure
+    rmd = buffeting_response(config, "rmd", 35.0, 0.05)
+    omega = 2 * math.pi * rmd.frequencies_hz
+    n_q = rmd.coordinate_transfer.shape[1]
+    gamma = np.zeros((omega.size, n_q))
+    gamma[:, st.n_modes] = 1.0  # the rotor angle follows the modal coordinates
+    inertia = config.dampers["rmd"].rotor_inertia
+    product = 200.0 * inertia * math.sqrt(_variance(gamma, rmd, 1) * _variance(gamma, rmd, 2))
+    assert rmd.power["power"]["mean"] == pytest.approx(2 / math.pi * product, rel=0.02)
+    assert rmd.power["power"]["rms"] == pytest.approx(product, rel=0.02)
+    assert rmd.power["power"]["energy"] == pytest.approx(600.0 * rmd.power["power"]["mean"])
+
+    memd = buffeting_response(config, "memd", 35.0, 0.05)
+    omega = 2 * math.pi * memd.frequencies_hz
+    gains = config.dampers["memd"].controller
+    phi_alpha = st.shape_at(np.array([600.0, 1024.0]))[:, 1, :]  # (device, mode)
+    expected = 0.0
+    for k in range(2):
+        u = np.zeros((omega.size, memd.coordinate_transfer.shape[1]), dtype=complex)
+        u[:, :st.n_modes] = (gains.proportional + 1j * omega * gains.derivative)[:, None] \
+            * phi_alpha[k]
+        expected += 2 / math.pi * 150.0 * config.dampers["memd"].mass * math.sqrt(
+            _variance(u, memd, 1) * _variance(u, memd, 2))
+        # the device's input is the same linear law
+        assert memd.rms[f"u_{k + 1}"] == pytest.approx(math.sqrt(_variance(u, memd, 0)),
+                                                       rel=1e-9)
+    assert memd.power["power"]["mean"] == pytest.approx(expected, rel=0.02)

@@ -283,6 +283,34 @@ def _devices(damper: Damper, placement: Placement, structure: ModalStructure,
     return devices, psi
 
 
+def device_coordinates(config: Config, damper: Damper | None, q: Coordinates
+                       ) -> tuple[list[Device], np.ndarray | None]:
+    """The damper's devices on the span of ``config``, placed as its table says, with the
+    local coordinates each sees in the span model's coordinates ``q`` (the modes' ``q_*``
+    first, then the damper's own), and the damper's shape over its extent (or None)."""
+    if damper is None:
+        return [], None
+    n_m = config.structure.n_modes
+    return _devices(damper, config.placement(damper), config.structure, q.q[:n_m],
+                    q.qdot[:n_m], q.q[n_m:], q.qdot[n_m:], q.q, q.qdot, config.source)
+
+
+def device_power(damper: Damper, devices: list[Device], laws: list[ca.SX],
+                 accelerations: ca.SX, d_dt, section: Section) -> dict[str, ca.SX]:
+    """The damper's power terms summed over its devices, each weighted by its length ℓ
+    [W: the whole deck's], with ``accelerations`` the span model's q̈ and ``d_dt`` the
+    time derivative along the motion (Eq. 29 at each station)."""
+    totals: dict[str, ca.SX] = {}
+    for device, u in zip(devices, laws, strict=True):
+        motion = StationMotion(device.coordinates, accelerations, d_dt)
+        terms = damper.power(device.coordinates, u, motion, section)
+        if "control" not in terms:
+            raise ValueError(f"{type(damper).__name__}.power must return a 'control' term")
+        for key, value in terms.items():
+            totals[key] = totals.get(key, 0) + device.weight * value
+    return totals
+
+
 def _reference_device(devices: list[Device], reference: float) -> Device:
     return min(devices, key=lambda d: abs(d.x - reference))
 
@@ -315,12 +343,7 @@ def build_modal_model(config: Config, damper: Damper | None, *, aerodynamics: bo
     q = Coordinates(coordinates)
     n = len(q)
     q_modes, qd_modes = q.q[:n_m], q.qdot[:n_m]
-    own, own_rates = q.q[n_m:], q.qdot[n_m:]
-    devices: list[Device] = []
-    psi = None
-    if damper is not None:
-        devices, psi = _devices(damper, placement, structure, q_modes, qd_modes, own, own_rates,
-                                q.q, q.qdot, config.source)
+    devices, psi = device_coordinates(config, damper, q)
     inputs = ca.vertcat(*[d.inputs for d in devices]) if devices else ca.SX.zeros(0)
     rfa = config_rfa(config) if aerodynamics else None  # p-k needs no fit
     lateral = None
@@ -406,17 +429,13 @@ def build_modal_model(config: Config, damper: Damper | None, *, aerodynamics: bo
             output_names += list(input_names)
             output_values.append(law)
         solved = ca.substitute(accelerations, inputs, law)
-        totals: dict[str, ca.SX] = {}
         report = [d for d in devices if not placement.distributed] or \
             [_reference_device(devices, reference)]
-        for k, device in enumerate(devices):
-            u = law[k * len(damper.inputs):(k + 1) * len(damper.inputs)]
+        laws_of = [law[k * len(damper.inputs):(k + 1) * len(damper.inputs)]
+                   for k in range(len(devices))]
+        totals = device_power(damper, devices, laws_of, solved, d_dt, section)
+        for device, u in zip(devices, laws_of, strict=True):
             motion = StationMotion(device.coordinates, solved, d_dt)
-            terms = damper.power(device.coordinates, u, motion, section)
-            if "control" not in terms:
-                raise ValueError(f"{type(damper).__name__}.power must return a 'control' term")
-            for key, value in terms.items():
-                totals[key] = totals.get(key, 0) + device.weight * value
             if device in report:
                 suffix = "" if placement.distributed else device.suffix
                 for key, value in damper.signals(device.coordinates, u, motion, section).items():
