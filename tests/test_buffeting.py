@@ -429,3 +429,126 @@ def test_span_control_power_is_the_devices_gaussian_sum():
         assert memd.rms[f"u_{k + 1}"] == pytest.approx(math.sqrt(_variance(u, memd, 0)),
                                                        rel=1e-9)
     assert memd.power["power"]["mean"] == pytest.approx(expected, rel=0.02)
+
+
+# IABSE benchmark step 11a (a 2-DOF section of B = 31 m, flat-plate aerodynamics, vertical
+# turbulence only), as wawi's tests set it up (knutankv/wawi, tests/test_IABSE_step11a.py
+# and tests/models/model_11a): m = 22 740 kg/m, I = 2.47e6 kg m²/m, k_z = 8977.39 N/m²,
+# k_θ = 7.536e6 N m/m, ζ = 0.3 %, ρ = 1.22 kg/m³, C_L' = 2π, C_M' = π/2, I_w = 5 %, a von
+# Kármán w spectrum with L_w = 20 m and an admittance χ(f̂) = 2(7f̂ − 1 + e^−7f̂)/(7f̂)²,
+# f̂ = fB/V, on the force amplitude. The RMS values are the IABSE report's (wawi's test
+# accepts 10 % on σ_z and 20 % on B/2·σ_θ: the report's participants spread 5–25 %).
+IABSE_11A = {"mass": 22740.0, "inertia": 2.47e6, "k_z": 8977.39216323088,
+             "k_theta": 7536093.564553846, "zeta": 0.003, "rho": 1.22, "B": 31.0,
+             "Iw": 0.05, "Lw": 20.0}
+IABSE_11A_RMS = {15: (0.2603, 0.0419), 30: (0.778, 0.2027), 45: (1.3404, 0.4792),
+                 60: (2.1601, 0.9306)}
+
+
+def _davenport_admittance(f, v):
+    x = 7.0 * f * IABSE_11A["B"] / v
+    return 2 * (x - 1 + np.exp(-x)) / x**2
+
+
+class IabseVerticalGusts:
+    """The w spectrum of step 11a times χ²: one-sided per Hz, its own σ_w = I_w V."""
+
+    def density(self, f, mean_speed, sigma=1.0):
+        f = np.asarray(f, dtype=float)
+        s2 = (IABSE_11A["Iw"] * mean_speed) ** 2
+        n = f * IABSE_11A["Lw"] / mean_speed
+        s = s2 * 4 * n * (1 + 755.2 * n**2) / (1 + 283.2 * n**2) ** (11 / 6) / f
+        return s * _davenport_admittance(f, mean_speed) ** 2
+
+
+def _wawi_style_rms(v, f, rotary_inertia=False):
+    """σ_z, σ_θ of step 11a in wawi's formulation, written here in numpy: z up, θ of
+    wawi's sign; Scanlan's flat-plate derivatives at v_r = V/(Bω) from Theodorsen's
+    C(k) = F + iG, k = 1/(2 v_r); K_ae = ½ρB²ω² [[H4, −B H3], [−B A4, B² A3]],
+    C_ae = ½ρB²ω [[H1, −B H2], [−B A1, B² A2]]; the buffeting load per unit w
+    ½ρVB (C_L' + D/B C_D, −B C_M') χ; H(ω) = (−ω²M + iω(C − C_ae) + K − K_ae)⁻¹.
+
+    wawi's flat-plate A3* omits the plate's apparent rotary inertia πρb⁴/8 of
+    Theodorsen's moment (its H4* keeps the apparent heave mass): ``rotary_inertia``
+    adds it, A3* += π/64."""
+    from scipy.special import hankel2
+
+    p = IABSE_11A
+    B, rho = p["B"], p["rho"]
+    M = np.diag([p["mass"], p["inertia"]])
+    K = np.diag([p["k_z"], p["k_theta"]])
+    C = 2 * p["zeta"] * np.sqrt(K * M)
+    omega = 2 * math.pi * f
+    vr = v / (B * omega)
+    k = 1 / (2 * vr)
+    theodorsen = hankel2(1, k) / (hankel2(1, k) + 1j * hankel2(0, k))
+    F, G = theodorsen.real, theodorsen.imag
+    H1, H2 = -2 * math.pi * F * vr, math.pi / 2 * (1 + F + 4 * G * vr) * vr
+    H3, H4 = 2 * math.pi * (F * vr - G / 4) * vr, math.pi / 2 * (1 + 4 * G * vr)
+    A1, A2 = -math.pi / 2 * F * vr, -math.pi / 8 * (1 - F - 4 * G * vr) * vr
+    A3, A4 = math.pi / 2 * (F * vr - G / 4) * vr, math.pi / 2 * G * vr
+    if rotary_inertia:
+        A3 = A3 + math.pi / 64
+    half = 0.5 * rho * B**2
+    Kae = half * omega[:, None, None] ** 2 * np.stack(
+        [np.stack([H4, -B * H3], -1), np.stack([-B * A4, B**2 * A3], -1)], -2)
+    Cae = half * omega[:, None, None] * np.stack(
+        [np.stack([H1, -B * H2], -1), np.stack([-B * A1, B**2 * A2], -1)], -2)
+    impedance = (-omega[:, None, None] ** 2 * M + 1j * omega[:, None, None] * (C - Cae)
+                 + K - Kae)
+    load = 0.5 * rho * v * B * np.array([2 * math.pi, -B * math.pi / 2])
+    response = np.linalg.solve(impedance, np.broadcast_to(load, (f.size, 2))[..., None])[..., 0]
+    s_w = IabseVerticalGusts().density(f, v)
+    psd = np.abs(response) ** 2 * s_w[:, None]
+    return np.sqrt(np.trapezoid(psd, f, axis=0))
+
+
+def _iabse_config(tmp_path):
+    p = IABSE_11A
+    path = tmp_path / "iabse_11a.toml"
+    path.write_text(f"""[section]
+mass = {p['mass']}
+inertia = {p['inertia']}
+half_width = {p['B'] / 2}
+frequency_vertical = {math.sqrt(p['k_z'] / p['mass']) / (2 * math.pi)!r}
+frequency_torsional = {math.sqrt(p['k_theta'] / p['inertia']) / (2 * math.pi)!r}
+damping_ratio_vertical = {p['zeta']}
+damping_ratio_torsional = {p['zeta']}
+[air]
+density = {p['rho']}
+[aero]
+model = "theodorsen"
+[aero.static]
+drag = 0.0
+lift = 0.0
+lift_slope = {2 * math.pi!r}
+moment = 0.0
+moment_slope = {math.pi / 2!r}
+""")
+    return ersa.load_config(path)
+
+
+@pytest.mark.parametrize("v", sorted(IABSE_11A_RMS))
+def test_iabse_step_11a_against_wawis_formulation_and_the_report(tmp_path, v):
+    """ersa's section under vertical gusts on Theodorsen's plate against an independent
+    numpy implementation of wawi's frequency-domain buffeting (Scanlan derivatives,
+    aerodynamic stiffness and damping matrices, Øiseth's load matrix) within 2 %
+    (measured 0.02-0.12 % on σ_z, 0.2-0.9 % on σ_θ), and against the IABSE report's RMS
+    within wawi's own tolerances (10 %, 20 %; measured 1-4 % and 5-17 %). The residual is
+    the plate's apparent rotary inertia, which wawi's A3* drops: with it the two agree
+    within 10⁻⁴ (measured < 10⁻⁵)."""
+    config = _iabse_config(tmp_path)
+    f = np.unique(np.concatenate([np.geomspace(1e-4, 2.0, 20000),
+                                  np.linspace(0.05, 0.35, 20000)]))
+    result = buffeting_response(config, None, float(v), 0.05,
+                                settings=FieldSettings(components=("w",)), frequencies=f,
+                                spectra={"w": IabseVerticalGusts()}, scale_to_band=False)
+    sigma_z, sigma_theta = _wawi_style_rms(float(v), f)
+    assert result.rms["h"] == pytest.approx(sigma_z, rel=0.02)
+    assert result.rms["alpha"] == pytest.approx(sigma_theta, rel=0.02)
+    full = _wawi_style_rms(float(v), f, rotary_inertia=True)
+    assert result.rms["h"] == pytest.approx(full[0], rel=1e-4)
+    assert result.rms["alpha"] == pytest.approx(full[1], rel=1e-4)
+    report_z, report_theta = IABSE_11A_RMS[v]
+    assert result.rms["h"] == pytest.approx(report_z, rel=0.10)
+    assert IABSE_11A["B"] / 2 * result.rms["alpha"] == pytest.approx(report_theta, rel=0.20)
