@@ -62,8 +62,9 @@ EULER_GAMMA = 0.5772156649015329
 N_FREQUENCIES = 2000
 """Frequencies of the default log-spaced grid (before the points added at resonances)."""
 
-POWER_SAMPLES = 1 << 16
-"""Samples of the Gaussian response that give the mean and RMS of the control power."""
+POWER_SAMPLES = 1 << 13
+"""Samples (scrambled Sobol, antithetic) of the Gaussian response that give the mean and RMS
+of the control power: within 0.3 % of the closed form of RMD's (1 << 16: 0.07 %)."""
 
 DEFAULT_SETTINGS = FieldSettings()
 """u only (Eq. 21), Davenport, the scenarios' 1 Hz band."""
@@ -238,6 +239,7 @@ class _Outputs:
     power_names: tuple[str, ...]
     jet_point: np.ndarray  # (JET_ORDER + 1, n_q): the operating point
     values: np.ndarray  # (n_y,): the outputs at the operating point (a mean offset)
+    power_map: np.ndarray | None = None  # the power's jets from the coordinates' (linear)
 
 
 def _jets(names: tuple[str, ...]) -> tuple[Coordinates, list[ca.SX], Callable]:
@@ -254,9 +256,17 @@ def _jets(names: tuple[str, ...]) -> tuple[Coordinates, list[ca.SX], Callable]:
 
 
 def _span_power(config: Config, model, x0: np.ndarray
-                ) -> tuple[ca.Function | None, tuple[str, ...], np.ndarray]:
-    """A span's power terms of its damper (the devices' sum, [W]) as a function of the
-    jets of the model's coordinates, their names, and the jets at the operating point."""
+                ) -> tuple[ca.Function | None, tuple[str, ...], np.ndarray, np.ndarray | None]:
+    """A span's power terms of its damper (the devices' sum, [W]), their names, the jets of
+    the coordinates at the operating point, and the linear map P from those jets to the
+    devices' local jets, of which the power is a function.
+
+    Each device sees local coordinates (h, α at its station, its own) linear in the span
+    model's (``ersa.models.modal.device_coordinates``), so its jets are L_k q^(j): the
+    power is written in them, each device's as the section's, and sampled there (a few
+    per device instead of every mode's)."""
+    import dataclasses
+
     from ersa.models.modal import device_coordinates, device_power
 
     names = model.coordinate_names
@@ -264,14 +274,26 @@ def _span_power(config: Config, model, x0: np.ndarray
     point[0] = x0[:len(names)]
     damper = model.damper
     if damper is None:
-        return None, (), point
-    q, jets, d_dt = _jets(names)
-    devices, _ = device_coordinates(config, damper, q)
-    laws = [damper.control_law(d.coordinates, config.section) for d in devices]
-    terms = device_power(damper, devices, laws, jets[2], d_dt, config.section)
-    power_names = tuple("power" if k == "control" else f"power_{k}" for k in terms)
-    return (ca.Function("power", [ca.vertcat(*jets)], [ca.vertcat(*terms.values())]),
-            power_names, point)
+        return None, (), point, None
+    symbols = Coordinates(names)
+    devices, _ = device_coordinates(config, damper, symbols)
+    totals: dict[str, ca.SX] = {}
+    inputs, maps = [], []
+    for device in devices:
+        local = device.coordinates
+        values = ca.vertcat(*[local[n] for n in local.names])
+        L = np.array(ca.evalf(ca.jacobian(values, symbols.q)))  # constant: linear coordinates
+        maps.append(np.kron(np.eye(JET_ORDER + 1), L))
+        q, jets, d_dt = _jets(local.names)
+        inputs.append(ca.vertcat(*jets))
+        terms = device_power(damper, [dataclasses.replace(device, coordinates=q)],
+                             [damper.control_law(q, config.section)], jets[2], d_dt,
+                             config.section)
+        for key, value in terms.items():
+            totals[key] = totals.get(key, 0) + value
+    power_names = tuple("power" if k == "control" else f"power_{k}" for k in totals)
+    power = ca.Function("power", [ca.vertcat(*inputs)], [ca.vertcat(*totals.values())])
+    return power, power_names, point, np.vstack(maps)
 
 
 def _section_outputs(model, x0: np.ndarray) -> _Outputs:
@@ -356,8 +378,8 @@ def _span_outputs(config: Config, model, stations: np.ndarray, x0: np.ndarray) -
             names.append(name)
             base = name.rsplit("_", 1)[0] if name not in model.units else name
             units[name] = model_units.get(name, model_units.get(base, "-"))
-    power, power_names, point = _span_power(config, model, x0)
-    return _Outputs(tuple(names), units, jac, power, power_names, point, values)
+    power, power_names, point, power_map = _span_power(config, model, x0)
+    return _Outputs(tuple(names), units, jac, power, power_names, point, values, power_map)
 
 
 def _frequency_grid(A_s: np.ndarray, f_min: float, f_max: float, n: int,
@@ -379,14 +401,22 @@ def _frequency_grid(A_s: np.ndarray, f_min: float, f_max: float, n: int,
 
 
 def _gaussian_power(outputs: _Outputs, covariance: np.ndarray) -> dict[str, np.ndarray]:
-    """Mean and RMS of each power term under the Gaussian jets of ``covariance``."""
+    """Mean and RMS of each power term under the Gaussian jets of ``covariance`` (the
+    power's own jets: those of the coordinates mapped by ``outputs.power_map``)."""
+    point = outputs.jet_point.ravel()
+    if outputs.power_map is not None:
+        point = outputs.power_map @ point
     n_j = covariance.shape[0]
     w, v = np.linalg.eigh(0.5 * (covariance + covariance.T))
     factor = v * np.sqrt(np.clip(w, 0.0, None))
-    rng = np.random.default_rng(20261220)  # fixed: the figures repeat exactly
-    z = rng.standard_normal((n_j, POWER_SAMPLES // 2))
-    z = np.hstack([z, -z])  # antithetic: odd moments cancel exactly
-    samples = outputs.jet_point.ravel()[:, None] + factor @ z
+    # scrambled Sobol points (fixed: the figures repeat exactly), antithetic so that odd
+    # moments cancel exactly: their error falls about as 1/N, not 1/√N
+    from scipy.stats import norm, qmc
+
+    u = qmc.Sobol(n_j, scramble=True, seed=20261220).random(POWER_SAMPLES // 2)
+    z = norm.ppf(u).T
+    z = np.hstack([z, -z])
+    samples = point[:, None] + factor @ z
     values = np.array(outputs.power.map(samples.shape[1])(samples))
     return {"mean": values.mean(axis=1), "rms": np.sqrt((values**2).mean(axis=1))}
 
@@ -526,7 +556,7 @@ def buffeting_response(config: Config, damper=None, wind_speed: float = 35.0,
                                                                   strict=True)}
     power = {}
     if outputs.power is not None:
-        stats = _gaussian_power(outputs, _jet_covariance(W, omega, f))
+        stats = _gaussian_power(outputs, _jet_covariance(W, omega, f, outputs.power_map))
         for i, name in enumerate(outputs.power_names):
             power[name] = {"mean": float(stats["mean"][i]), "rms": float(stats["rms"][i]),
                            "energy": float(stats["mean"][i] * duration)}
@@ -613,19 +643,16 @@ def _auto_spectra(jacobians: np.ndarray, W: np.ndarray, omega: np.ndarray) -> np
     return out
 
 
-def _jet_covariance(W: np.ndarray, omega: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """The covariance of the jets (q, q̇, …, q^(JET_ORDER)) of the Gaussian response:
-    E[q^(j) q^(l)ᵀ] = ∫ Re[(iω)^j (−iω)^l W Wᴴ] df, ((J+1) n_q)²."""
-    G = W @ np.conj(np.swapaxes(W, 1, 2))  # (n_f, n_q, n_q)
-    n_q, n = G.shape[1], JET_ORDER + 1
-    cov = np.zeros((n, n_q, n, n_q))
-    for j in range(n):
-        for m in range(j, n):
-            block = np.trapezoid(((1j * omega) ** j * (-1j * omega) ** m)[:, None, None]
-                                 * G, f, axis=0).real
-            cov[j, :, m, :] = block
-            cov[m, :, j, :] = block.T
-    return cov.reshape(n * n_q, n * n_q)
+def _jet_covariance(W: np.ndarray, omega: np.ndarray, f: np.ndarray,
+                    power_map: np.ndarray | None = None) -> np.ndarray:
+    """The covariance of the jets (q, q̇, …, q^(JET_ORDER)) of the Gaussian response,
+    E[q^(j) q^(l)ᵀ] = ∫ Re[(iω)^j (−iω)^l W Wᴴ] df, or of P times them (``power_map``)."""
+    powers = (1j * omega[:, None]) ** np.arange(JET_ORDER + 1)
+    n_f, n_q, n_F = W.shape
+    jets = (powers[:, :, None, None] * W[:, None]).reshape(n_f, -1, n_F)
+    if power_map is not None:
+        jets = power_map @ jets
+    return np.trapezoid((jets @ np.conj(np.swapaxes(jets, 1, 2))).real, f, axis=0)
 
 
 def _force_spectra(config: Config, model, v: float, tu: float, f: np.ndarray, duration: float,

@@ -535,12 +535,25 @@ def _buffeting(args: argparse.Namespace) -> int:
                                 stations=stations, n_frequencies=args.n_frequencies)
     message(f"buffeting: {result.damper} at v = {args.v:g} m/s, Tu = {100 * args.tu:g} %, "
             f"{result.frequencies_hz.size} frequencies, peaks over {args.duration:g} s")
+    check = None
+    if args.rfa_check:
+        from ersa.buffeting import rfa_check
+
+        check = rfa_check(config, damper, args.v, args.tu, settings=_buffeting_settings(args),
+                          duration=args.duration, admittance=args.admittance, gamma=args.gamma,
+                          exact=result)
+        low, high = check["band_hz"]
+        for name, difference in check["relative_difference"].items():
+            message(f"RFA check: sigma_{name} of the RFA's state space differs from the exact "
+                    f"derivatives' by {100 * difference:.2f} % on {low:.4g}-{high:.4g} Hz (the "
+                    f"fitted k), {100 * check['relative_difference_all'][name]:.2f} % on the "
+                    f"whole band")
     if args.out:
         atomic_write_text(args.out, result.to_csv())
         message(f"wrote {args.out}")
     _draw(args, "plot_buffeting", result)
     if args.json:
-        emit_json(result.summary())
+        emit_json(result.summary() | ({"rfa_check": check} if check else {}))
         return 0
     print(f"{'output':>18} {'rms':>12} {'peak factor':>12} {'peak':>12}  unit")
     for name in result.names:
@@ -572,6 +585,9 @@ def _buffeting_parser(sub) -> None:
                      help="log-spaced frequencies, resonances refined (2000)")
     buf.add_argument("--out", metavar="FILE.csv", help="write the PSDs")
     buf.add_argument("--plot", metavar="FILE.png", help="draw the PSDs on log axes")
+    buf.add_argument("--rfa-check", action="store_true",
+                     help="also the RMS from the time-domain model's RFA state space, and the "
+                          "difference (section)")
 
 
 @command("design-lmi")

@@ -339,8 +339,8 @@ def test_mean_control_power_is_the_gaussian_closed_form():
     r = buffeting_response(config, "rmd", 35.0, 0.05)
     inertia = config.dampers["rmd"].rotor_inertia
     product = inertia * r.rms["gamma_dot"] * r.rms["gamma_ddot"]
-    assert r.power["power"]["mean"] == pytest.approx(2 / math.pi * product, rel=0.02)
-    assert r.power["power"]["rms"] == pytest.approx(product, rel=0.02)
+    assert r.power["power"]["mean"] == pytest.approx(2 / math.pi * product, rel=0.01)
+    assert r.power["power"]["rms"] == pytest.approx(product, rel=0.01)
     assert r.power["power"]["energy"] == pytest.approx(600.0 * r.power["power"]["mean"])
 
 
@@ -410,8 +410,8 @@ def test_span_control_power_is_the_devices_gaussian_sum():
     gamma[:, st.n_modes] = 1.0  # the rotor angle follows the modal coordinates
     inertia = config.dampers["rmd"].rotor_inertia
     product = 200.0 * inertia * math.sqrt(_variance(gamma, rmd, 1) * _variance(gamma, rmd, 2))
-    assert rmd.power["power"]["mean"] == pytest.approx(2 / math.pi * product, rel=0.02)
-    assert rmd.power["power"]["rms"] == pytest.approx(product, rel=0.02)
+    assert rmd.power["power"]["mean"] == pytest.approx(2 / math.pi * product, rel=0.01)
+    assert rmd.power["power"]["rms"] == pytest.approx(product, rel=0.01)
     assert rmd.power["power"]["energy"] == pytest.approx(600.0 * rmd.power["power"]["mean"])
 
     memd = buffeting_response(config, "memd", 35.0, 0.05)
@@ -428,7 +428,7 @@ def test_span_control_power_is_the_devices_gaussian_sum():
         # the device's input is the same linear law
         assert memd.rms[f"u_{k + 1}"] == pytest.approx(math.sqrt(_variance(u, memd, 0)),
                                                        rel=1e-9)
-    assert memd.power["power"]["mean"] == pytest.approx(expected, rel=0.02)
+    assert memd.power["power"]["mean"] == pytest.approx(expected, rel=0.01)
 
 
 # IABSE benchmark step 11a (a 2-DOF section of B = 31 m, flat-plate aerodynamics, vertical
@@ -552,3 +552,15 @@ def test_iabse_step_11a_against_wawis_formulation_and_the_report(tmp_path, v):
     report_z, report_theta = IABSE_11A_RMS[v]
     assert result.rms["h"] == pytest.approx(report_z, rel=0.10)
     assert IABSE_11A["B"] / 2 * result.rms["alpha"] == pytest.approx(report_theta, rel=0.20)
+
+
+def test_cli_reports_the_rfa_check(capsys):
+    """On the example (an RFA given as such) the state space and the exact path are the
+    same linear system: the reported difference is zero to rounding."""
+    assert cli.main(["buffeting", str(EXAMPLE), "--damper", "era", "--rfa-check",
+                     "--json"]) == 0
+    captured = capsys.readouterr()
+    check = json.loads(captured.out)["rfa_check"]
+    assert set(check["relative_difference"]) == {"h", "alpha", "gamma1", "gamma2"}
+    assert max(check["relative_difference"].values()) < 1e-9
+    assert "RFA check: sigma_alpha" in captured.err
