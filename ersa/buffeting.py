@@ -34,6 +34,7 @@ of samples of the response jets (:data:`POWER_SAMPLES`).
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -240,6 +241,18 @@ class _Outputs:
     jet_point: np.ndarray  # (JET_ORDER + 1, n_q): the operating point
     values: np.ndarray  # (n_y,): the outputs at the operating point (a mean offset)
     power_map: np.ndarray | None = None  # the power's jets from the coordinates' (linear)
+
+
+_OUTPUTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _cached_outputs(model, key: tuple, build: Callable[[], _Outputs]) -> _Outputs:
+    """The outputs of a model at a point (and stations), built once: their CasADi
+    expressions cost more than a response (models are themselves cached by content)."""
+    per_model = _OUTPUTS.setdefault(model, {})
+    if key not in per_model:
+        per_model[key] = build()
+    return per_model[key]
 
 
 def _jets(names: tuple[str, ...]) -> tuple[Coordinates, list[ca.SX], Callable]:
@@ -539,9 +552,10 @@ def buffeting_response(config: Config, damper=None, wind_speed: float = 35.0,
         if np.any(xs < 0) or np.any(xs > config.structure.span):
             raise InputError(f"stations must lie on the span, 0 to {config.structure.span:g} m",
                              "stations")
-        outputs = _span_outputs(config, model, xs, x0)
+        outputs = _cached_outputs(model, (xs.tobytes(), x0.tobytes()),
+                                  lambda: _span_outputs(config, model, xs, x0))
     else:
-        outputs = _section_outputs(model, x0)
+        outputs = _cached_outputs(model, (x0.tobytes(),), lambda: _section_outputs(model, x0))
     # S_F = L Lᵀ (real symmetric, often singular: eigh, not Cholesky), W = H_q L
     W = Hq @ _factor(S_F)
     diag = _auto_spectra(outputs.jacobians, W, omega)
