@@ -541,6 +541,32 @@ def span_benchmarks(results: dict, quick: bool, repeats: int,
     results["span_modes"] = span.structure.n_modes
 
 
+def span_report(results: dict) -> list[str]:
+    """The lines of (n) and (o) (:func:`span_benchmarks`)."""
+    t, r = results["times"], results["ratios"]
+    lines: list[str] = []
+    if "span_scenario" in t:
+        lines += [f"(n) {results['span_duration_s']:g} s span scenario, "
+                  f"{results['span_modes']} modes, ERA, "
+                  f"{SPAN_STATIONS} stations of u and w:",
+                  f"    wind + loads + 2 runs     {t['span_scenario']:8.2f} s  (target < 2)",
+                  f"    field (closed-form factor) {1e3 * t['span_field_markov']:7.1f} ms, "
+                  f"numpy Cholesky {1e3 * t['span_field_cholesky']:.1f} ms: "
+                  f"{r['field_vs_cholesky']:.1f}x"]
+    if "span_buffeting" in t:
+        lines += [f"(o) frequency-domain buffeting, {BUFFETING_FREQUENCIES} frequencies, "
+                  f"{results['span_modes']} modes, {SPAN_STATIONS} stations, u and w, ERA:",
+                  f"    one response {t['span_buffeting']:.3f} s wall, "
+                  f"{t['span_buffeting_cpu']:.3f} s CPU (target < 0.5); with the model "
+                  f"built {t['span_buffeting_cold_cpu']:.3f} s CPU",
+                  f"    the scenario of (n) takes {r['scenario_vs_buffeting']:.1f}x the bare + "
+                  f"ERA responses in wall time ({t['span_buffeting_bare_and_era']:.3f} s), "
+                  f"{r['scenario_vs_buffeting_cpu']:.1f}x in CPU time "
+                  f"({t['span_scenario_cpu']:.2f} s against "
+                  f"{t['span_buffeting_bare_and_era_cpu']:.3f} s)"]
+    return lines
+
+
 def growth_exponent(counts, seconds, smallest: float = 0) -> float | None:
     """The exponent a of t ∝ N^a, least squares in log-log over the sizes ≥ ``smallest``
     (small spans are dominated by fixed costs); a missing time (None) is skipped."""
@@ -1033,25 +1059,7 @@ def format_report(results: dict) -> str:
                  f"({r['fe_bridge_vs_numpy_casadi_cpu']:.1f}x in CPU); cold "
                  f"{t['fe_bridge_flutter_cold']:.1f} s (CPU "
                  f"{t['fe_bridge_flutter_cold_cpu']:.1f} s)")
-    if "span_scenario" in t:
-        lines += [f"(n) {results['span_duration_s']:g} s span scenario, "
-                  f"{results['span_modes']} modes, ERA, "
-                  f"{SPAN_STATIONS} stations of u and w:",
-                  f"    wind + loads + 2 runs     {t['span_scenario']:8.2f} s  (target < 2)",
-                  f"    field (closed-form factor) {1e3 * t['span_field_markov']:7.1f} ms, "
-                  f"numpy Cholesky {1e3 * t['span_field_cholesky']:.1f} ms: "
-                  f"{r['field_vs_cholesky']:.1f}x"]
-    if "span_buffeting" in t:
-        lines += [f"(o) frequency-domain buffeting, {BUFFETING_FREQUENCIES} frequencies, "
-                  f"{results['span_modes']} modes, {SPAN_STATIONS} stations, u and w, ERA:",
-                  f"    one response {t['span_buffeting']:.3f} s wall, "
-                  f"{t['span_buffeting_cpu']:.3f} s CPU (target < 0.5); with the model "
-                  f"built {t['span_buffeting_cold_cpu']:.3f} s CPU",
-                  f"    the scenario of (n) takes {r['scenario_vs_buffeting']:.1f}x the bare + "
-                  f"ERA responses in wall time ({t['span_buffeting_bare_and_era']:.3f} s), "
-                  f"{r['scenario_vs_buffeting_cpu']:.1f}x in CPU time "
-                  f"({t['span_scenario_cpu']:.2f} s against "
-                  f"{t['span_buffeting_bare_and_era_cpu']:.3f} s)"]
+    lines += span_report(results)
     lines += scenario_report(results)
     if "mode_growth" in results:
         g = results["mode_growth"]
