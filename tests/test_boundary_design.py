@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import pytest
 
 import ersa
@@ -45,16 +46,84 @@ def test_boundary_method_reports_what_the_boundary_and_scenario_commands_give(ex
     assert result.status in ("improved", "start kept")
 
 
+def march(config, damper, speeds, alpha0s, duration: float, dt: float = 0.02):
+    """α(t) of free vibrations in smooth flow, one per (speed, α0), by a classical RK4
+    written here on the model's right-hand side ``rhs(x, 0, v)`` (all runs in one mapped
+    call per stage): not ersa's compiled integrator, its envelope classifier or its
+    bisection. A run whose |α| passes 1 rad is stopped (NaN from then on)."""
+    model = ersa.build_model(config, damper)
+    n = len(speeds)
+    f = model.rhs.map(n)
+    x = np.column_stack([model.initial_state(alpha=a) for a in alpha0s])
+    w, v = np.zeros((1, n)), np.asarray(speeds, dtype=float)[None, :]
+    i = model.index("alpha")
+    steps = int(round(duration / dt))
+    alpha = np.full((steps + 1, n), np.nan)
+    alpha[0] = x[i]
+    live = np.ones(n, dtype=bool)
+    for k in range(steps):
+        def g(y):
+            return np.asarray(f(y, w, v))
+        k1 = g(x)
+        k2 = g(x + 0.5 * dt * k1)
+        k3 = g(x + 0.5 * dt * k2)
+        k4 = g(x + dt * k3)
+        x = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        live &= np.abs(x[i]) < 1.0
+        x[:, ~live] = 0.0  # a stopped run stays at rest (its record is NaN)
+        alpha[k + 1, live] = x[i, live]
+    return np.arange(steps + 1) * dt, alpha
+
+
+def envelope_ratio(t, alpha, duration: float) -> np.ndarray:
+    """Largest |α| over the last fifth of each run over that of its second fifth (after
+    the transient); inf for a run stopped at |α| = 1 rad. Below 1: the vibration decays."""
+    first = np.nanmax(np.abs(alpha[(t >= 0.2 * duration) & (t < 0.4 * duration)]), axis=0)
+    last = np.abs(alpha[t >= 0.8 * duration])
+    out = np.nanmax(last, axis=0) / first
+    out[np.isnan(last).any(axis=0)] = np.inf
+    return out
+
+
+def test_the_stages_boundary_holds_in_an_independent_time_march(example):
+    """The boundary the stage reports for its design (a short stage: one amplitude, 60 s
+    runs) separates decaying from growing free vibrations in a plain RK4 march written in
+    this test: 1 m/s below it α decays, 1 m/s above it does not."""
+    result = design_controller(example, "era", dataclasses.replace(SHORT, evaluations=14))
+    assert result.boundary["evaluations"] >= 10  # COBYLA ran (it needs 8 + 2 points first)
+    v = result.boundary["v_crit"][0]
+    designed = dataclasses.replace(example.dampers["era"], controller=result.controller)
+    t, alpha = march(example, designed, [v - 1.0, v + 1.0], [0.1745] * 2, 60.0)
+    below, above = envelope_ratio(t, alpha, 60.0)
+    assert below < 1.0 < above, (v, below, above)
+
+
 @pytest.mark.slow
 def test_era_design_with_no_options_beats_the_papers_gains(example):
-    """`ersa design CONFIG --damper era` with no options: at least the paper's gains
-    (the example's controller) at every amplitude of Table 1, with no more J9."""
+    """`ersa design CONFIG --damper era` with no options (the linear design, then the
+    boundary stage): every amplitude of Table 1 above the paper's published v_crit^c
+    (ersa.paper.TABLE1) and +2 % above the paper's gains (the example's controller) as
+    computed here, at no more than 0.9 of their J9 (issue 20's target). The design's
+    boundary is confirmed by a plain RK4 march written in this test: 0.3 m/s below it
+    every free vibration decays, 0.3 m/s above it none does."""
+    from ersa.paper import TABLE1
     from ersa.workflows import design_and_verify
 
     result = design_and_verify(example, "era", DesignSettings(verify=False))
+    table = result.boundary
     assert result.settings.method == "boundary"
-    assert all(r >= 1.0 for r in result.boundary["ratios"]), result.boundary["ratios"]
-    assert result.boundary["energy_ratio"] <= 1.0
+    assert table["alpha0"] == list(TABLE1["alpha0"])
+    # the published bar (Table 1 of the paper), not ersa's own figures
+    assert all(v >= p for v, p in zip(table["v_crit"], TABLE1["v_crit"], strict=True)), \
+        (table["v_crit"], TABLE1["v_crit"])
+    assert min(table["ratios"]) >= 1.02, table["ratios"]
+    assert table["energy_ratio"] <= 0.9
+    designed = dataclasses.replace(example.dampers["era"], controller=result.controller)
+    a0 = list(TABLE1["alpha0"])
+    speeds = [v + dv for dv in (-0.3, 0.3) for v in table["v_crit"]]
+    t, alpha = march(example, designed, speeds, a0 + a0, 300.0)
+    ratio = envelope_ratio(t, alpha, 300.0)
+    assert np.all(ratio[:5] < 1.0) and np.all(ratio[5:] > 1.0), ratio
 
 
 def test_boundary_method_prints_its_table_from_the_command_line(capsys):

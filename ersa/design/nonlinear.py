@@ -11,20 +11,36 @@ This stage searches the gains of the damper's current controller directly on
 both computed with the compiled engine, and judged against the current controller
 (v_ref,i, J9_ref) computed the same way. The problem is
 
-    maximise min_i v_i / v_ref,i   subject to   J9 ≤ budget · J9_ref,
+    maximise min_i v_i / v_ref,i   subject to   J9 ≤ budget · J9_ref.
 
-with the constraint as an exact penalty. The bisection makes the objective piecewise
-constant on the scale of its tolerance, so a first phase (``objective="rate"``) minimises
-instead the largest growth rate of the free vibrations' envelope at a speed a margin above
-the start's boundary at each amplitude, which is continuous in the gains and costs one
-batch of runs. Then the search is derivative-free on the bisected boundary (Nelder–Mead or
-Powell, bounded evaluations), with a coarser bisection during the search and the exact
-tolerance for the final figures, which come from :func:`ersa.boundary.flutter_boundary`
-and :func:`ersa.scenarios.run_scenario` on the plain model (an independent check).
+By default (``objective="epigraph"``) it is solved in its epigraph form, with the budget
+an explicit constraint:
+
+    maximise t   over (θ, t)   subject to   v_i(θ) / v_ref,i ≥ t  (every i),
+                                            J9(θ) / J9_ref ≤ budget,
+
+by COBYLA (scipy), a trust-region method that models each constraint linearly from the
+points it has seen: every amplitude short of the others is its own active constraint, so
+the step is weighted by each one's shortfall instead of following the single worst one
+(which is what stalls a search on min_i), and J9 is held at the budget rather than
+traded through a penalty weight. It is restarted from its best point with half the trust
+region while evaluations remain. The bisection makes v_i piecewise constant on the scale
+of its tolerance; the trust region stops (``min_step``) well above the step at which that
+staircase would mislead the linear models. On the paper's example it reached +2.0 % at
+every amplitude of Table 1 at 0.90 J9 (docs/design.md), where the penalised Nelder–Mead
+searches below reached +1.3–1.6 %.
+
+The older searches remain as options. ``objective="rate"``: a Nelder–Mead phase on the
+largest growth rate of the free vibrations' envelope at a speed a margin above the start's
+boundary at each amplitude (one batch of runs per evaluation), then ``"boundary"``: a
+derivative-free search (Nelder–Mead or Powell) on the bisected boundary with the budget as
+an exact penalty. The final figures come from :func:`ersa.boundary.flutter_boundary` and
+:func:`ersa.scenarios.run_scenario` on the plain model (an independent check), at the
+exact tolerance.
 
 The gains are CasADi symbols of one parametric model (``build_model(...,
 parameters=θ)``), so one compiled model serves every evaluation: θ are multipliers of the
-start's gains (θ = 1 is the current controller), which keeps the simplex well scaled.
+start's gains (θ = 1 is the current controller), which keeps the search well scaled.
 """
 
 from __future__ import annotations
@@ -63,7 +79,8 @@ class NonlinearSettings:
     penalty : float
         Weight of the budget's excess in the objective (exact penalty).
     search_tol : float
-        Bisection tolerance [m/s] during the search; the final figures use
+        Bisection tolerance [m/s] during the search (0.05: a staircase of 0.1 % of the
+        boundary, finer than the trust region's last steps); the final figures use
         ``boundary.tol``.
     boundary : BoundarySettings
         Duration, step and classifier of the free vibrations; its ``tol`` is the final one.
@@ -71,7 +88,8 @@ class NonlinearSettings:
         The buffeting scenario of J9 (300 s at 35 m/s, Tu = 5 %).
     method : {"nelder-mead", "powell"}
     max_evaluations : int
-        Most evaluations of the search on the bisected boundary (after the rate phase).
+        Most evaluations of the search on the bisected boundary (after the rate phase,
+        if any).
     initial_step : float
         Relative size of the first simplex (Nelder–Mead) around the start (20 %: on the
         example it found more than 10 %); each restart from the best point halves it.
@@ -90,41 +108,63 @@ class NonlinearSettings:
         The best distinct points of the search that are scored again on the exact
         figures (the search's hold only to its tolerance); the best within the budget
         wins.
-    objective : {"rate", "boundary"}
-        ``"rate"``: first a Nelder–Mead phase on the largest envelope growth rate of the
-        free vibrations at ``1 + rate_margin`` times the start's boundary (one batch of
-        runs per evaluation and continuous in θ), then the search on the bisected
-        boundary from its best points; ``"boundary"``: that search alone (before issue
-        20: +1.3 % at 0.83 J9 in 150 evaluations on the example; the rate phase reached
-        +1.5 % at 0.90 J9 with 80 + 30).
+    objective : {"epigraph", "rate", "boundary"}
+        ``"epigraph"`` (default): COBYLA on the epigraph form, J9's budget an explicit
+        constraint (module docstring). ``"rate"``: first a Nelder–Mead phase on the
+        largest envelope growth rate of the free vibrations at ``1 + rate_margin``
+        times the start's boundary (one batch of runs per evaluation and continuous in
+        θ), then the search on the bisected boundary from its best points;
+        ``"boundary"``: that search alone (before issue 20: +1.3 % at 0.83 J9 in 150
+        evaluations on the example; the rate phase reached +1.5 % at 0.90 J9 with
+        80 + 30, +1.6 % with 80 + 60).
     rate_margin : float
         How far above the start's boundary the rate phase asks the vibrations to decay
         (3.5 %: of 2.5, 3.5 and 4.5 % on the example the best).
     rate_evaluations : int
         Most evaluations of the rate phase.
+    trust_radius : float
+        ``"epigraph"``: first trust-region radius of COBYLA, in the multipliers θ (0.5:
+        on the example 0.1 stalled at +1.5 %, 0.3 at +1.7–2.1 %, 0.5 reached +3 %).
+    min_step : float
+        ``"epigraph"``: last trust-region radius; a restart halves the first one down to
+        this.
+    restart_factor : float
+        ``"epigraph"``: each restart's first radius is the previous one's times this.
+    budget_margin : float
+        ``"epigraph"``: the search holds J9 ≤ (1 − budget_margin) · budget · J9_ref, so
+        that COBYLA's tolerated violation of its constraints stays within the budget.
     """
 
     alpha0: tuple[float, ...] = AMPLITUDES
     energy_budget: float = 0.9
     penalty: float = 5.0
-    search_tol: float = 0.2
+    search_tol: float = 0.05
     boundary: BoundarySettings = field(default_factory=BoundarySettings)
     scenario: Scenario = field(default_factory=lambda: Scenario(turbulence_intensity=0.05))
     method: str = "nelder-mead"
-    max_evaluations: int = 60
+    max_evaluations: int = 110
     initial_step: float = 0.2
     tie_weight: float = 0.0
     interpolate: bool = False
     finalists: int = 4
-    objective: str = "rate"
+    objective: str = "epigraph"
     rate_margin: float = 0.035
     rate_evaluations: int = 80
+    trust_radius: float = 0.5
+    min_step: float = 5e-3
+    budget_margin: float = 1e-3
+    restart_factor: float = 0.5
 
     def __post_init__(self) -> None:
         if self.method not in ("nelder-mead", "powell"):
             raise ErsaError(f"method must be nelder-mead or powell, got {self.method!r}")
-        if self.objective not in ("rate", "boundary"):
-            raise ErsaError(f"objective must be rate or boundary, got {self.objective!r}")
+        if self.objective not in ("epigraph", "rate", "boundary"):
+            raise ErsaError("objective must be epigraph, rate or boundary, got "
+                            f"{self.objective!r}")
+        if not (0 < self.min_step <= self.trust_radius and 0 <= self.budget_margin < 1
+                and 0 < self.restart_factor <= 1):
+            raise ErsaError("need 0 < min_step <= trust_radius, 0 <= budget_margin < 1 and "
+                            "0 < restart_factor <= 1")
         if not (self.energy_budget > 0 and self.search_tol > 0 and self.max_evaluations >= 1):
             raise ErsaError("energy_budget, search_tol and max_evaluations must be positive")
         if not self.alpha0:
@@ -355,15 +395,19 @@ def nonlinear_stage(config: Config, damper=None, settings: NonlinearSettings | N
                 f"{evaluation.energy_ratio:.3f}")
         return evaluation.objective
 
-    if settings.objective == "rate":
-        _rate_phase(problem, best, say)
-    # the tuner's derivative-free search (ersa.design.tune.restarted_search): restarts
-    # from the best point with a smaller simplex, since the plateaus of the bisection's
-    # resolution stall a single Nelder–Mead run
-    restarted_search(objective, lambda: best[0].theta,
-                     max_evaluations=settings.max_evaluations,
-                     initial_step=settings.initial_step, method=settings.method,
-                     count=lambda: len(problem.history))
+    n = problem.parameters.start.size
+    if settings.objective == "epigraph" and settings.max_evaluations >= n + 4:
+        _epigraph_phase(problem, objective)
+    else:  # (or too few evaluations for COBYLA's first model, n + 2 points of (θ, t))
+        if settings.objective == "rate":
+            _rate_phase(problem, best, say)
+        # the tuner's derivative-free search (ersa.design.tune.restarted_search): restarts
+        # from the best point with a smaller simplex, since the plateaus of the
+        # bisection's resolution stall a single Nelder–Mead run
+        restarted_search(objective, lambda: best[0].theta,
+                         max_evaluations=settings.max_evaluations,
+                         initial_step=settings.initial_step, method=settings.method,
+                         count=lambda: len(problem.history))
     p0 = problem.parameters.start
     start = problem.damper.controller
     alpha0 = settings.alpha0
@@ -424,6 +468,48 @@ def tune_gains(config: Config, damper=None, *, alpha0: Sequence[float] = AMPLITU
         boundary=boundary or defaults.boundary,
         scenario=energy_scenario or defaults.scenario)
     return nonlinear_stage(config, damper, settings, workers=1, progress=progress)
+
+
+def _epigraph_phase(problem: StageProblem, objective: Callable[[np.ndarray], float]) -> None:
+    """COBYLA on max t s.t. v_i(θ)/v_ref,i ≥ t and J9(θ)/J9_ref ≤ (1 − margin) budget
+    (module docstring), restarted from the best point with half the trust region until
+    ``max_evaluations`` are spent or the radius falls below ``min_step``. ``objective``
+    evaluates a θ (:meth:`StageProblem.evaluate`) and keeps the record of the best."""
+    from scipy import optimize
+
+    s = problem.settings
+    n, m = problem.parameters.start.size, len(s.alpha0)
+    cap = (1.0 - s.budget_margin) * s.energy_budget
+    figures: dict[tuple, tuple[np.ndarray, float]] = {}
+
+    def figure(theta: np.ndarray) -> tuple[np.ndarray, float]:
+        """The ratios v_i/v_ref,i and J9/J9_ref of θ, each θ evaluated once (COBYLA asks
+        for the objective and the constraints at the same points, and moves t alone)."""
+        key = tuple(np.round(np.asarray(theta, dtype=float), 12))
+        if key not in figures:
+            objective(np.asarray(key))
+            e = problem.history[-1]
+            if math.isfinite(e.score) and math.isfinite(e.energy_ratio):
+                ratios = np.array([v / r for v, r in zip(e.v_crit, problem.reference_v,
+                                                         strict=True)])
+                figures[key] = (ratios, e.energy_ratio)
+            else:  # unstable in the scenario, or no boundary bracketed: far infeasible
+                figures[key] = (np.zeros(m), 10.0)
+        return figures[key]
+
+    constraints = [{"type": "ineq", "fun": lambda x: figure(x[:n])[0] - x[n]},
+                   {"type": "ineq", "fun": lambda x: np.array([cap - figure(x[:n])[1]])}]
+    radius = s.trust_radius
+    # COBYLA needs n + 2 points before its first step, and t is a variable too
+    while s.max_evaluations - len(problem.history) >= n + 3 and radius >= s.min_step:
+        within = [e for e in problem.history
+                  if math.isfinite(e.score) and e.energy_ratio <= s.energy_budget]
+        start = max(within, key=lambda e: e.score) if within else problem.history[0]
+        x0 = np.r_[start.theta, min(figure(start.theta)[0])]
+        optimize.minimize(lambda x: -x[n], x0, method="COBYLA", constraints=constraints,
+                          options={"rhobeg": radius, "tol": s.min_step, "catol": 1e-4,
+                                   "maxiter": s.max_evaluations - len(problem.history)})
+        radius *= s.restart_factor
 
 
 def _rate_phase(problem: StageProblem, best: list, say: Callable[[str], None]) -> None:
@@ -497,8 +583,11 @@ def boundary_stage(config: Config, damper, candidates: dict, stage: NonlinearSet
     if len(candidates) == 2:
         label = _better_start(config, damper, candidates, stage, say)
     start = dataclasses.replace(damper, controller=candidates[label])
-    say(f"boundary stage from the {label}: {stage.rate_evaluations} + "
-        f"{stage.max_evaluations} evaluations, J9 <= {stage.energy_budget:g} x the start's")
+    counts = {"epigraph": f"COBYLA on the epigraph form, up to {stage.max_evaluations}",
+              "rate": f"{stage.rate_evaluations} + {stage.max_evaluations}",
+              "boundary": f"{stage.max_evaluations}"}[stage.objective]
+    say(f"boundary stage from the {label}: {counts} evaluations, J9 <= "
+        f"{stage.energy_budget:g} x the start's")
     result = nonlinear_stage(config, start, stage, workers=workers, progress=say)
     constraints = [_row(f"J9 / J9 of the start (Tu {stage.scenario.turbulence_intensity:g}, "
                         f"{stage.scenario.duration:g} s)", result.energy_ratio,
