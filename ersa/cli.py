@@ -783,7 +783,7 @@ def _design_parser(sub) -> None:
     des.add_argument("--budget", type=float, default=d.energy_budget,
                      help=f"boundary: J9 at most this x the start's ({d.energy_budget:g})")
     des.add_argument("--evaluations", type=int, default=d.evaluations,
-                     help="boundary: most evaluations of the search (110)")
+                     help="boundary: most evaluations of the search (90)")
     des.add_argument("--alpha0", type=float, nargs="+", default=list(d.alpha0),
                      help="amplitudes [rad] of the boundary of the stage and the verification "
                           "(Table 1's)")

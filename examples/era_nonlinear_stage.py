@@ -5,7 +5,7 @@ free-vibration boundary at Table 1's amplitudes and J9 (300 s, 35 m/s, Tu = 5 %)
 at most 0.9 times the start's, writes ``examples/era_tuned_controller.toml`` (a
 ``[controller]`` table for ``--controller``) and prints the exact figures:
 
-    python examples/era_nonlinear_stage.py [--evaluations 150] [--search-tol 0.2]
+    python examples/era_nonlinear_stage.py [--evaluations 90] [--search-tol 0.05]
                                            [--budget 0.9] [--out FILE.toml]
 
 The command does the same: ``ersa design examples/great_belt_erection.toml --damper era

@@ -78,11 +78,11 @@ def march(config, damper, speeds, alpha0s, duration: float, dt: float = 0.02):
 def envelope_ratio(t, alpha, duration: float) -> np.ndarray:
     """Largest |α| over the last fifth of each run over that of its second fifth (after
     the transient); inf for a run stopped at |α| = 1 rad. Below 1: the vibration decays."""
-    first = np.nanmax(np.abs(alpha[(t >= 0.2 * duration) & (t < 0.4 * duration)]), axis=0)
-    last = np.abs(alpha[t >= 0.8 * duration])
-    out = np.nanmax(last, axis=0) / first
-    out[np.isnan(last).any(axis=0)] = np.inf
-    return out
+    stopped = np.isnan(alpha).any(axis=0)
+    kept = np.nan_to_num(np.abs(alpha))
+    first = np.max(kept[(t >= 0.2 * duration) & (t < 0.4 * duration)], axis=0)
+    last = np.max(kept[t >= 0.8 * duration], axis=0)
+    return np.where(stopped, np.inf, last / np.maximum(first, 1e-300))
 
 
 def test_the_stages_boundary_holds_in_an_independent_time_march(example):

@@ -142,7 +142,7 @@ class NonlinearSettings:
     boundary: BoundarySettings = field(default_factory=BoundarySettings)
     scenario: Scenario = field(default_factory=lambda: Scenario(turbulence_intensity=0.05))
     method: str = "nelder-mead"
-    max_evaluations: int = 110
+    max_evaluations: int = 90
     initial_step: float = 0.2
     tie_weight: float = 0.0
     interpolate: bool = False
