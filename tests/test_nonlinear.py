@@ -94,3 +94,33 @@ def test_era_stage_beats_the_papers_gains(example):
     result = nonlinear_stage(example, "era", NonlinearSettings(), workers=2)
     assert all(r >= 1.0 for r in result.ratios), result.ratios
     assert result.energy_ratio <= 0.9
+
+
+def test_epigraph_search_finds_the_analytic_optimum():
+    """The stage's COBYLA search on its epigraph form, on boundaries and J9 given by
+    formulas: v_i/v_ref,i = θ_i and J9/J9_ref = (θ1² + θ2²)/2, budget 0.9 (held at
+    (1 − 10⁻³) · 0.9). max min_i θ_i subject to it is at θ1 = θ2 = √(0.9 (1 − 10⁻³)), by
+    symmetry and since the constraint is active; the best point within the budget must
+    reach it, and the start (θ = 1, J9 ratio 1) is outside the budget."""
+    from types import SimpleNamespace
+
+    from ersa.design.nonlinear import Evaluation, _epigraph_phase
+
+    settings = NonlinearSettings(alpha0=(0.01, 0.1), max_evaluations=80)
+    problem = SimpleNamespace(settings=settings, parameters=SimpleNamespace(start=np.ones(2)),
+                              reference_v=np.array([50.0, 40.0]), history=[])
+
+    def objective(theta):
+        theta = np.asarray(theta, dtype=float)
+        ratio = 0.5 * float(theta @ theta)
+        score = float(theta.min())
+        value = -score + settings.penalty * max(0.0, ratio - settings.energy_budget)
+        problem.history.append(Evaluation(theta, (50.0 * theta[0], 40.0 * theta[1]),
+                                          100.0 * ratio, score, ratio, value))
+        return value
+    objective(np.ones(2))
+    _epigraph_phase(problem, objective)
+    assert len(problem.history) <= settings.max_evaluations
+    within = [e for e in problem.history if e.energy_ratio <= settings.energy_budget]
+    best = max(within, key=lambda e: e.score)
+    assert best.score == pytest.approx(np.sqrt(0.9 * (1 - 1e-3)), abs=2e-3)

@@ -204,6 +204,7 @@ class StageProblem:
         self.reference_v: np.ndarray | None = None
         self.reference_j9: float | None = None
         self.history: list[Evaluation] = []
+        self.unbracketed: list[tuple[float, str]] = []
 
     def _state(self, theta: np.ndarray, **values: float) -> np.ndarray:
         x0 = self.model.initial_state(**values)
@@ -237,6 +238,8 @@ class StageProblem:
             lo, hi, step = g - 3.0, g + 3.0, 6.0
         found = find_thresholds_batch(unstable, lo, hi, len(alpha0), tol=tol, step=step,
                                       max_expand=b.max_expand, lower_limit=1.0)
+        self.unbracketed = [(a, t.reason) for a, t in zip(alpha0, found, strict=True)
+                            if t.value is None]
         out = []
         for t, rate in zip(found, rates, strict=True):
             value = t.value
@@ -280,8 +283,9 @@ class StageProblem:
         one = np.ones(self.parameters.start.size)
         coarse = self.boundary(one, self.settings.search_tol)
         if any(v is None for v in coarse):
-            raise ErsaError("the current controller's boundary was not bracketed at every "
-                            "amplitude; widen the boundary's speed range")
+            where = "; ".join(f"alpha0 = {a:g}: {reason}" for a, reason in self.unbracketed)
+            raise ErsaError(f"the start's boundary was not bracketed ({where}); the stage "
+                            "needs a boundary at every amplitude (fewer or smaller --alpha0)")
         # again from the bracket every evaluation uses, so θ = 1 scores exactly 1
         self.centre = np.array(coarse, dtype=float)
         self.reference_v = np.array(self.boundary(one, self.settings.search_tol, coarse))
