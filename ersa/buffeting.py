@@ -103,6 +103,11 @@ class BuffetingResult:
     modal : dict
         A span's background and resonant parts of each output's variance (``{"background":
         {...}, "resonant": {...}}``); empty for a section.
+    extrapolated : dict
+        On a table of derivatives: ``{"k_range": [k_min, k_max], "band_hz": [f_lo, f_hi],
+        "share": {output: fraction of σ² from frequencies outside the table's k, where the
+        derivatives follow the table's extrapolation}, "note": one line}``; empty when the
+        model is no table or the grid stays inside it.
     """
 
     frequencies_hz: np.ndarray
@@ -121,6 +126,7 @@ class BuffetingResult:
     jacobians: np.ndarray | None = None
     coordinate_transfer: np.ndarray | None = None
     force_psd: np.ndarray | None = None
+    extrapolated: dict = field(default_factory=dict)
 
     def spectrum(self, name: str) -> np.ndarray:
         """S_yy(f) of output ``name`` [unit²/Hz]."""
@@ -149,7 +155,8 @@ class BuffetingResult:
                 "turbulence_intensity": self.turbulence_intensity, "duration": self.duration,
                 "rms": dict(self.rms), "peak": dict(self.peak),
                 "peak_factor": dict(self.peak_factor), "power": dict(self.power),
-                **({"variance_split": self.modal} if self.modal else {})}
+                **({"variance_split": self.modal} if self.modal else {}),
+                **({"extrapolated": self.extrapolated} if self.extrapolated else {})}
 
     def to_csv(self) -> str:
         """The PSDs as CSV: ``f_hz`` and ``S_<name>`` columns [unit²/Hz]."""
@@ -578,9 +585,31 @@ def buffeting_response(config: Config, damper=None, wind_speed: float = 35.0,
     if span:  # H at ω → 0 with the static Q (lstsq: a free damper coordinate is singular)
         static = np.linalg.lstsq(-matrices(np.array([1e-9]))[0].real, B_f, rcond=None)[0]
         modal = _variance_split(static[q_index], np.trapezoid(S_F, f, axis=0), outputs, m0)
+    extrapolated = {} if aero.table is None else \
+        _extrapolated_share(aero.table, f, k, diag, names, m0, v, b)
     return BuffetingResult(f, names, diag, outputs.units, rms, g, peak, v, tu,
                            model.damper_name, float(duration), power, modal,
-                           outputs.jacobians, Hq, S_F)
+                           outputs.jacobians, Hq, S_F, extrapolated)
+
+
+def _extrapolated_share(table, f: np.ndarray, k: np.ndarray, diag: np.ndarray,
+                        names: tuple[str, ...], m0: np.ndarray, v: float, b: float) -> dict:
+    """Which part of each σ² the table's data do not cover: a wind engineer reads a
+    response whose variance sits below the lowest measured k as extrapolated, not measured."""
+    outside = (k < table.k_min * (1 - 1e-9)) | (k > table.k_max * (1 + 1e-9))
+    if not outside.any():
+        return {}
+    share = np.trapezoid(np.where(outside[:, None], diag, 0.0), f, axis=0) / \
+        np.where(m0 > 0, m0, 1.0)
+    share = {n: float(np.clip(s, 0.0, 1.0)) for n, s in zip(names, share, strict=True)}
+    band = [table.k_min * v / (2 * math.pi * b), table.k_max * v / (2 * math.pi * b)]
+    worst = max(share, key=share.get)
+    note = (f"{100 * share[worst]:.0f} % of sigma_{worst}^2 comes from frequencies outside "
+            f"the table's k = {table.k_min:.3g}-{table.k_max:.3g} ({band[0]:.3g}-"
+            f"{band[1]:.3g} Hz at {v:g} m/s), where the derivatives are extrapolated "
+            f"('{table.extrapolation}')")
+    return {"k_range": [table.k_min, table.k_max], "band_hz": band, "share": share,
+            "note": note}
 
 
 def _coordinate_transfer(A_s: np.ndarray, B_f: np.ndarray, C_q: np.ndarray, Q_m: np.ndarray,

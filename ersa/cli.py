@@ -535,6 +535,8 @@ def _buffeting(args: argparse.Namespace) -> int:
                                 stations=stations, n_frequencies=args.n_frequencies)
     message(f"buffeting: {result.damper} at v = {args.v:g} m/s, Tu = {100 * args.tu:g} %, "
             f"{result.frequencies_hz.size} frequencies, peaks over {args.duration:g} s")
+    if result.extrapolated and max(result.extrapolated["share"].values()) >= 0.01:
+        message(f"note: {result.extrapolated['note']}")
     check = None
     if args.rfa_check:
         from ersa.buffeting import rfa_check

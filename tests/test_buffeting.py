@@ -564,3 +564,38 @@ def test_cli_reports_the_rfa_check(capsys):
     assert set(check["relative_difference"]) == {"h", "alpha", "gamma1", "gamma2"}
     assert max(check["relative_difference"].values()) < 1e-9
     assert "RFA check: sigma_alpha" in captured.err
+
+
+def test_the_share_of_variance_outside_the_table_is_reported(tmp_path, capsys):
+    """On a table, σ² from frequencies whose k = 2πfb/v lies outside the data is the
+    extrapolation's, not the measurement's: its share is integrated here from the PSD with
+    the table's band read from the CSV and converted by f = kv/(2πb) in the test."""
+    config = _measured_config(tmp_path)
+    v = 35.0
+    result = buffeting_response(config, "era", v, 0.05)
+    lines = (Path(str(EXAMPLE)).parent / "great_belt_derivatives.csv").read_text().splitlines()
+    k_data = np.array([float(line.split(",")[0]) for line in lines
+                       if line.strip() and not line.startswith(("#", "k,"))])
+    b = config.section.half_width
+    f_lo, f_hi = k_data.min() * v / (2 * math.pi * b), k_data.max() * v / (2 * math.pi * b)
+    f = result.frequencies_hz
+    outside = (f < f_lo * (1 - 1e-9)) | (f > f_hi * (1 + 1e-9))
+    shares = result.extrapolated["share"]
+    assert result.extrapolated["band_hz"] == pytest.approx([f_lo, f_hi], rel=1e-9)
+    for name in ("h", "alpha", "gamma1"):
+        S = result.spectrum(name)
+        expected = np.trapezoid(np.where(outside, S, 0.0), f) / np.trapezoid(S, f)
+        assert shares[name] == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    # the wind's energy below 0.0565 Hz carries a large part of the deck's pitch
+    assert 0.05 < shares["alpha"] < 0.9
+    assert cli.main(["buffeting", str(tmp_path / "measured.toml"), "--damper", "era",
+                     "--json"]) == 0
+    captured = capsys.readouterr()
+    assert "outside the table's k = 0.157-1.57" in captured.err
+    assert json.loads(captured.out)["extrapolated"]["share"]["alpha"] == \
+        pytest.approx(shares["alpha"], rel=1e-9)
+
+
+def test_a_closed_form_model_reports_no_extrapolation():
+    """Theodorsen's plate and the RFA hold at every k: nothing is extrapolated."""
+    assert buffeting_response(ersa.load_config(EXAMPLE), "rmd", 30.0, 0.05).extrapolated == {}
