@@ -535,6 +535,8 @@ def _buffeting(args: argparse.Namespace) -> int:
                                 stations=stations, n_frequencies=args.n_frequencies)
     message(f"buffeting: {result.damper} at v = {args.v:g} m/s, Tu = {100 * args.tu:g} %, "
             f"{result.frequencies_hz.size} frequencies, peaks over {args.duration:g} s")
+    if result.extrapolated and max(result.extrapolated["share"].values()) >= 0.01:
+        message(f"note: {result.extrapolated['note']}")
     check = None
     if args.rfa_check:
         from ersa.buffeting import rfa_check
@@ -801,7 +803,7 @@ def _design_parser(sub) -> None:
     des.add_argument("--budget", type=float, default=d.energy_budget,
                      help=f"boundary: J9 at most this x the start's ({d.energy_budget:g})")
     des.add_argument("--evaluations", type=int, default=d.evaluations,
-                     help="boundary: most evaluations of each phase of the search (80 and 60)")
+                     help="boundary: most evaluations of the search (90)")
     des.add_argument("--alpha0", type=float, nargs="+", default=list(d.alpha0),
                      help="amplitudes [rad] of the boundary of the stage and the verification "
                           "(Table 1's)")
