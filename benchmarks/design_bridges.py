@@ -218,12 +218,16 @@ def input_limits(path: Path, damper: str) -> np.ndarray:
 
 
 def box_input_ratio(models, table: dict, u_max: np.ndarray, alpha0: float = BOX_ALPHA,
-                    samples: int = 3000) -> float:
+                    max_samples: int = 400_000) -> float:
     """max_i,t |u_i(t)| / u_max,i of the free response from α(0) = α0 (all else at rest)
     over ``models``: the peak the input limit of ``ersa design`` bounds on its box of
     initial states (an LMI certificate bounds it from above). By the modal expansion
-    u(t) = K V e^{Λt} V⁻¹ x0 on a grid to 8 time constants of the slowest pole, plus t = 0
-    and the first 0.1 s finely (stiff poles); inf where a loop is unstable."""
+    u(t) = K V e^{Λt} V⁻¹ x0 on a uniform grid of 16 samples per period of the fastest
+    oscillating pole (the first 0.1 s at 1 ms, for stiff real poles) up to 8 time
+    constants of the slowest pole, at most ``max_samples``, then the largest sample
+    refined between its neighbours; inf where a loop is unstable. (A fixed 3000-point
+    grid to an hour missed the crests of a 3.6 s oscillation when a slow lag pole set
+    the horizon: r 0.96 where a march gives 1.11.)"""
     finite = np.isfinite(u_max)
     if not finite.any():
         return 0.0
@@ -241,9 +245,25 @@ def box_input_ratio(models, table: dict, u_max: np.ndarray, alpha0: float = BOX_
         x0[m.state_names.index("alpha")] = alpha0
         c = np.linalg.solve(V, x0)
         T = min(8.0 / -lam.real.max(), 3600.0)
-        t = np.concatenate([np.linspace(0.0, 0.1, 200), np.linspace(0.1, T, samples)])
-        u = ((Kx @ V) * c[None, :]) @ np.exp(lam[:, None] * t[None, :])
-        worst = max(worst, float(np.max(np.abs(u.real[finite]).max(axis=1) / u_max[finite])))
+        step = max(math.pi / (8 * max(float(np.abs(lam.imag).max()), 1e-9)), T / max_samples)
+        W = (Kx @ V) * c[None, :]
+        for i in np.flatnonzero(finite):
+            def response(t, a=W[i], lam=lam):
+                return np.abs((a @ np.exp(lam[:, None] * t[None, :])).real)
+            # the horizon: where the envelope sum |a_k| e^{Re l_k t} falls below the
+            # peak of the first 30 s (nothing later can exceed it), at most T
+            first = float(response(np.arange(0.0, min(30.0, T), min(step, 1e-2))).max())
+            later = np.geomspace(1.0, max(T, 1.0), 400)
+            envelope = np.abs(W[i]) @ np.exp(lam.real[:, None] * later[None, :])
+            below = np.flatnonzero(envelope <= first)
+            horizon = min(T, float(later[below[0]]) if below.size else T)
+            t = np.concatenate([np.linspace(0.0, 0.1, 101),
+                                np.arange(0.1, horizon + step, step)])
+            u = response(t)
+            j = int(np.argmax(u))
+            fine = np.linspace(t[max(j - 1, 0)], t[min(j + 1, t.size - 1)], 201)
+            top = max(float(u[j]), float(response(fine).max()), first)
+            worst = max(worst, top / u_max[i])
     return worst
 
 
@@ -454,6 +474,12 @@ def _line(row: dict) -> str:
             + (f"  ({row['ersa_message']})" if row.get("ersa_message") else ""))
 
 
+def _within_box(row: dict) -> bool:
+    """ersa's design keeps r <= 1 on the whole box (to the march's 1e-6)."""
+    r = row.get("ersa_box_input_ratio")
+    return r is not None and r <= 1 + 1e-6
+
+
 def report(rows: list[dict]) -> str:
     """The table and the success counts against both baselines: the Nelder–Mead that
     ignores the input limit, and the fair one that respects it (r ≤ 1)."""
@@ -465,6 +491,14 @@ def report(rows: list[dict]) -> str:
         extra = [r for r in rows if r["ersa_found"] and not r[f"{tag}_found"]]
         lines.append(f"ersa found {len(both)} of the {len(base)} pairs {name} found "
                      f"(and {len(extra)} more); {len(rows)} pairs")
+    # the fair baseline's own rule for ersa too: r <= 1 on the whole box (the lmi method
+    # may certify its limit on a smaller box only, which its own check counts as met)
+    fair = [r for r in rows if r["fair_found"]]
+    strict = [r for r in rows if r["ersa_found"] and _within_box(r)]
+    lines.append(f"within the limit on the whole box (r <= 1, the fair baseline's rule): "
+                 f"ersa found {sum(1 for r in strict if r['fair_found'])} of the {len(fair)} "
+                 f"pairs the fair baseline found (and "
+                 f"{sum(1 for r in strict if not r['fair_found'])} more)")
     times = [r["ersa_seconds"] for r in rows]
     cpu = [r["ersa_cpu_seconds"] for r in rows if "ersa_cpu_seconds" in r]
     if times:
