@@ -32,7 +32,6 @@ docs/design.md ("Optimal-control bound").
 from __future__ import annotations
 
 import math
-import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -44,19 +43,13 @@ from ersa.boundary import AMPLITUDES, BoundarySettings, flutter_boundary
 from ersa.config import Config
 from ersa.errors import InputError
 from ersa.flutter.aeromodel import build_model
-from ersa.models.coordinates import Coordinates
 from ersa.models.damper import Damper
-from ersa.models.deck import deck_kinetic_energy, deck_potential_energy
 from ersa.models.system import BridgeModel
 from ersa.sim.integrators import simulate
-from ersa.sim.openloop import simulate_inputs
+from ersa.sim.openloop import deck_energy, interval_function, simulate_inputs
 from ersa.sim.result import SimulationResult
 
 __all__ = ["BoundResult", "BoundSettings", "OptimalRun", "optimal_bound", "solve_free_vibration"]
-
-_SMOOTH = 1e-3
-"""Relative smoothing of |W_c| in the optimiser's J9 (√(p² + (ε p_ref)²))."""
-
 
 @dataclass(frozen=True)
 class BoundSettings:
@@ -202,56 +195,6 @@ class BoundResult:
                 "J9": list(self.J9), "v_controller": list(self.v_controller)}
 
 
-def deck_energy(state: np.ndarray | ca.SX | ca.MX, names: Sequence[str], section
-                ) -> float | ca.SX | ca.MX:
-    """½mḣ² + Sḣα̇ + ½Iα̇² + ½k_h h² + ½k_α α² [J/m] of a state vector named by ``names``."""
-    q = Coordinates(("h", "alpha"))
-    energy = deck_kinetic_energy(q, section) + deck_potential_energy(q, section)
-    fn = ca.Function("deck_energy", [ca.vertcat(q.q, q.qdot)], [energy])
-    index = [list(names).index(n) for n in ("h", "alpha", "h_dot", "alpha_dot")]
-    picked = ca.vertcat(*[state[i] for i in index])
-    value = fn(picked)
-    return float(value) if isinstance(state, np.ndarray) else value
-
-
-_TRANSCRIPTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def _interval_function(model: BridgeModel, settings: BoundSettings) -> ca.Function:
-    """F(x, u, v) -> (x after one interval, ∫ smoothed |W_c| dt over it) by RK4 sub-steps."""
-    per_model = _TRANSCRIPTIONS.setdefault(model, {})
-    key = (settings.interval, settings.substeps)
-    if key in per_model:
-        return per_model[key]
-    x, u, v = ca.SX.sym("x", model.n_states), ca.SX.sym("u", len(model.input_names)), \
-        ca.SX.sym("v")
-    p_ref = ca.SX.sym("p_ref")
-    calm = ca.SX.zeros(model.n_wind)
-    h = settings.interval / settings.substeps
-    power = model.output_names.index("power")
-
-    def f(state: ca.SX) -> ca.SX:
-        return model.rhs_open(state, u, calm, v)
-
-    def p(state: ca.SX) -> ca.SX:
-        if model.outputs_open is None:  # the law's power: the best available
-            raw = model.outputs(state, calm, calm, v)[power]
-        else:
-            raw = model.outputs_open(state, u, calm, calm, v)[power]
-        return ca.sqrt(raw ** 2 + (_SMOOTH * p_ref) ** 2)
-    state, work = x, 0
-    for _ in range(settings.substeps):
-        k1 = f(state)
-        k2 = f(state + h / 2 * k1)
-        k3 = f(state + h / 2 * k2)
-        k4 = f(state + h * k3)
-        work += h / 2 * (p(state) + p(state + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)))
-        state = state + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    fn = ca.Function("ocp_interval", [x, u, v, p_ref], [state, work])
-    per_model[key] = fn
-    return fn
-
-
 def solve_free_vibration(model: BridgeModel, speed: float, x0: np.ndarray,
                          max_input: Sequence[float], settings: BoundSettings,
                          guess: tuple[np.ndarray, np.ndarray] | None = None,
@@ -282,7 +225,7 @@ def solve_free_vibration(model: BridgeModel, speed: float, x0: np.ndarray,
     """
     n, m, N = model.n_states, len(model.input_names), settings.n_intervals
     scale = np.asarray(max_input, dtype=float)
-    F = _interval_function(model, settings)
+    F = interval_function(model, settings.interval, settings.substeps)
     e0 = deck_energy(np.asarray(x0, dtype=float), model.state_names, model.section)
     if not e0 > 0:
         raise InputError("the initial state holds no deck energy to remove", "x0")

@@ -147,7 +147,20 @@ def _simulate(args: argparse.Namespace) -> int:
             print(f"actuator {key}: saturated {100 * figures['saturation_fraction'][key]:.3g} "
                   f"% of the time, peak rate {figures['peak_rate'][key]:.4g} {unit}/s")
         print(f"end-stop hits: {figures['end_stop_hits']}")
+    if result.controller is not None:
+        print(nmpc_line(result.controller))
     return 0
+
+
+def nmpc_line(figures: dict) -> str:
+    """One line of an NMPC run's figures: fallbacks and solve time against the sample."""
+    return (f"nmpc: {figures['samples']} samples, {figures['fallbacks']} fallbacks to the "
+            f"linear law; solve time median {1e3 * figures['median_solve_s']:.0f} ms wall "
+            f"({1e3 * figures['median_cpu_s']:.0f} ms CPU), max "
+            f"{1e3 * figures['max_solve_s']:.0f} ms, against the sample time "
+            f"{1e3 * figures['sample_time']:.0f} ms: "
+            f"{'real time' if figures['real_time'] else 'NOT real time'} on "
+            f"{figures['hardware']}")
 
 
 @command("fit-rfa")

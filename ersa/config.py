@@ -389,8 +389,11 @@ def _lookup(registry: dict[str, type], reader: TableReader, what: str,
 
 def read_controller(reader: TableReader, plugins: Plugins | None = None) -> Any:
     """Build a controller description from a ``controller`` table."""
-    cls = _lookup(_CONTROLLERS, reader, "controller", plugins or Plugins())
-    controller = cls(**read_dataclass(cls, reader))
+    plugins = plugins or Plugins()
+    cls = _lookup(_CONTROLLERS, reader, "controller", plugins)
+    # a controller with sub-tables (nmpc: weights, fallback) reads its own table
+    controller = cls.from_table(reader, plugins) if hasattr(cls, "from_table") else \
+        cls(**read_dataclass(cls, reader))
     problem = controller.validate() if hasattr(controller, "validate") else None
     if problem:
         raise reader.error(*problem)

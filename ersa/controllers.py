@@ -143,3 +143,113 @@ GENERAL_CONTROLLERS: tuple[type, ...] = (StateFeedback, ScheduledStateFeedback)
 
 register_controller("state-feedback", StateFeedback)
 register_controller("scheduled-state-feedback", ScheduledStateFeedback)
+
+
+# ------------------------------------------------------------------ model predictive control
+@dataclass(frozen=True)
+class ModelPredictive:
+    """Nonlinear model predictive control (NMPC) of any damper with inputs (docs/design.md).
+
+    Every ``sample_time`` the inputs that minimise
+    ``deck_energy · E_deck(t + horizon) + control_power · ∫|W_c| dt`` (both J/m, divided by
+    E_deck(t)) over the next ``horizon`` are found on ersa's own model from the measured
+    state (direct multiple shooting, IPOPT, :mod:`ersa.sim.nmpc`); the first interval's
+    inputs are applied and held.
+
+    Parameters
+    ----------
+    horizon : float
+        Prediction horizon [s], a whole number (>= 2) of ``sample_time``.
+    sample_time : float
+        Period of the controller and length of the horizon's intervals [s].
+    deck_energy, control_power : float
+        Weights of the deck's energy at the horizon's end and of the control energy J9
+        [-] (TOML: ``weights = { deck_energy = 1.0, control_power = 1e-4 }``).
+    substeps : int
+        RK4 steps of the prediction per interval (the step must resolve the arms:
+        0.25 s / 10 = 0.025 s is converged on the example, docs/design.md).
+    max_iterations : int
+        IPOPT's iteration budget per sample (a cold first sample gets five times it).
+    max_input : tuple of float, optional
+        Bound of |u_i| [input unit] where the damper has no actuator table with
+        ``max_input`` (the actuator's limits, where given, are the hard constraints).
+    fallback : controller description, optional
+        The damper's linear law, applied (within the limits) when the solver fails at a
+        sample; None: zero input.
+    """
+
+    horizon: float = param(unit="s", check="positive")
+    sample_time: float = param(unit="s", check="positive")
+    deck_energy: float = param(unit="-", check="nonnegative", default=1.0)
+    control_power: float = param(unit="-", check="nonnegative", default=0.0)
+    substeps: int = 10
+    max_iterations: int = 15
+    max_input: tuple[float, ...] | None = None
+    fallback: object = None
+
+    @property
+    def n_intervals(self) -> int:
+        return int(round(self.horizon / self.sample_time))
+
+    def validate(self) -> tuple[str, str] | None:
+        """(key, problem) when the settings do not fit together, else None."""
+        ratio = self.horizon / self.sample_time
+        if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 2:
+            return "horizon", (f"{self.horizon:g} s must be a whole number (>= 2) of the "
+                               f"sample time {self.sample_time:g} s")
+        if round(ratio) > 400:
+            return "horizon", f"{round(ratio)} intervals; the limit is 400"
+        if not self.deck_energy > 0:
+            return "weights.deck_energy", "must be positive"
+        for key in ("substeps", "max_iterations"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 1000:
+                return key, f"must be a whole number from 1 to 1000, got {value!r}"
+        if self.max_input is not None and not all(x > 0 for x in self.max_input):
+            return "max_input", "must be positive"
+        return None
+
+    @classmethod
+    def from_table(cls, reader, plugins) -> ModelPredictive:
+        """Read the ``controller`` table (``weights`` and ``fallback`` are sub-tables)."""
+        from ersa.config import read_controller
+
+        reader.known |= {"type", "horizon", "sample_time", "weights", "substeps",
+                         "max_iterations", "max_input", "fallback"}
+        weights = reader.table("weights", optional=True)
+        values = {"horizon": reader.number("horizon", "positive"),
+                  "sample_time": reader.number("sample_time", "positive")}
+        if weights is not None:
+            weights.known |= {"deck_energy", "control_power"}
+            values["deck_energy"] = weights.number("deck_energy", "nonnegative", 1.0)
+            values["control_power"] = weights.number("control_power", "nonnegative", 0.0)
+            weights.finish()
+        for key, default in (("substeps", 10), ("max_iterations", 15)):
+            value = reader.raw(key, default)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise reader.error(key, f"must be a whole number >= 1, got {value!r}")
+            values[key] = value
+        if reader.has("max_input"):
+            values["max_input"] = tuple(float(x) for x in reader.array("max_input", (None,),
+                                                                        check="positive"))
+        fallback = reader.table("fallback", optional=True)
+        if fallback is not None:
+            values["fallback"] = read_controller(fallback, plugins)
+            if isinstance(values["fallback"], ModelPredictive):
+                raise fallback.error("type", "the fallback must be a feedback law, not nmpc")
+        return cls(**values)
+
+    def to_table(self) -> dict:
+        """The ``[controller]`` TOML table."""
+        table = {"type": "nmpc", "horizon": self.horizon, "sample_time": self.sample_time,
+                 "weights": {"deck_energy": self.deck_energy,
+                             "control_power": self.control_power},
+                 "substeps": self.substeps, "max_iterations": self.max_iterations}
+        if self.max_input is not None:
+            table["max_input"] = list(self.max_input)
+        if self.fallback is not None:
+            table["fallback"] = self.fallback.to_table()
+        return table
+
+
+register_controller("nmpc", ModelPredictive)

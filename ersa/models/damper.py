@@ -16,13 +16,14 @@ its ``[dampers.NAME]`` table loads like the built-in ones.
 
 from __future__ import annotations
 
+import dataclasses
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar
 
 import casadi as ca
 
 from ersa.config import Section, set_damper_base
-from ersa.controllers import GENERAL_CONTROLLERS
+from ersa.controllers import GENERAL_CONTROLLERS, ModelPredictive
 from ersa.models.coordinates import Coordinates, Motion
 from ersa.models.feedback import general_controller_problem, general_law
 
@@ -96,6 +97,10 @@ class Damper(ABC):
         """Control inputs as a function of the state; zero without a controller."""
         if self.controller is None:
             return ca.SX.zeros(len(self.inputs))
+        if isinstance(self.controller, ModelPredictive):
+            # the model's own law is NMPC's fallback (ersa.sim.nmpc solves the rest)
+            return dataclasses.replace(self, controller=self.controller.fallback) \
+                .control_law(q, section)
         if isinstance(self.controller, GENERAL_CONTROLLERS):
             return general_law(self.controller, q, self.scheduling(q))
         return self.feedback(q, section)
@@ -103,6 +108,17 @@ class Damper(ABC):
     @classmethod
     def controller_problem(cls, controller: Any) -> tuple[str, str] | None:
         """(key, problem) when this damper cannot take ``controller``, else None."""
+        if isinstance(controller, ModelPredictive):
+            if not cls.inputs:
+                return "type", f"nmpc needs a damper with inputs; {cls.__name__} has none"
+            if controller.max_input is not None and len(controller.max_input) not in (
+                    1, len(cls.inputs)):
+                return "max_input", (f"give one value or {len(cls.inputs)} (one per input), "
+                                     f"got {len(controller.max_input)}")
+            if controller.fallback is None:
+                return None
+            problem = cls.controller_problem(controller.fallback)
+            return None if problem is None else (f"fallback.{problem[0]}", problem[1])
         if isinstance(controller, GENERAL_CONTROLLERS):
             return general_controller_problem(controller, cls.coordinates, len(cls.inputs),
                                               cls.schedules())

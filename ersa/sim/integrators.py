@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ersa.controllers import ModelPredictive
 from ersa.errors import SimulationError, raise_if_interrupted
 from ersa.models.linear import closed_loop, jacobians
 from ersa.models.system import BridgeModel
@@ -305,6 +306,9 @@ def simulate_batch(model: BridgeModel, wind_speeds, duration: float, x0s=None, *
     winds = [None] * batch if winds is None else list(winds)
     if len(x0s) != batch or len(winds) != batch:
         raise SimulationError("give one initial state and one wind input per wind speed")
+    if _nmpc_model(model):
+        return [_nmpc_run(model, float(v), duration, _initial_state(model, x0), wind, settings)
+                for v, x0, wind in zip(speeds, x0s, winds, strict=True)]
     if settings.integrator == "rk4":
         _check_step(model, settings.dt, float(np.max(speeds)) if batch else 0.0)
     n_steps, chunk = prepare(model, duration, settings)
@@ -318,6 +322,30 @@ def simulate_batch(model: BridgeModel, wind_speeds, duration: float, x0s=None, *
         return _run(model, settings, n_steps, chunk, speed, state,
                     _wind_samples(wind, half_times, model.n_wind))
     return map_runs(run, runs, settings)
+
+
+def _nmpc_model(model: BridgeModel) -> bool:
+    return model.damper is not None and isinstance(model.damper.controller, ModelPredictive)
+
+
+def _nmpc_run(model: BridgeModel, speed: float, duration: float, x0: np.ndarray,
+              wind: WindInput, settings: SimulationSettings) -> SimulationResult:
+    """One run of an NMPC-controlled model (:mod:`ersa.sim.nmpc`), one after another (each
+    sample is an IPOPT solve). The plant's RK4 step is the largest one not above ``dt`` that
+    divides the sample time."""
+    from ersa.sim.nmpc import simulate_nmpc  # the NMPC loop builds on this module's runs
+
+    if settings.integrator != "rk4":
+        raise SimulationError("an nmpc controller is simulated by rk4 only", "integrator")
+    sample = model.damper.controller.sample_time
+    steps = max(1, math.ceil(sample / settings.dt - 1e-9))
+    dt = sample / steps
+    n_half = 2 * steps * math.ceil(duration / sample - 1e-9) + 1
+    times = np.minimum(0.5 * dt * np.arange(n_half), duration)  # the last sample's tail
+    half = None if wind is None else _wind_samples(wind, times, model.n_wind)
+    bounds = np.array([settings.bounds.get(name, settings.default_bound)
+                       for name in model.state_names], dtype=float)
+    return simulate_nmpc(model, speed, duration, x0, half, dt, bounds)
 
 
 def map_runs(run: Callable, items, settings: SimulationSettings) -> list:

@@ -13,44 +13,111 @@ from __future__ import annotations
 
 import math
 import weakref
+from collections.abc import Sequence
 
 import casadi as ca
 import numpy as np
 
 from ersa.errors import SimulationError
+from ersa.models.coordinates import Coordinates
+from ersa.models.deck import deck_kinetic_energy, deck_potential_energy
 from ersa.models.system import BridgeModel
 from ersa.sim.compiled import compile_function
 from ersa.sim.result import SimulationResult
 
-__all__ = ["simulate_inputs"]
+__all__ = ["deck_energy", "held_interval", "interval_function", "simulate_inputs"]
 
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_TRANSCRIPTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+SMOOTH = 1e-3
+"""Relative smoothing of |W_c| in an optimiser's J9 (√(p² + (ε p_ref)²))."""
 
 
-def _held_chunk(model: BridgeModel, dt: float, steps: int):
-    """``chunk(x0, u, v) -> X``: ``steps`` RK4 steps of dt with u held, compiled."""
+def held_interval(model: BridgeModel, dt: float, steps: int) -> ca.Function:
+    """``chunk(x0, u, v, W) -> X``: ``steps`` RK4 steps of dt with u held, compiled.
+
+    W (n_wind, 2 steps + 1) is the wind fluctuation at every half step (the closed-loop
+    step's stages: v(t), v(t + dt/2), v(t + dt)); X (n_states, steps) the states after
+    each step.
+    """
     per_model = _CACHE.setdefault(model, {})
     key = (dt, steps)
     if key not in per_model:
         x = ca.SX.sym("x", model.n_states)
         u = ca.SX.sym("u", len(model.input_names))
         v = ca.SX.sym("v")
-        calm = ca.SX.zeros(model.n_wind)
-
-        def f(state: ca.SX) -> ca.SX:
-            return model.rhs_open(state, u, calm, v)
-        k1 = f(x)
-        k2 = f(x + dt / 2 * k1)
-        k3 = f(x + dt / 2 * k2)
-        k4 = f(x + dt * k3)
-        step = ca.Function("rk4_held", [x, u, v], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)],
-                           {"cse": True})
+        m = model.n_wind
+        w0, wh, w1 = ca.SX.sym("w0", m), ca.SX.sym("wh", m), ca.SX.sym("w1", m)
+        k1 = model.rhs_open(x, u, w0, v)
+        k2 = model.rhs_open(x + dt / 2 * k1, u, wh, v)
+        k3 = model.rhs_open(x + dt / 2 * k2, u, wh, v)
+        k4 = model.rhs_open(x + dt * k3, u, w1, v)
+        step = ca.Function("rk4_held", [x, u, w0, wh, w1, v],
+                           [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)], {"cse": True})
         # u and v repeat over the interval: mapaccum's non-accumulated inputs are per step
         xs, us, vs = ca.MX.sym("x", model.n_states), ca.MX.sym("u", u.numel()), ca.MX.sym("v")
+        W = ca.MX.sym("W", m, 2 * steps + 1)
         chained = step.mapaccum("rk4_held_chunk", steps)
-        X = chained(xs, ca.repmat(us, 1, steps), ca.repmat(vs, 1, steps))
-        per_model[key] = compile_function(ca.Function("rk4_held_interval", [xs, us, vs], [X]))
+        X = chained(xs, ca.repmat(us, 1, steps), W[:, 0:2 * steps:2], W[:, 1:2 * steps:2],
+                    W[:, 2:2 * steps + 1:2], ca.repmat(vs, 1, steps))
+        per_model[key] = compile_function(ca.Function("rk4_held_interval", [xs, us, vs, W],
+                                                      [X]))
     return per_model[key]
+
+
+def interval_function(model: BridgeModel, interval: float, substeps: int) -> ca.Function:
+    """``F(x, u, v, p_ref) -> (x after one interval, ∫ smoothed |W_c| dt over it)`` in calm
+    air by ``substeps`` RK4 steps, as symbolic SX (for optimal control: :mod:`ersa.bound`,
+    :mod:`ersa.sim.nmpc`).
+
+    |W_c| is smoothed as √(W_c² + (ε p_ref)²) with ε = 1e-3 so that the optimiser sees a
+    differentiable control energy; p_ref [W/m] sets the scale.
+    """
+    per_model = _TRANSCRIPTIONS.setdefault(model, {})
+    key = (interval, substeps)
+    if key in per_model:
+        return per_model[key]
+    x, u, v = ca.SX.sym("x", model.n_states), ca.SX.sym("u", len(model.input_names)), \
+        ca.SX.sym("v")
+    p_ref = ca.SX.sym("p_ref")
+    calm = ca.SX.zeros(model.n_wind)
+    h = interval / substeps
+    power = model.output_names.index("power")
+
+    def f(state: ca.SX) -> ca.SX:
+        return model.rhs_open(state, u, calm, v)
+
+    def p(state: ca.SX) -> ca.SX:
+        if model.outputs_open is None:  # the law's power: the best available
+            raw = model.outputs(state, calm, calm, v)[power]
+        else:
+            raw = model.outputs_open(state, u, calm, calm, v)[power]
+        return ca.sqrt(raw ** 2 + (SMOOTH * p_ref) ** 2)
+    state, work = x, 0
+    for _ in range(substeps):
+        k1 = f(state)
+        k2 = f(state + h / 2 * k1)
+        k3 = f(state + h / 2 * k2)
+        k4 = f(state + h * k3)
+        after = state + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        work += h / 2 * (p(state) + p(after))
+        state = after
+    fn = ca.Function("ocp_interval", [x, u, v, p_ref], [state, work])
+    per_model[key] = fn
+    return fn
+
+
+def deck_energy(state: np.ndarray | ca.SX | ca.MX, names: Sequence[str], section
+                ) -> float | ca.SX | ca.MX:
+    """½mḣ² + Sḣα̇ + ½Iα̇² + ½k_h h² + ½k_α α² [J/m] of a state vector named by ``names``."""
+    q = Coordinates(("h", "alpha"))
+    energy = deck_kinetic_energy(q, section) + deck_potential_energy(q, section)
+    fn = ca.Function("deck_energy", [ca.vertcat(q.q, q.qdot)], [energy])
+    index = [list(names).index(n) for n in ("h", "alpha", "h_dot", "alpha_dot")]
+    picked = ca.vertcat(*[state[i] for i in index])
+    value = fn(picked)
+    return float(value) if isinstance(state, np.ndarray) else value
 
 
 def simulate_inputs(model: BridgeModel, wind_speed: float, x0: np.ndarray,
@@ -94,12 +161,13 @@ def simulate_inputs(model: BridgeModel, wind_speed: float, x0: np.ndarray,
                               f"dt = {dt:g} s", "dt")
     if not math.isfinite(wind_speed) or wind_speed < 0:
         raise SimulationError(f"the wind speed must be finite and >= 0, got {wind_speed}")
-    chunk = _held_chunk(model, dt, steps)
+    chunk = held_interval(model, dt, steps)
+    calm = np.zeros((model.n_wind, 2 * steps + 1))
     alpha = model.index("alpha")
     state = np.asarray(x0, dtype=float).ravel()
     states, diverged = [state[None, :]], False
     for k in range(inputs.shape[1]):
-        X = np.asarray(chunk(state, inputs[:, k], wind_speed)[0]).reshape(model.n_states, -1).T
+        X = np.asarray(chunk(state, inputs[:, k], wind_speed, calm)).reshape(model.n_states, -1).T
         bad = ~np.all(np.isfinite(X), axis=1) | (np.abs(X[:, alpha]) > bound)
         if bad.any():
             first = int(np.argmax(bad))

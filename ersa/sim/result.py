@@ -46,6 +46,9 @@ class SimulationResult:
     actuator: Mapping | None = None
     """The actuator's figures (saturated fraction, peak rate, end-stop hits) of a damper
     with an actuator (:func:`ersa.sim.actuated.actuator_figures`), else None."""
+    controller: Mapping | None = None
+    """The figures of a controller that runs as a loop (NMPC, :mod:`ersa.sim.nmpc`: samples,
+    fallbacks, solve times against the sample time, hardware), else None."""
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -114,4 +117,5 @@ class SimulationResult:
             "energy": self.energy(),
             "peak_power": self.peak("power"),
             **({} if self.actuator is None else {"actuator": dict(self.actuator)}),
+            **({} if self.controller is None else {"controller": dict(self.controller)}),
         }

@@ -1,0 +1,365 @@
+"""Nonlinear model predictive control (the ``nmpc`` controller type) in the time domain.
+
+Every sample T_s the controller solves, from the measured state x (all states, the RFA
+lag states included: the model is the observer), the optimal control problem
+
+    minimise   [w_E · E_deck(x_N) + w_P · Σ ∫ smoothed |W_c| dt] / E_deck(x)
+    subject to x_0 = x, x_{k+1} = F(x_k, u_k, v) (RK4 sub-steps, calm air),
+               |u_k| ≤ u_max, |u_k − u_{k−1}| ≤ r_max T_s (u_{−1}: the input applied last),
+
+over N = horizon / T_s intervals by direct multiple shooting, with the deck's energy
+E_deck and Eq. (29)'s |W_c| of :mod:`ersa.sim.openloop` (the same transcription as the
+optimal-control bound, :mod:`ersa.bound`). The problem is built once per model as one
+CasADi ``nlpsol`` (IPOPT, exact Hessian on SX) whose parameters are x, v, u_{−1} and
+E_deck(x); each sample reuses it, warm-started from the previous solution shifted by one
+interval (primal and dual), within a fixed iteration budget. The first input is applied
+and held (zero-order hold) on the plant, stepped by the compiled RK4 of
+:func:`ersa.sim.openloop.held_interval` with the wind, if any, that the prediction does
+not know.
+
+A sample falls back to the damper's linear law (the controller's ``fallback``, clipped
+to the limits) when IPOPT fails, or stops at its budget with the dynamics not met; the
+fallbacks are counted. The solve times are measured (wall and CPU) and reported against
+the sample time, with the machine they were measured on.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+import time
+import weakref
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ersa.controllers import ModelPredictive
+from ersa.errors import SimulationError
+from ersa.models.system import BridgeModel
+from ersa.sim.openloop import deck_energy, held_interval, interval_function
+from ersa.sim.result import SimulationResult
+
+__all__ = ["NMPC", "hardware", "is_nmpc", "nmpc_controller", "simulate_nmpc"]
+
+_ACCEPTED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+_DEFECT = 1e-4
+"""Largest defect of the dynamics, relative to the state's size, of an iterate that stops
+at the budget and is still applied."""
+
+_PROBLEMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def is_nmpc(model: BridgeModel) -> bool:
+    """Whether the model's damper is controlled by NMPC."""
+    return model.damper is not None and isinstance(model.damper.controller, ModelPredictive)
+
+
+def hardware() -> str:
+    """The machine the solve times were measured on (CPU model, cores, load average)."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    try:
+        load = f", load average {os.getloadavg()[0]:.1f}"
+    except OSError:
+        load = ""
+    return f"{cpu}, {os.cpu_count()} cores{load}"
+
+
+@dataclass(frozen=True, eq=False)
+class NMPC:
+    """The NMPC problem of one model, built once (:func:`nmpc_controller`).
+
+    Attributes
+    ----------
+    solver : casadi.Function
+        ``nlpsol`` with parameters p = (x, v, u_prev / u_max, E_deck(x)).
+    max_input : numpy.ndarray
+        |u_i| bounds [input unit] (the hard constraints).
+    max_jump : numpy.ndarray or None
+        Largest change of the normalised input per sample (the rate limit), or None.
+    """
+
+    model: BridgeModel
+    controller: ModelPredictive
+    solver: ca.Function
+    cold_solver: ca.Function
+    max_input: np.ndarray
+    max_jump: np.ndarray | None
+    lbg: np.ndarray
+    ubg: np.ndarray
+    interval: ca.Function
+
+    @property
+    def n_intervals(self) -> int:
+        return self.controller.n_intervals
+
+    def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States (n, N + 1) and normalised inputs (m, N) of a decision vector."""
+        n, m, N = self.model.n_states, len(self.model.input_names), self.n_intervals
+        w = np.asarray(w, dtype=float).ravel()
+        return (w[:n * (N + 1)].reshape(N + 1, n).T, w[n * (N + 1):].reshape(N, m).T)
+
+    def join(self, states: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+        return np.concatenate([states.T.ravel(), inputs.T.ravel()])
+
+    def fallback_input(self, x: np.ndarray, previous: np.ndarray) -> np.ndarray:
+        """The linear law at x within the limits (and the rate limit from ``previous``),
+        normalised by ``max_input``."""
+        s = np.asarray(self.model.control(x), dtype=float).ravel() / self.max_input
+        s = np.clip(s, -1.0, 1.0)
+        if self.max_jump is not None:
+            s = np.clip(s, previous - self.max_jump, previous + self.max_jump)
+        return s
+
+    def guess(self, x: np.ndarray, speed: float, previous: np.ndarray) -> np.ndarray:
+        """A first guess: the linear law, held per interval, from x (zero without one)."""
+        N, e0 = self.n_intervals, _energy(self.model, x)
+        states, inputs = [np.asarray(x, dtype=float)], []
+        s = previous
+        for _ in range(N):
+            s = self.fallback_input(states[-1], s)
+            inputs.append(s)
+            nxt = np.asarray(self.interval(states[-1], s * self.max_input, speed,
+                                           e0 / self.controller.sample_time)[0]).ravel()
+            if not np.all(np.isfinite(nxt)):
+                nxt = states[-1]
+            states.append(nxt)
+        return self.join(np.array(states).T, np.array(inputs).T)
+
+
+def _energy(model: BridgeModel, x: np.ndarray) -> float:
+    return deck_energy(np.asarray(x, dtype=float), model.state_names, model.section)
+
+
+def _limits(model: BridgeModel, controller: ModelPredictive) -> tuple[np.ndarray,
+                                                                     np.ndarray | None]:
+    m = len(model.input_names)
+    actuator = model.actuator
+    own = None if actuator is None else actuator.bound("max_input", m)
+    given = None if controller.max_input is None else (
+        controller.max_input * m if len(controller.max_input) == 1 else controller.max_input)
+    limit = own or given
+    if limit is None:
+        raise SimulationError(f"{model.damper_name}: nmpc needs a bound of |u|: give the "
+                              "controller's max_input or the actuator's", "max_input")
+    rate = None if actuator is None else actuator.bound("max_rate", m)
+    if actuator is not None:
+        extra = [name for name in ("delay", "time_constant", "sample_time", "max_stroke")
+                 if getattr(actuator, name) is not None] + \
+            (["sensor_noise"] if actuator.sensor_noise else [])
+        if extra:
+            raise SimulationError(f"{model.damper_name}: nmpc takes the actuator's max_input "
+                                  f"and max_rate only, not {', '.join(extra)}", extra[0])
+    limit = np.asarray(limit, dtype=float)
+    jump = None if rate is None else np.asarray(rate, dtype=float) * controller.sample_time \
+        / limit
+    return limit, jump
+
+
+def nmpc_controller(model: BridgeModel) -> NMPC:
+    """The NMPC problem of ``model`` (its damper's ``nmpc`` controller), built once."""
+    if not is_nmpc(model):
+        raise SimulationError(f"{model.damper_name} has no nmpc controller")
+    if model in _PROBLEMS:
+        return _PROBLEMS[model]
+    c: ModelPredictive = model.damper.controller
+    if model.modal is not None:
+        raise SimulationError("nmpc works on section models; this one is a span")
+    limit, jump = _limits(model, c)
+    n, m, N = model.n_states, len(model.input_names), c.n_intervals
+    F = interval_function(model, c.sample_time, c.substeps)
+    X, S = ca.MX.sym("X", n, N + 1), ca.MX.sym("S", m, N)
+    p = ca.MX.sym("p", n + 1 + m + 1)  # x0, v, s_prev, e0
+    x0, v, s_prev, e0 = p[:n], p[n], p[n + 1:n + 1 + m], p[-1]
+    U = ca.diag(ca.DM(limit)) @ S
+    nxt, work = F.map(N)(X[:, :-1], U, v, e0 / c.sample_time)
+    g = [X[:, 0] - x0, ca.vec(X[:, 1:] - nxt)]
+    lbg, ubg = [np.zeros(n * (N + 1))], [np.zeros(n * (N + 1))]
+    if jump is not None:
+        g.append(ca.vec(ca.horzcat(S[:, :1] - s_prev, S[:, 1:] - S[:, :-1])))
+        lbg.append(-np.tile(jump, N))
+        ubg.append(np.tile(jump, N))
+    terminal = c.deck_energy * deck_energy(X[:, -1], model.state_names, model.section) / e0
+    objective = terminal + c.control_power * ca.sum2(work) / e0
+    w = ca.vertcat(ca.vec(X), ca.vec(S))
+    nlp = {"x": w, "p": p, "f": objective, "g": ca.vertcat(*g)}
+    # Gauss-Newton: the Hessian of the Lagrangian is the terminal energy's (a constant
+    # quadratic form); the dynamics' and the control energy's second derivatives are left
+    # out. The exact one costs ~40x a Jacobian on the arms' dynamics (docs/design.md).
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", sum(len(b) for b in lbg))
+    hess = ca.triu(ca.hessian(terminal, w)[0])
+    hess_lag = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [lam_f * hess],
+                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    ipopt = {"print_level": 0, "sb": "yes", "tol": 1e-8, "acceptable_tol": 1e-5,
+             "acceptable_iter": 2}
+    common = {"print_time": False, "error_on_fail": False, "hess_lag": hess_lag}
+    solver = ca.nlpsol("nmpc", "ipopt", nlp, {
+        **common,
+        "ipopt": {**ipopt, "max_iter": c.max_iterations, "warm_start_init_point": "yes",
+                  "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6,
+                  "mu_init": 1e-5}})
+    cold = ca.nlpsol("nmpc_cold", "ipopt", nlp, {
+        **common, "ipopt": {**ipopt, "max_iter": 5 * c.max_iterations}})
+    problem = NMPC(model, c, solver, cold, limit, jump, np.concatenate(lbg),
+                   np.concatenate(ubg), F)
+    _PROBLEMS[model] = problem
+    return problem
+
+
+def _shift(values: np.ndarray, problem: NMPC) -> np.ndarray:
+    """A solution shifted by one interval, its last interval repeated."""
+    X, S = problem.split(values)
+    X = np.hstack([X[:, 1:], X[:, -1:]])
+    S = np.hstack([S[:, 1:], S[:, -1:]])
+    return problem.join(X, S)
+
+
+def _shift_multipliers(lam_g: np.ndarray, problem: NMPC) -> np.ndarray:
+    n, N = problem.model.n_states, problem.n_intervals
+    m = len(problem.model.input_names)
+    dyn = lam_g[:n * (N + 1)].reshape(N + 1, n)
+    parts = [np.vstack([dyn[:1], dyn[2:], dyn[-1:]]).ravel()]
+    if problem.max_jump is not None:
+        rate = lam_g[n * (N + 1):].reshape(N, m)
+        parts.append(np.vstack([rate[1:], rate[-1:]]).ravel())
+    return np.concatenate(parts)
+
+
+def simulate_nmpc(model: BridgeModel, wind_speed: float, duration: float, x0: np.ndarray,
+                  wind_half: np.ndarray | None, dt: float,
+                  bounds: np.ndarray) -> SimulationResult:
+    """One run of the NMPC loop on the plant (called by :func:`ersa.simulate`).
+
+    Parameters
+    ----------
+    wind_speed, duration : float
+        Mean wind speed [m/s] and length of the run [s] (rounded up to whole samples).
+    x0 : numpy.ndarray
+        Initial state.
+    wind_half : numpy.ndarray, optional
+        Wind fluctuation (n_half, n_wind) at the half steps of the plant's step, or None.
+    dt : float
+        Plant step [s]; the sample time must be a whole number of it.
+    bounds : numpy.ndarray
+        |state| bounds of divergence, one per state.
+
+    Returns
+    -------
+    SimulationResult
+        With ``controller`` the figures of the loop: samples, fallbacks, the solve times
+        (median and largest wall time, median CPU time) against the sample time,
+        ``real_time`` (median below the sample time) and ``hardware``.
+    """
+    problem = nmpc_controller(model)
+    c = problem.controller
+    steps = int(round(c.sample_time / dt))
+    if steps < 1 or abs(c.sample_time / dt - steps) > 1e-9 * steps:
+        raise SimulationError(f"the sample time {c.sample_time:g} s is not a whole number "
+                              f"of steps dt = {dt:g} s", "dt")
+    samples = int(math.ceil(duration / c.sample_time - 1e-9))
+    chunk = held_interval(model, dt, steps)
+    m = len(model.input_names)
+    state = np.asarray(x0, dtype=float).ravel()
+    previous = np.zeros(m)
+    states, applied = [state[None, :]], []
+    walls, cpus, fallbacks, statuses = [], [], 0, {}
+    warm = None
+    diverged = False
+    calm = np.zeros((model.n_wind, 2 * steps + 1))
+    for k in range(samples):
+        e0 = _energy(model, state)
+        p = np.concatenate([state, [wind_speed], previous, [max(e0, 1e-12)]])
+        solver = problem.solver if warm is not None else problem.cold_solver
+        x_init = warm["x"] if warm is not None else problem.guess(state, wind_speed, previous)
+        args = {"x0": x_init, "p": p, "lbg": problem.lbg, "ubg": problem.ubg,
+                "lbx": np.concatenate([np.full(model.n_states * (problem.n_intervals + 1),
+                                               -np.inf), -np.ones(m * problem.n_intervals)]),
+                "ubx": np.concatenate([np.full(model.n_states * (problem.n_intervals + 1),
+                                               np.inf), np.ones(m * problem.n_intervals)])}
+        if warm is not None:
+            args.update(lam_x0=warm["lam_x"], lam_g0=warm["lam_g"])
+        wall, cpu = time.perf_counter(), time.process_time()
+        sol = solver(**args)
+        walls.append(time.perf_counter() - wall)
+        cpus.append(time.process_time() - cpu)
+        status = solver.stats()["return_status"]
+        statuses[status] = statuses.get(status, 0) + 1
+        w = np.asarray(sol["x"], dtype=float).ravel()
+        g = np.asarray(sol["g"], dtype=float).ravel()
+        defect = np.max(np.abs(g - np.clip(g, problem.lbg, problem.ubg)))
+        size = max(float(np.max(np.abs(state))), 1e-12)
+        good = np.all(np.isfinite(w)) and (status in _ACCEPTED or (
+            status == "Maximum_Iterations_Exceeded" and defect <= _DEFECT * size))
+        if good:
+            s = np.clip(problem.split(w)[1][:, 0], -1.0, 1.0)
+            warm = {"x": _shift(w, problem),
+                    "lam_x": _shift(np.asarray(sol["lam_x"]).ravel(), problem),
+                    "lam_g": _shift_multipliers(np.asarray(sol["lam_g"]).ravel(), problem)}
+        else:
+            s = problem.fallback_input(state, previous)
+            fallbacks += 1
+            warm = None  # the next sample starts cold from the linear law
+        previous = s
+        u = s * problem.max_input
+        W = calm if wind_half is None else \
+            wind_half[2 * k * steps:2 * (k + 1) * steps + 1].T
+        if W.shape[1] < 2 * steps + 1:  # the run's last partial sample
+            W = np.hstack([W, np.repeat(W[:, -1:], 2 * steps + 1 - W.shape[1], axis=1)])
+        X = np.asarray(chunk(state, u, wind_speed, W)).reshape(model.n_states, -1).T
+        bad = ~np.all(np.isfinite(X), axis=1) | np.any(np.abs(X) > bounds, axis=1)
+        if bad.any():
+            first = int(np.argmax(bad))
+            X = X[:first + (1 if np.all(np.isfinite(X[first])) else 0)]
+            diverged = True
+        states.append(X)
+        applied.append(u)
+        if diverged:
+            break
+        state = X[-1]
+    states = np.vstack(states)
+    states = states[:min(states.shape[0], int(round(duration / dt)) + 1)]
+    # the input applied from each sample on: sample j // steps (the last one at the end)
+    held = np.array(applied)[np.minimum(np.arange(states.shape[0]) // steps, len(applied) - 1)]
+    y = _outputs(model, states, held, wind_half, wind_speed, dt)
+    t = dt * np.arange(states.shape[0])
+    wall = np.asarray(walls)
+    figures = {"type": "nmpc", "samples": len(walls), "fallbacks": fallbacks,
+               "statuses": statuses, "sample_time": c.sample_time,
+               "median_solve_s": float(np.median(wall)), "max_solve_s": float(np.max(wall)),
+               "median_cpu_s": float(np.median(cpus)),
+               "real_time": bool(np.median(wall) < c.sample_time),
+               "hardware": hardware(), "max_input": problem.max_input.tolist()}
+    return SimulationResult(time=t, states=states, state_names=model.state_names, outputs=y,
+                            output_names=model.output_names, wind_speed=float(wind_speed),
+                            diverged=diverged, t_diverged=float(t[-1]) if diverged else None,
+                            damper=model.damper_name, units=model.units, controller=figures)
+
+
+def _outputs(model: BridgeModel, states: np.ndarray, u: np.ndarray,
+             wind_half: np.ndarray | None, speed: float, dt: float) -> np.ndarray:
+    """The model's outputs at the applied inputs (``outputs_open``)."""
+    n = states.shape[0]
+    m = len(model.input_names)
+    if wind_half is None:
+        w = np.zeros((n, model.n_wind))
+    else:
+        w = wind_half[::2][:n]
+        if w.shape[0] < n:
+            w = np.vstack([w, np.repeat(w[-1:], n - w.shape[0], axis=0)])
+    rate = np.gradient(w, dt, axis=0) if n > 1 else np.zeros_like(w)
+    if model.outputs_open is not None:
+        y = np.asarray(model.outputs_open.map(n)(states.T, u.T, w.T, rate.T, speed)).T
+    else:
+        y = np.asarray(model.outputs.map(n)(states.T, w.T, rate.T, speed)).T
+    y = np.atleast_2d(y)
+    y[:, :m] = u  # the applied inputs, not the law at x
+    return y
