@@ -36,6 +36,9 @@ machine: each contender is timed several times and the best time kept.
     as a multiple of one boundary at Table 1's amplitudes measured in the same run;
 (s) with ``all_studies``: one optimal-control bound (:mod:`ersa.bound`) at one amplitude,
     full bisection, and the time per optimal control problem;
+(t) with ``all_studies``: NMPC steps (:mod:`ersa.sim.nmpc`, examples/era_nmpc_controller.toml)
+    at 43 m/s from 0.1745 rad: the median solve time (wall and CPU) against the sample time,
+    the fallbacks and the machine;
 (k) the scenario of (a) through an actuator with every item (saturation, rate limit, lag,
     delay, sampling, sensor noise; docs/actuators.md) against the ideal one of (a);
 (l) ``ersa margins`` of ERA through that actuator (delay and gain margins, critical speed
@@ -75,6 +78,7 @@ import math
 import platform
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -394,6 +398,16 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
                             "v_bound": bound.v_bound[0], "v_controller": bound.v_controller[0],
                             "problems": bound.evaluations[0]}
         times["bound_per_problem"] = times["bound_one_amplitude"] / max(1, bound.evaluations[0])
+        say("(t) NMPC steps of the example's ERA (examples/era_nmpc_controller.toml)")
+        from ersa.models.system import replace_controller
+
+        nmpc = replace_controller(config.damper("era"), ersa.load_controller(
+            Path(__file__).parents[1] / "examples" / "era_nmpc_controller.toml"))
+        model = ersa.build_model(config, nmpc)
+        start = time.perf_counter()
+        run = ersa.simulate(model, 43.0, 1.0 if quick else 2.0, {"alpha": 0.1745})
+        times["nmpc_run"] = time.perf_counter() - start
+        results["nmpc"] = dict(run.controller)
     say("(k) the scenario through an actuator")
     from ersa.actuator import Actuator
     from ersa.margins import MarginSettings, compute_margins
@@ -980,6 +994,13 @@ def format_report(results: dict) -> str:
                      f"{b['problems']} problems ({t['bound_per_problem']:.1f} s each, "
                      f"{b['horizon']:g} s horizon): {b['v_bound']} m/s beside the "
                      f"controller's {b['v_controller']} m/s at alpha0 = {b['alpha0']:g} rad")
+    if "nmpc" in results:
+        n = results["nmpc"]
+        lines.append(f"(t) NMPC step (6 s horizon, 24 intervals): median "
+                     f"{1e3 * n['median_solve_s']:.0f} ms wall, {1e3 * n['median_cpu_s']:.0f} ms "
+                     f"CPU against the sample time {1e3 * n['sample_time']:.0f} ms "
+                     f"({'real time' if n['real_time'] else 'NOT real time'}; "
+                     f"{n['fallbacks']} of {n['samples']} samples fell back) on {n['hardware']}")
     if "actuated_scenario" in t:
         lines += [f"(k) scenario through the actuator {1e3 * t['actuated_scenario']:8.1f} ms, "
                   f"{r['actuated_vs_ideal']:.2f}x the ideal (target <= 2x)",

@@ -31,6 +31,7 @@ docs/design.md ("Optimal-control bound").
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -49,7 +50,8 @@ from ersa.sim.integrators import simulate
 from ersa.sim.openloop import deck_energy, interval_function, simulate_inputs
 from ersa.sim.result import SimulationResult
 
-__all__ = ["BoundResult", "BoundSettings", "OptimalRun", "optimal_bound", "solve_free_vibration"]
+__all__ = ["BoundResult", "BoundSettings", "OptimalRun", "energy_front", "optimal_bound",
+           "solve_free_vibration", "table1_columns"]
 
 @dataclass(frozen=True)
 class BoundSettings:
@@ -389,3 +391,56 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
         j9s.append(None if stable is None else stable.J9)
     return BoundResult(tuple(alpha0s), tuple(bounds), tuple(j9s), tuple(controller.v_crit),
                        tuple(limits), model.damper_name, settings, tuple(counts))
+
+
+def energy_front(config: Config, damper: str | Damper | None, alpha0: float,
+                 weights: Sequence[float], settings: BoundSettings | None = None, *,
+                 progress: Callable[[str], None] | None = None) -> dict:
+    """The speed–energy front at one α0: the bound and its J9 for each energy weight W.
+
+    Returns
+    -------
+    dict
+        ``{"alpha0", "energy_weight", "v_bound", "J9", "v_controller"}``, lists in the order
+        of ``weights`` (``v_controller`` the current controller's boundary, one value).
+    """
+    settings = settings or BoundSettings()
+    results = [optimal_bound(config, damper, [alpha0], dataclasses.replace(
+        settings, energy_weight=float(w)), progress=progress) for w in weights]
+    return {"alpha0": float(alpha0), "energy_weight": [float(w) for w in weights],
+            "v_bound": [r.v_bound[0] for r in results], "J9": [r.J9[0] for r in results],
+            "v_controller": results[0].v_controller[0] if results else None}
+
+
+def table1_columns(config: Config, damper: str | Damper | None, controllers: dict,
+                   alpha0s: Sequence[float] = AMPLITUDES,
+                   settings: BoundSettings | None = None, *,
+                   progress: Callable[[str], None] | None = None) -> dict:
+    """Table 1 with a column per controller beside the bound (issue 23's four columns).
+
+    Parameters
+    ----------
+    controllers : dict
+        ``{label: controller description}`` of the further columns (the tuned gains, an
+        ``nmpc`` controller); each gets its free-vibration boundary
+        (:func:`ersa.flutter_boundary`, the bound's boundary settings).
+
+    Returns
+    -------
+    dict
+        ``{"alpha0": [...], "columns": {label: [v_crit or None, ...]}}``: the damper's own
+        controller first (its label the damper's name), then ``controllers``, then
+        ``"bound"``.
+    """
+    from ersa.models.system import replace_controller
+
+    settings = settings or BoundSettings()
+    damper_obj = config.resolve_damper(damper)
+    bound = optimal_bound(config, damper_obj, alpha0s, settings, progress=progress)
+    columns = {damper_obj.name: list(bound.v_controller)}
+    for label, controller in controllers.items():
+        other = replace_controller(damper_obj, controller, config.source)
+        columns[label] = list(flutter_boundary(config, other, alpha0s, settings.boundary,
+                                               workers=1).v_crit)
+    columns["bound"] = list(bound.v_bound)
+    return {"alpha0": list(bound.alpha0), "columns": columns}

@@ -909,15 +909,56 @@ def _boundary(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------ bound (optimal control)
 @command("bound")
 def _bound(args: argparse.Namespace) -> int:
-    from ersa.bound import BoundSettings, optimal_bound
+    from ersa.bound import BoundSettings, energy_front, optimal_bound, table1_columns
 
     config, damper = _load(args, "the optimal-control bound")
+    weights = args.energy_weight if isinstance(args.energy_weight, list) else \
+        [args.energy_weight]
     settings = BoundSettings(horizon=args.horizon, interval=args.interval,
-                             energy_weight=args.energy_weight, tol=args.tol,
+                             energy_weight=weights[0], tol=args.tol,
                              max_input=None if args.max_input is None else tuple(args.max_input),
                              max_rate=None if args.max_rate is None else tuple(args.max_rate))
-    result = optimal_bound(config, damper, args.alpha0, settings,
-                           progress=None if args.quiet else message)
+    say = None if args.quiet else message
+    if len(weights) > 1 or args.plot:  # the speed-energy front at the first amplitude
+        front = energy_front(config, damper, args.alpha0[0], weights, settings, progress=say)
+        if args.plot:
+            from ersa.plots import plot_energy_front
+
+            plot_energy_front(front, args.plot)
+            message(f"wrote {args.plot}")
+        if args.json:
+            emit_json(front)
+            return 0
+        print(f"{'W':>10} {'bound [m/s]':>12} {'J9 [J/m]':>11}   alpha0 = {front['alpha0']:g} rad,"
+              f" controller {front['v_controller']} m/s")
+        for w, v, j in zip(front["energy_weight"], front["v_bound"], front["J9"], strict=True):
+            print(f"{w:10.3g} {'-' if v is None else f'{v:.2f}':>12} "
+                  f"{'-' if j is None else f'{j:.4g}':>11}")
+        return 0
+    if args.table:
+        import ersa
+        from ersa.io import atomic_write_text
+
+        compare = {}
+        for item in args.compare or []:
+            label, _, path = item.rpartition("=")
+            compare[label or Path(path).stem] = ersa.load_controller(path)
+        table = table1_columns(config, damper, compare, args.alpha0, settings, progress=say)
+        labels = list(table["columns"])
+        lines = ["| alpha0 [rad] | " + " | ".join(f"{x} [m/s]" for x in labels) + " |",
+                 "|---" * (len(labels) + 1) + "|"]
+        for i, a in enumerate(table["alpha0"]):
+            cells = [table["columns"][x][i] for x in labels]
+            lines.append(f"| {a:.4f} | " + " | ".join(
+                "-" if v is None else f"{v:.2f}" for v in cells) + " |")
+        atomic_write_text(args.table, "\n".join(lines) + "\n")
+        message(f"wrote {args.table}")
+        if args.json:
+            emit_json(table)
+        else:
+            print("\n".join(lines))
+        return 0
+    result = optimal_bound(config, damper, args.alpha0, settings, progress=say)
     if args.json:
         emit_json(result.summary())
         return 0
@@ -945,8 +986,17 @@ def _bound_parser(sub: Any) -> None:
                      help="optimisation horizon [s] (%(default)s)")
     bou.add_argument("--interval", type=float, default=_lazy(_BOUND, "interval"),
                      help="control interval [s] (%(default)s)")
-    bou.add_argument("--energy-weight", type=float, default=_lazy(_BOUND, "energy_weight"),
-                     help="weight W of J9 beside the deck's final energy (%(default)s)")
+    bou.add_argument("--energy-weight", type=float, nargs="+",
+                     default=_lazy(_BOUND, "energy_weight"), metavar="W",
+                     help="weight W of J9 beside the deck's final energy (%(default)s); "
+                          "several: the speed-energy front at the first --alpha0")
+    bou.add_argument("--plot", metavar="FRONT.png",
+                     help="write the speed-energy front (the bound against J9 per weight)")
+    bou.add_argument("--table", metavar="TABLE.md",
+                     help="write Table 1 with the damper's controller, each --compare "
+                          "controller and the bound as columns")
+    bou.add_argument("--compare", nargs="+", metavar="LABEL=FILE.toml",
+                     help="with --table: further controllers (e.g. tuned gains, nmpc)")
     bou.add_argument("--tol", type=float, default=_lazy(_BOUND, "tol"),
                      help="bisection tolerance [m/s] (%(default)s)")
     bou.add_argument("--quiet", action="store_true", help="no line per solved problem")

@@ -440,3 +440,42 @@ def plot_buffeting(result, path: str | Path | None = None, *, ax: Any = None):
     axes[1].set_xlabel("f [Hz]")
     return _finish(figure, own, path, f"{result.damper}: v = {result.wind_speed:g} m/s, "
                    f"Tu = {100 * result.turbulence_intensity:g} %")
+
+
+def plot_energy_front(front: dict, path: str | Path | None = None, *, ax: Any = None):
+    """The speed–energy front of the optimal-control bound (:func:`ersa.bound.energy_front`):
+    the bound against the J9 of its optimal torques, one point per energy weight, with the
+    current controller's boundary as a line.
+
+    Parameters
+    ----------
+    front : dict
+        ``{"alpha0", "energy_weight", "v_bound", "J9", "v_controller"}``.
+    path : path, optional
+        PNG file to write.
+    ax : matplotlib Axes, optional
+        Where to draw.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    figure, axes, own = _axes(ax, (1, 1), (6.0, 4.0))
+    a = axes[0, 0]
+    pairs = [(j, v, w) for j, v, w in zip(front["J9"], front["v_bound"],
+                                          front["energy_weight"], strict=True)
+             if j is not None and v is not None]
+    if pairs:
+        j9, v, w = zip(*sorted(pairs), strict=True)
+        a.plot(j9, v, "o-", color="C0", label=f"bound, alpha0 = {front['alpha0']:g} rad")
+        for x, y, weight in zip(j9, v, w, strict=True):
+            a.annotate(f"W = {weight:g}", (x, y), fontsize=7, textcoords="offset points",
+                       xytext=(4, 4))
+        a.set_xscale("log")
+    if front.get("v_controller") is not None:
+        a.axhline(front["v_controller"], color="0.4", ls=":", label="current controller")
+    a.set_xlabel("control energy J9 of the optimal torques [J/m]")
+    a.set_ylabel("bound of the boundary [m/s]")
+    a.grid(alpha=0.3, which="both")
+    a.legend(fontsize=8)
+    return _finish(figure, own, path)

@@ -105,16 +105,37 @@ def test_bad_settings_are_one_line_errors(config):
         optimal_bound(config, "none", [0.1], COARSE)
 
 
+def test_short_bound_is_above_the_tuned_gains_boundary(config):
+    """The tuned gains at the smallest and the largest amplitude of Table 1: a bound on a
+    short horizon (4 s) is still at or above their boundary (their torques are admissible,
+    so a bound below it would be a bug)."""
+    from ersa.models.system import replace_controller
+
+    damper = replace_controller(config.damper("era"), ersa.load_controller(TUNED), str(TUNED))
+    settings = BoundSettings(horizon=4.0, interval=0.5, substeps=20, tol=4.0)
+    result = optimal_bound(config, damper, [0.0035, 0.1745], settings)
+    for v_bound, v_c in zip(result.v_bound, result.v_controller, strict=True):
+        assert v_c is not None and v_bound is not None
+        assert v_bound >= v_c
+    assert result.v_controller[1] == pytest.approx(42.70, abs=0.1)  # the stage's own record
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("controller", ["paper", "tuned"])
+@pytest.mark.parametrize("controller", ["paper", "tuned", "design"])
 def test_bound_is_above_feedback_boundaries_at_table1(config, controller):
     """At every Table 1 amplitude the bound (each controller's own peak torque) is at or
-    above that controller's boundary."""
+    above that controller's boundary: the paper's gains, the tuned gains and what
+    ``ersa design`` gives for ERA."""
+    from ersa.models.system import replace_controller
+
     damper = config.damper("era")
     if controller == "tuned":
-        from ersa.models.system import replace_controller
-
         damper = replace_controller(damper, ersa.load_controller(TUNED), str(TUNED))
+    elif controller == "design":
+        from ersa.design import DesignSettings, design_controller
+
+        designed = design_controller(config, "era", DesignSettings(verify=False))
+        damper = replace_controller(damper, designed.controller)
     settings = BoundSettings(horizon=30.0, interval=0.5, substeps=20, tol=0.5)
     result = optimal_bound(config, damper, TABLE1["alpha0"], settings)
     for v_bound, v_c in zip(result.v_bound, result.v_controller, strict=True):

@@ -201,7 +201,8 @@ def nmpc_controller(model: BridgeModel) -> NMPC:
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
     ipopt = {"print_level": 0, "sb": "yes", "tol": 1e-8, "acceptable_tol": 1e-5,
              "acceptable_iter": 2}
-    common = {"print_time": False, "error_on_fail": False, "hess_lag": hess_lag}
+    common = {"print_time": False, "error_on_fail": False, "hess_lag": hess_lag,
+              "expand": os.environ.get("ERSA_NMPC_EXPAND", "0") == "1"}
     solver = ca.nlpsol("nmpc", "ipopt", nlp, {
         **common,
         "ipopt": {**ipopt, "max_iter": c.max_iterations, "warm_start_init_point": "yes",
