@@ -4,23 +4,25 @@ Every sample T_s the controller solves, from the measured state x (all states, t
 lag states included: the model is the observer), the optimal control problem
 
     minimise   [w_E · E_deck(x_N) + w_P · Σ ∫ smoothed |W_c| dt] / E_deck(x)
-    subject to x_0 = x, x_{k+1} = F(x_k, u_k, v) (RK4 sub-steps, calm air),
-               |u_k| ≤ u_max, |u_k − u_{k−1}| ≤ r_max T_s (u_{−1}: the input applied last),
+    over       u_0 … u_{N−1}, |u_k| ≤ u_max, |u_k − u_{k−1}| ≤ r_max T_s
+    with       x_0 = x, x_{k+1} = F(x_k, u_k, v) (RK4 sub-steps, calm air),
 
-over N = horizon / T_s intervals by direct multiple shooting, with the deck's energy
-E_deck and Eq. (29)'s |W_c| of :mod:`ersa.sim.openloop` (the same transcription as the
-optimal-control bound, :mod:`ersa.bound`). The problem is built once per model as one
-CasADi ``nlpsol`` (IPOPT, exact Hessian on SX) whose parameters are x, v, u_{−1} and
-E_deck(x); each sample reuses it, warm-started from the previous solution shifted by one
-interval (primal and dual), within a fixed iteration budget. The first input is applied
-and held (zero-order hold) on the plant, stepped by the compiled RK4 of
+over N = horizon / T_s intervals, with the deck's energy E_deck and Eq. (29)'s |W_c| of
+:mod:`ersa.sim.openloop` (the interval of the optimal-control bound, :mod:`ersa.bound`).
+The states are eliminated (single shooting): every iterate is a trajectory of the model,
+so an iterate stopped by the iteration budget is still admissible. The problem is built
+once per model as one CasADi ``nlpsol`` (IPOPT, limited-memory BFGS: the exact Hessian of
+ERA's arms is ~50× the interval itself) whose parameters are x, v, u_{−1} and E_deck(x);
+each sample reuses it, warm-started from the previous solution shifted by one interval
+(primal and dual), within a fixed iteration budget. The first input is applied and held
+(zero-order hold) on the plant, stepped by the compiled RK4 of
 :func:`ersa.sim.openloop.held_interval` with the wind, if any, that the prediction does
 not know.
 
 A sample falls back to the damper's linear law (the controller's ``fallback``, clipped
-to the limits) when IPOPT fails, or stops at its budget with the dynamics not met; the
-fallbacks are counted. The solve times are measured (wall and CPU) and reported against
-the sample time, with the machine they were measured on.
+to the limits) when IPOPT fails (or its iterate is not finite or breaks the rate limit);
+the fallbacks are counted. The solve times are measured (wall and CPU) and reported
+against the sample time, with the machine they were measured on.
 """
 
 from __future__ import annotations
@@ -44,9 +46,11 @@ from ersa.sim.result import SimulationResult
 __all__ = ["NMPC", "hardware", "is_nmpc", "nmpc_controller", "simulate_nmpc"]
 
 _ACCEPTED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-_DEFECT = 1e-4
-"""Largest defect of the dynamics, relative to the state's size, of an iterate that stops
-at the budget and is still applied."""
+_BUDGET = ("Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded")
+_DEFECT = 1e-6
+"""Largest violation of the rate limit (normalised input per sample) of an iterate that
+stops at its budget and is still applied (every iterate of the problem is a trajectory
+of the model, so the budget alone is no failure)."""
 
 _PROBLEMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
@@ -80,8 +84,10 @@ class NMPC:
 
     Attributes
     ----------
-    solver : casadi.Function
-        ``nlpsol`` with parameters p = (x, v, u_prev / u_max, E_deck(x)).
+    solver, cold_solver : casadi.Function
+        ``nlpsol`` with parameters p = (x, v, u_prev / u_max, E_deck(x)) and the
+        normalised inputs u / u_max (interval-major) as variables: the warm one with the
+        budget ``max_iterations``, the cold one (first sample, after a fallback) 5× it.
     max_input : numpy.ndarray
         |u_i| bounds [input unit] (the hard constraints).
     max_jump : numpy.ndarray or None
@@ -102,14 +108,10 @@ class NMPC:
     def n_intervals(self) -> int:
         return self.controller.n_intervals
 
-    def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """States (n, N + 1) and normalised inputs (m, N) of a decision vector."""
-        n, m, N = self.model.n_states, len(self.model.input_names), self.n_intervals
-        w = np.asarray(w, dtype=float).ravel()
-        return (w[:n * (N + 1)].reshape(N + 1, n).T, w[n * (N + 1):].reshape(N, m).T)
-
-    def join(self, states: np.ndarray, inputs: np.ndarray) -> np.ndarray:
-        return np.concatenate([states.T.ravel(), inputs.T.ravel()])
+    def split(self, w: np.ndarray) -> np.ndarray:
+        """The normalised inputs (m, N) of a decision vector (interval-major)."""
+        m, N = len(self.model.input_names), self.n_intervals
+        return np.asarray(w, dtype=float).ravel().reshape(N, m).T
 
     def fallback_input(self, x: np.ndarray, previous: np.ndarray) -> np.ndarray:
         """The linear law at x within the limits (and the rate limit from ``previous``),
@@ -121,19 +123,17 @@ class NMPC:
         return s
 
     def guess(self, x: np.ndarray, speed: float, previous: np.ndarray) -> np.ndarray:
-        """A first guess: the linear law, held per interval, from x (zero without one)."""
-        N, e0 = self.n_intervals, _energy(self.model, x)
-        states, inputs = [np.asarray(x, dtype=float)], []
-        s = previous
-        for _ in range(N):
-            s = self.fallback_input(states[-1], s)
+        """A first guess: the fallback law, held per interval, along its own prediction
+        from x (zero input without one)."""
+        e0 = _energy(self.model, x)
+        state, s, inputs = np.asarray(x, dtype=float), previous, []
+        for _ in range(self.n_intervals):
+            s = self.fallback_input(state, s)
             inputs.append(s)
-            nxt = np.asarray(self.interval(states[-1], s * self.max_input, speed,
+            nxt = np.asarray(self.interval(state, s * self.max_input, speed,
                                            e0 / self.controller.sample_time)[0]).ravel()
-            if not np.all(np.isfinite(nxt)):
-                nxt = states[-1]
-            states.append(nxt)
-        return self.join(np.array(states).T, np.array(inputs).T)
+            state = nxt if np.all(np.isfinite(nxt)) else state
+        return np.concatenate(inputs)
 
 
 def _energy(model: BridgeModel, x: np.ndarray) -> float:
@@ -177,32 +177,32 @@ def nmpc_controller(model: BridgeModel) -> NMPC:
     limit, jump = _limits(model, c)
     n, m, N = model.n_states, len(model.input_names), c.n_intervals
     F = interval_function(model, c.sample_time, c.substeps)
-    X, S = ca.MX.sym("X", n, N + 1), ca.MX.sym("S", m, N)
-    p = ca.MX.sym("p", n + 1 + m + 1)  # x0, v, s_prev, e0
-    x0, v, s_prev, e0 = p[:n], p[n], p[n + 1:n + 1 + m], p[-1]
-    U = ca.diag(ca.DM(limit)) @ S
-    nxt, work = F.map(N)(X[:, :-1], U, v, e0 / c.sample_time)
-    g = [X[:, 0] - x0, ca.vec(X[:, 1:] - nxt)]
-    lbg, ubg = [np.zeros(n * (N + 1))], [np.zeros(n * (N + 1))]
+    # single shooting on the inputs alone: every iterate is a trajectory of the model, so
+    # one stopped at its budget is still admissible (multiple shooting's iterates are not,
+    # and its Gauss-Newton iterations left defects of O(1) after 75 iterations on ERA)
+    S = ca.SX.sym("S", m, N)
+    x0, v, s_prev, e0 = ca.SX.sym("x0", n), ca.SX.sym("v"), ca.SX.sym("s_prev", m), \
+        ca.SX.sym("e0")
+    state, work = x0, 0
+    for k in range(N):
+        state, w_k = F(state, ca.DM(limit) * S[:, k], v, e0 / c.sample_time)
+        work += w_k
+    objective = (c.deck_energy * deck_energy(state, model.state_names, model.section)
+                 + c.control_power * work) / e0
+    g, lbg, ubg = [], [], []
     if jump is not None:
         g.append(ca.vec(ca.horzcat(S[:, :1] - s_prev, S[:, 1:] - S[:, :-1])))
         lbg.append(-np.tile(jump, N))
         ubg.append(np.tile(jump, N))
-    terminal = c.deck_energy * deck_energy(X[:, -1], model.state_names, model.section) / e0
-    objective = terminal + c.control_power * ca.sum2(work) / e0
-    w = ca.vertcat(ca.vec(X), ca.vec(S))
-    nlp = {"x": w, "p": p, "f": objective, "g": ca.vertcat(*g)}
-    # Gauss-Newton: the Hessian of the Lagrangian is the terminal energy's (a constant
-    # quadratic form); the dynamics' and the control energy's second derivatives are left
-    # out. The exact one costs ~40x a Jacobian on the arms' dynamics (docs/design.md).
-    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", sum(len(b) for b in lbg))
-    hess = ca.triu(ca.hessian(terminal, w)[0])
-    hess_lag = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [lam_f * hess],
-                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    nlp = {"x": ca.vec(S), "p": ca.vertcat(x0, v, s_prev, e0), "f": objective,
+           "g": ca.vertcat(*g) if g else ca.SX(0, 1)}
+    lbg, ubg = (np.concatenate(lbg), np.concatenate(ubg)) if g else (np.zeros(0),
+                                                                     np.zeros(0))
+    # limited-memory BFGS: the exact Hessian of the arms' dynamics is ~50x the interval
+    # itself (776 000 SX nodes against 14 700 for 10 sub-steps), too dear per sample
     ipopt = {"print_level": 0, "sb": "yes", "tol": 1e-8, "acceptable_tol": 1e-5,
-             "acceptable_iter": 2}
-    common = {"print_time": False, "error_on_fail": False, "hess_lag": hess_lag,
-              "expand": os.environ.get("ERSA_NMPC_EXPAND", "0") == "1"}
+             "acceptable_iter": 2, "hessian_approximation": "limited-memory"}
+    common = {"print_time": False, "error_on_fail": False}
     solver = ca.nlpsol("nmpc", "ipopt", nlp, {
         **common,
         "ipopt": {**ipopt, "max_iter": c.max_iterations, "warm_start_init_point": "yes",
@@ -210,29 +210,15 @@ def nmpc_controller(model: BridgeModel) -> NMPC:
                   "mu_init": 1e-5}})
     cold = ca.nlpsol("nmpc_cold", "ipopt", nlp, {
         **common, "ipopt": {**ipopt, "max_iter": 5 * c.max_iterations}})
-    problem = NMPC(model, c, solver, cold, limit, jump, np.concatenate(lbg),
-                   np.concatenate(ubg), F)
+    problem = NMPC(model, c, solver, cold, limit, jump, lbg, ubg, F)
     _PROBLEMS[model] = problem
     return problem
 
 
-def _shift(values: np.ndarray, problem: NMPC) -> np.ndarray:
-    """A solution shifted by one interval, its last interval repeated."""
-    X, S = problem.split(values)
-    X = np.hstack([X[:, 1:], X[:, -1:]])
-    S = np.hstack([S[:, 1:], S[:, -1:]])
-    return problem.join(X, S)
-
-
-def _shift_multipliers(lam_g: np.ndarray, problem: NMPC) -> np.ndarray:
-    n, N = problem.model.n_states, problem.n_intervals
-    m = len(problem.model.input_names)
-    dyn = lam_g[:n * (N + 1)].reshape(N + 1, n)
-    parts = [np.vstack([dyn[:1], dyn[2:], dyn[-1:]]).ravel()]
-    if problem.max_jump is not None:
-        rate = lam_g[n * (N + 1):].reshape(N, m)
-        parts.append(np.vstack([rate[1:], rate[-1:]]).ravel())
-    return np.concatenate(parts)
+def _shift(values: np.ndarray, m: int) -> np.ndarray:
+    """Interval-major values shifted by one interval, the last one repeated."""
+    values = np.asarray(values, dtype=float).ravel()
+    return np.concatenate([values[m:], values[-m:]]) if values.size else values
 
 
 def simulate_nmpc(model: BridgeModel, wind_speed: float, duration: float, x0: np.ndarray,
@@ -282,10 +268,7 @@ def simulate_nmpc(model: BridgeModel, wind_speed: float, duration: float, x0: np
         solver = problem.solver if warm is not None else problem.cold_solver
         x_init = warm["x"] if warm is not None else problem.guess(state, wind_speed, previous)
         args = {"x0": x_init, "p": p, "lbg": problem.lbg, "ubg": problem.ubg,
-                "lbx": np.concatenate([np.full(model.n_states * (problem.n_intervals + 1),
-                                               -np.inf), -np.ones(m * problem.n_intervals)]),
-                "ubx": np.concatenate([np.full(model.n_states * (problem.n_intervals + 1),
-                                               np.inf), np.ones(m * problem.n_intervals)])}
+                "lbx": -np.ones(m * problem.n_intervals), "ubx": np.ones(m * problem.n_intervals)}
         if warm is not None:
             args.update(lam_x0=warm["lam_x"], lam_g0=warm["lam_g"])
         wall, cpu = time.perf_counter(), time.process_time()
@@ -296,15 +279,14 @@ def simulate_nmpc(model: BridgeModel, wind_speed: float, duration: float, x0: np
         statuses[status] = statuses.get(status, 0) + 1
         w = np.asarray(sol["x"], dtype=float).ravel()
         g = np.asarray(sol["g"], dtype=float).ravel()
-        defect = np.max(np.abs(g - np.clip(g, problem.lbg, problem.ubg)))
-        size = max(float(np.max(np.abs(state))), 1e-12)
-        good = np.all(np.isfinite(w)) and (status in _ACCEPTED or (
-            status == "Maximum_Iterations_Exceeded" and defect <= _DEFECT * size))
+        defect = float(np.max(np.abs(g - np.clip(g, problem.lbg, problem.ubg)))) if g.size \
+            else 0.0
+        good = bool(np.all(np.isfinite(w)) and np.isfinite(float(sol["f"]))) and (
+            status in _ACCEPTED or (status in _BUDGET and defect <= _DEFECT))
         if good:
-            s = np.clip(problem.split(w)[1][:, 0], -1.0, 1.0)
-            warm = {"x": _shift(w, problem),
-                    "lam_x": _shift(np.asarray(sol["lam_x"]).ravel(), problem),
-                    "lam_g": _shift_multipliers(np.asarray(sol["lam_g"]).ravel(), problem)}
+            s = np.clip(w[:m], -1.0, 1.0)
+            warm = {"x": _shift(w, m), "lam_x": _shift(np.asarray(sol["lam_x"]).ravel(), m),
+                    "lam_g": _shift(np.asarray(sol["lam_g"]).ravel(), m)}
         else:
             s = problem.fallback_input(state, previous)
             fallbacks += 1
