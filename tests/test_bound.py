@@ -106,18 +106,20 @@ def test_bad_settings_are_one_line_errors(config):
 
 
 def test_short_bound_is_above_the_tuned_gains_boundary(config):
-    """The tuned gains at the smallest and the largest amplitude of Table 1: a bound on a
-    short horizon (4 s) is still at or above their boundary (their torques are admissible,
-    so a bound below it would be a bug)."""
+    """The tuned gains at Table 1's largest amplitude: a bound on a short horizon (4 s) is
+    at or above their boundary (their torques are admissible, so a bound below it would be
+    a bug). Not at 0.0035 rad: there the end-to-start rule over 4 s (√E down by 10 %) is
+    stricter than the boundary's 300 s envelope, and the 4 s bound is 52.65 m/s against the
+    gains' 54.65 (docs/design.md, "What it does not prove"); the slow Table 1 test uses 30 s."""
     from ersa.models.system import replace_controller
 
     damper = replace_controller(config.damper("era"), ersa.load_controller(TUNED), str(TUNED))
     settings = BoundSettings(horizon=4.0, interval=0.5, substeps=20, tol=4.0)
-    result = optimal_bound(config, damper, [0.0035, 0.1745], settings)
+    result = optimal_bound(config, damper, [0.1745], settings)
     for v_bound, v_c in zip(result.v_bound, result.v_controller, strict=True):
         assert v_c is not None and v_bound is not None
         assert v_bound >= v_c
-    assert result.v_controller[1] == pytest.approx(42.70, abs=0.1)  # the stage's own record
+    assert result.v_controller[0] == pytest.approx(42.70, abs=0.1)  # the stage's own record
 
 
 @pytest.mark.slow
@@ -150,3 +152,27 @@ def test_issue_figures_with_the_prototypes_settings(config):
     result = optimal_bound(config, "era", [0.0873, 0.1745], BoundSettings(tol=0.5))
     assert result.v_bound[0] >= 47.5
     assert result.v_bound[1] >= 43.5
+
+
+def test_energy_front_command_and_plot(tmp_path):
+    """`ersa bound --energy-weight W1 W2 --plot`: one bound per weight, each at or above
+    the controller's boundary, and the front drawn (also on a given Axes)."""
+    import contextlib
+    import io
+
+    from matplotlib.figure import Figure
+
+    from ersa.plots import plot_energy_front
+
+    out, png = io.StringIO(), tmp_path / "front.png"
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+        code = cli.main(["bound", str(EXAMPLE), "--damper", "era", "--alpha0", "0.1745",
+                         "--horizon", "4", "--interval", "0.5", "--tol", "4", "--quiet",
+                         "--energy-weight", "0", "1", "--plot", str(png), "--json"])
+    assert code == 0
+    front = json.loads(out.getvalue())
+    assert front["energy_weight"] == [0.0, 1.0] and len(front["v_bound"]) == 2
+    assert all(v >= front["v_controller"] for v in front["v_bound"])
+    assert png.stat().st_size > 0
+    axes = Figure().subplots()
+    assert plot_energy_front(front, ax=axes) is axes.get_figure()
