@@ -155,8 +155,11 @@ def test_issue_figures_with_the_prototypes_settings(config):
 
 
 def test_energy_front_command_and_plot(tmp_path):
-    """`ersa bound --energy-weight W1 W2 --plot`: one bound per weight, each at or above
-    the controller's boundary, and the front drawn (also on a given Axes)."""
+    """`ersa bound --energy-weight W1 W2 --plot`: one bound per weight, and the front drawn
+    (also on a given Axes). Without a weight the bound is at or above the controller's
+    boundary; a weight trades decay for energy (the minimiser's E(T) cannot fall as W
+    rises), so the weighted bound is not above the unweighted one on the same bisection
+    grid (a bound with a weight may be below the controller's: it is the best at a J9)."""
     import contextlib
     import io
 
@@ -172,7 +175,8 @@ def test_energy_front_command_and_plot(tmp_path):
     assert code == 0
     front = json.loads(out.getvalue())
     assert front["energy_weight"] == [0.0, 1.0] and len(front["v_bound"]) == 2
-    assert all(v >= front["v_controller"] for v in front["v_bound"])
+    assert front["v_bound"][0] >= front["v_controller"]
+    assert front["v_bound"][1] <= front["v_bound"][0]
     assert png.stat().st_size > 0
     axes = Figure().subplots()
     assert plot_energy_front(front, ax=axes) is axes.get_figure()
