@@ -154,6 +154,25 @@ def test_issue_figures_with_the_prototypes_settings(config):
     assert result.v_bound[1] >= 43.5
 
 
+def test_front_plot_draws_on_a_given_axes(tmp_path):
+    """plot_energy_front on the caller's Axes: one point per weight with a bound, sorted by
+    J9, and the controller's boundary as a line (points without a bound are left out)."""
+    from matplotlib.figure import Figure
+
+    from ersa.plots import plot_energy_front
+
+    front = {"alpha0": 0.1745, "energy_weight": [0.0, 0.1, 1.0],
+             "v_bound": [44.9, 43.8, None], "J9": [5.1e5, 2.0e5, None],
+             "v_controller": 42.15}
+    axes = Figure().subplots()
+    assert plot_energy_front(front, tmp_path / "f.png", ax=axes) is axes.get_figure()
+    x, y = axes.lines[0].get_data()
+    assert list(x) == [2.0e5, 5.1e5] and list(y) == [43.8, 44.9]
+    assert axes.lines[1].get_ydata()[0] == 42.15
+    assert (tmp_path / "f.png").stat().st_size > 0
+
+
+@pytest.mark.slow
 def test_energy_front_command_and_plot(tmp_path):
     """`ersa bound --energy-weight W1 W2 --plot`: one bound per weight, and the front drawn
     (also on a given Axes). Without a weight the bound is at or above the controller's
