@@ -149,6 +149,17 @@ def best_time(fn: Callable[[], object], repeats: int = 3) -> float:
     return min(times)
 
 
+def best_cpu_time(fn: Callable[[], object], repeats: int = 3) -> float:
+    """The best CPU time (all threads of the process) of ``repeats`` calls [s]: on a shared
+    machine the wall time measures the load as much as the code."""
+    times = []
+    for _ in range(repeats):
+        start = time.process_time()
+        fn()
+        times.append(time.process_time() - start)
+    return min(times)
+
+
 def numpy_era_rhs(config: Config) -> Callable[[np.ndarray, float, float], np.ndarray]:
     """The ERA closed loop with RFA and buffeting written out by hand in numpy: the
     baseline's right-hand side f(x, w, v), Eqs. (8)–(12), (19)–(21).
@@ -323,6 +334,8 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
     ratios["flutter_statespace_vs_python"] = (times["flutter_statespace_csv"]
                                               / times["python_pass"])
     ratios["flutter_pk_vs_numpy_casadi"] = times["flutter_pk_csv"] / times["numpy_casadi"]
+    ratios["flutter_era_vs_numpy_casadi"] = (times["flutter_example_era_median"]
+                                             / times["numpy_casadi_runs_median"])
     say("(g) p-k in-process")
     times.update(pk_times(repeats + 2))
     ratios["pk_vs_numpy_eig"] = times["pk_full_in_process"] / times["numpy_eig_same_problems"]
@@ -432,8 +445,66 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
                                            / times["fe_bridge_numpy_casadi"])
     ratios["fe_bridge_vs_numpy_casadi_cpu"] = (times["fe_bridge_flutter_warm_cpu"]
                                                / times["fe_bridge_numpy_casadi_cpu"])
+    span_benchmarks(results, quick, repeats, say)
+    say("(b2) batched scenarios; (q) scenario time against stations and duration")
+    scenario_benchmarks(config, results, quick, repeats)
+    results["targets"] = {
+        "scenario_vs_solve_ivp": ratios["scenario_vs_solve_ivp"] >= 30,
+        "scenario_vs_numpy_rk4": ratios["scenario_vs_numpy_rk4"] >= 50,
+        "scenario_under_20ms": times["ersa_compiled"] < 0.020,
+        "batch_speedup": ratios["batch_speedup"] >= 1.5,
+        "critical_speed_under_0.2s": times["critical_speed"] < 0.2,
+        "rfa_fit_under_3s": times["rfa_fit"] < 3.0,
+        "aero_model_cold_10_points_cpu_under_3s": times["aero_model_cold_10_points_cpu"] < 3.0,
+        "cold_flutter_7_points_cpu_under_3s": None if times["flutter_cold_7_points_cpu"] is None
+        else times["flutter_cold_7_points_cpu"] < 3.0,
+        "lmi_under_2s": None if times["lmi_synthesis"] is None else
+        times["lmi_synthesis"] < 2.0,
+        "flutter_csv_under_0.5s": max(times["flutter_pk_csv"],
+                                      times["flutter_statespace_csv"]) < 0.5,
+        "flutter_era_median_under_0.5s": times["flutter_example_era_median"] < 0.5,
+        "pk_under_0.09s": times["pk_in_process"] < 0.09,
+        "design_lmi_under_2s": times["design_lmi"] < 2.0,
+        "robustness_500_under_10s": times["robustness_500"] < 10.0,
+        "tune_under_30s": times["tune_design"] < 30.0 and results["tune_success"],
+        "nonlinear_stage_under_3min": times["nonlinear_stage"] < 180.0 if all_studies
+        else None,
+        "actuated_within_2x": ratios["actuated_vs_ideal"] <= 2.0,
+        "margins_under_5s": times["margins"] < 5.0,
+        "multimode_flutter_12_modes_under_0.5s": times["multimode_flutter_12"] < 0.5,
+        "span_scenario_under_2s": times["span_scenario"] < 2.0,
+        "span_buffeting_under_0.5s": times["span_buffeting"] < 0.5,
+        "span_buffeting_cpu_under_0.5s": times["span_buffeting_cpu"] < 0.5,
+        "scenario_batch_speedup_1.8x": ratios["scenario_batch_speedup"] >= 1.8,
+    }
+    say("(r) p-k and state space against the number of modes")
+    results["mode_growth"] = mode_growth(MODE_COUNTS_QUICK if quick else MODE_COUNTS)
+    growth = results["mode_growth"]
+    results["targets"].update({
+        "pk_48_modes_under_5s": growth["pk_seconds"]["48"] < 5.0
+        if "48" in growth["pk_seconds"] else None,
+        "pk_24_modes_under_1.5s": growth["pk_seconds"]["24"] < 1.5
+        if "24" in growth["pk_seconds"] else None,
+        "statespace_within_1.5x_numpy": max(
+            growth["statespace_vs_numpy"][n] for n in growth["statespace_vs_numpy"]
+            if int(n) >= 12) <= 1.5 if not quick else None})
+    return results
+
+
+MODE_COUNTS = (2, 4, 8, 12, 24, 48)
+"""Modes of the sine-mode spans of benchmark (r)."""
+MODE_COUNTS_QUICK = (2, 4, 8)
+
+
+def span_benchmarks(results: dict, quick: bool, repeats: int,
+                    say: Callable[[str], None] = lambda _text: None) -> None:
+    """(n) the span scenario in spanwise turbulence and (o) the same span in the frequency
+    domain, measured in the same run (wall and CPU time), into ``results``."""
+    times, ratios = results["times"], results["ratios"]
     say("(n) span scenario in spanwise turbulence")
     import tempfile
+
+    import ersa
 
     with tempfile.TemporaryDirectory() as tmp:  # quick: a smoke test of 4 modes
         span = point_damper(span_benchmark_config(tmp, 4 if quick else 12))
@@ -462,61 +533,55 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
     def frequency_domain(damper):
         return buffeting_response(fd_span, damper, 35.0, 0.05, settings=fd_settings,
                                   frequencies=fd_grid, duration=span_duration)
+    from ersa.models.system import clear_model_cache
+
+    def cold():  # the structural model built too (the model cache emptied first)
+        clear_model_cache()
+        return frequency_domain("era")
     frequency_domain("era")  # imports
+    times["span_buffeting_cold_cpu"] = best_cpu_time(cold, repeats)
+    frequency_domain("era")  # the model cached again
     times["span_buffeting"] = best_time(lambda: frequency_domain("era"), repeats)
+    times["span_buffeting_cpu"] = best_cpu_time(lambda: frequency_domain("era"), repeats)
     # bare and controlled, as the scenario of (n) runs both
     times["span_buffeting_bare_and_era"] = best_time(
         lambda: [frequency_domain(d) for d in (None, "era")], repeats)
+    times["span_buffeting_bare_and_era_cpu"] = best_cpu_time(
+        lambda: [frequency_domain(d) for d in (None, "era")], repeats)
+    times["span_scenario_cpu"] = best_cpu_time(
+        lambda: span_scenario(span, models, stations, span_duration), repeats)
     ratios["scenario_vs_buffeting"] = times["span_scenario"] / \
         times["span_buffeting_bare_and_era"]
+    ratios["scenario_vs_buffeting_cpu"] = times["span_scenario_cpu"] / \
+        times["span_buffeting_bare_and_era_cpu"]
     results["span_duration_s"] = span_duration
     results["span_modes"] = span.structure.n_modes
-    say("(b2) batched scenarios; (q) scenario time against stations and duration")
-    scenario_benchmarks(config, results, quick, repeats)
-    results["targets"] = {
-        "scenario_vs_solve_ivp": ratios["scenario_vs_solve_ivp"] >= 30,
-        "scenario_vs_numpy_rk4": ratios["scenario_vs_numpy_rk4"] >= 50,
-        "scenario_under_20ms": times["ersa_compiled"] < 0.020,
-        "batch_speedup": ratios["batch_speedup"] >= 1.5,
-        "critical_speed_under_0.2s": times["critical_speed"] < 0.2,
-        "rfa_fit_under_3s": times["rfa_fit"] < 3.0,
-        "aero_model_cold_10_points_cpu_under_3s": times["aero_model_cold_10_points_cpu"] < 3.0,
-        "cold_flutter_7_points_cpu_under_3s": None if times["flutter_cold_7_points_cpu"] is None
-        else times["flutter_cold_7_points_cpu"] < 3.0,
-        "lmi_under_2s": None if times["lmi_synthesis"] is None else
-        times["lmi_synthesis"] < 2.0,
-        "flutter_csv_under_0.5s": max(times["flutter_pk_csv"],
-                                      times["flutter_statespace_csv"]) < 0.5,
-        "pk_under_0.09s": times["pk_in_process"] < 0.09,
-        "design_lmi_under_2s": times["design_lmi"] < 2.0,
-        "robustness_500_under_10s": times["robustness_500"] < 10.0,
-        "tune_under_30s": times["tune_design"] < 30.0 and results["tune_success"],
-        "nonlinear_stage_under_3min": times["nonlinear_stage"] < 180.0 if all_studies
-        else None,
-        "actuated_within_2x": ratios["actuated_vs_ideal"] <= 2.0,
-        "margins_under_5s": times["margins"] < 5.0,
-        "multimode_flutter_12_modes_under_0.5s": times["multimode_flutter_12"] < 0.5,
-        "span_scenario_under_2s": times["span_scenario"] < 2.0,
-        "span_buffeting_under_0.5s": times["span_buffeting"] < 0.5,
-        "scenario_batch_speedup_1.8x": ratios["scenario_batch_speedup"] >= 1.8,
-    }
-    say("(r) p-k and state space against the number of modes")
-    results["mode_growth"] = mode_growth(MODE_COUNTS_QUICK if quick else MODE_COUNTS)
-    growth = results["mode_growth"]
-    results["targets"].update({
-        "pk_48_modes_under_5s": growth["pk_seconds"]["48"] < 5.0
-        if "48" in growth["pk_seconds"] else None,
-        "pk_24_modes_under_1.5s": growth["pk_seconds"]["24"] < 1.5
-        if "24" in growth["pk_seconds"] else None,
-        "statespace_within_1.5x_numpy": max(
-            growth["statespace_vs_numpy"][n] for n in growth["statespace_vs_numpy"]
-            if int(n) >= 12) <= 1.5 if not quick else None})
-    return results
 
 
-MODE_COUNTS = (2, 4, 8, 12, 24, 48)
-"""Modes of the sine-mode spans of benchmark (r)."""
-MODE_COUNTS_QUICK = (2, 4, 8)
+def span_report(results: dict) -> list[str]:
+    """The lines of (n) and (o) (:func:`span_benchmarks`)."""
+    t, r = results["times"], results["ratios"]
+    lines: list[str] = []
+    if "span_scenario" in t:
+        lines += [f"(n) {results['span_duration_s']:g} s span scenario, "
+                  f"{results['span_modes']} modes, ERA, "
+                  f"{SPAN_STATIONS} stations of u and w:",
+                  f"    wind + loads + 2 runs     {t['span_scenario']:8.2f} s  (target < 2)",
+                  f"    field (closed-form factor) {1e3 * t['span_field_markov']:7.1f} ms, "
+                  f"numpy Cholesky {1e3 * t['span_field_cholesky']:.1f} ms: "
+                  f"{r['field_vs_cholesky']:.1f}x"]
+    if "span_buffeting" in t:
+        lines += [f"(o) frequency-domain buffeting, {BUFFETING_FREQUENCIES} frequencies, "
+                  f"{results['span_modes']} modes, {SPAN_STATIONS} stations, u and w, ERA:",
+                  f"    one response {t['span_buffeting']:.3f} s wall, "
+                  f"{t['span_buffeting_cpu']:.3f} s CPU (target < 0.5); with the model "
+                  f"built {t['span_buffeting_cold_cpu']:.3f} s CPU",
+                  f"    the scenario of (n) takes {r['scenario_vs_buffeting']:.1f}x the bare + "
+                  f"ERA responses in wall time ({t['span_buffeting_bare_and_era']:.3f} s), "
+                  f"{r['scenario_vs_buffeting_cpu']:.1f}x in CPU time "
+                  f"({t['span_scenario_cpu']:.2f} s against "
+                  f"{t['span_buffeting_bare_and_era_cpu']:.3f} s)"]
+    return lines
 
 
 def growth_exponent(counts, seconds, smallest: float = 0) -> float | None:
@@ -578,16 +643,25 @@ def mode_growth(counts=MODE_COUNTS) -> dict:
         start = time.perf_counter()
         model = ersa.build_model(config)
         out["build_seconds"][key] = time.perf_counter() - start
-        start, cpu = time.perf_counter(), time.process_time()
+        # best of 3 (2 from 24 modes) for the state space and its baselines alike, taken
+        # in turn: a shared machine's load then weighs on all three the same
         ss = critical_speed(model, (1.0, 100.0), 0.5)
-        out["statespace_seconds"][key] = time.perf_counter() - start
-        out["statespace_cpu_seconds"][key] = time.process_time() - cpu
-        out["statespace_v_crit"][key] = ss.v_crit
         keep = [model.state_names.index(name) for name in ss.details["states"]]
         A = np.array([state_matrices(model, v)[0][np.ix_(keep, keep)] for v in speeds])
+        walls, cpus, eigvals_walls, eig_walls = [], [], [], []
+        for _ in range(3 if n < 24 else 2):
+            start, cpu = time.perf_counter(), time.process_time()
+            ss = critical_speed(model, (1.0, 100.0), 0.5)
+            walls.append(time.perf_counter() - start)
+            cpus.append(time.process_time() - cpu)
+            eigvals_walls.append(best_time(lambda A=A: np.linalg.eigvals(A), 1))
+            eig_walls.append(best_time(lambda A=A: np.linalg.eig(A), 1))
+        out["statespace_seconds"][key] = min(walls)
+        out["statespace_cpu_seconds"][key] = min(cpus)
+        out["statespace_v_crit"][key] = ss.v_crit
         out["states"][key] = len(keep)
-        out["numpy_eigvals_seconds"][key] = best_time(lambda A=A: np.linalg.eigvals(A), 1)
-        out["numpy_eig_seconds"][key] = best_time(lambda A=A: np.linalg.eig(A), 1)
+        out["numpy_eigvals_seconds"][key] = min(eigvals_walls)
+        out["numpy_eig_seconds"][key] = min(eig_walls)
         out["statespace_vs_numpy"][key] = (out["statespace_seconds"][key]
                                            / out["numpy_eigvals_seconds"][key])
         out["statespace_vs_numpy_eig"][key] = (out["statespace_seconds"][key]
@@ -733,7 +807,6 @@ def _sparse_deck(folder) -> tuple[str, Config]:
 def startup_times(repeats: int) -> dict[str, float]:
     """Best wall times of new processes [s]: python alone, numpy + casadi, and
     ``ersa flutter`` (p-k and state space on a table, the fit cached; the example)."""
-    import os
     import subprocess
     import sys
     import tempfile
@@ -742,25 +815,59 @@ def startup_times(repeats: int) -> dict[str, float]:
 
     with tempfile.TemporaryDirectory() as folder:
         deck, _ = _sparse_deck(folder)
-        # compiled bytecode, as an installed package has it: a session that forbids writing
-        # it (PYTHONDONTWRITEBYTECODE) would time Python compiling every module instead
-        env = dict(os.environ, ERSA_CACHE_DIR=os.path.join(folder, "cache"),
-                   PYTHONPYCACHEPREFIX=os.path.join(folder, "pyc"))
-        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env = _process_env(folder)
 
         def run(*args: str) -> Callable[[], object]:
             return lambda: subprocess.run([sys.executable, *args], env=env, check=True,
                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         flutter = ("-m", "ersa.cli", "flutter")
+        example = str(ersa.example_path())
         run(*flutter, deck)()  # fits once, into the cache
         run(*flutter, deck, "--method", "pk")()  # and writes the bytecode
-        run(*flutter, str(ersa.example_path()), "--damper", "none")()
-        return {"python_pass": best_time(run("-c", "pass"), repeats),
-                "numpy_casadi": best_time(run("-c", "import numpy, casadi"), repeats),
-                "flutter_pk_csv": best_time(run(*flutter, deck, "--method", "pk"), repeats),
-                "flutter_statespace_csv": best_time(run(*flutter, deck), repeats),
-                "flutter_example": best_time(run(*flutter, str(ersa.example_path()),
-                                                 "--damper", "none"), repeats)}
+        run(*flutter, example, "--damper", "none")()
+        out = {"python_pass": best_time(run("-c", "pass"), repeats),
+               "numpy_casadi": best_time(run("-c", "import numpy, casadi"), repeats),
+               "flutter_pk_csv": best_time(run(*flutter, deck, "--method", "pk"), repeats),
+               "flutter_statespace_csv": best_time(run(*flutter, deck), repeats),
+               "flutter_example": best_time(run(*flutter, example, "--damper", "none"),
+                                            repeats)}
+        # the issue's command: median and best wall, and CPU, beside the floor's
+        for name, args in (("flutter_example_era", (*flutter, example, "--damper", "era")),
+                           ("numpy_casadi_runs", ("-c", "import numpy, casadi"))):
+            walls, cpus = _process_runs(args, env, max(repeats, 3))
+            out |= {f"{name}_median": float(np.median(walls)), f"{name}_best": min(walls),
+                    f"{name}_cpu_median": float(np.median(cpus))}
+        return out
+
+
+def _process_env(folder: str) -> dict[str, str]:
+    """The environment of a timed new process: caches in ``folder``, and compiled bytecode
+    as an installed package has it (a session that forbids writing it,
+    ``PYTHONDONTWRITEBYTECODE``, would time Python compiling every module instead)."""
+    import os
+
+    env = dict(os.environ, ERSA_CACHE_DIR=os.path.join(folder, "cache"),
+               PYTHONPYCACHEPREFIX=os.path.join(folder, "pyc"))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
+
+
+def _process_runs(args, env: dict[str, str], n: int) -> tuple[list[float], list[float]]:
+    """Wall and CPU (user + system) times [s] of ``n`` new processes ``python ARGS``."""
+    import os
+    import subprocess
+    import sys
+
+    walls, cpus = [], []
+    for _ in range(n):
+        before, start = os.times(), time.perf_counter()
+        subprocess.run([sys.executable, *args], env=env, check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        walls.append(time.perf_counter() - start)
+        after = os.times()
+        cpus.append(after.children_user + after.children_system
+                    - before.children_user - before.children_system)
+    return walls, cpus
 
 
 def fe_bridge_times(repeats: int) -> dict[str, float]:
@@ -769,7 +876,6 @@ def fe_bridge_times(repeats: int) -> dict[str, float]:
     and the check cached, against ``python -c "import numpy, casadi"`` (the floor of any
     command) in the same run: best wall times and the CPU time of the best-of runs [s].
     The cold run (fit, checks, p-k) is timed once."""
-    import os
     import resource
     import subprocess
     import sys
@@ -778,7 +884,7 @@ def fe_bridge_times(repeats: int) -> dict[str, float]:
 
     example = Path(__file__).resolve().parents[1] / "examples" / "fe_bridge.toml"
     with tempfile.TemporaryDirectory() as folder:
-        env = dict(os.environ, ERSA_CACHE_DIR=os.path.join(folder, "cache"))
+        env = _process_env(folder)
 
         def timed(args: list[str], n: int) -> tuple[float, float]:
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -967,6 +1073,12 @@ def format_report(results: dict) -> str:
               f"    flutter, state space, CSV {1e3 * t['flutter_statespace_csv']:8.1f} ms "
               f"({r['flutter_statespace_vs_python']:.1f}x python, fit cached)",
               f"    flutter, the example      {1e3 * t['flutter_example']:8.1f} ms",
+              f"    flutter, the example, ERA {1e3 * t['flutter_example_era_median']:8.1f} ms "
+              f"median wall (best {1e3 * t['flutter_example_era_best']:.1f}, CPU "
+              f"{1e3 * t['flutter_example_era_cpu_median']:.1f}; target < 500 ms), "
+              f"{r['flutter_era_vs_numpy_casadi']:.2f}x `import numpy, casadi` "
+              f"({1e3 * t['numpy_casadi_runs_median']:.1f} ms median, CPU "
+              f"{1e3 * t['numpy_casadi_runs_cpu_median']:.1f})",
               f"(g) p-k in-process          {1e3 * t['pk_in_process']:8.1f} ms "
               f"(target 40-90 ms); the full sweep {1e3 * t['pk_full_in_process']:.1f} ms, "
               f"{r['pk_vs_numpy_eig']:.1f}x numpy on its {t['pk_eigenproblems']:.0f} "
@@ -1018,20 +1130,7 @@ def format_report(results: dict) -> str:
                  f"({r['fe_bridge_vs_numpy_casadi_cpu']:.1f}x in CPU); cold "
                  f"{t['fe_bridge_flutter_cold']:.1f} s (CPU "
                  f"{t['fe_bridge_flutter_cold_cpu']:.1f} s)")
-    if "span_scenario" in t:
-        lines += [f"(n) {results['span_duration_s']:g} s span scenario, "
-                  f"{results['span_modes']} modes, ERA, "
-                  f"{SPAN_STATIONS} stations of u and w:",
-                  f"    wind + loads + 2 runs     {t['span_scenario']:8.2f} s  (target < 2)",
-                  f"    field (closed-form factor) {1e3 * t['span_field_markov']:7.1f} ms, "
-                  f"numpy Cholesky {1e3 * t['span_field_cholesky']:.1f} ms: "
-                  f"{r['field_vs_cholesky']:.1f}x"]
-    if "span_buffeting" in t:
-        lines.append(f"(o) frequency-domain buffeting, {BUFFETING_FREQUENCIES} frequencies, "
-                     f"{results['span_modes']} modes, {SPAN_STATIONS} stations, u and w, ERA: "
-                     f"{t['span_buffeting']:.3f} s (target < 0.5); the scenario of (n) "
-                     f"takes {r['scenario_vs_buffeting']:.2f}x the bare + ERA responses "
-                     f"({t['span_buffeting_bare_and_era']:.3f} s)")
+    lines += span_report(results)
     lines += scenario_report(results)
     if "mode_growth" in results:
         g = results["mode_growth"]
@@ -1132,12 +1231,14 @@ def _scenario_chunk(path: str, jobs: list) -> list:
     return run_scenarios(ersa.load_config(path), jobs, threads=1)
 
 
-def scenario_batch(config: Config, duration: float, seeds: int) -> dict:
+def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3) -> dict:
     """(b2): the example's 3 dampers × ``seeds`` wind records (a Monte Carlo over the
     records, as ``ersa compare`` runs them) through :func:`ersa.scenarios.run_scenarios` on
     2 threads, on 1 (sequential), and split between 2 worker processes (their start-up
     included), with the load average before and after; whether the batched results equal
-    the sequential ones bit for bit."""
+    the sequential ones bit for bit. Sequential and threads are timed back to back
+    ``rounds`` times (the pair of the best batched time is reported, with the spread of the
+    speed-ups over the rounds and the load at each)."""
     import ersa
     from ersa.scenarios import Scenario, run_scenarios
     from ersa.workers import process_pool
@@ -1145,15 +1246,37 @@ def scenario_batch(config: Config, duration: float, seeds: int) -> dict:
     jobs = [(name, Scenario(duration=duration, turbulence_intensity=0.05, seed=seed))
             for seed in range(1, seeds + 1) for name in config.dampers]
     run_scenarios(config, jobs[:len(config.dampers)], threads=1)  # build and compile
-    out: dict = {"scenarios": len(jobs), "load_before": _load()}
-    start, cpu = time.perf_counter(), time.process_time()
-    sequential = run_scenarios(config, jobs, threads=1)
-    out["sequential"] = time.perf_counter() - start
-    out["sequential_cpu"] = time.process_time() - cpu
-    start, cpu = time.perf_counter(), time.process_time()
-    batched = run_scenarios(config, jobs, threads=2)
-    out["threads_2"] = time.perf_counter() - start
-    out["threads_2_cpu"] = time.process_time() - cpu
+    out: dict = {"scenarios": len(jobs), "load_before": _load(), "rounds": []}
+    for _ in range(rounds):  # back to back, so that each pair sees about the same load
+        start, cpu = time.perf_counter(), time.process_time()
+        sequential = run_scenarios(config, jobs, threads=1)
+        seconds, seconds_cpu = time.perf_counter() - start, time.process_time() - cpu
+        start, cpu = time.perf_counter(), time.process_time()
+        batched = run_scenarios(config, jobs, threads=2)
+        out["rounds"].append({"sequential": seconds, "sequential_cpu": seconds_cpu,
+                              "threads_2": time.perf_counter() - start,
+                              "threads_2_cpu": time.process_time() - cpu, "load": _load()[0]})
+    blas = _openblas_threads()
+    if blas is not None:  # the same pair with OpenBLAS on one thread (its own rounding)
+        get, set_ = blas
+        before = get()
+        set_(1)
+        try:
+            start = time.perf_counter()
+            one = run_scenarios(config, jobs, threads=1)
+            out["blas1_sequential"] = time.perf_counter() - start
+            start = time.perf_counter()
+            two = run_scenarios(config, jobs, threads=2)
+            out["blas1_threads_2"] = time.perf_counter() - start
+        finally:
+            set_(before)
+        out["blas1_identical"] = all(
+            np.array_equal(a.controlled.states, b.controlled.states, equal_nan=True)
+            and a.criteria == b.criteria for a, b in zip(one, two, strict=True))
+    best = min(out["rounds"], key=lambda r: r["threads_2"])
+    out |= {k: best[k] for k in ("sequential", "sequential_cpu", "threads_2", "threads_2_cpu")}
+    speedups = [r["sequential"] / r["threads_2"] for r in out["rounds"]]
+    out["speedup_min"], out["speedup_max"] = min(speedups), max(speedups)
     start = time.perf_counter()
     with process_pool(2) as pool:
         halves = [pool.submit(_scenario_chunk, config.source, jobs[i::2]) for i in (0, 1)]
@@ -1175,6 +1298,27 @@ def scenario_batch(config: Config, duration: float, seeds: int) -> dict:
         np.array_equal(a.controlled.states, b.controlled.states, equal_nan=True)
         for a, b in zip([*sequential[0::2], *sequential[1::2]], by_process, strict=True))
     return out
+
+
+def _openblas_threads() -> tuple[Callable[[], int], Callable[[int], None]] | None:
+    """numpy's OpenBLAS thread count (get, set) through ctypes, or None where numpy links
+    another BLAS (Linux: found among the process's mapped libraries)."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as maps:
+            paths = {line.split()[-1] for line in maps if "openblas" in line.lower()}
+    except OSError:
+        return None
+    for path in sorted(paths):
+        lib = ctypes.CDLL(path)
+        for suffix in ("64_", ""):
+            for prefix in ("scipy_openblas", "openblas"):
+                get = getattr(lib, f"{prefix}_get_num_threads{suffix}", None)
+                set_ = getattr(lib, f"{prefix}_set_num_threads{suffix}", None)
+                if get is not None and set_ is not None:
+                    return get, set_
+    return None
 
 
 def compiled_share(models, work: Callable[[], object]) -> float:
@@ -1276,7 +1420,8 @@ def scenario_growth(config: Config, quick: bool, repeats: int) -> dict:
 
 def scenario_benchmarks(config: Config, results: dict, quick: bool, repeats: int) -> None:
     """(b2) and (q) into ``results``."""
-    batch = scenario_batch(config, 30.0 if quick else 300.0, 2 if quick else 6)
+    batch = scenario_batch(config, 30.0 if quick else 300.0, 2 if quick else 6,
+                           1 if quick else 3)
     results["scenario_batch"] = batch
     results["times"]["scenario_batch_sequential"] = batch["sequential"]
     results["times"]["scenario_batch_threads"] = batch["threads_2"]
@@ -1309,6 +1454,14 @@ def scenario_report(results: dict) -> list[str]:
         f"({r['scenario_batch_speedup']:.2f}x, target >= 1.8x, identical: {b['identical']}),"
         f" 2 processes {b['processes_2']:.2f} s ({r['scenario_processes_speedup']:.2f}x, "
         f"start-up included, identical: {b['processes_identical']})",
+        f"    over {len(b['rounds'])} back-to-back rounds: {b['speedup_min']:.2f}x to "
+        f"{b['speedup_max']:.2f}x at loads "
+        + ", ".join(f"{x['load']:.1f}" for x in b["rounds"]),
+        ("    OpenBLAS on one thread: sequential "
+         f"{b['blas1_sequential']:.2f} s, 2 threads {b['blas1_threads_2']:.2f} s "
+         f"({b['blas1_sequential'] / b['blas1_threads_2']:.2f}x, identical: "
+         f"{b['blas1_identical']})" if "blas1_sequential" in b else
+         "    OpenBLAS's thread count not found: no one-thread pair"),
         f"    process CPU: sequential {b['sequential_cpu']:.2f} s, 2 threads "
         f"{b['threads_2_cpu']:.2f} s",
         f"    CPU in the compiled steps (no GIL) {100 * b['compiled_share']:.0f} % of the "
