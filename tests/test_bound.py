@@ -105,21 +105,25 @@ def test_bad_settings_are_one_line_errors(config):
         optimal_bound(config, "none", [0.1], COARSE)
 
 
-def test_short_bound_is_above_the_tuned_gains_boundary(config):
-    """The tuned gains at Table 1's largest amplitude: a bound on a short horizon (4 s) is
-    at or above their boundary (their torques are admissible, so a bound below it would be
-    a bug). Not at 0.0035 rad: there the end-to-start rule over 4 s (√E down by 10 %) is
-    stricter than the boundary's 300 s envelope, and the 4 s bound is 52.65 m/s against the
-    gains' 54.65 (docs/design.md, "What it does not prove"); the slow Table 1 test uses 30 s."""
+def test_optimum_beats_the_tuned_gains_at_their_boundary(config):
+    """The tuned gains at 0.1745 rad at their boundary (42.70 m/s, the file's record), with
+    their own peak torque over the same 12 s: the optimal torques leave the deck no more
+    energy than the gains do (theirs are admissible). This, not a short-horizon bisection,
+    is the fast check: the end-to-start rule over a short horizon (√E down by 10 % within
+    T) is stricter than the boundary's 300 s envelope, and 4 s bounds fell below the
+    gains' boundary (40.70 against 42.70 m/s at 0.1745 rad, 52.65 against 54.65 at
+    0.0035 rad; docs/design.md, "What it does not prove")."""
     from ersa.models.system import replace_controller
 
     damper = replace_controller(config.damper("era"), ersa.load_controller(TUNED), str(TUNED))
-    settings = BoundSettings(horizon=4.0, interval=0.5, substeps=20, tol=4.0)
-    result = optimal_bound(config, damper, [0.1745], settings)
-    for v_bound, v_c in zip(result.v_bound, result.v_controller, strict=True):
-        assert v_c is not None and v_bound is not None
-        assert v_bound >= v_c
-    assert result.v_controller[0] == pytest.approx(42.70, abs=0.1)  # the stage's own record
+    model = ersa.build_model(config, damper)
+    x0 = model.initial_state(alpha=0.1745)
+    own = ersa.simulate(model, 42.70, COARSE.horizon, x0, dt=COARSE.replay_dt)
+    limit = (own.peak("M1"), own.peak("M2"))
+    run = solve_free_vibration(model, 42.70, x0, limit, COARSE)
+    e_own = deck_energy(own.states[-1], model.state_names, model.section)
+    assert run.replay_final_energy <= e_own * (1 + 1e-3)
+    assert np.all(np.abs(run.inputs) <= np.array(limit)[:, None] * (1 + 1e-9))
 
 
 @pytest.mark.slow
