@@ -31,8 +31,8 @@ docs/design.md ("Optimal-control bound").
 
 from __future__ import annotations
 
+import dataclasses
 import math
-import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -44,19 +44,14 @@ from ersa.boundary import AMPLITUDES, BoundarySettings, flutter_boundary
 from ersa.config import Config
 from ersa.errors import InputError
 from ersa.flutter.aeromodel import build_model
-from ersa.models.coordinates import Coordinates
 from ersa.models.damper import Damper
-from ersa.models.deck import deck_kinetic_energy, deck_potential_energy
 from ersa.models.system import BridgeModel
 from ersa.sim.integrators import simulate
-from ersa.sim.openloop import simulate_inputs
+from ersa.sim.openloop import deck_energy, interval_function, simulate_inputs
 from ersa.sim.result import SimulationResult
 
-__all__ = ["BoundResult", "BoundSettings", "OptimalRun", "optimal_bound", "solve_free_vibration"]
-
-_SMOOTH = 1e-3
-"""Relative smoothing of |W_c| in the optimiser's J9 (√(p² + (ε p_ref)²))."""
-
+__all__ = ["BoundResult", "BoundSettings", "OptimalRun", "energy_front", "optimal_bound",
+           "solve_free_vibration", "table1_columns"]
 
 @dataclass(frozen=True)
 class BoundSettings:
@@ -202,56 +197,6 @@ class BoundResult:
                 "J9": list(self.J9), "v_controller": list(self.v_controller)}
 
 
-def deck_energy(state: np.ndarray | ca.SX | ca.MX, names: Sequence[str], section
-                ) -> float | ca.SX | ca.MX:
-    """½mḣ² + Sḣα̇ + ½Iα̇² + ½k_h h² + ½k_α α² [J/m] of a state vector named by ``names``."""
-    q = Coordinates(("h", "alpha"))
-    energy = deck_kinetic_energy(q, section) + deck_potential_energy(q, section)
-    fn = ca.Function("deck_energy", [ca.vertcat(q.q, q.qdot)], [energy])
-    index = [list(names).index(n) for n in ("h", "alpha", "h_dot", "alpha_dot")]
-    picked = ca.vertcat(*[state[i] for i in index])
-    value = fn(picked)
-    return float(value) if isinstance(state, np.ndarray) else value
-
-
-_TRANSCRIPTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def _interval_function(model: BridgeModel, settings: BoundSettings) -> ca.Function:
-    """F(x, u, v) -> (x after one interval, ∫ smoothed |W_c| dt over it) by RK4 sub-steps."""
-    per_model = _TRANSCRIPTIONS.setdefault(model, {})
-    key = (settings.interval, settings.substeps)
-    if key in per_model:
-        return per_model[key]
-    x, u, v = ca.SX.sym("x", model.n_states), ca.SX.sym("u", len(model.input_names)), \
-        ca.SX.sym("v")
-    p_ref = ca.SX.sym("p_ref")
-    calm = ca.SX.zeros(model.n_wind)
-    h = settings.interval / settings.substeps
-    power = model.output_names.index("power")
-
-    def f(state: ca.SX) -> ca.SX:
-        return model.rhs_open(state, u, calm, v)
-
-    def p(state: ca.SX) -> ca.SX:
-        if model.outputs_open is None:  # the law's power: the best available
-            raw = model.outputs(state, calm, calm, v)[power]
-        else:
-            raw = model.outputs_open(state, u, calm, calm, v)[power]
-        return ca.sqrt(raw ** 2 + (_SMOOTH * p_ref) ** 2)
-    state, work = x, 0
-    for _ in range(settings.substeps):
-        k1 = f(state)
-        k2 = f(state + h / 2 * k1)
-        k3 = f(state + h / 2 * k2)
-        k4 = f(state + h * k3)
-        work += h / 2 * (p(state) + p(state + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)))
-        state = state + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    fn = ca.Function("ocp_interval", [x, u, v, p_ref], [state, work])
-    per_model[key] = fn
-    return fn
-
-
 def solve_free_vibration(model: BridgeModel, speed: float, x0: np.ndarray,
                          max_input: Sequence[float], settings: BoundSettings,
                          guess: tuple[np.ndarray, np.ndarray] | None = None,
@@ -282,7 +227,7 @@ def solve_free_vibration(model: BridgeModel, speed: float, x0: np.ndarray,
     """
     n, m, N = model.n_states, len(model.input_names), settings.n_intervals
     scale = np.asarray(max_input, dtype=float)
-    F = _interval_function(model, settings)
+    F = interval_function(model, settings.interval, settings.substeps)
     e0 = deck_energy(np.asarray(x0, dtype=float), model.state_names, model.section)
     if not e0 > 0:
         raise InputError("the initial state holds no deck energy to remove", "x0")
@@ -446,3 +391,56 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
         j9s.append(None if stable is None else stable.J9)
     return BoundResult(tuple(alpha0s), tuple(bounds), tuple(j9s), tuple(controller.v_crit),
                        tuple(limits), model.damper_name, settings, tuple(counts))
+
+
+def energy_front(config: Config, damper: str | Damper | None, alpha0: float,
+                 weights: Sequence[float], settings: BoundSettings | None = None, *,
+                 progress: Callable[[str], None] | None = None) -> dict:
+    """The speed–energy front at one α0: the bound and its J9 for each energy weight W.
+
+    Returns
+    -------
+    dict
+        ``{"alpha0", "energy_weight", "v_bound", "J9", "v_controller"}``, lists in the order
+        of ``weights`` (``v_controller`` the current controller's boundary, one value).
+    """
+    settings = settings or BoundSettings()
+    results = [optimal_bound(config, damper, [alpha0], dataclasses.replace(
+        settings, energy_weight=float(w)), progress=progress) for w in weights]
+    return {"alpha0": float(alpha0), "energy_weight": [float(w) for w in weights],
+            "v_bound": [r.v_bound[0] for r in results], "J9": [r.J9[0] for r in results],
+            "v_controller": results[0].v_controller[0] if results else None}
+
+
+def table1_columns(config: Config, damper: str | Damper | None, controllers: dict,
+                   alpha0s: Sequence[float] = AMPLITUDES,
+                   settings: BoundSettings | None = None, *,
+                   progress: Callable[[str], None] | None = None) -> dict:
+    """Table 1 with a column per controller beside the bound (issue 23's four columns).
+
+    Parameters
+    ----------
+    controllers : dict
+        ``{label: controller description}`` of the further columns (the tuned gains, an
+        ``nmpc`` controller); each gets its free-vibration boundary
+        (:func:`ersa.flutter_boundary`, the bound's boundary settings).
+
+    Returns
+    -------
+    dict
+        ``{"alpha0": [...], "columns": {label: [v_crit or None, ...]}}``: the damper's own
+        controller first (its label the damper's name), then ``controllers``, then
+        ``"bound"``.
+    """
+    from ersa.models.system import replace_controller
+
+    settings = settings or BoundSettings()
+    damper_obj = config.resolve_damper(damper)
+    bound = optimal_bound(config, damper_obj, alpha0s, settings, progress=progress)
+    columns = {damper_obj.name: list(bound.v_controller)}
+    for label, controller in controllers.items():
+        other = replace_controller(damper_obj, controller, config.source)
+        columns[label] = list(flutter_boundary(config, other, alpha0s, settings.boundary,
+                                               workers=1).v_crit)
+    columns["bound"] = list(bound.v_bound)
+    return {"alpha0": list(bound.alpha0), "columns": columns}

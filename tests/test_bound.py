@@ -105,16 +105,43 @@ def test_bad_settings_are_one_line_errors(config):
         optimal_bound(config, "none", [0.1], COARSE)
 
 
+def test_optimum_beats_the_tuned_gains_at_their_boundary(config):
+    """The tuned gains at 0.1745 rad at their boundary (42.70 m/s, the file's record), with
+    their own peak torque over the same 12 s: the optimal torques leave the deck no more
+    energy than the gains do (theirs are admissible). This, not a short-horizon bisection,
+    is the fast check: the end-to-start rule over a short horizon (√E down by 10 % within
+    T) is stricter than the boundary's 300 s envelope, and 4 s bounds fell below the
+    gains' boundary (40.70 against 42.70 m/s at 0.1745 rad, 52.65 against 54.65 at
+    0.0035 rad; docs/design.md, "What it does not prove")."""
+    from ersa.models.system import replace_controller
+
+    damper = replace_controller(config.damper("era"), ersa.load_controller(TUNED), str(TUNED))
+    model = ersa.build_model(config, damper)
+    x0 = model.initial_state(alpha=0.1745)
+    own = ersa.simulate(model, 42.70, COARSE.horizon, x0, dt=COARSE.replay_dt)
+    limit = (own.peak("M1"), own.peak("M2"))
+    run = solve_free_vibration(model, 42.70, x0, limit, COARSE)
+    e_own = deck_energy(own.states[-1], model.state_names, model.section)
+    assert run.replay_final_energy <= e_own * (1 + 1e-3)
+    assert np.all(np.abs(run.inputs) <= np.array(limit)[:, None] * (1 + 1e-9))
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("controller", ["paper", "tuned"])
+@pytest.mark.parametrize("controller", ["paper", "tuned", "design"])
 def test_bound_is_above_feedback_boundaries_at_table1(config, controller):
     """At every Table 1 amplitude the bound (each controller's own peak torque) is at or
-    above that controller's boundary."""
+    above that controller's boundary: the paper's gains, the tuned gains and what
+    ``ersa design`` gives for ERA."""
+    from ersa.models.system import replace_controller
+
     damper = config.damper("era")
     if controller == "tuned":
-        from ersa.models.system import replace_controller
-
         damper = replace_controller(damper, ersa.load_controller(TUNED), str(TUNED))
+    elif controller == "design":
+        from ersa.design import DesignSettings, design_controller
+
+        designed = design_controller(config, "era", DesignSettings(verify=False))
+        damper = replace_controller(damper, designed.controller)
     settings = BoundSettings(horizon=30.0, interval=0.5, substeps=20, tol=0.5)
     result = optimal_bound(config, damper, TABLE1["alpha0"], settings)
     for v_bound, v_c in zip(result.v_bound, result.v_controller, strict=True):
@@ -129,3 +156,50 @@ def test_issue_figures_with_the_prototypes_settings(config):
     result = optimal_bound(config, "era", [0.0873, 0.1745], BoundSettings(tol=0.5))
     assert result.v_bound[0] >= 47.5
     assert result.v_bound[1] >= 43.5
+
+
+def test_front_plot_draws_on_a_given_axes(tmp_path):
+    """plot_energy_front on the caller's Axes: one point per weight with a bound, sorted by
+    J9, and the controller's boundary as a line (points without a bound are left out)."""
+    from matplotlib.figure import Figure
+
+    from ersa.plots import plot_energy_front
+
+    front = {"alpha0": 0.1745, "energy_weight": [0.0, 0.1, 1.0],
+             "v_bound": [44.9, 43.8, None], "J9": [5.1e5, 2.0e5, None],
+             "v_controller": 42.15}
+    axes = Figure().subplots()
+    assert plot_energy_front(front, tmp_path / "f.png", ax=axes) is axes.get_figure()
+    x, y = axes.lines[0].get_data()
+    assert list(x) == [2.0e5, 5.1e5] and list(y) == [43.8, 44.9]
+    assert axes.lines[1].get_ydata()[0] == 42.15
+    assert (tmp_path / "f.png").stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_energy_front_command_and_plot(tmp_path):
+    """`ersa bound --energy-weight W1 W2 --plot`: one bound per weight, and the front drawn
+    (also on a given Axes). Without a weight the bound is at or above the controller's
+    boundary; a weight trades decay for energy (the minimiser's E(T) cannot fall as W
+    rises), so the weighted bound is not above the unweighted one on the same bisection
+    grid (a bound with a weight may be below the controller's: it is the best at a J9)."""
+    import contextlib
+    import io
+
+    from matplotlib.figure import Figure
+
+    from ersa.plots import plot_energy_front
+
+    out, png = io.StringIO(), tmp_path / "front.png"
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+        code = cli.main(["bound", str(EXAMPLE), "--damper", "era", "--alpha0", "0.1745",
+                         "--horizon", "4", "--interval", "0.5", "--tol", "4", "--quiet",
+                         "--energy-weight", "0", "1", "--plot", str(png), "--json"])
+    assert code == 0
+    front = json.loads(out.getvalue())
+    assert front["energy_weight"] == [0.0, 1.0] and len(front["v_bound"]) == 2
+    assert front["v_bound"][0] >= front["v_controller"]
+    assert front["v_bound"][1] <= front["v_bound"][0]
+    assert png.stat().st_size > 0
+    axes = Figure().subplots()
+    assert plot_energy_front(front, ax=axes) is axes.get_figure()
