@@ -13,6 +13,8 @@
   design models (:class:`Scaling`), in which every SDP and NLP of the design is posed.
 * :func:`content_key`: a digest of a description's content (frozen dataclasses, mappings,
   sequences, numbers, arrays), the key of every in-memory cache of built models.
+* :func:`single_threaded_blas`: one BLAS thread while ersa's many small dense solves run
+  (the RFA fits): a threaded BLAS makes them 30–100 times slower on a busy machine.
 """
 
 from __future__ import annotations
@@ -20,12 +22,15 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
-from collections.abc import Callable, Mapping, Sequence
+import threading
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
 __all__ = ["RootResult", "Scaling", "balancing", "blend_gains", "content_key", "find_root",
-           "pchip_coefficients", "solve_convex", "solved", "status_text"]
+           "pchip_coefficients", "single_threaded_blas", "solve_convex", "solved",
+           "status_text"]
 
 
 @dataclass(frozen=True)
@@ -255,6 +260,41 @@ def _array(value: Any) -> Any:
     import numpy as np
 
     return np.asarray(value, dtype=float)
+
+
+_BLAS = threading.local()  # depth of single_threaded_blas in this thread
+
+
+@contextmanager
+def single_threaded_blas() -> Iterator[None]:
+    """Run the block (or the decorated function) with one BLAS thread, then restore.
+
+    The RFA fits solve thousands of least-squares problems of a few hundred rows and a
+    dozen columns. OpenBLAS runs one of more than about 9 000 entries on all its threads
+    (its dgemv threshold), and on a 2-core machine shared with other work a call then waits
+    for a second core: 848 × 12 rows took 6–16 ms of CPU (25–60 ms wall) against 0.2 ms on
+    one thread. One thread costs nothing on these sizes. Nested uses limit once (setting
+    the limit scans the loaded libraries: about 10 ms).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> with single_threaded_blas():
+    ...     x = np.linalg.lstsq(np.eye(3), np.ones(3), rcond=None)[0]
+    >>> x.tolist()
+    [1.0, 1.0, 1.0]
+    """
+    if getattr(_BLAS, "depth", 0):
+        yield
+        return
+    from threadpoolctl import threadpool_limits
+
+    _BLAS.depth = 1
+    try:
+        with threadpool_limits(1, user_api="blas"):
+            yield
+    finally:
+        _BLAS.depth = 0
 
 
 SOLVED = "optimal"

@@ -1,7 +1,7 @@
 """p-k by continuation (ersa.flutter.continuation) against the full sweep (``solver="full"``,
-``--method pk-full``) and against independent p-k solvers written here or in
-tests/test_tracking.py (numpy only: the modal equations, Q(k) by its own formula, each mode
-iterated on k at every speed with full eigendecompositions, picked by MAC).
+``--method pk-full``) and against the independent modal p-k of tests/reference_solvers.py
+(numpy only: the modal equations, Q(k) by its own formula, each mode iterated on k at every
+speed with full eigendecompositions, picked by MAC).
 
 The continuation must give the same flutter and divergence speeds as the full sweep to
 0.05 %, follow the same roots mode by mode along the whole curve, and never merge modes."""
@@ -9,15 +9,14 @@ The continuation must give the same flutter and divergence speeds as the full sw
 from __future__ import annotations
 
 import json
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from independent import example, rfa_transfer
-from scipy.optimize import brentq
-from test_tracking import PAIRS, ModalPK, _span_446, _write_span
+from reference_solvers import ModalPK
+from test_tracking import PAIRS, _span_446, _write_span, modal_pk
 
 import ersa
 from ersa.cli import main
@@ -41,7 +40,7 @@ def _same_speeds(fast, full):
 # ------------------------------------------------------------------ two pairs 2 % apart
 @pytest.fixture(scope="module")
 def pairs_speed():
-    return ModalPK(list(PAIRS)).flutter_speed(120.0)
+    return modal_pk(list(PAIRS)).flutter_speed(120.0, 0.25)
 
 
 @pytest.mark.parametrize("v_range, v_step", [((1.0, 150.0), 0.5), ((50.0, 150.0), 5.0)])
@@ -84,92 +83,25 @@ def test_the_whole_curve_follows_the_same_roots_mode_by_mode(tmp_path):
 
 
 # ------------------------------------------------- sine modes of docs/span.md, the RFA
-class SineSpanPK:
-    """Independent p-k of benchmarks' sine-mode span: mass and strip integrals by the
-    closed form ∫ sin_n sin_m dx = L/2 δ_nm of each mode's harmonics, the example's RFA
-    read from its TOML as plain numbers (tests/independent.py), each mode iterated on k
-    with full eigendecompositions and picked by MAC with its vector at the previous speed
-    (as tests/test_tracking.py's ModalPK)."""
-
-    def __init__(self, config):
-        st, s = config.structure, config.section
-        self.b, self.rho, span = s.half_width, config.air.density, st.span
-        names = [m.name for m in st.modes]
-        harmonics = max(2 * len(names) + 4, 8)
-        coefficient = {"h": np.zeros((len(names), harmonics)),
-                       "alpha": np.zeros((len(names), harmonics))}
-        for i, name in enumerate(names):  # the bench's shapes: see span_benchmark_config
-            n = i // 2 + 1
-            if name.startswith("TS"):
-                coefficient["alpha"][i, n - 1] = 1.0
-                coefficient["alpha"][i, n + 2 - n % 2 - 1] += 1.0 / 3.0
-            else:
-                coefficient["h"][i, n - 1] = 1.0
-        scaled = np.stack([coefficient["h"] / self.b, coefficient["alpha"]])
-        self.I = 0.5 * span * np.einsum("ain,bjn->abij", scaled, scaled)
-        M = 0.5 * span * (s.mass * coefficient["h"] @ coefficient["h"].T
-                          + s.inertia * coefficient["alpha"] @ coefficient["alpha"].T)
-        omega = np.array([m.omega for m in st.modes])
-        zeta = np.array([m.damping_ratio for m in st.modes])
-        self.K = np.diag(omega**2 * np.diag(M))
-        self.C = np.diag(2 * zeta * omega * np.diag(M))
-        self.Minv, self.n = np.linalg.inv(M), len(names)
-        self.Q = rfa_transfer(example()["aero"])
-
-    def matrix(self, v, k):
-        F = math.pi * self.rho * v**2 * self.b**2 * np.einsum("ab,abij->ij", self.Q(k),
-                                                              self.I)
-        n = self.n
-        A = np.zeros((2 * n, 2 * n), dtype=complex)
-        A[:n, n:] = np.eye(n)
-        A[n:, :n] = -self.Minv @ (self.K - F)
-        A[n:, n:] = -self.Minv @ self.C
-        return A
-
-    def at(self, v, values, vectors):
-        """Each mode iterated on k at v, at each k the eigenvector of largest MAC with the
-        mode's vector at the previous speed."""
-        new_values, new_vectors = values.copy(), vectors.copy()
-        for j in range(values.size):
-            p, ref = values[j], vectors[:, j]
-            for _ in range(200):
-                k = max(abs(p.imag) * self.b / v, 1e-6)
-                lam, vec = np.linalg.eig(self.matrix(v, k))
-                mac = np.abs(ref.conj() @ vec) ** 2 / (
-                    np.linalg.norm(ref) ** 2 * np.linalg.norm(vec, axis=0) ** 2)
-                mac[lam.imag < 0] = -1
-                i = int(np.argmax(mac))
-                done = abs(abs(lam[i].imag) * self.b / v - k) < 1e-11
-                p = lam[i]
-                if done:
-                    break
-            new_values[j], new_vectors[:, j] = p, vec[:, i]
-        return new_values, new_vectors
-
-    def flutter_speed(self, v_max, step=0.5):
-        values, vectors = np.linalg.eig(self.matrix(0.0, 1.0))
-        up = np.flatnonzero(values.imag > 0)
-        values, vectors = values[up], vectors[:, up]
-        v = 0.0
-        while v < v_max:
-            after = self.at(v + step, values, vectors)
-            if np.max(after[0].real) > 0:
-                return brentq(lambda u, st=(values, vectors): float(np.max(
-                    self.at(u, *st)[0].real)), v, v + step, xtol=1e-9)
-            v, (values, vectors) = v + step, after
-        return None
-
-    def divergence_speed(self, v_max):
-        """det(K − πρv²b² Σ Q_ab(0) I_ab) through zero."""
-        Q0 = self.Q(0.0).real
-
-        def det(v):
-            return np.linalg.det(self.K - math.pi * self.rho * v**2 * self.b**2
-                                 * np.einsum("ab,abij->ij", Q0, self.I))
-        speeds = np.arange(1.0, v_max, 0.5)
-        signs = np.sign([det(v) for v in speeds])
-        i = int(np.flatnonzero(signs[1:] != signs[:-1])[0])
-        return brentq(det, speeds[i], speeds[i + 1], xtol=1e-9)
+def sine_span_pk(config) -> ModalPK:
+    """The independent modal p-k (tests/reference_solvers.py) of benchmarks' sine-mode
+    span: each mode's harmonics as the bench builds them (see span_benchmark_config), the
+    example's RFA read from its TOML as plain numbers (tests/independent.py)."""
+    st, s = config.structure, config.section
+    names = [m.name for m in st.modes]
+    harmonics = max(2 * len(names) + 4, 8)
+    h, alpha = np.zeros((len(names), harmonics)), np.zeros((len(names), harmonics))
+    for i, name in enumerate(names):  # the bench's shapes: see span_benchmark_config
+        n = i // 2 + 1
+        if name.startswith("TS"):
+            alpha[i, n - 1] = 1.0
+            alpha[i, n + 2 - n % 2 - 1] += 1.0 / 3.0
+        else:
+            h[i, n - 1] = 1.0
+    omega = np.array([m.omega for m in st.modes])
+    zeta = np.array([m.damping_ratio for m in st.modes])
+    return ModalPK(h, alpha, st.span, s.mass, s.inertia, omega, zeta, s.half_width,
+                   config.air.density, rfa_transfer(example()["aero"]))
 
 
 @pytest.mark.parametrize("n_modes", [6, pytest.param(10, marks=pytest.mark.slow)])
@@ -182,8 +114,8 @@ def test_a_sine_mode_span_equals_the_full_sweep_and_an_independent_pk(tmp_path, 
     full = ersa.pk_critical_speed(config, v_range=(1.0, 100.0), tol=1e-4, solver="full")
     _same_speeds(fast, full)
     assert fast.kind == "flutter" and fast.v_divergence is not None
-    independent = SineSpanPK(config)
-    assert fast.v_flutter == pytest.approx(independent.flutter_speed(100.0), rel=1e-3)
+    independent = sine_span_pk(config)
+    assert fast.v_flutter == pytest.approx(independent.flutter_speed(100.0, 0.5), rel=1e-3)
     assert fast.v_divergence == pytest.approx(independent.divergence_speed(100.0), rel=1e-3)
 
 

@@ -1,7 +1,7 @@
 """Mode tracking (ersa.flutter.tracking): modes close in frequency are never merged, and
-p-k on a span with two pairs of modes 2 % apart equals an independent modal p-k written
-here (numpy and scipy's Hankel functions only: the modal equations with Theodorsen's
-Q(k) at each k, eigenvector tracking by MAC, an iteration on k per mode)."""
+p-k on a span with two pairs of modes 2 % apart equals an independent modal p-k
+(tests/reference_solvers.py; numpy and scipy's Hankel functions only: the modal equations
+with Theodorsen's Q(k) at each k, eigenvector tracking by MAC, an iteration on k per mode)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.optimize import brentq
+from reference_solvers import ModalPK
 from scipy.special import hankel2
 
 import ersa
@@ -66,76 +66,19 @@ def _theodorsen(k: float) -> np.ndarray:
                      [1j * C * k, k**2 / 8 - 0.5j * k + C * (1 + 0.5j * k)]])
 
 
-class ModalPK:
-    """p-k of the modal equations M q̈ + C q̇ + K q = πρv²b² Σ_ab Q_ab(k) I_ab q with
-    closed-form strip integrals of the sine shapes (∫ sin_n sin_m = L/2 δ_nm)."""
-
-    def __init__(self, names):
-        coefficient = {c: np.array([PAIRS[n][1].get(c, (0.0, 0.0)) for n in names])
-                       for c in ("h", "alpha")}
-        scaled = np.stack([coefficient["h"] / B_HALF, coefficient["alpha"]])  # (2, n, 2)
-        self.I = 0.5 * SPAN * np.einsum("ain,bjn->abij", scaled, scaled)
-        M = 0.5 * SPAN * (MASS * coefficient["h"] @ coefficient["h"].T
-                          + INERTIA * coefficient["alpha"] @ coefficient["alpha"].T)
-        omega = 2 * math.pi * np.array([PAIRS[n][0] for n in names])
-        self.M, self.n = M, len(names)
-        self.K = np.diag(omega**2 * np.diag(M))
-        self.C = np.diag(2 * ZETA * omega * np.diag(M))
-        self.Minv = np.linalg.inv(M)
-
-    def matrix(self, v: float, k: float) -> np.ndarray:
-        F = math.pi * RHO * v**2 * B_HALF**2 * np.einsum("ab,abij->ij", _theodorsen(k),
-                                                         self.I)
-        n = self.n
-        A = np.zeros((2 * n, 2 * n), dtype=complex)
-        A[:n, n:] = np.eye(n)
-        A[n:, :n] = -self.Minv @ (self.K - F)
-        A[n:, n:] = -self.Minv @ self.C
-        return A
-
-    def still_air(self):
-        values, vectors = np.linalg.eig(self.matrix(0.0, 1.0))
-        up = np.flatnonzero(values.imag > 0)
-        return values[up], vectors[:, up]
-
-    def at(self, v: float, values, vectors):
-        """Each mode iterated on k at v, picking at each k the eigenvector of largest MAC
-        with the mode's vector at the previous speed."""
-        new_values, new_vectors = values.copy(), vectors.copy()
-        for j in range(values.size):
-            p, ref = values[j], vectors[:, j]
-            for _ in range(200):
-                k = max(abs(p.imag) * B_HALF / v, 1e-6)
-                lam, vec = np.linalg.eig(self.matrix(v, k))
-                mac = np.abs(ref.conj() @ vec) ** 2 / (
-                    np.linalg.norm(ref) ** 2 * np.linalg.norm(vec, axis=0) ** 2)
-                mac[lam.imag < 0] = -1
-                i = int(np.argmax(mac))
-                done = abs(abs(lam[i].imag) * B_HALF / v - k) < 1e-11
-                p = lam[i]
-                if done:
-                    break
-            new_values[j], new_vectors[:, j] = p, vec[:, i]
-        return new_values, new_vectors
-
-    def flutter_speed(self, v_max: float, step: float = 0.25) -> float:
-        values, vectors = self.still_air()
-        v = 0.0
-        while v < v_max:
-            v_next = v + step
-            after = self.at(v_next, values, vectors)
-            if np.max(after[0].real) > 0:
-                def growth(u, state=(values, vectors)):  # continued from the bracket's start
-                    return float(np.max(self.at(u, *state)[0].real))
-
-                return brentq(growth, v, v_next, xtol=1e-9)
-            v, (values, vectors) = v_next, after
-        raise AssertionError("no flutter")
+def modal_pk(names) -> ModalPK:
+    """The independent modal p-k (tests/reference_solvers.py) of the span of ``names``,
+    with Theodorsen's Q(k) of :func:`_theodorsen`."""
+    h, alpha = (np.array([PAIRS[n][1].get(c, (0.0, 0.0)) for n in names])
+                for c in ("h", "alpha"))
+    omega = 2 * math.pi * np.array([PAIRS[n][0] for n in names])
+    return ModalPK(h, alpha, SPAN, MASS, INERTIA, omega, np.full(len(names), ZETA), B_HALF,
+                   RHO, _theodorsen)
 
 
 @pytest.fixture(scope="module")
 def independent():
-    return {names: ModalPK(list(names)).flutter_speed(120.0)
+    return {names: modal_pk(list(names)).flutter_speed(120.0, 0.25)
             for names in (("VS1", "VA1", "TS1", "TA1"), ("VS1", "TS1"))}
 
 

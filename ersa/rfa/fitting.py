@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ersa.errors import InputError
-from ersa.numerics import solve_convex, solved
+from ersa.numerics import single_threaded_blas, solve_convex, solved
 from ersa.rfa.approximation import MAX_LAGS, RationalFunctionApproximation
 from ersa.rfa.constraints import FitConstraints
 from ersa.rfa.derivatives import ELEMENTS, FlutterDerivatives
@@ -370,6 +370,11 @@ def _bounded_projection(G: np.ndarray, y: np.ndarray, cols: list[int], bound: np
                         ) -> np.ndarray:
     from scipy.optimize import minimize_scalar
 
+    # Every step below is a norm, a projection or a least-squares solve inside the span of
+    # [G y]; on the triangle R of its QR they are the same numbers, with a dozen rows in
+    # place of 8 per reduced frequency (the φ search was 90 % of a bounded fit's time).
+    R = np.linalg.qr(np.column_stack([G, y]), mode="r")
+    G, y = R[:, :-1], R[:, -1]
     hh, ha, ah, aa = cols
     # unknowns: s = (A2_hh, (A2_hα + A2_αh)/2, A2_αα) bounded, d = (A2_hα − A2_αh)/2 free
     Gs = np.column_stack([G[:, hh], G[:, ha] + G[:, ah], G[:, aa]])
@@ -466,6 +471,7 @@ def _check_lags(lags: Sequence[float]) -> np.ndarray:
     return values
 
 
+@single_threaded_blas()  # thousands of small least-squares solves
 def fit_roger(data: FlutterDerivatives, lags: Sequence[float],
               constraints: FitConstraints | None = None, solver: str = "cvxpy") -> RFAFit:
     """Roger's RFA with given lags: one linear least-squares problem.
@@ -523,6 +529,7 @@ def _directions(angles: np.ndarray) -> np.ndarray:
     return np.stack([np.cos(angles), np.sin(angles)], axis=1)
 
 
+@single_threaded_blas()  # thousands of small least-squares solves
 def fit_minimum_state(data: FlutterDerivatives, lags: int = 2,
                       constraints: FitConstraints | None = None, *, starts: int = 4,
                       seed: int = 0, lag_guess: Sequence[float] | None = None,
@@ -646,6 +653,7 @@ def _check_fit_inputs(data: FlutterDerivatives, lags, method: str, options: dict
                          f"got {starts!r}", "starts")
 
 
+@single_threaded_blas()  # thousands of small least-squares solves
 def fit_rfa(data: FlutterDerivatives, lags: int | Sequence[float] = 2,
             method: str = "minimum-state", constraints: FitConstraints | None = None,
             **options) -> RFAFit:
