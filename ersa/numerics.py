@@ -287,6 +287,7 @@ def single_threaded_blas() -> Iterator[None]:
     if getattr(_BLAS, "depth", 0):
         yield
         return
+    import scipy.linalg  # noqa: F401 - scipy's own OpenBLAS: loaded now, so limited too
     from threadpoolctl import threadpool_limits
 
     _BLAS.depth = 1

@@ -19,6 +19,10 @@ The bound is an LMI on the symmetric part of A2; when it is active, the final li
 problem is posed in cvxpy and solved by Clarabel (the search uses the same problem's
 exact solution on the boundary of the LMI, see :func:`_bounded_lstsq`). Residuals are
 scaled per element by 1 / max_k |Q_mn|, the same normalisation as the reported errors.
+
+A search solves thousands of these problems, each a few hundred rows by a dozen columns:
+the fits run with one BLAS thread (:func:`ersa.numerics.single_threaded_blas`), and the
+boundary search works on the QR triangle of its data, a dozen rows.
 """
 
 from __future__ import annotations
