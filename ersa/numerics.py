@@ -262,7 +262,8 @@ def _array(value: Any) -> Any:
     return np.asarray(value, dtype=float)
 
 
-_BLAS = threading.local()  # depth of single_threaded_blas in this thread
+_BLAS_LOCK = threading.Lock()
+_BLAS_STATE: dict[str, Any] = {"users": 0, "limit": None}  # the limit is process-wide
 
 
 @contextmanager
@@ -273,8 +274,9 @@ def single_threaded_blas() -> Iterator[None]:
     dozen columns. OpenBLAS runs one of more than about 9 000 entries on all its threads
     (its dgemv threshold), and on a 2-core machine shared with other work a call then waits
     for a second core: 848 × 12 rows took 6–16 ms of CPU (25–60 ms wall) against 0.2 ms on
-    one thread. One thread costs nothing on these sizes. Nested uses limit once (setting
-    the limit scans the loaded libraries: about 10 ms).
+    one thread. One thread costs nothing on these sizes. The limit is set by the first of
+    nested or concurrent users and restored by the last (setting it scans the loaded
+    libraries: about 10 ms).
 
     Examples
     --------
@@ -284,18 +286,21 @@ def single_threaded_blas() -> Iterator[None]:
     >>> x.tolist()
     [1.0, 1.0, 1.0]
     """
-    if getattr(_BLAS, "depth", 0):
-        yield
-        return
-    import scipy.linalg  # noqa: F401 - scipy's own OpenBLAS: loaded now, so limited too
-    from threadpoolctl import threadpool_limits
+    with _BLAS_LOCK:
+        if _BLAS_STATE["users"] == 0:
+            import scipy.linalg  # noqa: F401 - scipy's own OpenBLAS: loaded now, limited too
+            from threadpoolctl import threadpool_limits
 
-    _BLAS.depth = 1
+            _BLAS_STATE["limit"] = threadpool_limits(1, user_api="blas")
+        _BLAS_STATE["users"] += 1
     try:
-        with threadpool_limits(1, user_api="blas"):
-            yield
+        yield
     finally:
-        _BLAS.depth = 0
+        with _BLAS_LOCK:
+            _BLAS_STATE["users"] -= 1
+            if _BLAS_STATE["users"] == 0:
+                _BLAS_STATE.pop("limit").restore_original_limits()
+                _BLAS_STATE["limit"] = None
 
 
 SOLVED = "optimal"
