@@ -177,10 +177,13 @@ def test_roger_with_given_lags_equals_numpy_least_squares(paper_rfa):
     np.testing.assert_allclose(fit.rfa.lags, [0.15, 0.15, 0.6, 0.6])
 
 
-def test_cvxpy_and_numpy_solve_the_same_subproblem():
+@pytest.mark.parametrize("rows", [60, 848])  # 848: a fit's 106 frequencies x 8
+def test_cvxpy_and_numpy_solve_the_same_subproblem(rows):
+    """The exact boundary solution (solved on the QR triangle of [G y]) against Clarabel's
+    LMI on the whole G."""
     rng = np.random.default_rng(1)
-    G = rng.normal(size=(60, 14))
-    y = rng.normal(size=60)
+    G = rng.normal(size=(rows, 14))
+    y = rng.normal(size=rows)
     fixed = {0: 0.3, 4: 0.0}
     free, _ = _bounded_lstsq(G, y, fixed, None, "numpy")
     assert free[0] == 0.3 and free[4] == 0.0
