@@ -535,12 +535,27 @@ def _buffeting(args: argparse.Namespace) -> int:
                                 stations=stations, n_frequencies=args.n_frequencies)
     message(f"buffeting: {result.damper} at v = {args.v:g} m/s, Tu = {100 * args.tu:g} %, "
             f"{result.frequencies_hz.size} frequencies, peaks over {args.duration:g} s")
+    if result.extrapolated and max(result.extrapolated["share"].values()) >= 0.01:
+        message(f"note: {result.extrapolated['note']}")
+    check = None
+    if args.rfa_check:
+        from ersa.buffeting import rfa_check
+
+        check = rfa_check(config, damper, args.v, args.tu, settings=_buffeting_settings(args),
+                          duration=args.duration, admittance=args.admittance, gamma=args.gamma,
+                          exact=result)
+        low, high = check["band_hz"]
+        for name, difference in check["relative_difference"].items():
+            message(f"RFA check: sigma_{name} of the RFA's state space differs from the exact "
+                    f"derivatives' by {100 * difference:.2f} % on {low:.4g}-{high:.4g} Hz (the "
+                    f"fitted k), {100 * check['relative_difference_all'][name]:.2f} % on the "
+                    f"whole band")
     if args.out:
         atomic_write_text(args.out, result.to_csv())
         message(f"wrote {args.out}")
     _draw(args, "plot_buffeting", result)
     if args.json:
-        emit_json(result.summary())
+        emit_json(result.summary() | ({"rfa_check": check} if check else {}))
         return 0
     print(f"{'output':>18} {'rms':>12} {'peak factor':>12} {'peak':>12}  unit")
     for name in result.names:
@@ -572,6 +587,9 @@ def _buffeting_parser(sub) -> None:
                      help="log-spaced frequencies, resonances refined (2000)")
     buf.add_argument("--out", metavar="FILE.csv", help="write the PSDs")
     buf.add_argument("--plot", metavar="FILE.png", help="draw the PSDs on log axes")
+    buf.add_argument("--rfa-check", action="store_true",
+                     help="also the RMS from the time-domain model's RFA state space, and the "
+                          "difference (section)")
 
 
 @command("design-lmi")
@@ -756,6 +774,10 @@ def _print_boundary_stage(table: dict | None) -> None:
 
 
 def _design_parser(sub) -> None:
+    des = sub.add_parser("design", help="design a controller for any damper (lmi, tune, or "
+                                        "the nonlinear stage on the boundary)")
+    if not _built(des):  # another command runs: no import of the design's requirements
+        return
     from ersa.design.requirements import (
         METHODS,
         OBJECTIVES,
@@ -769,8 +791,6 @@ def _design_parser(sub) -> None:
     # ersa.robustness every command would pay at start-up
     d = argparse.Namespace(**{f.name: f.default_factory() if f.default is dataclasses.MISSING
                               else f.default for f in dataclasses.fields(DesignSettings)})
-    des = sub.add_parser("design", help="design a controller for any damper (lmi, tune, or "
-                                        "the nonlinear stage on the boundary)")
     _damper_options(des, controller=False)
     des.add_argument("--method", choices=METHODS, default=None,
                      help="lmi (certified), tune, or boundary (the nonlinear stage); default: "
@@ -783,7 +803,7 @@ def _design_parser(sub) -> None:
     des.add_argument("--budget", type=float, default=d.energy_budget,
                      help=f"boundary: J9 at most this x the start's ({d.energy_budget:g})")
     des.add_argument("--evaluations", type=int, default=d.evaluations,
-                     help="boundary: most evaluations of each phase of the search (80 and 60)")
+                     help="boundary: most evaluations of the search (90)")
     des.add_argument("--alpha0", type=float, nargs="+", default=list(d.alpha0),
                      help="amplitudes [rad] of the boundary of the stage and the verification "
                           "(Table 1's)")
@@ -1153,6 +1173,7 @@ _MOTOR = "ersa.device:Motor"
 _DEVICE = "ersa.device:preliminary_design"
 _VERIFY = "ersa.verification:verify_design"
 _SWEEP = "ersa.boundary:flutter_boundary"
+_MARGINS = "ersa.margins:MarginSettings"
 
 
 class _Lazy:
@@ -1321,14 +1342,57 @@ def _robustness_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=None, help="random seed (1)")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from ersa.margins import MarginSettings
+class _Unbuilt(_Parser):
+    """The parser of a command that does not run: its name and help (for ``ersa --help``)
+    without its options, which are neither built nor their defaults' owners imported."""
 
+    def add_argument(self, *args: Any, **kwargs: Any) -> None:  # type: ignore[override]
+        return None
+
+    def add_mutually_exclusive_group(self, **kwargs: Any) -> _Unbuilt:  # type: ignore[override]
+        return self
+
+    def add_argument_group(self, *args: Any, **kwargs: Any) -> _Unbuilt:  # type: ignore[override]
+        return self
+
+
+def _built(parser: argparse.ArgumentParser) -> bool:
+    """Whether ``parser`` is that of the command that runs (or of every command)."""
+    return not isinstance(parser, _Unbuilt)
+
+
+class _Commands(argparse._SubParsersAction):
+    """The subcommands: with ``only`` set, the other commands' parsers are :class:`_Unbuilt`
+    (start-up: ``ersa flutter`` builds 1 of 20 parsers)."""
+
+    only: str | None = None
+
+    def add_parser(self, name: str, **kwargs: Any) -> argparse.ArgumentParser:
+        if self.only is not None and name != self.only:
+            parser_class, self._parser_class = self._parser_class, _Unbuilt
+            try:
+                return super().add_parser(name, **kwargs)
+            finally:
+                self._parser_class = parser_class
+        return super().add_parser(name, **kwargs)
+
+
+def chosen_command(argv: Sequence[str] | None) -> str | None:
+    """The command that ``argv`` runs, if it names one of ours (else None: every parser is
+    built, for ``ersa --help`` and for argparse's own error)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    return argv[0] if argv and argv[0] in COMMANDS else None
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The command line's parser: every command's options, or with ``command`` that
+    command's alone (the others keep their name and help)."""
     parser = _Parser(
         prog="ersa", description="Bridge-deck flutter analysis and active flutter control "
                                  "with mass dampers.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
-                                parser_class=_CommandParser)
+                                parser_class=_CommandParser, action=_Commands)
+    sub.only = command
 
     sim = sub.add_parser("simulate", help="free vibration in smooth flow (RK4 or CVODES)")
     _damper_options(sim, bare=True)
@@ -1555,11 +1619,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     mar = sub.add_parser("margins", help="delay and gain margins through the actuator")
     _damper_options(mar)
-    mar.add_argument("--v", type=float, default=MarginSettings.v,
+    mar.add_argument("--v", type=float, default=_lazy(_MARGINS, "v"),
                      help="wind speed [m/s] (90 %% of the critical speed)")
-    mar.add_argument("--pade-order", type=int, default=MarginSettings.pade_order,
-                     help=f"Padé order of the delay ({MarginSettings.pade_order})")
-    mar.add_argument("--gamma", type=float, default=MarginSettings.gamma,
+    mar.add_argument("--pade-order", type=int, default=_lazy(_MARGINS, "pade_order"),
+                     help="Padé order of the delay (%(default)s)")
+    mar.add_argument("--gamma", type=float, default=_lazy(_MARGINS, "gamma"),
                      help="arm angle of the linearisation [rad]")
     mar.add_argument("--plot", metavar="FILE.png", help="critical speed against delay")
     mar.add_argument("--json", action="store_true", help="print one JSON object")
@@ -1669,7 +1733,7 @@ def _process_seconds() -> float:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; returns the exit code (2 for bad input, 1 for internal errors,
     130/143 when interrupted by SIGINT/SIGTERM)."""
-    parser = build_parser()
+    parser = build_parser(chosen_command(argv))
     try:
         args = parse_args(parser, argv)
     except SystemExit as exc:  # argparse's usage errors (2) and --help (0)

@@ -75,7 +75,7 @@ def test_sdof_under_white_noise_matches_the_closed_form(tmp_path):
     s_force = (2 * config.air.density * v * s.half_width * 0.1) ** 2 * level  # (ρvB C_L)² S_u
     assert result.rms["h"] == pytest.approx(math.sqrt(s_force / (4 * k * c)), rel=1e-3)
     assert result.rms["h_dot"] == pytest.approx(math.sqrt(s_force / (4 * m * c)), rel=1e-3)
-    assert result.rms["alpha"] == 0.0
+    assert result.rms["alpha"] < 1e-12  # uncoupled: zero to rounding
     # the zero-upcrossing rate of a lightly damped oscillator's displacement is f_n
     expected = math.sqrt(2 * math.log(s.frequency_vertical * 3600.0))
     expected += 0.5772156649015329 / expected
@@ -219,18 +219,43 @@ def test_rfa_state_space_gives_the_same_psd_on_its_own_q():
         assert check["psd_alpha_max_relative_difference"] < 1e-9
 
 
-@pytest.mark.slow  # fitting the RFA to the table takes minutes on a loaded machine
-def test_rfa_check_on_measured_derivatives_reports_the_fit_error(tmp_path):
-    """On the example's derivative table the RFA is a fit: σ_α differs by its error
-    (measured 0.4–1.5 %), which the check reports; it is not zero."""
+def _measured_config(tmp_path):
+    """The example with its derivative table (sampled from the paper's RFA, Eq. 25, at
+    k = 0.157 to 1.571) in place of the RFA: the fit is ersa's own."""
     text = Path(str(EXAMPLE)).read_text()
     csv = Path(str(EXAMPLE)).parent / "great_belt_derivatives.csv"
     start, end = text.index("[aero]"), text.index("[aero.static]")
     path = tmp_path / "measured.toml"
     path.write_text(text[:start] + f'[aero]\nmodel = "derivatives"\nderivatives = "{csv}"\n\n'
                     + text[end:])
-    check = rfa_check(ersa.load_config(path), "rmd")
-    assert 1e-4 < check["relative_difference"]["alpha"] < 0.02
+    return ersa.load_config(path)
+
+
+@pytest.mark.slow  # fitting the RFA to the table takes minutes on a loaded machine
+def test_rfa_check_on_measured_derivatives_agrees_within_one_percent_in_the_fitted_band(
+        tmp_path):
+    """Where the fit was made (k in the table's range: 0.056 to 0.56 Hz at 35 m/s) the RFA
+    state space and the exact derivatives give the same RMS within 1 %, for every
+    coordinate with and without each damper. Over the whole 1 Hz band they differ by up
+    to 1.5 % (ERA's σ_α): below the table's lowest k the exact path holds the table's
+    quasi-steady extrapolation (Re Q kept at its k = 0.157 value), while the fit follows
+    the RFA the table was sampled from: with that RFA as Q(k) (the truth, from outside the
+    fit) the whole band agrees with the fit's within 0.3 % (measured 0.11-0.23 %)."""
+    from ersa.flutter.aeromodel import aero_model
+
+    config = _measured_config(tmp_path)
+    paper = ersa.load_config(EXAMPLE).aero
+    fit = aero_model(config).rfa
+    for damper in (None, "era", "rmd", "memd"):
+        check = rfa_check(config, damper)
+        assert check["band_hz"] == pytest.approx([0.0565, 0.5645], rel=1e-3)
+        assert max(check["relative_difference"].values()) < 0.01, check
+        assert 0.1 < check["outside_share"]["h"] < 0.4  # the gusts below the table
+        truth = buffeting_response(config, damper, transfer=paper.evaluate)
+        fitted = buffeting_response(config, damper, transfer=fit.evaluate)
+        for name in ("h", "alpha"):
+            assert fitted.rms[name] == pytest.approx(truth.rms[name], rel=3e-3)
+    assert check["relative_difference_all"]["h"] > 0.01  # the extrapolation, not the fit
 
 
 def test_cli_json_has_the_issues_keys(capsys):
@@ -314,8 +339,8 @@ def test_mean_control_power_is_the_gaussian_closed_form():
     r = buffeting_response(config, "rmd", 35.0, 0.05)
     inertia = config.dampers["rmd"].rotor_inertia
     product = inertia * r.rms["gamma_dot"] * r.rms["gamma_ddot"]
-    assert r.power["power"]["mean"] == pytest.approx(2 / math.pi * product, rel=0.02)
-    assert r.power["power"]["rms"] == pytest.approx(product, rel=0.02)
+    assert r.power["power"]["mean"] == pytest.approx(2 / math.pi * product, rel=0.01)
+    assert r.power["power"]["rms"] == pytest.approx(product, rel=0.01)
     assert r.power["power"]["energy"] == pytest.approx(600.0 * r.power["power"]["mean"])
 
 
@@ -360,3 +385,217 @@ def test_compare_both_puts_the_frequency_domain_beside_the_scenarios(capsys):
     table = capsys.readouterr().out
     for row in ("| J3 |", "| J3_frequency |", "| J9_frequency |", "| J10_rms |", "| J11 |"):
         assert row in table
+
+
+def _variance(c, r, power):
+    """∫ ω^(2 power) c H_q S_F H_qᴴ cᴴ df for a row c(ω) on the coordinates (numpy)."""
+    omega = 2 * math.pi * r.frequencies_hz
+    t = np.einsum("fq,fqe->fe", c, r.coordinate_transfer)
+    s = np.einsum("fe,fed,fd->f", t, r.force_psd, t.conj()).real
+    return float(np.trapezoid(omega ** (2 * power) * s, r.frequencies_hz))
+
+
+def test_span_control_power_is_the_devices_gaussian_sum():
+    """A span's control power is the damper's Eq. (29) summed over its devices, each times
+    its length ℓ, for the Gaussian response: written here in numpy from the coordinates'
+    response. RMD at mid-span (ℓ = 200 m): W = ℓ I_c |γ̈ γ̇|, E|W| = (2/π) ℓ I_c σ_γ̇ σ_γ̈
+    and RMS ℓ I_c σ_γ̇ σ_γ̈ (a stationary γ̇ and γ̈ are uncorrelated). Two MEMD devices
+    (ℓ = 150 m each): u_k = (P + iωD) α(x_k), E|W| = Σ_k (2/π) ℓ m_c σ_u̇k σ_ük."""
+    config = ersa.load_config(SPAN)
+    st = config.structure
+    rmd = buffeting_response(config, "rmd", 35.0, 0.05)
+    omega = 2 * math.pi * rmd.frequencies_hz
+    n_q = rmd.coordinate_transfer.shape[1]
+    gamma = np.zeros((omega.size, n_q))
+    gamma[:, st.n_modes] = 1.0  # the rotor angle follows the modal coordinates
+    inertia = config.dampers["rmd"].rotor_inertia
+    product = 200.0 * inertia * math.sqrt(_variance(gamma, rmd, 1) * _variance(gamma, rmd, 2))
+    assert rmd.power["power"]["mean"] == pytest.approx(2 / math.pi * product, rel=0.01)
+    assert rmd.power["power"]["rms"] == pytest.approx(product, rel=0.01)
+    assert rmd.power["power"]["energy"] == pytest.approx(600.0 * rmd.power["power"]["mean"])
+
+    memd = buffeting_response(config, "memd", 35.0, 0.05)
+    omega = 2 * math.pi * memd.frequencies_hz
+    gains = config.dampers["memd"].controller
+    phi_alpha = st.shape_at(np.array([600.0, 1024.0]))[:, 1, :]  # (device, mode)
+    expected = 0.0
+    for k in range(2):
+        u = np.zeros((omega.size, memd.coordinate_transfer.shape[1]), dtype=complex)
+        u[:, :st.n_modes] = (gains.proportional + 1j * omega * gains.derivative)[:, None] \
+            * phi_alpha[k]
+        expected += 2 / math.pi * 150.0 * config.dampers["memd"].mass * math.sqrt(
+            _variance(u, memd, 1) * _variance(u, memd, 2))
+        # the device's input is the same linear law
+        assert memd.rms[f"u_{k + 1}"] == pytest.approx(math.sqrt(_variance(u, memd, 0)),
+                                                       rel=1e-9)
+    assert memd.power["power"]["mean"] == pytest.approx(expected, rel=0.01)
+
+
+# IABSE benchmark step 11a (a 2-DOF section of B = 31 m, flat-plate aerodynamics, vertical
+# turbulence only), as wawi's tests set it up (knutankv/wawi, tests/test_IABSE_step11a.py
+# and tests/models/model_11a): m = 22 740 kg/m, I = 2.47e6 kg m²/m, k_z = 8977.39 N/m²,
+# k_θ = 7.536e6 N m/m, ζ = 0.3 %, ρ = 1.22 kg/m³, C_L' = 2π, C_M' = π/2, I_w = 5 %, a von
+# Kármán w spectrum with L_w = 20 m and an admittance χ(f̂) = 2(7f̂ − 1 + e^−7f̂)/(7f̂)²,
+# f̂ = fB/V, on the force amplitude. The RMS values are the IABSE report's (wawi's test
+# accepts 10 % on σ_z and 20 % on B/2·σ_θ: the report's participants spread 5–25 %).
+IABSE_11A = {"mass": 22740.0, "inertia": 2.47e6, "k_z": 8977.39216323088,
+             "k_theta": 7536093.564553846, "zeta": 0.003, "rho": 1.22, "B": 31.0,
+             "Iw": 0.05, "Lw": 20.0}
+IABSE_11A_RMS = {15: (0.2603, 0.0419), 30: (0.778, 0.2027), 45: (1.3404, 0.4792),
+                 60: (2.1601, 0.9306)}
+
+
+def _davenport_admittance(f, v):
+    x = 7.0 * f * IABSE_11A["B"] / v
+    return 2 * (x - 1 + np.exp(-x)) / x**2
+
+
+class IabseVerticalGusts:
+    """The w spectrum of step 11a times χ²: one-sided per Hz, its own σ_w = I_w V."""
+
+    def density(self, f, mean_speed, sigma=1.0):
+        f = np.asarray(f, dtype=float)
+        s2 = (IABSE_11A["Iw"] * mean_speed) ** 2
+        n = f * IABSE_11A["Lw"] / mean_speed
+        s = s2 * 4 * n * (1 + 755.2 * n**2) / (1 + 283.2 * n**2) ** (11 / 6) / f
+        return s * _davenport_admittance(f, mean_speed) ** 2
+
+
+def _wawi_style_rms(v, f, rotary_inertia=False):
+    """σ_z, σ_θ of step 11a in wawi's formulation, written here in numpy: z up, θ of
+    wawi's sign; Scanlan's flat-plate derivatives at v_r = V/(Bω) from Theodorsen's
+    C(k) = F + iG, k = 1/(2 v_r); K_ae = ½ρB²ω² [[H4, −B H3], [−B A4, B² A3]],
+    C_ae = ½ρB²ω [[H1, −B H2], [−B A1, B² A2]]; the buffeting load per unit w
+    ½ρVB (C_L' + D/B C_D, −B C_M') χ; H(ω) = (−ω²M + iω(C − C_ae) + K − K_ae)⁻¹.
+
+    wawi's flat-plate A3* omits the plate's apparent rotary inertia πρb⁴/8 of
+    Theodorsen's moment (its H4* keeps the apparent heave mass): ``rotary_inertia``
+    adds it, A3* += π/64."""
+    from scipy.special import hankel2
+
+    p = IABSE_11A
+    B, rho = p["B"], p["rho"]
+    M = np.diag([p["mass"], p["inertia"]])
+    K = np.diag([p["k_z"], p["k_theta"]])
+    C = 2 * p["zeta"] * np.sqrt(K * M)
+    omega = 2 * math.pi * f
+    vr = v / (B * omega)
+    k = 1 / (2 * vr)
+    theodorsen = hankel2(1, k) / (hankel2(1, k) + 1j * hankel2(0, k))
+    F, G = theodorsen.real, theodorsen.imag
+    H1, H2 = -2 * math.pi * F * vr, math.pi / 2 * (1 + F + 4 * G * vr) * vr
+    H3, H4 = 2 * math.pi * (F * vr - G / 4) * vr, math.pi / 2 * (1 + 4 * G * vr)
+    A1, A2 = -math.pi / 2 * F * vr, -math.pi / 8 * (1 - F - 4 * G * vr) * vr
+    A3, A4 = math.pi / 2 * (F * vr - G / 4) * vr, math.pi / 2 * G * vr
+    if rotary_inertia:
+        A3 = A3 + math.pi / 64
+    half = 0.5 * rho * B**2
+    Kae = half * omega[:, None, None] ** 2 * np.stack(
+        [np.stack([H4, -B * H3], -1), np.stack([-B * A4, B**2 * A3], -1)], -2)
+    Cae = half * omega[:, None, None] * np.stack(
+        [np.stack([H1, -B * H2], -1), np.stack([-B * A1, B**2 * A2], -1)], -2)
+    impedance = (-omega[:, None, None] ** 2 * M + 1j * omega[:, None, None] * (C - Cae)
+                 + K - Kae)
+    load = 0.5 * rho * v * B * np.array([2 * math.pi, -B * math.pi / 2])
+    response = np.linalg.solve(impedance, np.broadcast_to(load, (f.size, 2))[..., None])[..., 0]
+    s_w = IabseVerticalGusts().density(f, v)
+    psd = np.abs(response) ** 2 * s_w[:, None]
+    return np.sqrt(np.trapezoid(psd, f, axis=0))
+
+
+def _iabse_config(tmp_path):
+    p = IABSE_11A
+    path = tmp_path / "iabse_11a.toml"
+    path.write_text(f"""[section]
+mass = {p['mass']}
+inertia = {p['inertia']}
+half_width = {p['B'] / 2}
+frequency_vertical = {math.sqrt(p['k_z'] / p['mass']) / (2 * math.pi)!r}
+frequency_torsional = {math.sqrt(p['k_theta'] / p['inertia']) / (2 * math.pi)!r}
+damping_ratio_vertical = {p['zeta']}
+damping_ratio_torsional = {p['zeta']}
+[air]
+density = {p['rho']}
+[aero]
+model = "theodorsen"
+[aero.static]
+drag = 0.0
+lift = 0.0
+lift_slope = {2 * math.pi!r}
+moment = 0.0
+moment_slope = {math.pi / 2!r}
+""")
+    return ersa.load_config(path)
+
+
+@pytest.mark.parametrize("v", sorted(IABSE_11A_RMS))
+def test_iabse_step_11a_against_wawis_formulation_and_the_report(tmp_path, v):
+    """ersa's section under vertical gusts on Theodorsen's plate against an independent
+    numpy implementation of wawi's frequency-domain buffeting (Scanlan derivatives,
+    aerodynamic stiffness and damping matrices, Øiseth's load matrix) within 2 %
+    (measured 0.02-0.12 % on σ_z, 0.2-0.9 % on σ_θ), and against the IABSE report's RMS
+    within wawi's own tolerances (10 %, 20 %; measured 1-4 % and 5-17 %). The residual is
+    the plate's apparent rotary inertia, which wawi's A3* drops: with it the two agree
+    within 10⁻⁴ (measured < 10⁻⁵)."""
+    config = _iabse_config(tmp_path)
+    f = np.unique(np.concatenate([np.geomspace(1e-4, 2.0, 20000),
+                                  np.linspace(0.05, 0.35, 20000)]))
+    result = buffeting_response(config, None, float(v), 0.05,
+                                settings=FieldSettings(components=("w",)), frequencies=f,
+                                spectra={"w": IabseVerticalGusts()}, scale_to_band=False)
+    sigma_z, sigma_theta = _wawi_style_rms(float(v), f)
+    assert result.rms["h"] == pytest.approx(sigma_z, rel=0.02)
+    assert result.rms["alpha"] == pytest.approx(sigma_theta, rel=0.02)
+    full = _wawi_style_rms(float(v), f, rotary_inertia=True)
+    assert result.rms["h"] == pytest.approx(full[0], rel=1e-4)
+    assert result.rms["alpha"] == pytest.approx(full[1], rel=1e-4)
+    report_z, report_theta = IABSE_11A_RMS[v]
+    assert result.rms["h"] == pytest.approx(report_z, rel=0.10)
+    assert IABSE_11A["B"] / 2 * result.rms["alpha"] == pytest.approx(report_theta, rel=0.20)
+
+
+def test_cli_reports_the_rfa_check(capsys):
+    """On the example (an RFA given as such) the state space and the exact path are the
+    same linear system: the reported difference is zero to rounding."""
+    assert cli.main(["buffeting", str(EXAMPLE), "--damper", "era", "--rfa-check",
+                     "--json"]) == 0
+    captured = capsys.readouterr()
+    check = json.loads(captured.out)["rfa_check"]
+    assert set(check["relative_difference"]) == {"h", "alpha", "gamma1", "gamma2"}
+    assert max(check["relative_difference"].values()) < 1e-9
+    assert "RFA check: sigma_alpha" in captured.err
+
+
+def test_the_share_of_variance_outside_the_table_is_reported(tmp_path, capsys):
+    """On a table, σ² from frequencies whose k = 2πfb/v lies outside the data is the
+    extrapolation's, not the measurement's: its share is integrated here from the PSD with
+    the table's band read from the CSV and converted by f = kv/(2πb) in the test."""
+    config = _measured_config(tmp_path)
+    v = 35.0
+    result = buffeting_response(config, "era", v, 0.05)
+    lines = (Path(str(EXAMPLE)).parent / "great_belt_derivatives.csv").read_text().splitlines()
+    k_data = np.array([float(line.split(",")[0]) for line in lines
+                       if line.strip() and not line.startswith(("#", "k,"))])
+    b = config.section.half_width
+    f_lo, f_hi = k_data.min() * v / (2 * math.pi * b), k_data.max() * v / (2 * math.pi * b)
+    f = result.frequencies_hz
+    outside = (f < f_lo * (1 - 1e-9)) | (f > f_hi * (1 + 1e-9))
+    shares = result.extrapolated["share"]
+    assert result.extrapolated["band_hz"] == pytest.approx([f_lo, f_hi], rel=1e-9)
+    for name in ("h", "alpha", "gamma1"):
+        S = result.spectrum(name)
+        expected = np.trapezoid(np.where(outside, S, 0.0), f) / np.trapezoid(S, f)
+        assert shares[name] == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    # the wind's energy below 0.0565 Hz carries a large part of the deck's pitch
+    assert 0.05 < shares["alpha"] < 0.9
+    assert cli.main(["buffeting", str(tmp_path / "measured.toml"), "--damper", "era",
+                     "--json"]) == 0
+    captured = capsys.readouterr()
+    assert "outside the table's k = 0.157-1.57" in captured.err
+    assert json.loads(captured.out)["extrapolated"]["share"]["alpha"] == \
+        pytest.approx(shares["alpha"], rel=1e-9)
+
+
+def test_a_closed_form_model_reports_no_extrapolation():
+    """Theodorsen's plate and the RFA hold at every k: nothing is extrapolated."""
+    assert buffeting_response(ersa.load_config(EXAMPLE), "rmd", 30.0, 0.05).extrapolated == {}
