@@ -376,7 +376,7 @@ def _bounded_projection(G: np.ndarray, y: np.ndarray, cols: list[int], bound: np
 
     # Every step below is a norm, a projection or a least-squares solve inside the span of
     # [G y]; on the triangle R of its QR they are the same numbers, with a dozen rows in
-    # place of 8 per reduced frequency (the φ search was 90 % of a bounded fit's time).
+    # place of 8 per reduced frequency (this search was 3/4 of a bounded fit's time).
     R = np.linalg.qr(np.column_stack([G, y]), mode="r")
     G, y = R[:, :-1], R[:, -1]
     hh, ha, ah, aa = cols
