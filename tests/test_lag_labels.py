@@ -17,6 +17,7 @@ import pytest
 
 import ersa
 from ersa.config import DerivativeAero
+from ersa.errors import ErsaError
 from ersa.flutter import critical_speed, pk_critical_speed
 from ersa.flutter.modes import LAG_LABEL, lag_participation, mode_labels
 from ersa.rfa import FlutterDerivatives
@@ -82,6 +83,12 @@ def deck_table() -> FlutterDerivatives:
 
 
 @pytest.mark.slow  # about 4 min a case: a cold 4-lag fit with its p-k checks
+@pytest.mark.xfail(strict=True, raises=ErsaError, reason=(
+    "measured 2026-12-21: build_model refuses every 4-lag candidate of this table ('no RFA "
+    "reproduces p-k': weight 100 unstable from 9.53 m/s; weight 1000 with lag bounds has "
+    "torsion at 0.2586 Hz at 1 m/s against p-k's 0.1898 Hz, refused by the still-air mode "
+    "check; without A2 no flutter). The refusal is right; the labelling of a lag root is "
+    "checked on the constructed case above. Passing again means a 4-lag fit was accepted."))
 @pytest.mark.parametrize("damper", [None, "rmd"])
 def test_the_4_lag_fit_of_a_deck_labels_its_lag_root_apart(damper):
     """The paper's deck (f = 0.100 / 0.190 Hz) with a 4-lag fit of the issue's table:
