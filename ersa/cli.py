@@ -1321,10 +1321,11 @@ def _field_options(parser: argparse.ArgumentParser) -> None:
                         help="coherence decay constant of w (8)")
 
 
-OUTPUTS = ("out", "csv", "plot", "phase_plot", "checkpoint")
+OUTPUTS = ("out", "csv", "plot", "phase_plot", "checkpoint", "table")
 """Options naming a file the command writes (``reproduce --out`` is a folder)."""
 INPUTS = {"config": "the description", "controller": "the controller file of --controller",
-          "section": "the description of --section", "data": "the derivative file (DATA)"}
+          "section": "the description of --section", "data": "the derivative file (DATA)",
+          "compare": "a controller file of --compare"}
 """Options naming a file the command reads, with their role; the TOML ones may name more
 files (:func:`ersa.config.referenced_files`)."""
 
@@ -1352,7 +1353,9 @@ def _check_outputs(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
         if path is None or path == []:
             continue
         if isinstance(path, list):  # fit-rfa: one derivative file per group of columns
-            inputs |= {f"{role} {i + 1}": p for i, p in enumerate(path)}
+            # bound --compare gives LABEL=FILE.toml
+            inputs |= {f"{role} {i + 1}": p.split("=", 1)[-1] if dest == "compare" else p
+                       for i, p in enumerate(path)}
             continue
         inputs[role] = path
         if dest != "data":

@@ -7,6 +7,7 @@ and an exponential time march."""
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -197,3 +198,16 @@ def test_a_proven_unreachable_decay_is_relaxed_only_when_it_is_the_default(weak_
     assert again.value.requirement == "stability"
     with pytest.raises(SynthesisInfeasible):
         _relaxed_for_unreached(unstable, req, default, again.value)
+
+
+def test_the_peak_with_a_free_coordinates_zero_pole_is_finite_and_exact():
+    """A pole at λ = 0 (the RMD rotor's free angle in still air) holds its value: the peak
+    of u(t) = −1 + 2 e^{−0.1 t} cos 2t is found, against a dense grid in numpy, and a
+    rounding-level positive real part (+1e-16) is not called unstable."""
+    lam = np.array([1e-16 + 0j, -0.1 + 2j, -0.1 - 2j])
+    a = np.array([-1.0, 1.0, 1.0], dtype=complex)
+    t = np.linspace(0.0, 200.0, 2_000_001)
+    expected = np.abs(-1.0 + 2 * np.exp(-0.1 * t) * np.cos(2 * t)).max()
+    # the refinement's spacing sets the accuracy, as in the test above
+    assert modal_peak(lam, a) == pytest.approx(expected, rel=2e-4)
+    assert expected == pytest.approx(1 + 2 * math.exp(-0.1 * math.pi / 2), rel=1e-3)

@@ -74,8 +74,9 @@ def test_a_signal_a_solver_swallowed_still_ends_the_command(tmp_path, monkeypatc
 
 _IPOPT_SIGNAL = textwrap.dedent("""
     # ersa design --method tune, with the signal sent by another thread while it works:
-    # at IPOPT's third iteration where an NLP is solved, else 4 s in (the multi-start
-    # tuner's own BFGS), as a user's kill would reach it
+    # at IPOPT's third iteration where an NLP is solved, or at the third evaluation of the
+    # multi-start tuner's own BFGS (a tune from the LMI start ends in under 4 s), else 4 s
+    # in, as a user's kill would reach it
     import os, signal, sys, threading
     import casadi as ca
 
@@ -108,6 +109,17 @@ _IPOPT_SIGNAL = textwrap.dedent("""
         kept.append(Watch(problem["x"].numel(), problem["g"].numel()))
         return real(name, plugin, problem, {**options, "iteration_callback": kept[-1]})
     ca.nlpsol = nlpsol
+    import ersa.design.tune as tune
+    real_bfgs = tune.bfgs
+    def bfgs(fun, x0, **options):
+        calls = [0]
+        def watched(theta):
+            calls[0] += 1
+            if calls[0] == 3:
+                started.set()
+            return fun(theta)
+        return real_bfgs(watched, x0, **options)
+    tune.bfgs = bfgs
     signum = getattr(signal, sys.argv[1])
     threading.Thread(target=lambda: (started.wait(4.0), os.kill(os.getpid(), signum)),
                      daemon=True).start()

@@ -755,7 +755,10 @@ def box_input_peaks(loops: Sequence[_Loop], theta: np.ndarray, corners: Sequence
     for loop in loops:
         K = loop.gain(theta)
         lam, V = np.linalg.eig(loop.matrix(theta))
-        if lam.real.max() >= 0 or np.linalg.cond(V) > 1e12:
+        # a marginal pole is bounded where it is not defective (cond V): the RMD rotor's
+        # free angle at λ = 0 in still air (a guard) holds its value, it does not grow
+        if lam.real.max() > MARGINAL * max(1.0, float(np.abs(lam).max())) or \
+                np.linalg.cond(V) > 1e12:
             return np.full(m, math.inf)
         KV = K @ V
         names = loop.model.state_names
@@ -767,6 +770,10 @@ def box_input_peaks(loops: Sequence[_Loop], theta: np.ndarray, corners: Sequence
     return peak
 
 
+MARGINAL = 1e-9
+"""Poles with Re λ below this share of max(1, max |λ|) [1/s] count as marginal, not
+unstable (:func:`box_input_peaks`): rounding leaves an exact zero pole at ±1e-16."""
+
 PEAK_SAMPLES_PER_HALF_PERIOD = 8
 """Samples of :func:`modal_peak` per half period of the fastest significant mode: the
 sampled maximum of a sinusoid lies within 1 − cos(π/16) = 1.9 % of its crest, which the
@@ -777,7 +784,8 @@ PEAK_REFINED = 0.03
 
 
 def modal_peak(lam: np.ndarray, a: np.ndarray, *, max_samples: int = 200_000) -> float:
-    """sup over t ≥ 0 of |Re Σ_k a_k e^{λ_k t}| for stable poles λ (Re λ < 0).
+    """sup over t ≥ 0 of |Re Σ_k a_k e^{λ_k t}| for stable poles λ (Re λ < 0), or
+    marginal ones (Re λ = 0, e.g. a free coordinate's λ = 0, which holds its value).
 
     The time axis is sampled in chunks whose step resolves the fastest mode still
     significant there (:data:`PEAK_SAMPLES_PER_HALF_PERIOD`; a mode decayed below 1e-3 of
@@ -792,6 +800,7 @@ def modal_peak(lam: np.ndarray, a: np.ndarray, *, max_samples: int = 200_000) ->
     if not a.size:
         return 0.0
     sigma, size = lam.real, np.abs(a)
+    marginal = sigma >= -MARGINAL * max(1.0, float(np.abs(lam).max()))
 
     def u(t: np.ndarray) -> np.ndarray:
         return np.abs((a @ np.exp(lam[:, None] * t[None, :])).real)
@@ -801,14 +810,25 @@ def modal_peak(lam: np.ndarray, a: np.ndarray, *, max_samples: int = 200_000) ->
     candidates: list[tuple[float, float, float]] = [(peak, 0.0, 0.0)]  # (|u|, t, step)
     t0, used, chunk = 0.0, 0, 256
     while used < max_samples:
-        level = size * np.exp(sigma * t0)
+        level = size * np.exp(np.minimum(sigma, 0.0) * t0)
         if level.sum() <= peak:  # the envelope: no later time can exceed the peak
+            break
+        if marginal.any() and level[~marginal].sum() <= 1e-9 * max(peak, reference):
+            # only marginal modes are left: the crests of those already sampled, unless
+            # an undamped oscillation's crest was missed (sampled below, one period)
+            rest = float(np.max(np.abs(lam[marginal])))
+            if rest > 0:
+                t = t0 + np.linspace(0.0, 2 * math.pi / rest, 4097)
+                peak = max(peak, float(u(t).max()))
+            else:
+                peak = max(peak, float(u(np.array([t0]))[0]))
             break
         significant = level > 1e-3 * max(peak, reference)
         fastest = float(np.max(np.abs(lam[significant]))) if significant.any() else 0.0
         # a step resolving the fastest significant mode, and at least 1/50 of the
         # slowest significant decay's time constant (the envelope's horizon)
-        slow = float(np.min(-sigma[significant])) if significant.any() else 1.0
+        decaying = significant & ~marginal
+        slow = float(np.min(-sigma[decaying])) if decaying.any() else 1.0
         step = min(math.pi / (PEAK_SAMPLES_PER_HALF_PERIOD * max(fastest, 1e-12)),
                    0.02 / max(slow, 1e-12))
         t = t0 + step * np.arange(1, chunk + 1)
