@@ -83,7 +83,7 @@ from pathlib import Path
 import numpy as np
 
 from ersa.config import GRAVITY, Config, DerivativeAero
-from ersa.numerics import blend_gains
+from ersa.numerics import blend_gains, single_threaded_blas
 from ersa.rfa.derivatives import FlutterDerivatives
 
 TARGETS = {
@@ -1256,23 +1256,16 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
         out["rounds"].append({"sequential": seconds, "sequential_cpu": seconds_cpu,
                               "threads_2": time.perf_counter() - start,
                               "threads_2_cpu": time.process_time() - cpu, "load": _load()[0]})
-    blas = _openblas_threads()
-    if blas is not None:  # the same pair with OpenBLAS on one thread (its own rounding)
-        get, set_ = blas
-        before = get()
-        set_(1)
-        try:
-            start = time.perf_counter()
-            one = run_scenarios(config, jobs, threads=1)
-            out["blas1_sequential"] = time.perf_counter() - start
-            start = time.perf_counter()
-            two = run_scenarios(config, jobs, threads=2)
-            out["blas1_threads_2"] = time.perf_counter() - start
-        finally:
-            set_(before)
-        out["blas1_identical"] = all(
-            np.array_equal(a.controlled.states, b.controlled.states, equal_nan=True)
-            and a.criteria == b.criteria for a, b in zip(one, two, strict=True))
+    with single_threaded_blas():  # the same pair with BLAS on one thread (its own rounding)
+        start = time.perf_counter()
+        one = run_scenarios(config, jobs, threads=1)
+        out["blas1_sequential"] = time.perf_counter() - start
+        start = time.perf_counter()
+        two = run_scenarios(config, jobs, threads=2)
+        out["blas1_threads_2"] = time.perf_counter() - start
+    out["blas1_identical"] = all(
+        np.array_equal(a.controlled.states, b.controlled.states, equal_nan=True)
+        and a.criteria == b.criteria for a, b in zip(one, two, strict=True))
     best = min(out["rounds"], key=lambda r: r["threads_2"])
     out |= {k: best[k] for k in ("sequential", "sequential_cpu", "threads_2", "threads_2_cpu")}
     speedups = [r["sequential"] / r["threads_2"] for r in out["rounds"]]
@@ -1298,27 +1291,6 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
         np.array_equal(a.controlled.states, b.controlled.states, equal_nan=True)
         for a, b in zip([*sequential[0::2], *sequential[1::2]], by_process, strict=True))
     return out
-
-
-def _openblas_threads() -> tuple[Callable[[], int], Callable[[int], None]] | None:
-    """numpy's OpenBLAS thread count (get, set) through ctypes, or None where numpy links
-    another BLAS (Linux: found among the process's mapped libraries)."""
-    import ctypes
-
-    try:
-        with open("/proc/self/maps", encoding="utf-8") as maps:
-            paths = {line.split()[-1] for line in maps if "openblas" in line.lower()}
-    except OSError:
-        return None
-    for path in sorted(paths):
-        lib = ctypes.CDLL(path)
-        for suffix in ("64_", ""):
-            for prefix in ("scipy_openblas", "openblas"):
-                get = getattr(lib, f"{prefix}_get_num_threads{suffix}", None)
-                set_ = getattr(lib, f"{prefix}_set_num_threads{suffix}", None)
-                if get is not None and set_ is not None:
-                    return get, set_
-    return None
 
 
 def compiled_share(models, work: Callable[[], object]) -> float:
