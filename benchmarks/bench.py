@@ -35,7 +35,8 @@ machine: each contender is timed several times and the best time kept.
 (j) with ``all_studies`` (``ersa bench --all``): the ERA nonlinear stage at its defaults,
     as a multiple of one boundary at Table 1's amplitudes measured in the same run;
 (s) with ``all_studies``: one optimal-control bound (:mod:`ersa.bound`) at one amplitude,
-    full bisection, and the time per optimal control problem;
+    full bisection with the issue's settings (:func:`bound_bisection`), in wall and CPU
+    time, the compilation of its NLP timed apart;
 (t) with ``all_studies``: NMPC steps (:mod:`ersa.sim.nmpc`, examples/era_nmpc_controller.toml)
     at 43 m/s from 0.1745 rad: the median solve time (wall and CPU) against the sample time,
     the fallbacks and the machine;
@@ -137,6 +138,37 @@ BENCH_ACTUATOR = {"max_input": (3000.0,), "max_rate": (20000.0,), "time_constant
                   "delay": 0.04, "sample_time": 0.04,
                   "sensor_noise": (("alpha", 1e-5), ("alpha_dot", 1e-5))}
 """The actuator of benchmarks (k) and (l)."""
+
+
+def bound_bisection(config, quick: bool = False) -> tuple[dict, dict]:
+    """(s): one optimal-control bound of the paper's gains at 0.1745 rad, full bisection, with
+    the issue's settings (60 s horizon, 0.25 s intervals; 8 s with ``quick``) and the default
+    tolerance. The NLP is built and compiled first (or read from the compiled-code cache)
+    and timed apart, as ``bound_compile``; the bisection is timed in wall and CPU time.
+
+    Returns
+    -------
+    (times, results)
+        times ``bound_compile``, ``bound_one_amplitude`` [s wall], ``bound_one_amplitude_cpu``
+        [s] and ``bound_per_problem`` [s wall]; results ``alpha0``, ``horizon``, ``tol``,
+        ``v_bound``, ``v_controller`` and ``problems``.
+    """
+    from ersa.bound import BoundSettings, _transcription, optimal_bound
+    from ersa.flutter.aeromodel import build_model
+
+    settings = BoundSettings(horizon=8.0 if quick else 60.0)
+    start = time.perf_counter()
+    _transcription(build_model(config, config.resolve_damper("era")), settings, False)
+    compile_s = time.perf_counter() - start
+    start, cpu = time.perf_counter(), time.process_time()
+    bound = optimal_bound(config, "era", [0.1745], settings)
+    wall = time.perf_counter() - start
+    times = {"bound_compile": compile_s, "bound_one_amplitude": wall,
+             "bound_one_amplitude_cpu": time.process_time() - cpu,
+             "bound_per_problem": wall / max(1, bound.evaluations[0])}
+    return times, {"alpha0": 0.1745, "horizon": settings.horizon, "tol": settings.tol,
+                   "v_bound": bound.v_bound[0], "v_controller": bound.v_controller[0],
+                   "problems": bound.evaluations[0]}
 
 
 def best_time(fn: Callable[[], object], repeats: int = 3) -> float:
@@ -400,17 +432,9 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
                                       "energy_ratio": stage.energy_ratio,
                                       "evaluations": stage.evaluations}
         ratios["stage_vs_boundary"] = times["nonlinear_stage"] / times["boundary_table1"]
-        say("(s) optimal-control bound at one amplitude (a few minutes)")
-        from ersa.bound import BoundSettings, optimal_bound
-
-        bound_settings = BoundSettings(horizon=4.0 if quick else 20.0, tol=1.0)
-        start = time.perf_counter()
-        bound = optimal_bound(config, "era", [0.1745], bound_settings)
-        times["bound_one_amplitude"] = time.perf_counter() - start
-        results["bound"] = {"alpha0": 0.1745, "horizon": bound_settings.horizon,
-                            "v_bound": bound.v_bound[0], "v_controller": bound.v_controller[0],
-                            "problems": bound.evaluations[0]}
-        times["bound_per_problem"] = times["bound_one_amplitude"] / max(1, bound.evaluations[0])
+        say("(s) optimal-control bound at one amplitude, full bisection (a few minutes)")
+        bound_times, results["bound"] = bound_bisection(config, quick)
+        times.update(bound_times)
         say("(t) NMPC steps of the example's ERA (examples/era_nmpc_controller.toml)")
         from ersa.models.system import replace_controller
 
@@ -1102,10 +1126,12 @@ def format_report(results: dict) -> str:
                      f"{stage['energy_ratio']:.3f}")
     if "bound_one_amplitude" in t:
         b = results["bound"]
-        lines.append(f"(s) optimal-control bound  {t['bound_one_amplitude']:8.1f} s for "
-                     f"{b['problems']} problems ({t['bound_per_problem']:.1f} s each, "
-                     f"{b['horizon']:g} s horizon): {b['v_bound']} m/s beside the "
-                     f"controller's {b['v_controller']} m/s at alpha0 = {b['alpha0']:g} rad")
+        lines.append(f"(s) optimal-control bound  {t['bound_one_amplitude']:8.1f} s wall, "
+                     f"{t['bound_one_amplitude_cpu']:.1f} s CPU for {b['problems']} problems "
+                     f"({b['horizon']:g} s horizon, tol {b['tol']:g} m/s; compiling the NLP "
+                     f"beforehand {t['bound_compile']:.1f} s wall): {b['v_bound']:.2f} m/s "
+                     f"beside the controller's {b['v_controller']:.2f} m/s at alpha0 = "
+                     f"{b['alpha0']:g} rad")
     if "nmpc" in results:
         n = results["nmpc"]
         lines.append(f"(t) NMPC step (6 s horizon, 24 intervals): median "

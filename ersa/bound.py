@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -46,12 +47,22 @@ from ersa.errors import InputError
 from ersa.flutter.aeromodel import build_model
 from ersa.models.damper import Damper
 from ersa.models.system import BridgeModel
+from ersa.sim.compiled import compiled_nlpsol
 from ersa.sim.integrators import simulate
 from ersa.sim.openloop import deck_energy, interval_function, simulate_inputs
 from ersa.sim.result import SimulationResult
 
 __all__ = ["BoundResult", "BoundSettings", "OptimalRun", "energy_front", "optimal_bound",
            "solve_free_vibration", "table1_columns"]
+
+_SOLVERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+RETRY_BAND = 1.5
+"""A trial speed whose optimum leaves √(E_deck(T)/E_deck(0)) below this (but not below the
+decay criterion) is solved once more from the controller's trajectory. On the example at
+0.1745 rad, 45.15 m/s, one start ended at 0.97 and another at 0.88 (decays); at 46.15 m/s
+the first start ended at 2.4 and the controller's at 2.9 (both unstable), at twice the
+cost."""
 
 @dataclass(frozen=True)
 class BoundSettings:
@@ -95,8 +106,8 @@ class BoundSettings:
     max_input: tuple[float, ...] | None = None
     max_rate: tuple[float, ...] | None = None
     energy_weight: float = 0.0
-    v_step: float = 8.0
-    tol: float = 0.25
+    v_step: float = 4.0
+    tol: float = 0.1
     max_iterations: int = 200
     boundary: BoundarySettings = field(default_factory=BoundarySettings)
     classifier: ClassifierSettings = field(default_factory=ClassifierSettings)
@@ -159,6 +170,11 @@ class OptimalRun:
         IPOPT's return status.
     replay_final_energy : float
         E_deck(T) of the replay [J/m].
+    solution : numpy.ndarray
+        The optimiser's decision vector (states at every RK4 node, then the scaled
+        inputs), the warm start of a neighbouring speed.
+    iterations : int
+        IPOPT's iterations.
     """
 
     speed: float
@@ -170,6 +186,8 @@ class OptimalRun:
     unstable: bool
     solver_status: str
     replay_final_energy: float
+    solution: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    iterations: int = -1
 
     @property
     def J9(self) -> float:
@@ -180,7 +198,12 @@ class OptimalRun:
 
 @dataclass(frozen=True, eq=False)
 class BoundResult:
-    """The bound at each α0 beside the current controller's boundary."""
+    """The bound at each α0 beside the current controller's boundary.
+
+    ``evaluations`` counts the trial speeds per α0; ``replay_mismatch`` is
+    |E_replay(T) − E_opt(T)| / E_opt(T) of the solution at the final bracket's stable end
+    (the compiled simulator at ``replay_dt`` against the optimiser's own RK4).
+    """
 
     alpha0: tuple[float, ...]
     v_bound: tuple[float | None, ...]
@@ -190,6 +213,7 @@ class BoundResult:
     damper: str
     settings: BoundSettings
     evaluations: tuple[int, ...] = ()
+    replay_mismatch: tuple[float | None, ...] = ()
 
     def summary(self) -> dict:
         """The figures ``ersa bound --json`` prints."""
@@ -197,9 +221,60 @@ class BoundResult:
                 "J9": list(self.J9), "v_controller": list(self.v_controller)}
 
 
+def _transcription(model: BridgeModel, settings: BoundSettings, weighted: bool
+                   ) -> ca.Function:
+    """The multiple-shooting NLP of ``model`` on ``settings``' grid as an IPOPT solver on
+    compiled functions (:func:`ersa.sim.compiled.compiled_nlpsol`), cached per model.
+
+    Decision variables w = [vec(X); vec(S)]: the state at every RK4 node (N · substeps + 1
+    of them, each a shooting node: the Jacobian and the Hessian of one step are small and
+    compile in about a minute, where those of a whole interval took ten) and the held
+    inputs S = u / u_max. Parameters p = [v, u_max (m), E_deck(x0), W]. Constraints
+    g = [x_{j+1} − RK4(x_j, u_k, v); S_{k+1} − S_k], the first zero, the second within the
+    rate limit (given per solve as bounds). A warm start is the primal solution of a
+    neighbouring speed alone: its multipliers and a smaller initial barrier (``mu_init``
+    1e-3) took more iterations on the example (33 against 23 from 44 to 44.5 m/s).
+    """
+    per_model = _SOLVERS.setdefault(model, {})
+    key = (settings.horizon, settings.interval, settings.substeps, weighted,
+           settings.max_iterations)
+    if key in per_model:
+        return per_model[key]
+    n, m, N, sub = model.n_states, len(model.input_names), settings.n_intervals, \
+        settings.substeps
+    K = N * sub
+    step = interval_function(model, settings.interval / sub, 1)
+    x, u, v, p_ref = (ca.SX.sym("x", n), ca.SX.sym("u", m), ca.SX.sym("v"), ca.SX.sym("p_ref"))
+    after, work = step(x, u, v, p_ref)
+    # a function of the state alone where J9 is not weighted: the power's terms drop out
+    node = ca.Function("bound_node", [x, u, v, p_ref], [after, work if weighted else 0])
+    w = ca.MX.sym("w", n * (K + 1) + m * N)
+    p = ca.MX.sym("p", 3 + m)
+    X = ca.reshape(w[:n * (K + 1)], n, K + 1)
+    S = ca.reshape(w[n * (K + 1):], m, N)
+    speed, scale, e0, weight = p[0], p[1:1 + m], p[1 + m], p[2 + m]
+    held = [k // sub for k in range(K)]  # interval k's input at each of its nodes
+    U = ca.diag(scale) @ S[:, held]
+    nxt, work = node.map(K)(X[:, :-1], U, speed, e0 / settings.interval)
+    g = ca.vertcat(ca.vec(X[:, 1:] - nxt), ca.vec(S[:, 1:] - S[:, :-1]))
+    objective = deck_energy(X[:, -1], model.state_names, model.section) / e0
+    if weighted:
+        objective = objective + weight * ca.sum2(work) / e0
+    options = {"print_time": False, "calc_lam_p": False, "error_on_fail": False,
+               "ipopt": {"print_level": 0, "sb": "yes", "max_iter": settings.max_iterations,
+                         "tol": 1e-6, "acceptable_tol": 1e-4,
+                         # the shooting gaps, unscaled: at IPOPT's 1e-4 they summed to a
+                         # replay 6 % off the optimiser's final energy near the bound
+                         "constr_viol_tol": 1e-8}}
+    solver = compiled_nlpsol(f"bound_{model.damper_name}_{K}", "ipopt",
+                             {"x": w, "p": p, "f": objective, "g": g}, options)
+    per_model[key] = solver
+    return solver
+
+
 def solve_free_vibration(model: BridgeModel, speed: float, x0: np.ndarray,
                          max_input: Sequence[float], settings: BoundSettings,
-                         guess: tuple[np.ndarray, np.ndarray] | None = None,
+                         guess: tuple[np.ndarray, np.ndarray] | OptimalRun | None = None,
                          max_rate: Sequence[float] | None = None) -> OptimalRun:
     """The inputs within the limits that minimise E_deck(T) + W · J9 from x0 at ``speed``.
 
@@ -213,8 +288,11 @@ def solve_free_vibration(model: BridgeModel, speed: float, x0: np.ndarray,
     max_input : sequence of float
         |u_i| bound per input [input unit].
     settings : BoundSettings
-    guess : (states (n, N+1), inputs (m, N)), optional
-        Warm start; else the state is held at x0 and the inputs are zero.
+    guess : (states, inputs) or OptimalRun, optional
+        Start: states (n, N · substeps + 1) at the RK4 nodes, e.g. a controller's run at
+        the optimiser's step, or (n, N + 1) at the interval boundaries (held between
+        them), and inputs (m, N); or the solution at another speed (a warm start). Else
+        the state is held at x0 and the inputs are zero.
     max_rate : sequence of float, optional
         |u̇_i| bound per input [input unit/s].
 
@@ -225,58 +303,53 @@ def solve_free_vibration(model: BridgeModel, speed: float, x0: np.ndarray,
         IPOPT does not solve to its tolerance keeps its last iterate, clipped to the
         limits (the replay judges what those inputs do, so the verdict stays honest).
     """
-    n, m, N = model.n_states, len(model.input_names), settings.n_intervals
+    n, m, N, sub = model.n_states, len(model.input_names), settings.n_intervals, \
+        settings.substeps
+    K = N * sub
+    x0 = np.asarray(x0, dtype=float).ravel()
     scale = np.asarray(max_input, dtype=float)
-    F = interval_function(model, settings.interval, settings.substeps)
-    e0 = deck_energy(np.asarray(x0, dtype=float), model.state_names, model.section)
+    e0 = deck_energy(x0, model.state_names, model.section)
     if not e0 > 0:
         raise InputError("the initial state holds no deck energy to remove", "x0")
-    opti = ca.Opti()
-    X = opti.variable(n, N + 1)
-    S = opti.variable(m, N)  # u / max_input, within [-1, 1]
-    U = ca.diag(ca.DM(scale)) @ S
-    opti.subject_to(X[:, 0] == ca.DM(x0))
-    nxt, work = F.map(N)(X[:, :-1], U, speed, e0 / settings.interval)
-    opti.subject_to(X[:, 1:] == nxt)
-    opti.subject_to(opti.bounded(-1, ca.vec(S), 1))
-    if max_rate is not None and N > 1:
-        rate = ca.DM(np.asarray(max_rate, dtype=float) * settings.interval / scale)
-        jump = S[:, 1:] - S[:, :-1]
-        opti.subject_to(opti.bounded(-ca.repmat(rate, 1, N - 1), jump,
-                                     ca.repmat(rate, 1, N - 1)))
-    objective = deck_energy(X[:, -1], model.state_names, model.section)
-    if settings.energy_weight > 0:
-        objective = objective + settings.energy_weight * ca.sum2(work)
-    opti.minimize(objective / e0)
-    if guess is not None:
-        opti.set_initial(X, guess[0])
-        opti.set_initial(S, np.clip(guess[1] / scale[:, None], -1, 1))
+    solver = _transcription(model, settings, settings.energy_weight > 0)
+    if isinstance(guess, OptimalRun):
+        start = guess.solution
     else:
-        opti.set_initial(X, np.repeat(np.asarray(x0, dtype=float)[:, None], N + 1, axis=1))
-    opti.solver("ipopt", {"print_time": False},
-                {"print_level": 0, "sb": "yes", "max_iter": settings.max_iterations,
-                 "tol": 1e-6, "acceptable_tol": 1e-4})
-    try:
-        solution = opti.solve()
-        status = opti.stats()["return_status"]
-        values = solution.value
-    except RuntimeError:
-        status = opti.stats().get("return_status", "failed")
-        values = opti.debug.value
-    states = np.asarray(values(X)).reshape(n, N + 1)
-    inputs = np.clip(np.asarray(values(U)).reshape(m, N), -scale[:, None], scale[:, None])
+        if guess is None:
+            states, inputs = np.repeat(x0[:, None], K + 1, axis=1), np.zeros((m, N))
+        else:
+            states, inputs = (np.asarray(a, dtype=float) for a in guess)
+            if states.shape[1] == N + 1:
+                states = np.repeat(states[:, :-1], sub, axis=1)
+                states = np.hstack([states, np.asarray(guess[0])[:, -1:]])
+        start = np.concatenate([states.T.ravel(),
+                                np.clip(inputs / scale[:, None], -1, 1).T.ravel()])
+    nw = n * (K + 1) + m * N
+    lbx, ubx = np.full(nw, -np.inf), np.full(nw, np.inf)
+    lbx[:n], ubx[:n] = x0, x0
+    lbx[n * (K + 1):], ubx[n * (K + 1):] = -1.0, 1.0
+    jump = np.full(m, np.inf) if max_rate is None else \
+        np.asarray(max_rate, dtype=float) * settings.interval / scale
+    lbg = np.concatenate([np.zeros(n * K), np.tile(-jump, N - 1)])
+    ubg = np.concatenate([np.zeros(n * K), np.tile(jump, N - 1)])
+    out = solver(x0=start, p=np.concatenate([[speed], scale, [e0, settings.energy_weight]]),
+                 lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    status = str(solver.stats().get("return_status", "failed"))
+    solution = np.asarray(out["x"], dtype=float).ravel()
+    nodes = solution[:n * (K + 1)].reshape(K + 1, n).T
+    inputs = np.clip(solution[n * (K + 1):].reshape(N, m).T, -1, 1) * scale[:, None]
     if max_rate is not None and N > 1:
         inputs = _rate_limited(inputs, np.asarray(max_rate, dtype=float) * settings.interval)
-    replay = simulate_inputs(model, speed, np.asarray(x0, dtype=float), inputs,
-                             settings.interval, settings.replay_dt)
+    replay = simulate_inputs(model, speed, x0, inputs, settings.interval, settings.replay_dt)
     e_end = deck_energy(replay.states[-1], model.state_names, model.section)
     # the boundary's end/start amplitude rule (ClassifierSettings.decay_ratio) on the
     # energy's amplitude √E: the envelope fit of α is fooled by the fast wiggles that
     # bang-bang torques add (spurious extrema), the energy is not
     unstable = replay.diverged or not math.sqrt(e_end / e0) < settings.classifier.decay_ratio
-    return OptimalRun(float(speed), states, inputs,
-                      deck_energy(states[:, -1], model.state_names, model.section), e0,
-                      replay, bool(unstable), str(status), e_end)
+    return OptimalRun(float(speed), nodes[:, ::sub], inputs,
+                      deck_energy(nodes[:, -1], model.state_names, model.section), e0,
+                      replay, bool(unstable), status, e_end, solution,
+                      int(solver.stats().get("iter_count", -1)))
 
 
 def _rate_limited(inputs: np.ndarray, max_jump: np.ndarray) -> np.ndarray:
@@ -301,12 +374,15 @@ def _per_input(values: Sequence[float] | None, m: int, name: str) -> tuple[float
 def _controller_guess(model: BridgeModel, speed: float, x0: np.ndarray,
                       settings: BoundSettings) -> tuple[SimulationResult, np.ndarray,
                                                         np.ndarray]:
-    """The current controller's free vibration sampled at the interval boundaries."""
-    run = simulate(model, speed, settings.horizon, x0, dt=settings.replay_dt)
-    every = int(round(settings.interval / settings.replay_dt))
-    index = np.minimum(np.arange(settings.n_intervals + 1) * every, len(run.time) - 1)
+    """The current controller's free vibration at the optimiser's RK4 step: its states at
+    every node (n, N · substeps + 1) and its inputs at the start of each interval (m, N)."""
+    run = simulate(model, speed, settings.horizon, x0,
+                   dt=settings.interval / settings.substeps)
+    nodes = settings.n_intervals * settings.substeps
+    index = np.minimum(np.arange(nodes + 1), len(run.time) - 1)
     states = run.states[index].T
-    inputs = np.vstack([run[name][index[:-1]] for name in model.input_names])
+    starts = index[:-1:settings.substeps]
+    inputs = np.vstack([run[name][starts] for name in model.input_names])
     return run, states, inputs
 
 
@@ -357,11 +433,12 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
         (None if actuator is None else actuator.bound("max_rate", m))
     say = progress or (lambda _line: None)
     controller = flutter_boundary(config, damper_obj, alpha0s, settings.boundary, workers=1)
-    bounds, j9s, limits, counts = [], [], [], []
+    bounds, j9s, limits, counts, mismatch = [], [], [], [], []
     for alpha0, v_c in zip(alpha0s, controller.v_crit, strict=True):
         x0 = model.initial_state(alpha=alpha0)
         start = v_c if v_c is not None else settings.boundary.v_range[0]
-        own_run, _, _ = _controller_guess(model, start, x0, settings)
+        # the controller's own peak on the replay's step, as its boundary run measures it
+        own_run = simulate(model, start, settings.horizon, x0, dt=settings.replay_dt)
         limit = given or own or tuple(own_run.peak(name) for name in model.input_names)
         if not min(limit) > 0:
             raise InputError(f"{config.source}: {model.damper_name}'s controller applies no "
@@ -371,26 +448,44 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
         solved: dict[float, OptimalRun] = {}
 
         def unstable(speed: float, x0=x0, limit=limit, solved=solved, alpha0=alpha0) -> bool:
-            if solved:
-                near = solved[min(solved, key=lambda s: abs(s - speed))]
-                guess = (near.states, near.inputs)
-            else:
-                _, states, inputs = _controller_guess(model, speed, x0, settings)
-                guess = (states, inputs)
-            run = solve_free_vibration(model, speed, x0, limit, settings, guess, rate)
-            solved[speed] = run
-            say(f"alpha0 {alpha0:g} rad, v {speed:.3f} m/s: E(T)/E(0) "
-                f"{run.final_energy / run.initial_energy:.3g}, "
-                f"{'unstable' if run.unstable else 'decays'} ({run.solver_status})")
-            return run.unstable
+            # IPOPT finds local optima, and which one depends on the start: first the
+            # nearest speed's decaying solution (few iterations), then, if that one fails
+            # the criterion by less than RETRY_BAND, the controller's own trajectory at
+            # this speed. A speed is unstable when no start gives decaying inputs.
+            decaying = [s for s, r in solved.items() if not r.unstable]
+            starts: list = [solved[min(decaying, key=lambda s: abs(s - speed))]] \
+                if decaying else []
+            starts.append(None)
+            best = None
+            for guess in starts:
+                if guess is None:
+                    _, states, inputs = _controller_guess(model, speed, x0, settings)
+                    guess = (states, inputs)
+                run = solve_free_vibration(model, speed, x0, limit, settings, guess, rate)
+                say(f"alpha0 {alpha0:g} rad, v {speed:.3f} m/s, from "
+                    f"{'the controller' if isinstance(guess, tuple) else f'{guess.speed:.3f} m/s'}"
+                    f": E(T)/E(0) {run.final_energy / run.initial_energy:.3g} (replay "
+                    f"{run.replay_final_energy / run.initial_energy:.3g}), "
+                    f"{'unstable' if run.unstable else 'decays'} ({run.solver_status}, "
+                    f"{run.iterations} iterations)")
+                if best is None or run.replay_final_energy < best.replay_final_energy:
+                    best = run
+                if not run.unstable or run.replay.diverged or math.sqrt(
+                        run.replay_final_energy / run.initial_energy) > RETRY_BAND:
+                    break
+            solved[speed] = best
+            return best.unstable
         found = find_threshold(unstable, start, start + settings.v_step, tol=settings.tol,
                                max_expand=6, lower_limit=1.0)
         counts.append(found.n_evaluations)
         bounds.append(found.value)
         stable = solved.get(found.lo) if found.bracketed else None
         j9s.append(None if stable is None else stable.J9)
+        mismatch.append(None if stable is None else abs(
+            stable.replay_final_energy - stable.final_energy) / stable.final_energy)
     return BoundResult(tuple(alpha0s), tuple(bounds), tuple(j9s), tuple(controller.v_crit),
-                       tuple(limits), model.damper_name, settings, tuple(counts))
+                       tuple(limits), model.damper_name, settings, tuple(counts),
+                       tuple(mismatch))
 
 
 def energy_front(config: Config, damper: str | Damper | None, alpha0: float,

@@ -70,12 +70,66 @@ def test_optimal_final_energy_is_at_most_the_controllers(at_controller_boundary)
     assert np.all(np.abs(run.inputs) <= np.array(limit)[:, None] * (1 + 1e-9))
 
 
-def test_optimal_torques_replayed_give_the_same_final_energy(at_controller_boundary):
-    """The optimal torques through the compiled simulator (RK4 at 0.0125 s) against the
-    optimiser's own integrator (RK4 at 0.025 s): the same final deck energy within 1 %."""
-    _, _, run, _ = at_controller_boundary
+def _numpy_rk4(model, speed, x0, inputs, interval, dt):
+    """The held inputs through a plain RK4 written here (one call of the model's open-loop
+    right-hand side per stage, numpy between them): neither the optimiser's integrator
+    nor the compiled simulator."""
+    calm = np.zeros(model.n_wind)
+
+    def f(x, u):
+        return np.asarray(model.rhs_open(x, u, calm, speed), dtype=float).ravel()
+    x = np.asarray(x0, dtype=float).copy()
+    for u in np.asarray(inputs, dtype=float).T:
+        for _ in range(int(round(interval / dt))):
+            k1 = f(x, u)
+            k2 = f(x + dt / 2 * k1, u)
+            k3 = f(x + dt / 2 * k2, u)
+            k4 = f(x + dt * k3, u)
+            x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def test_optimal_torques_replayed_give_the_same_final_energy(config):
+    """The optimal torques at 0.1745 rad, 44 m/s (where E(T) is a sizeable share of E(0),
+    so that 1 % means something) replayed open loop: the compiled simulator (RK4 at
+    0.0125 s, what the verdicts use) and a numpy RK4 written here both give the
+    optimiser's final deck energy (its own RK4 at 0.025 s on the shooting nodes) within
+    1 %."""
+    model = ersa.build_model(config, "era")
+    x0 = model.initial_state(alpha=0.1745)
+    run = solve_free_vibration(model, 44.0, x0, (12125.0, 12125.0), COARSE)
+    assert run.final_energy > 0.05 * run.initial_energy
     assert run.replay_final_energy == pytest.approx(run.final_energy, rel=0.01)
+    x_end = _numpy_rk4(model, 44.0, x0, run.inputs, COARSE.interval, COARSE.replay_dt)
+    assert deck_energy(x_end, model.state_names, model.section) == pytest.approx(
+        run.final_energy, rel=0.01)
     assert run.J9 > 0
+
+
+@pytest.mark.parametrize("gains", ["paper", "tuned"])
+def test_optimum_dominates_the_gains_at_every_table1_amplitude(config, gains):
+    """What the bound rests on, at every amplitude of Table 1 (cheap: the bisections are
+    the slow test below). At each α0, at the gains' boundary speed (the paper's Table 1
+    for its gains; the tuned file's record for the tuned ones) and with the gains' own
+    peak torque as the bound, the gains' torques are admissible, so the optimum over the
+    same horizon leaves the deck no more energy than the gains do; its torques stay within
+    the bound. A bound below a feedback law's boundary would break this first."""
+    from ersa.models.system import replace_controller
+
+    damper = config.damper("era")
+    speeds = TABLE1["v_crit"]
+    if gains == "tuned":
+        damper = replace_controller(damper, ersa.load_controller(TUNED), str(TUNED))
+        speeds = [54.65, 53.48, 51.29, 45.35, 42.70]  # the file's header
+    model = ersa.build_model(config, damper)
+    for alpha0, speed in zip(TABLE1["alpha0"], speeds, strict=True):
+        x0 = model.initial_state(alpha=alpha0)
+        own = ersa.simulate(model, speed, COARSE.horizon, x0, dt=COARSE.replay_dt)
+        limit = (own.peak("M1"), own.peak("M2"))
+        run = solve_free_vibration(model, speed, x0, limit, COARSE)
+        e_own = deck_energy(own.states[-1], model.state_names, model.section)
+        assert run.replay_final_energy <= e_own * (1 + 1e-3), alpha0
+        assert np.all(np.abs(run.inputs) <= np.array(limit)[:, None] * (1 + 1e-9))
 
 
 def test_bound_command_json(config):
@@ -105,33 +159,13 @@ def test_bad_settings_are_one_line_errors(config):
         optimal_bound(config, "none", [0.1], COARSE)
 
 
-def test_optimum_beats_the_tuned_gains_at_their_boundary(config):
-    """The tuned gains at 0.1745 rad at their boundary (42.70 m/s, the file's record), with
-    their own peak torque over the same 12 s: the optimal torques leave the deck no more
-    energy than the gains do (theirs are admissible). This, not a short-horizon bisection,
-    is the fast check: the end-to-start rule over a short horizon (√E down by 10 % within
-    T) is stricter than the boundary's 300 s envelope, and 4 s bounds fell below the
-    gains' boundary (40.70 against 42.70 m/s at 0.1745 rad, 52.65 against 54.65 at
-    0.0035 rad; docs/design.md, "What it does not prove")."""
-    from ersa.models.system import replace_controller
-
-    damper = replace_controller(config.damper("era"), ersa.load_controller(TUNED), str(TUNED))
-    model = ersa.build_model(config, damper)
-    x0 = model.initial_state(alpha=0.1745)
-    own = ersa.simulate(model, 42.70, COARSE.horizon, x0, dt=COARSE.replay_dt)
-    limit = (own.peak("M1"), own.peak("M2"))
-    run = solve_free_vibration(model, 42.70, x0, limit, COARSE)
-    e_own = deck_energy(own.states[-1], model.state_names, model.section)
-    assert run.replay_final_energy <= e_own * (1 + 1e-3)
-    assert np.all(np.abs(run.inputs) <= np.array(limit)[:, None] * (1 + 1e-9))
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("controller", ["paper", "tuned", "design"])
 def test_bound_is_above_feedback_boundaries_at_table1(config, controller):
     """At every Table 1 amplitude the bound (each controller's own peak torque) is at or
     above that controller's boundary: the paper's gains, the tuned gains and what
-    ``ersa design`` gives for ERA."""
+    ``ersa design`` gives for ERA, with the issue's settings (60 s, 0.25 s) to 0.5 m/s (about
+    3 minutes of CPU per amplitude)."""
     from ersa.models.system import replace_controller
 
     damper = config.damper("era")
@@ -142,8 +176,7 @@ def test_bound_is_above_feedback_boundaries_at_table1(config, controller):
 
         designed = design_controller(config, "era", DesignSettings(verify=False))
         damper = replace_controller(damper, designed.controller)
-    settings = BoundSettings(horizon=30.0, interval=0.5, substeps=20, tol=0.5)
-    result = optimal_bound(config, damper, TABLE1["alpha0"], settings)
+    result = optimal_bound(config, damper, TABLE1["alpha0"], BoundSettings(tol=0.5))
     for v_bound, v_c in zip(result.v_bound, result.v_controller, strict=True):
         assert v_c is not None and v_bound is not None
         assert v_bound >= v_c
@@ -151,11 +184,14 @@ def test_bound_is_above_feedback_boundaries_at_table1(config, controller):
 
 @pytest.mark.slow
 def test_issue_figures_with_the_prototypes_settings(config):
-    """Issue 23's prototype (60 s, 0.25 s, the paper's peak torque): at least 47.5 m/s at
-    0.0873 rad and 43.5 m/s at 0.1745 rad (it found 48.23 and 44.07)."""
-    result = optimal_bound(config, "era", [0.0873, 0.1745], BoundSettings(tol=0.5))
+    """Issue 23's prototype (60 s, 0.25 s, the paper's peak torque, here to 0.1 m/s): at
+    least 47.5 m/s at 0.0873 rad and 43.5 m/s at 0.1745 rad (it found 48.23 and 44.07), and
+    the optimal torques at each bracket's stable end replayed through the compiled
+    simulator give the optimiser's final energy within 1 %."""
+    result = optimal_bound(config, "era", [0.0873, 0.1745], BoundSettings())
     assert result.v_bound[0] >= 47.5
     assert result.v_bound[1] >= 43.5
+    assert max(result.replay_mismatch) < 0.01
 
 
 def test_front_plot_draws_on_a_given_axes(tmp_path):

@@ -348,3 +348,40 @@ def external_function(function: ca.Function, extra: tuple[ca.Function, ...] = ()
         return _load_verified(source, library,
                               lambda path: ca.external(function.name(), str(path)),
                               lambda: function)
+
+
+_NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l", "nlp_grad")
+
+
+def compiled_nlpsol(name: str, plugin: str, nlp: dict, options: dict) -> ca.Function:
+    """``ca.nlpsol(name, plugin, nlp, options)`` with the NLP's functions (objective,
+    constraints, their first derivatives and the exact Hessian of the Lagrangian) as
+    compiled C, cached on disk like every generated function here; CasADi's virtual
+    machine evaluates the same functions where nothing can be compiled.
+
+    Parameters
+    ----------
+    name, plugin : str
+        The solver's name and plugin (e.g. ``"ipopt"``).
+    nlp : dict
+        ``{"x", "f", "g", "p"}`` as MX or SX expressions.
+    options : dict
+        The solver's options (``calc_lam_p`` False: the multipliers of p are not compiled).
+    """
+    solver = ca.nlpsol(name, plugin, nlp, options)
+    if not jit_enabled():
+        if os.environ.get("ERSA_JIT", "1") != "0":
+            _warn_once("no C compiler found: simulations run in CasADi's virtual machine")
+        return solver
+    generator = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+    generator.add(solver.oracle())
+    for function in _NLP_FUNCTIONS:
+        generator.add(solver.get_function(function))
+    source = generator.dump()
+    digest = hashlib.sha256((source + " ".join(FLAGS)).encode()).hexdigest()[:20]
+    library = jit_cache_dir() / f"{name}_{digest}.so"
+    with _LOCK:
+        return _load_verified(
+            source, library,
+            lambda path: ca.nlpsol(name, plugin, ca.Importer(str(path), "dll"), options),
+            lambda: solver)
