@@ -4,7 +4,8 @@ For a damper with inputs, :func:`optimal_bound` finds at each initial rotation �
 highest wind speed at which *some* input history within the actuator's limits still makes
 the deck's free vibration decay, on the model ersa builds (the deck, the damper, the RFA
 lag states). Per trial speed v an optimal control problem is solved by direct multiple
-shooting in CasADi (IPOPT):
+shooting in CasADi (IPOPT, exact Hessian), with a shooting node at every RK4 step and the
+NLP's functions compiled to C once per model and grid (:func:`_transcription`):
 
     minimise   E_deck(T) + W · J9        over u(t) piecewise constant on intervals Δ
     subject to x(0) = x0(α0), x_{k+1} = F(x_k, u_k, v) (RK4 sub-steps), |u| ≤ u_max,
@@ -20,8 +21,10 @@ start's), with the deck's energy amplitude √E_deck as the amplitude. The envel
 :func:`ersa.analysis.classify_response` is not used on α here: the optimal torques switch
 between their bounds and add fast wiggles whose extrema it counts as half cycles. The speed is
 bracketed and bisected (:func:`ersa.analysis.find_threshold`) from the current
-controller's boundary upwards; each problem is warm-started from the solution at the
-nearest speed solved so far, the first from the current controller's own trajectory.
+controller's boundary upwards; each problem starts from the decaying solution at the
+nearest speed solved so far (the first from the current controller's own trajectory), and
+once more from the controller's trajectory when that start fails the criterion by less
+than :data:`RETRY_BAND` (IPOPT's optima are local, and the start decides which).
 
 The default torque bound is the current controller's own peak |u| over the horizon of its
 free vibration at its boundary speed (the damper's actuator ``max_input`` where it has one,
@@ -88,9 +91,11 @@ class BoundSettings:
     energy_weight : float
         W, the weight of J9 beside the deck's final energy [-] (both J/m).
     v_step : float
-        Width of the first bracket above the controller's boundary [m/s].
+        Width of the first bracket above the controller's boundary, and of each widening
+        step [m/s].
     tol : float
-        Bisection tolerance [m/s].
+        Bisection tolerance [m/s]: the final bracket's width; from a 4 m/s bracket, 0.1 m/s
+        takes 8 trial speeds.
     max_iterations : int
         IPOPT's iteration budget per problem.
     boundary : BoundarySettings
