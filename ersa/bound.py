@@ -79,12 +79,15 @@ class BoundSettings:
     interval : float
         Length Δ of the control intervals (inputs held) [s].
     substeps : int
-        RK4 steps of the optimiser's integrator per interval. The step must resolve the
-        arms: at 0.1 s the optimiser exploits RK4's error (on the example the replay at
-        0.025 s then leaves 60 % more energy); 0.025 s is converged to 0.2 %.
+        RK4 steps of the optimiser's integrator per interval, each a shooting node. The
+        step must resolve the arms, which the optimal torques spin up (to about 28 rad/s):
+        at 0.1 s the optimiser exploits RK4's error (the replay at 0.025 s left 60 % more
+        energy), and at 0.025 s it still does near the bound (on the example at 0.0873 rad,
+        48.15 m/s, 0.0007 of E_deck(0) for the optimiser, 0.44 in the replay at 0.0125 s);
+        at 0.0125 s the replay at 0.00625 s agrees to 0.1 % there.
     replay_dt : float
-        Step of the compiled simulator that replays the optimal inputs [s]; Δ must be a
-        whole number of it.
+        Step of the compiled simulator that replays the optimal inputs [s], finer than the
+        optimiser's; Δ must be a whole number of it.
     max_input, max_rate : tuple of float, optional
         Bounds |u_i| [input unit] and |u̇_i| [input unit/s], one value or one per input;
         None: the actuator's, and for ``max_input`` else the current controller's peak.
@@ -106,8 +109,8 @@ class BoundSettings:
 
     horizon: float = 60.0
     interval: float = 0.25
-    substeps: int = 10
-    replay_dt: float = 0.0125
+    substeps: int = 20
+    replay_dt: float = 0.00625
     max_input: tuple[float, ...] | None = None
     max_rate: tuple[float, ...] | None = None
     energy_weight: float = 0.0
