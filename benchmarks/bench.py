@@ -486,8 +486,8 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         "pk_24_modes_under_1.5s": growth["pk_seconds"]["24"] < 1.5
         if "24" in growth["pk_seconds"] else None,
         "statespace_within_1.5x_numpy": max(
-            growth["statespace_vs_numpy"][n] for n in growth["statespace_vs_numpy"]
-            if int(n) >= 12) <= 1.5 if not quick else None})
+            figures["statespace_vs_numpy"] for setting in growth["threads"].values()
+            for n, figures in setting.items() if int(n) >= 12) <= 1.5 if not quick else None})
     return results
 
 
@@ -595,20 +595,29 @@ def growth_exponent(counts, seconds, smallest: float = 0) -> float | None:
     return float(np.polyfit(x, y, 1)[0])
 
 
-def mode_growth(counts=MODE_COUNTS) -> dict:
+def mode_growth(counts=MODE_COUNTS, pk: bool = True, repeats: int | None = None) -> dict:
     """(r): p-k (continuation) and the state space on benchmark (m)'s sine-mode spans of
     ``counts`` modes (1 to 100 m/s in steps of 0.5), each against a numpy baseline of the
     same work measured in the same run, with the growth exponents.
 
-    - p-k: wall and CPU time of :func:`ersa.flutter.pk_critical_speed`; its baseline is
-      numpy's :func:`numpy.linalg.solve` on as many systems of the same size (stacked per
-      speed, 4 right-hand sides), the floor of the Newton corrector's linear algebra.
-    - state space: :func:`ersa.flutter.critical_speed` on the built model (its Jacobians
-      included; the build is timed apart) against :func:`numpy.linalg.eigvals` of the same
+    - p-k (left out with ``pk=False``): wall and CPU time of
+      :func:`ersa.flutter.pk_critical_speed`; its baseline is numpy's
+      :func:`numpy.linalg.solve` on as many systems of the same size (stacked per speed, 4
+      right-hand sides), the floor of the Newton corrector's linear algebra.
+    - state space: :func:`ersa.flutter.critical_speed` on the built model (the build is
+      timed apart) against :func:`numpy.linalg.eigvals` of the same
       A(v) at every sweep speed (one stacked call), and against :func:`numpy.linalg.eig`
-      (eigenvectors too, as tracking the modes needs them).
+      (eigenvectors too), wall and CPU time, best of ``repeats`` (default 3, 2 from 24
+      modes) taken in turn, after a first call on the model (``statespace_first_*``: it
+      also builds the Jacobian function and the fit of A(v) that the later calls
+      reuse). Each is timed with BLAS on one thread (the figures without suffix) and on
+      all cores (``threads``: the same figures for both settings, the ratios each
+      against numpy's at the same setting).
     """
+    import os
     import tempfile
+
+    from threadpoolctl import threadpool_limits
 
     import ersa
     from ersa.flutter import critical_speed, pk_critical_speed
@@ -617,60 +626,81 @@ def mode_growth(counts=MODE_COUNTS) -> dict:
     out: dict = {key: {} for key in (
         "pk_seconds", "pk_cpu_seconds", "pk_numpy_solves_seconds", "pk_vs_numpy",
         "pk_linear_solves", "pk_v_crit", "statespace_seconds", "statespace_cpu_seconds",
-        "build_seconds", "numpy_eigvals_seconds", "numpy_eig_seconds",
-        "statespace_vs_numpy", "statespace_vs_numpy_eig", "statespace_v_crit", "states")}
+        "build_seconds", "numpy_eigvals_seconds", "numpy_eigvals_cpu_seconds",
+        "numpy_eig_seconds", "statespace_vs_numpy", "statespace_vs_numpy_cpu",
+        "statespace_vs_numpy_eig", "statespace_v_crit", "states", "statespace_first_seconds",
+        "statespace_first_cpu_seconds")}
+    settings = {"1": 1, str(os.cpu_count() or 1): os.cpu_count() or 1}
+    out["threads"] = {label: {} for label in settings}
     speeds = sweep_speeds((1.0, 100.0), 0.5)
     rng = np.random.default_rng(0)
     for n in counts:
         key = str(n)
         with tempfile.TemporaryDirectory() as tmp:
             config = span_benchmark_config(tmp, n)
-        start, cpu = time.perf_counter(), time.process_time()
-        pk = pk_critical_speed(config)
-        out["pk_seconds"][key] = time.perf_counter() - start
-        out["pk_cpu_seconds"][key] = time.process_time() - cpu
-        solves, size = int(pk.details["linear_solves"]), 2 * len(pk.labels)
-        stack = max(1, len(pk.labels))
-        T = rng.normal(size=(stack, size, size)) + 1j * rng.normal(size=(stack, size, size))
-        rhs = rng.normal(size=(stack, size, 4)) + 0j
-        calls = max(1, solves // stack)
-        out["pk_numpy_solves_seconds"][key] = best_time(
-            lambda T=T, rhs=rhs, calls=calls: [np.linalg.solve(T, rhs) for _ in range(calls)],
-            1)
-        out["pk_vs_numpy"][key] = out["pk_seconds"][key] / out["pk_numpy_solves_seconds"][key]
-        out["pk_linear_solves"][key] = solves
-        out["pk_v_crit"][key] = pk.v_crit
+        if pk:
+            start, cpu = time.perf_counter(), time.process_time()
+            result = pk_critical_speed(config)
+            out["pk_seconds"][key] = time.perf_counter() - start
+            out["pk_cpu_seconds"][key] = time.process_time() - cpu
+            solves, size = int(result.details["linear_solves"]), 2 * len(result.labels)
+            stack = max(1, len(result.labels))
+            T = rng.normal(size=(stack, size, size)) + 1j * rng.normal(size=(stack, size, size))
+            rhs = rng.normal(size=(stack, size, 4)) + 0j
+            calls = max(1, solves // stack)
+            out["pk_numpy_solves_seconds"][key] = best_time(
+                lambda T=T, rhs=rhs, calls=calls: [np.linalg.solve(T, rhs)
+                                                   for _ in range(calls)], 1)
+            out["pk_vs_numpy"][key] = (out["pk_seconds"][key]
+                                       / out["pk_numpy_solves_seconds"][key])
+            out["pk_linear_solves"][key] = solves
+            out["pk_v_crit"][key] = result.v_crit
         start = time.perf_counter()
         model = ersa.build_model(config)
         out["build_seconds"][key] = time.perf_counter() - start
-        # best of 3 (2 from 24 modes) for the state space and its baselines alike, taken
-        # in turn: a shared machine's load then weighs on all three the same
+        # the first call on the model also builds its Jacobian function and the fit of
+        # A(v) (reused by the calls after it), timed apart
+        start, cpu = time.perf_counter(), time.process_time()
         ss = critical_speed(model, (1.0, 100.0), 0.5)
+        out["statespace_first_seconds"][key] = time.perf_counter() - start
+        out["statespace_first_cpu_seconds"][key] = time.process_time() - cpu
         keep = [model.state_names.index(name) for name in ss.details["states"]]
         A = np.array([state_matrices(model, v)[0][np.ix_(keep, keep)] for v in speeds])
-        walls, cpus, eigvals_walls, eig_walls = [], [], [], []
-        for _ in range(3 if n < 24 else 2):
-            start, cpu = time.perf_counter(), time.process_time()
-            ss = critical_speed(model, (1.0, 100.0), 0.5)
-            walls.append(time.perf_counter() - start)
-            cpus.append(time.process_time() - cpu)
-            eigvals_walls.append(best_time(lambda A=A: np.linalg.eigvals(A), 1))
-            eig_walls.append(best_time(lambda A=A: np.linalg.eig(A), 1))
-        out["statespace_seconds"][key] = min(walls)
-        out["statespace_cpu_seconds"][key] = min(cpus)
+        runs = {"statespace": lambda model=model: critical_speed(model, (1.0, 100.0), 0.5),
+                "numpy_eigvals": lambda A=A: np.linalg.eigvals(A),
+                "numpy_eig": lambda A=A: np.linalg.eig(A)}
+        # best of each, taken in turn (the thread settings too): a shared machine's load
+        # then weighs on all of them the same
+        times = {(label, name): ([], []) for label in settings for name in runs}
+        for _ in range(repeats or (3 if n < 24 else 2)):
+            for label, limit in settings.items():
+                with threadpool_limits(limit, user_api="blas"):
+                    for name, run in runs.items():
+                        start, cpu = time.perf_counter(), time.process_time()
+                        run()
+                        times[label, name][0].append(time.perf_counter() - start)
+                        times[label, name][1].append(time.process_time() - cpu)
+        for label in settings:
+            best = {name: (min(times[label, name][0]), min(times[label, name][1]))
+                    for name in runs}
+            ersa_wall, ersa_cpu = best["statespace"]
+            out["threads"][label][key] = {
+                "statespace_seconds": ersa_wall, "statespace_cpu_seconds": ersa_cpu,
+                "numpy_eigvals_seconds": best["numpy_eigvals"][0],
+                "numpy_eigvals_cpu_seconds": best["numpy_eigvals"][1],
+                "numpy_eig_seconds": best["numpy_eig"][0],
+                "statespace_vs_numpy": ersa_wall / best["numpy_eigvals"][0],
+                "statespace_vs_numpy_cpu": ersa_cpu / best["numpy_eigvals"][1],
+                "statespace_vs_numpy_eig": ersa_wall / best["numpy_eig"][0]}
+        for name, value in out["threads"]["1"][key].items():
+            out[name][key] = value
         out["statespace_v_crit"][key] = ss.v_crit
         out["states"][key] = len(keep)
-        out["numpy_eigvals_seconds"][key] = min(eigvals_walls)
-        out["numpy_eig_seconds"][key] = min(eig_walls)
-        out["statespace_vs_numpy"][key] = (out["statespace_seconds"][key]
-                                           / out["numpy_eigvals_seconds"][key])
-        out["statespace_vs_numpy_eig"][key] = (out["statespace_seconds"][key]
-                                               / out["numpy_eig_seconds"][key])
     for name in ("pk_seconds", "pk_numpy_solves_seconds", "statespace_seconds",
                  "numpy_eigvals_seconds"):
         values = out[name]
         out[name.replace("seconds", "exponent")] = growth_exponent(
-            [int(n) for n in values], list(values.values()), smallest=8)
+            [int(n) for n in values], list(values.values()), smallest=8) if values else None
     return out
 
 
@@ -1144,6 +1174,11 @@ def format_report(results: dict) -> str:
                 f"   {g['statespace_seconds'][n]:7.3f} ({g['statespace_cpu_seconds'][n]:6.3f})"
                 f"  {g['numpy_eigvals_seconds'][n]:13.3f}  {g['statespace_vs_numpy'][n]:5.2f}"
                 f"  ({g['statespace_vs_numpy_eig'][n]:.2f})")
+        for label, setting in g.get("threads", {}).items():
+            lines.append(f"    state space / numpy eigvals, BLAS on {label} thread(s), wall (CPU): "
+                         + ", ".join(f"{n}: {f['statespace_vs_numpy']:.2f} "
+                                     f"({f['statespace_vs_numpy_cpu']:.2f})"
+                                     for n, f in setting.items()))
 
         def exponent(name):
             value = g.get(name)

@@ -314,3 +314,116 @@ def test_clear_minima_is_the_brute_force_assignment_where_it_is_clear():
             assert columns is None, (cost, columns)
             seen["none"] += 1
     assert min(seen.values()) > 50  # both paths exercised
+
+
+# ------------------------------------- the sweep's eigenvalue-only steps and their fallback
+def _veering(v: float, coupling: float) -> np.ndarray:
+    """Two modes whose frequencies 1 + 0.1 v and 2.06 − 0.1 v would cross at 5.3, coupled
+    by ``coupling`` in K, so that they veer (their shapes swap over about 1 m/s)."""
+    w1, w2 = 1.0 + 0.1 * v, 2.06 - 0.1 * v
+    K = np.array([[w1**2, coupling], [coupling, w2**2]])
+    C = np.diag([0.02 * w1, 0.04 * w2])
+    return np.block([[np.zeros((2, 2)), np.eye(2)], [-K, -C]])
+
+
+def _upper(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    values, vectors = np.linalg.eig(A)
+    keep = np.flatnonzero(values.imag > 0)
+    return values[keep], vectors[:, keep]
+
+
+def _mac_reference(system, speeds: np.ndarray, sub: int = 64) -> np.ndarray:
+    """Brute-force MAC tracking on a grid ``sub`` times finer than the sweep: at each
+    point the permutation of least total (1 − MAC) + |Δλ|/|λ| over every permutation
+    (itertools), the eigenvalues at the sweep's speeds."""
+    import itertools
+
+    def mac(a, b):
+        return abs(np.vdot(a, b)) ** 2 / (np.vdot(a, a).real * np.vdot(b, b).real)
+
+    values, vectors = _upper(system(speeds[0]))
+    order = np.argsort(values.imag)
+    values, vectors = values[order], vectors[:, order]
+    out = [values]
+    fine = np.linspace(speeds[0], speeds[-1], (len(speeds) - 1) * sub + 1)
+    for i, v in enumerate(fine[1:], start=1):
+        new, new_vectors = _upper(system(v))
+        best = min(itertools.permutations(range(values.size)), key=lambda p: sum(
+            1 - mac(vectors[:, a], new_vectors[:, b]) + abs(new[b] - values[a]) / abs(values[a])
+            for a, b in enumerate(p)))
+        values, vectors = new[list(best)], new_vectors[:, list(best)]
+        if i % sub == 0:
+            out.append(values)
+    return np.array(out)
+
+
+def _eigenvalue_only(system, speeds: np.ndarray) -> np.ndarray:
+    """Continuity of the eigenvalues alone: each mode predicted linearly from its last
+    two speeds, the permutation of least total |λ − λ̂|/|λ̂| (itertools)."""
+    import itertools
+
+    values = _upper(system(speeds[0]))[0]
+    values = values[np.argsort(values.imag)]
+    out, before = [values], None
+    for v in speeds[1:]:
+        new = _upper(system(v))[0]
+        predicted = values if before is None else 2 * values - before
+        best = min(itertools.permutations(range(values.size)), key=lambda p: sum(
+            abs(new[b] - predicted[a]) / abs(predicted[a]) for a, b in enumerate(p)))
+        before, values = values, new[list(best)]
+        out.append(values)
+    return np.array(out)
+
+
+def _tracked_by_eigenvalues(system, speeds):
+    """``track_sweep`` given every speed's eigenvalues, and the speeds at which it asked
+    for eigenvectors."""
+    calls = []
+
+    def eigen(v):
+        calls.append(float(v))
+        return np.linalg.eig(system(v))
+
+    values, vectors = np.linalg.eig(system(speeds[0]))
+    up = np.flatnonzero(values.imag > 0)
+    up = up[np.argsort(values[up].imag)]
+    every = np.linalg.eigvals(np.array([system(v) for v in speeds]))
+    tracked, encounters = track_sweep(speeds, eigen, Modes(values[up], vectors[:, up]),
+                                      values=every)
+    return tracked, calls, encounters
+
+
+@pytest.mark.parametrize("coupling", [0.15, 0.2])
+def test_a_veering_pair_the_eigenvalues_would_misassign_is_decided_by_the_eigenvectors(
+        coupling):
+    """A veering pair over about one sweep step: continuity of the eigenvalues alone (even
+    with a linear predictor) follows the wrong roots past it, against a brute-force MAC
+    tracking on a 64 times finer grid. The sweep's eigenvalue-only steps see that the
+    assignment is not clear there and ask for the eigenvectors, at those speeds only, and
+    then give the reference's modes at every speed."""
+    system = lambda v: _veering(v, coupling)  # noqa: E731
+    speeds = np.arange(0.0, 14.01, 1.0)
+    reference = _mac_reference(system, speeds)
+    assert not np.allclose(_eigenvalue_only(system, speeds), reference, rtol=1e-9)
+    tracked, calls, encounters = _tracked_by_eigenvalues(system, speeds)
+    assert tracked == pytest.approx(reference, rel=1e-9)
+    assert not encounters.seen
+    # the first steps (no predictor yet), and the veering until the eigenvalues agree
+    # with the eigenvectors again; by eigenvalue alone from 10 m/s on
+    assert any(4.5 <= v <= 6.5 for v in calls)
+    assert all(v <= 2.0 or 4.0 <= v <= 9.0 for v in calls), calls
+
+
+def test_modes_far_apart_need_eigenvectors_only_for_the_first_steps():
+    """Two well separated modes (the veering case with its frequencies 1 and 3 apart): the
+    sweep asks for eigenvectors only for its first two steps, which have no predictor,
+    and tracks them as the brute-force MAC reference does."""
+    def system(v):
+        w1, w2 = 1.0 + 0.05 * v, 3.0 - 0.05 * v
+        K = np.array([[w1**2, 0.1], [0.1, w2**2]])
+        return np.block([[np.zeros((2, 2)), np.eye(2)], [-K, -0.02 * np.eye(2)]])
+
+    speeds = np.arange(0.0, 10.01, 0.5)
+    tracked, calls, _ = _tracked_by_eigenvalues(system, speeds)
+    assert tracked == pytest.approx(_mac_reference(system, speeds, 8), rel=1e-9)
+    assert calls == [0.5, 1.0]

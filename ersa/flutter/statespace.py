@@ -9,8 +9,10 @@ crossing zero), each refined inside the first bracket of the sweep.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -393,78 +395,129 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
     x0 = operating_point(model) if state is None else np.asarray(state, dtype=float)
     if not np.all(np.isfinite(x0)):
         raise InputError("the point of linearisation must be finite")
-    A0 = state_matrices(model, 0.5 * (lo + hi), x0)[0]
-    keep = coupled_states(A0)
+    polynomial = _speed_polynomial(model, x0, hi)
+    if polynomial is not None:  # A(v) = c0 + v c1 + v² c2 over every state
+        c0, c1, c2 = polynomial
+        v_mid = 0.5 * (lo + hi)
+        keep = coupled_states(c0 + v_mid * c1 + v_mid**2 * c2)
+        c0, c1, c2 = (c[np.ix_(keep, keep)] for c in polynomial)
 
-    matrix = _speed_polynomial(model, x0, keep, hi) or (
-        lambda v: state_matrices(model, v, x0)[0][np.ix_(keep, keep)])
+        def matrix(v: float) -> np.ndarray:
+            return c0 + v * c1 + v**2 * c2
 
-    values, vectors = np.linalg.eig(np.array([matrix(v) for v in speeds]))  # one batch
-    sets = {float(v): (values[i], vectors[i]) for i, v in enumerate(speeds)}
-    values, vectors = sets[float(speeds[0])]
-    osc = np.flatnonzero(values.imag > 0)
-    order = osc[np.argsort(values[osc].imag)]
-    try:  # the left eigenvectors, for the lag roots' labels
-        left = np.linalg.inv(vectors)[order]
-    except np.linalg.LinAlgError:  # a defective matrix: labels by the structure alone
-        left = None
-    labels = structural_labels(model, x0, keep, vectors[:, order], values[order].imag,
-                               left) if order.size else []
-    tracked, encounters = track_sweep(
-        speeds, lambda v: sets.get(float(v)) or np.linalg.eig(matrix(v)),
-        Modes(values[order], vectors[:, order]))
-    sets = [sets[float(v)][0] for v in speeds]
-    flutter_values = np.array([oscillatory_growth(s) for s in sets])
-    det_values = np.array([np.prod(s).real for s in sets])
-    details: dict = {"states": [model.state_names[i] for i in keep],
-                     "_real_unstable_at_lowest": bool(np.max(sets[0].real) > 0)}
-    if flutter_values[0] > 0 or details["_real_unstable_at_lowest"]:
-        details["lowest_speed_reason"] = _lowest_speed_reason(model, x0, keep, sets[0],
-                                                              tracked[0], labels)
+        # every speed's A(v) as one matrix product: (1, v, v²) times the three coefficients
+        powers = np.stack([np.ones_like(speeds), speeds, speeds**2], axis=1)
+        stack = (powers @ np.stack([c0, c1, c2]).reshape(3, -1)).reshape(
+            speeds.size, keep.size, keep.size)
+    else:
+        keep = coupled_states(state_matrices(model, 0.5 * (lo + hi), x0)[0])
 
-    def critical_at(v: float, i: int, kind: str) -> tuple[complex, dict | None, str | None]:
-        values, vectors = np.linalg.eig(matrix(v))
-        if kind == "divergence":
-            j = int(np.argmin(np.abs(values)))  # the root through zero
-            label = static_label(model, keep, matrix(v), matrix(speeds[0]))
-        else:
-            j = int(np.argmax(np.where(values.imag > 0, values.real, -np.inf)))
-            label = None
-        if model.modal is not None:  # a span model: the modes taking part
-            from ersa.flutter.multimode import mode_participation, participating
+        def matrix(v: float) -> np.ndarray:
+            return state_matrices(model, v, x0)[0][np.ix_(keep, keep)]
 
-            shares = mode_participation(model, details["states"], vectors[:, j])[1]
-            details.update(mode_shares=shares, flutter_modes=participating(shares))
-        return complex(values[j]), _mode_shape(model, keep, vectors[:, j]), label
+        stack = np.array([matrix(v) for v in speeds])
+    with _blas_threads(keep.size):  # OpenBLAS's threads cost 10x on 146 states
+        # the eigenvalues of every speed in one batch; eigenvectors only where the tracker
+        # needs them (the start's labels, and speeds where the eigenvalues alone are ambiguous)
+        sets = np.linalg.eigvals(stack)
+        values, vectors = np.linalg.eig(stack[0])
+        osc = np.flatnonzero(values.imag > 0)
+        order = osc[np.argsort(values[osc].imag)]
+        try:  # the left eigenvectors, for the lag roots' labels
+            left = np.linalg.inv(vectors)[order]
+        except np.linalg.LinAlgError:  # a defective matrix: labels by the structure alone
+            left = None
+        labels = structural_labels(model, x0, keep, vectors[:, order], values[order].imag,
+                                   left) if order.size else []
+        tracked, encounters = track_sweep(speeds, lambda v: np.linalg.eig(matrix(v)),
+                                          Modes(values[order], vectors[:, order]), values=sets)
+        # max Re λ over the oscillating roots (oscillatory_growth) and det A, every speed at once
+        flutter_values = np.max(np.where(sets.imag > 0, sets.real, -np.inf), axis=1)
+        det_values = np.prod(sets, axis=1).real
+        details: dict = {"states": [model.state_names[i] for i in keep],
+                         "_real_unstable_at_lowest": bool(np.max(sets[0].real) > 0)}
+        if flutter_values[0] > 0 or details["_real_unstable_at_lowest"]:
+            details["lowest_speed_reason"] = _lowest_speed_reason(model, x0, keep, sets[0],
+                                                                  tracked[0], labels)
 
-    result = analyse_sweep(
-        "statespace", speeds, tracked, labels, flutter_values,
-        lambda v, i: oscillatory_growth(np.linalg.eigvals(matrix(v))),
-        det_values, lambda v, i: float(np.prod(np.linalg.eigvals(matrix(v))).real), tol,
-        critical_at, model.damper_name, details, [])
-    together = encounters.warnings(labels, "state-space", result)
-    return dataclasses.replace(result, warnings=result.warnings + together) if together \
-        else result
+        def critical_at(v: float, i: int, kind: str) -> tuple[complex, dict | None, str | None]:
+            values, vectors = np.linalg.eig(matrix(v))
+            if kind == "divergence":
+                j = int(np.argmin(np.abs(values)))  # the root through zero
+                label = static_label(model, keep, matrix(v), matrix(speeds[0]))
+            else:
+                j = int(np.argmax(np.where(values.imag > 0, values.real, -np.inf)))
+                label = None
+            if model.modal is not None:  # a span model: the modes taking part
+                from ersa.flutter.multimode import mode_participation, participating
+
+                shares = mode_participation(model, details["states"], vectors[:, j])[1]
+                details.update(mode_shares=shares, flutter_modes=participating(shares))
+            return complex(values[j]), _mode_shape(model, keep, vectors[:, j]), label
+
+        result = analyse_sweep(
+            "statespace", speeds, tracked, labels, flutter_values,
+            lambda v, i: oscillatory_growth(np.linalg.eigvals(matrix(v))),
+            det_values, lambda v, i: float(np.prod(np.linalg.eigvals(matrix(v))).real), tol,
+            critical_at, model.damper_name, details, [])
+        together = encounters.warnings(labels, "state-space", result)
+        return dataclasses.replace(result, warnings=result.warnings + together) if together \
+            else result
 
 
-def _speed_polynomial(model: BridgeModel, x0: np.ndarray, keep: np.ndarray, v_max: float
-                      ) -> Callable[[float], np.ndarray] | None:
-    """A(v) = A0 + v A1 + v² A2 when the model's Jacobian is quadratic in the wind speed,
-    as the RFA's terms v² A0, v b A1, v² D and −(v/b) R make it; fitted at 0 and ±v_max
-    (so that round-off is not amplified by v_max²) and checked at a fourth speed, None
-    (evaluate the model at every speed) if it is not."""
+ONE_BLAS_THREAD_FROM = 64
+"""From this many states the sweep runs BLAS on one thread (:func:`_blas_threads`)."""
+
+
+def _blas_threads(states: int) -> contextlib.AbstractContextManager:
+    """One BLAS thread for the sweep's eigenproblems from :data:`ONE_BLAS_THREAD_FROM`
+    states (``ersa.numerics.single_threaded_blas``), else the process's setting.
+
+    Measured on 2 shared cores (``bench.mode_growth``): OpenBLAS on 2 threads took the
+    stacked eigenvalues of a 48-mode span (146 states) 6–10 s of CPU against 0.65 s on
+    one, of a 24-mode span (74 states) 0.15 against 0.12 s, and gave no difference on 38
+    states, below its threading threshold. Setting the limit costs about 4 ms and loads
+    scipy.linalg, so small decks keep the process's setting."""
+    if states < ONE_BLAS_THREAD_FROM:
+        return contextlib.nullcontext()
+    from ersa.numerics import single_threaded_blas
+
+    return single_threaded_blas()
+
+
+def _speed_polynomial(model: BridgeModel, x0: np.ndarray, v_max: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(c0, c1, c2) of A(v) = c0 + v c1 + v² c2 over all states when the model's Jacobian is
+    quadratic in the wind speed, as the RFA's terms v² A0, v b A1, v² D and −(v/b) R make
+    it; fitted at 0 and ±v_max (so that round-off is not amplified by v_max²) and checked
+    at a fourth speed, None (evaluate the model at every speed) if it is not."""
     v_max = max(abs(float(v_max)), 1.0)
-    A = [state_matrices(model, v, x0)[0][np.ix_(keep, keep)] for v in (0.0, v_max, -v_max)]
+    key = (x0.tobytes(), v_max)
+    known = _POLYNOMIALS.setdefault(model, {})
+    if key not in known:  # four Jacobian evaluations: 0.1 s for a 48-mode span
+        known[key] = _fitted_polynomial(model, x0, v_max)
+    return known[key]
+
+
+_POLYNOMIALS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""The fitted A(v) of each model by point of linearisation and v_max, built once (a model
+is frozen: its Jacobians, hence the fit, never change)."""
+
+
+def _fitted_polynomial(model: BridgeModel, x0: np.ndarray, v_max: float
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The fit and check of :func:`_speed_polynomial`."""
+    A = [state_matrices(model, v, x0)[0] for v in (0.0, v_max, -v_max)]
     c0 = A[0]
     c1 = 0.5 * (A[1] - A[2]) / v_max
     c2 = (0.5 * (A[1] + A[2]) - A[0]) / v_max**2
     v_check = 0.37 * v_max
-    check = state_matrices(model, v_check, x0)[0][np.ix_(keep, keep)]
+    check = state_matrices(model, v_check, x0)[0]
     scale = max(float(np.max(np.abs(check))), float(np.max(np.abs(A[1]))), 1e-300)
     if not np.allclose(c0 + v_check * c1 + v_check**2 * c2, check, rtol=0,
                        atol=1e-10 * scale):
         return None
-    return lambda v: c0 + v * c1 + v**2 * c2
+    return c0, c1, c2
 
 
 def _lowest_speed_reason(model: BridgeModel, x0: np.ndarray, keep: np.ndarray,

@@ -16,6 +16,15 @@ shapes. An assignment is *clear* when every mode's cost is at most :data:`CLEAR_
 times that of its best alternative; where it is not, the speed step is halved
 (:func:`continue_modes`) down to a floor, and two modes that still cannot be told apart
 there are reported: they come together (docs/theory.md, p-k).
+
+The state space's sweep needs no eigenvectors where the eigenvalues alone are clear
+(:func:`track_sweep` with ``values``, :class:`PredictedSteps`): each mode's eigenvalue is
+predicted from its last two speeds, linearly in v, and takes the candidate nearest the
+prediction when that is at most :data:`PREDICTED_RATIO` times as far as the next nearest,
+one to one, and no two modes pass within :data:`NEAR` of each other in the step. Only
+where that fails (a crossing or veering pair) are the eigenvectors computed, at that
+speed and the one before, and the step taken by the full cost above; the eigenvectors go
+on deciding until the eigenvalues alone agree with them (docs/theory.md).
 """
 
 from __future__ import annotations
@@ -28,6 +37,15 @@ import numpy as np
 CLEAR_RATIO = 0.5
 """An assignment is clear when each mode's cost is at most this fraction of the cost of
 the best other candidate (its own eigenvalue is at least twice as near)."""
+
+PREDICTED_RATIO = 0.25
+"""The eigenvalue-only step of a sweep is taken when each mode's distance from its predicted
+eigenvalue is at most this fraction of its distance to the next nearest candidate (four
+times nearer); otherwise the eigenvectors decide (:func:`track_sweep`)."""
+
+NEAR = 1.0
+"""Two modes pass near each other within a step when their separation comes within this
+multiple of its change over the step: then the eigenvectors decide (:class:`PredictedSteps`)."""
 
 REFINEMENTS = 8
 """How many times a speed step may be halved where the assignment is ambiguous (the floor
@@ -111,23 +129,24 @@ def assign(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return tuple(a.reshape(shape[:-1]) for a in (columns, ratio, partner))
 
 
-def clear_minima(cost: np.ndarray) -> np.ndarray | None:
+def clear_minima(cost: np.ndarray, ratio: float = CLEAR_RATIO) -> np.ndarray | None:
     """The columns :func:`assign` gives one cost matrix (n modes, m candidates) when every
-    mode's own minimum is a different candidate and each is clear (cost at most
-    :data:`CLEAR_RATIO` times its second smallest, the best other candidate's), else None
-    (then :func:`assign` and :func:`verdict` tell the pair apart). The same decision as
-    theirs, without their general bookkeeping: the step of a sweep that nothing perturbs."""
+    mode's own minimum is a different candidate and each is clear (cost at most ``ratio``,
+    by default :data:`CLEAR_RATIO`, times its second smallest, the best other candidate's),
+    else None (then :func:`assign` and :func:`verdict` tell the pair apart). The same
+    decision as theirs, without their general bookkeeping: the step of a sweep that nothing
+    perturbs."""
     n, m = cost.shape
     if m < 2:
         return None
-    columns = np.argmin(cost, axis=1)
+    columns = cost.argmin(axis=1)
     ordered = np.sort(columns)
-    if np.any(ordered[1:] == ordered[:-1]):  # two modes want one root
+    if (ordered[1:] == ordered[:-1]).any():  # two modes want one root
         return None
     own = cost[np.arange(n), columns]
     second = np.partition(cost, 1, axis=1)[:, 1]  # the own minimum is the smallest
-    ratio = np.where(own <= 1e-9, 0.0, own / np.maximum(second, 1e-300))
-    return columns if float(np.max(ratio, initial=0.0)) <= CLEAR_RATIO else None
+    # clear: a perfect match, or at most `ratio` times the best other candidate's cost
+    return columns if ((own <= ratio * second) | (own <= 1e-9)).all() else None
 
 
 def verdict(ratio: np.ndarray, partner: np.ndarray, vectors: np.ndarray | None
@@ -212,13 +231,19 @@ def continue_modes(step: Step, v0: float, start: Modes, v1: float, floor: float,
 
 def track_sweep(speeds: np.ndarray, eigen: Callable[[float], tuple[np.ndarray, np.ndarray]],
                 start: Modes, v_start: float | None = None,
-                floor: float | None = None) -> tuple[np.ndarray, Encounters]:
+                floor: float | None = None, values: np.ndarray | None = None
+                ) -> tuple[np.ndarray, Encounters]:
     """The modes of ``start`` tracked along ``speeds`` through the eigenvalues and
     eigenvectors ``eigen(v)`` of one matrix per speed (the state space).
 
     ``start`` holds the modes at ``v_start`` (default ``speeds[0]``); the step between
     sweep points is refined as :func:`continue_modes` does, by default to the sweep's
-    step / 2^:data:`REFINEMENTS`. Returns the eigenvalues (n_speeds, n_modes) and the
+    step / 2^:data:`REFINEMENTS`. With ``values`` (n_speeds, m), the eigenvalues of the
+    matrix at each sweep speed, the steps are taken on them alone where that is clear
+    (:class:`PredictedSteps`), and ``eigen`` is called only where it is not: at that speed
+    and the one before (for the modes' eigenvectors there). The first step, and each step
+    after one the eigenvalues could not decide, is taken by the eigenvectors until the
+    eigenvalues alone agree with them. Returns the eigenvalues (n_speeds, n_modes) and the
     modes that came together.
     """
     encounters = Encounters()
@@ -237,16 +262,164 @@ def track_sweep(speeds: np.ndarray, eigen: Callable[[float], tuple[np.ndarray, n
         found = verdict(ratio, partner, vectors[:, columns])
         return Modes(values[columns], vectors[:, columns]), found
 
+    speeds = np.asarray(speeds, dtype=float)
     if floor is None:
         gaps = np.diff(speeds)
         floor = (float(np.min(gaps)) if gaps.size else 1.0) / 2**REFINEMENTS
-    tracked, modes, v_prev = [], start, speeds[0] if v_start is None else v_start
-    for v in speeds:
+    v_prev = float(speeds[0] if v_start is None else v_start)
+    fast = None
+    if values is not None and speeds.size > 2 and v_prev == speeds[0] \
+            and np.all(np.diff(speeds) != 0):
+        fast = PredictedSteps(speeds, np.asarray(values))
+    where: list[np.ndarray | None] = [None] * speeds.size  # the modes among fast's roots
+    tracked, modes, k = [], start, 0
+    vectors_needed = True  # the first step has no predictor: the eigenvectors decide it
+    while k < speeds.size:
+        v = float(speeds[k])
         if v != v_prev:
-            modes = continue_modes(step, float(v_prev), modes, float(v), floor, encounters)
+            if fast is not None and not vectors_needed:
+                taken = fast.run(k, where[k - 1], where[k - 2] if k >= 2 else None)
+                for columns in taken:
+                    where[k] = columns
+                    tracked.append(fast.roots[k, columns])
+                    k += 1
+                if taken:
+                    modes, v_prev = Modes(tracked[-1], None), float(speeds[k - 1])
+                    continue
+            taken = None if fast is None or k < 2 else fast.run(k, where[k - 1], where[k - 2],
+                                                                  limit=1)
+            if modes.vectors is None:  # the eigenvectors at v_prev, in the modes' order
+                modes = with_vectors(modes, *eigen(v_prev))
+            modes = continue_modes(step, v_prev, modes, v, floor, encounters)
+            # past a step the eigenvalues could not decide, the eigenvectors go on deciding
+            # until the eigenvalues alone are clear and agree with them
+            where[k] = None if fast is None else fast.locate(k, modes.values)
+            vectors_needed = not taken or where[k] is None or \
+                not np.array_equal(taken[0], where[k])
+        elif fast is not None:
+            where[k] = fast.locate(k, modes.values)
         tracked.append(modes.values)
-        v_prev = v
+        v_prev, k = v, k + 1
     return np.array(tracked).reshape(len(speeds), start.values.size), encounters
+
+
+class PredictedSteps:
+    """The eigenvalue-only steps of a sweep, decided for every root at every speed at once.
+
+    Each root of speed k − 1 with Im λ > 0 (a row; the modes are among them) is predicted
+    at speed k linearly in v from its value and that of its nearest root at k − 2, and
+    takes the candidate (Im λ ≥ 0) of speed k nearest that prediction, by
+    |λ_j − p̂| / |p̂|. :meth:`run` then follows the modes through these choices while they
+    are clear (each at most :data:`PREDICTED_RATIO` times its next nearest candidate's
+    distance), one to one, consistent (the mode's own root at k − 2 is the one its
+    velocity was taken from) and no two modes pass near each other. A prediction off by
+    O(Δv²) keeps that margin except where two roots come near each other: a crossing or
+    veering pair, which the eigenvectors tell apart.
+
+    Parameters
+    ----------
+    speeds : (K,) array
+        The sweep [m/s], strictly monotonic.
+    values : (K, m) array
+        The eigenvalues of the matrix at each speed [1/s].
+    """
+
+    def __init__(self, speeds: np.ndarray, values: np.ndarray) -> None:
+        kind = np.where(values.imag > 0, 0, np.where(values.imag == 0, 1, 2))
+        order = np.argsort(kind, axis=1, kind="stable")  # oscillating, real, conjugates
+        kind = np.take_along_axis(kind, order, axis=1)
+        width = int(np.max(np.sum(kind < 2, axis=1)))
+        self.rows = max(int(np.max(np.sum(kind == 0, axis=1))), 1)
+        roots = np.take_along_axis(values, order, axis=1)[:, :width]
+        valid = kind[:, :width] < 2
+        self.roots = np.where(valid, roots, 1e150 + 1e150j)  # far from every root
+        self.speeds = speeds
+        rows = self.roots[:, :self.rows]
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            # back[k, r]: the root of speed k − 1 nearest row r of speed k
+            distance = np.abs(rows[1:, :, None] - self.roots[:-1, None, :])
+            distance[~np.broadcast_to(valid[:-1, None, :], distance.shape)] = np.inf
+            # the real roots are no rows: their back, column and clarity say "not clear"
+            self.back = np.full(self.roots.shape, -1)
+            self.back[1:, :self.rows] = np.argmin(distance, axis=2)
+            # rows of k − 1 predicted at k = 2, …
+            now = rows[1:-1]
+            before = np.take_along_axis(self.roots[:-2], self.back[1:-1, :self.rows], axis=1)
+            ratio = (speeds[2:] - speeds[1:-1]) / (speeds[1:-1] - speeds[:-2])
+            predicted = now + (now - before) * ratio[:, None]
+            cost = np.abs(self.roots[2:, None, :] - predicted[:, :, None])
+            cost /= np.maximum(np.abs(predicted), 1e-300)[:, :, None]
+            cost[~np.broadcast_to(valid[2:, None, :], cost.shape)] = np.inf
+            self.columns = np.zeros(self.roots.shape, dtype=int)
+            self.clear = np.zeros(self.roots.shape, dtype=bool)
+            if cost.shape[2] >= 2:
+                columns = np.argmin(cost, axis=2)
+                own = np.take_along_axis(cost, columns[..., None], axis=2)[..., 0]
+                second = np.partition(cost, 1, axis=2)[..., 1]
+                self.columns[2:, :self.rows] = columns
+                self.clear[2:, :self.rows] = np.isfinite(own) & (
+                    (own <= PREDICTED_RATIO * second) | (own <= 1e-9))
+
+    def run(self, k: int, now: np.ndarray | None, before: np.ndarray | None,
+            limit: int | None = None) -> list[np.ndarray]:
+        """The modes' roots (indices into ``roots``) at speeds k, k + 1, … (at most
+        ``limit``) taken by eigenvalue alone from their roots ``now`` at k − 1 and
+        ``before`` at k − 2, up to the first step that is not clear."""
+        end = self.speeds.size if limit is None else min(self.speeds.size, k + limit)
+        if k < 2 or k >= end or now is None or before is None:
+            return []
+        chain = [before, now]  # the choices followed to the end, then checked all at once
+        for j in range(k, end):
+            chain.append(self.columns[j, chain[-1]])
+        chain = np.array(chain)  # (2 + steps, n): the modes' roots from speed k − 2 on
+        rows, steps = chain[1:-1], end - k
+        ok = (np.take_along_axis(self.back[k - 1:end - 1], rows, axis=1) == chain[:-2]).all(1)
+        ok &= np.take_along_axis(self.clear[k:end], rows, axis=1).all(axis=1)
+        ordered = np.sort(chain[2:], axis=1)
+        ok &= (ordered[:, 1:] != ordered[:, :-1]).all(axis=1)  # one to one
+        # a velocity from another root than the mode's own, a real root, an unclear or
+        # shared choice: the run stops before that step
+        steps = int(np.argmin(ok)) if not ok.all() else steps
+        if steps == 0:
+            return []
+        # two modes whose roots pass near each other within a step (a crossing, or a
+        # veering that swaps their shapes) are told apart by their eigenvectors: the
+        # separation s(t) = s0 + t (s1 − s0), t in [0, 1], comes within NEAR |s1 − s0|
+        # of zero
+        values = np.take_along_axis(self.roots[k - 1:k + steps], chain[1:steps + 2], axis=1)
+        s0 = values[:-1, :, None] - values[:-1, None, :]
+        change = (values[1:, :, None] - values[1:, None, :]) - s0
+        size = change.real**2 + change.imag**2
+        t = np.clip(-(change.real * s0.real + change.imag * s0.imag)
+                    / np.maximum(size, 1e-300), 0.0, 1.0)
+        closest = s0 + t * change
+        # strictly below: a mode with itself (s0 = s1 = 0) is never near
+        near = (closest.real**2 + closest.imag**2 < NEAR**2 * size).any(axis=(1, 2))
+        if near.any():
+            steps = int(np.argmax(near))
+        return list(chain[2:2 + steps])
+
+    def locate(self, k: int, values: np.ndarray) -> np.ndarray | None:
+        """The roots of speed k that are ``values`` (the same eigenvalues from another
+        solve, equal to round-off), or None where that is not clear one to one."""
+        cost = np.abs(self.roots[k] - values[:, None])
+        cost /= np.maximum(np.abs(values), 1e-300)[:, None]
+        return clear_minima(cost, PREDICTED_RATIO)
+
+
+def with_vectors(modes: Modes, values: np.ndarray, vectors: np.ndarray) -> Modes:
+    """``modes`` (their eigenvalues only) with their eigenvectors, from the eigenvalues and
+    eigenvectors of the same matrix: each mode takes the root its eigenvalue is (to
+    round-off), one to one."""
+    upper = np.flatnonzero(values.imag >= 0)
+    if upper.size < modes.values.size:  # not for a real A
+        return Modes(modes.values, None)
+    cost = assignment_cost(modes.values, None, values[upper])
+    columns = clear_minima(cost)
+    if columns is None:  # a double root: one to one all the same
+        columns = assign(cost)[0]
+    columns = upper[columns]
+    return Modes(values[columns], vectors[:, columns])
 
 
 def track_modes(eigenvalue_sets: list[np.ndarray]) -> np.ndarray:
