@@ -416,7 +416,7 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
             return state_matrices(model, v, x0)[0][np.ix_(keep, keep)]
 
         stack = np.array([matrix(v) for v in speeds])
-    with _blas_threads(keep.size):  # OpenBLAS's threads cost 10x on 146 states
+    with _blas_threads(keep.size):  # OpenBLAS's threads cost 5-20x on 146 states
         # the eigenvalues of every speed in one batch; eigenvectors only where the tracker
         # needs them (the start's labels, and speeds where the eigenvalues alone are ambiguous)
         sets = np.linalg.eigvals(stack)
@@ -465,7 +465,7 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
             else result
 
 
-ONE_BLAS_THREAD_FROM = 64
+ONE_BLAS_THREAD_FROM = 100
 """From this many states the sweep runs BLAS on one thread (:func:`_blas_threads`)."""
 
 
@@ -474,10 +474,11 @@ def _blas_threads(states: int) -> contextlib.AbstractContextManager:
     states (``ersa.numerics.single_threaded_blas``), else the process's setting.
 
     Measured on 2 shared cores (``bench.mode_growth``): OpenBLAS on 2 threads took the
-    stacked eigenvalues of a 48-mode span (146 states) 6–10 s of CPU against 0.65 s on
-    one, of a 24-mode span (74 states) 0.15 against 0.12 s, and gave no difference on 38
-    states, below its threading threshold. Setting the limit costs about 4 ms and loads
-    scipy.linalg, so small decks keep the process's setting."""
+    stacked eigenvalues of a 48-mode span (146 states) 3–15 s of CPU against 0.63–0.65 s
+    on one, and those of a 24-mode span (74 states) 0.118–0.145 s against 0.117–0.121 s,
+    no gain for the limit to pay back: setting it costs about 4 ms (and the sweep's CPU
+    time at 74 states rose by 10–20 % with it) and loads scipy.linalg, so smaller models
+    keep the process's setting."""
     if states < ONE_BLAS_THREAD_FROM:
         return contextlib.nullcontext()
     from ersa.numerics import single_threaded_blas
