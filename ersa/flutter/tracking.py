@@ -47,6 +47,10 @@ NEAR = 1.0
 """Two modes pass near each other within a step when their separation comes within this
 multiple of its change over the step: then the eigenvectors decide (:class:`PredictedSteps`)."""
 
+CHUNK = 1_000_000
+"""Most elements of one of :class:`PredictedSteps`'s work arrays (a sweep of 20 000 speeds
+over 48 modes is decided in blocks)."""
+
 REFINEMENTS = 8
 """How many times a speed step may be halved where the assignment is ambiguous (the floor
 is the step / 2⁸)."""
@@ -334,38 +338,52 @@ class PredictedSteps:
         valid = kind[:, :width] < 2
         self.roots = np.where(valid, roots, 1e150 + 1e150j)  # far from every root
         self.speeds = speeds
-        rows = self.roots[:, :self.rows]
+        # the real roots are no rows: their back, column and clarity say "not clear"
+        self.back = np.full(self.roots.shape, -1)
+        self.columns = np.zeros(self.roots.shape, dtype=int)
+        self.clear = np.zeros(self.roots.shape, dtype=bool)
+        # in blocks of speeds, so that a block's (speeds, rows, roots) arrays stay small
+        block = max(1, CHUNK // (self.rows * width))
+        for first in range(1, speeds.size, block):
+            self._decide(first, min(speeds.size, first + block), valid)
+
+    def _decide(self, first: int, end: int, valid: np.ndarray) -> None:
+        """``back`` of speeds first … end − 1, then their predictions and choices (from
+        speed 2 on)."""
+        rows, roots, speeds = self.rows, self.roots, self.speeds
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
             # back[k, r]: the root of speed k − 1 nearest row r of speed k
-            distance = np.abs(rows[1:, :, None] - self.roots[:-1, None, :])
-            distance[~np.broadcast_to(valid[:-1, None, :], distance.shape)] = np.inf
-            # the real roots are no rows: their back, column and clarity say "not clear"
-            self.back = np.full(self.roots.shape, -1)
-            self.back[1:, :self.rows] = np.argmin(distance, axis=2)
-            # rows of k − 1 predicted at k = 2, …
-            now = rows[1:-1]
-            before = np.take_along_axis(self.roots[:-2], self.back[1:-1, :self.rows], axis=1)
-            ratio = (speeds[2:] - speeds[1:-1]) / (speeds[1:-1] - speeds[:-2])
+            distance = np.abs(roots[first:end, :rows, None] - roots[first - 1:end - 1, None, :])
+            distance[~np.broadcast_to(valid[first - 1:end - 1, None, :], distance.shape)] = \
+                np.inf
+            self.back[first:end, :rows] = np.argmin(distance, axis=2)
+            first = max(first, 2)
+            if first >= end or roots.shape[1] < 2:
+                return
+            # the rows of k − 1 predicted at k
+            now = roots[first - 1:end - 1, :rows]
+            before = np.take_along_axis(roots[first - 2:end - 2], self.back[first - 1:end - 1,
+                                                                             :rows], axis=1)
+            ratio = (speeds[first:end] - speeds[first - 1:end - 1]) \
+                / (speeds[first - 1:end - 1] - speeds[first - 2:end - 2])
             predicted = now + (now - before) * ratio[:, None]
-            cost = np.abs(self.roots[2:, None, :] - predicted[:, :, None])
+            cost = np.abs(roots[first:end, None, :] - predicted[:, :, None])
             cost /= np.maximum(np.abs(predicted), 1e-300)[:, :, None]
-            cost[~np.broadcast_to(valid[2:, None, :], cost.shape)] = np.inf
-            self.columns = np.zeros(self.roots.shape, dtype=int)
-            self.clear = np.zeros(self.roots.shape, dtype=bool)
-            if cost.shape[2] >= 2:
-                columns = np.argmin(cost, axis=2)
-                own = np.take_along_axis(cost, columns[..., None], axis=2)[..., 0]
-                second = np.partition(cost, 1, axis=2)[..., 1]
-                self.columns[2:, :self.rows] = columns
-                self.clear[2:, :self.rows] = np.isfinite(own) & (
-                    (own <= PREDICTED_RATIO * second) | (own <= 1e-9))
+            cost[~np.broadcast_to(valid[first:end, None, :], cost.shape)] = np.inf
+            columns = np.argmin(cost, axis=2)
+            own = np.take_along_axis(cost, columns[..., None], axis=2)[..., 0]
+            second = np.partition(cost, 1, axis=2)[..., 1]
+            self.columns[first:end, :rows] = columns
+            self.clear[first:end, :rows] = np.isfinite(own) & (
+                (own <= PREDICTED_RATIO * second) | (own <= 1e-9))
 
     def run(self, k: int, now: np.ndarray | None, before: np.ndarray | None,
             limit: int | None = None) -> list[np.ndarray]:
         """The modes' roots (indices into ``roots``) at speeds k, k + 1, … (at most
         ``limit``) taken by eigenvalue alone from their roots ``now`` at k − 1 and
         ``before`` at k − 2, up to the first step that is not clear."""
-        end = self.speeds.size if limit is None else min(self.speeds.size, k + limit)
+        most = max(1, CHUNK // max(1, now.size if now is not None else 1) ** 2)
+        end = min(self.speeds.size, k + (most if limit is None else min(limit, most)))
         if k < 2 or k >= end or now is None or before is None:
             return []
         chain = [before, now]  # the choices followed to the end, then checked all at once
