@@ -83,7 +83,7 @@ from pathlib import Path
 import numpy as np
 
 from ersa.config import GRAVITY, Config, DerivativeAero
-from ersa.numerics import blend_gains, single_threaded_blas
+from ersa.numerics import blend_gains
 from ersa.rfa.derivatives import FlutterDerivatives
 
 TARGETS = {
@@ -1223,74 +1223,178 @@ def _load() -> list[float]:
     return [round(v, 2) for v in os.getloadavg()]
 
 
-def _scenario_chunk(path: str, jobs: list) -> list:
-    """Work of one process of the process-pool contender of (b2)."""
-    import ersa
-    from ersa.scenarios import run_scenarios
+def _children_cpu() -> float:
+    """CPU time [s] of this process's ended children (user + system)."""
+    import resource
 
-    return run_scenarios(ersa.load_config(path), jobs, threads=1)
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _timed(fn: Callable[[], object]) -> tuple[object, dict]:
+    """``fn()`` and its wall time, this process's CPU time and its children's [s]."""
+    start, cpu, children = time.perf_counter(), time.process_time(), _children_cpu()
+    value = fn()
+    return value, {"wall": time.perf_counter() - start, "cpu": time.process_time() - cpu,
+                   "children_cpu": _children_cpu() - children}
+
+
+def _same_runs(a, b) -> bool:
+    """Two lists of scenario results equal bit for bit: wind, both runs' states and
+    outputs, criteria (NaN equal to NaN)."""
+    def equal(x, y) -> bool:
+        return np.array_equal(x, y, equal_nan=True)
+
+    def same_criteria(x: dict, y: dict) -> bool:
+        return x.keys() == y.keys() and all(
+            x[k] == y[k] or (math.isnan(x[k]) and math.isnan(y[k])) for k in x)
+    return len(a) == len(b) and all(
+        equal(r.wind.u, q.wind.u) and equal(r.controlled.states, q.controlled.states)
+        and equal(r.controlled.outputs, q.controlled.outputs)
+        and equal(r.uncontrolled.states, q.uncontrolled.states)
+        and same_criteria(r.criteria, q.criteria) for r, q in zip(a, b, strict=True))
+
+
+WAYS = ("threads", "processes")
+"""The contenders of (b2): :attr:`ersa.sim.SimulationSettings.parallel`."""
+
+
+def cpu_bound(sequential_cpu: float, timing: dict) -> float:
+    """The speed-up a batch can have on 2 idle cores by its CPU times alone, whatever the
+    load: the sequential CPU time over the larger of this process's and its children's
+    (each worker of 2 runs at most on one core). For threads, whose CPU is all this
+    process's, it is the sequential CPU over half the batched CPU, an upper bound that
+    does not see the GIL (:func:`compiled_share` does)."""
+    if timing["children_cpu"] > 0:
+        return sequential_cpu / max(timing["cpu"], timing["children_cpu"])
+    return sequential_cpu / (timing["cpu"] / 2)
 
 
 def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3) -> dict:
     """(b2): the example's 3 dampers × ``seeds`` wind records (a Monte Carlo over the
-    records, as ``ersa compare`` runs them) through :func:`ersa.scenarios.run_scenarios` on
-    2 threads, on 1 (sequential), and split between 2 worker processes (their start-up
-    included), with the load average before and after; whether the batched results equal
-    the sequential ones bit for bit. Sequential and threads are timed back to back
-    ``rounds`` times (the pair of the best batched time is reported, with the spread of the
-    speed-ups over the rounds and the load at each)."""
+    records, as ``ersa compare`` runs them) through :func:`ersa.scenarios.run_scenarios`
+    sequentially (1 worker) and on 2 workers each way of :data:`WAYS` (2 threads; this
+    process and one forked child), back to back ``rounds`` times, with wall and CPU times
+    (children's apart), the load at each round, and whether each way's results equal the
+    sequential ones bit for bit. Reported: each way's best round, the spread of its
+    speed-ups over the rounds, its CPU-time bound (:func:`cpu_bound`, what the load
+    does not change), and the way chosen: the faster by wall time where the load
+    (1-minute average) stayed below 1 during the rounds, by the CPU-time bound otherwise.
+    """
     import ersa
     from ersa.scenarios import Scenario, run_scenarios
-    from ersa.workers import process_pool
+    from ersa.sim import SimulationSettings
 
     jobs = [(name, Scenario(duration=duration, turbulence_intensity=0.05, seed=seed))
             for seed in range(1, seeds + 1) for name in config.dampers]
     run_scenarios(config, jobs[:len(config.dampers)], threads=1)  # build and compile
-    out: dict = {"scenarios": len(jobs), "load_before": _load(), "rounds": []}
-    for _ in range(rounds):  # back to back, so that each pair sees about the same load
-        start, cpu = time.perf_counter(), time.process_time()
-        sequential = run_scenarios(config, jobs, threads=1)
-        seconds, seconds_cpu = time.perf_counter() - start, time.process_time() - cpu
-        start, cpu = time.perf_counter(), time.process_time()
-        batched = run_scenarios(config, jobs, threads=2)
-        out["rounds"].append({"sequential": seconds, "sequential_cpu": seconds_cpu,
-                              "threads_2": time.perf_counter() - start,
-                              "threads_2_cpu": time.process_time() - cpu, "load": _load()[0]})
-    with single_threaded_blas():  # the same pair with BLAS on one thread (its own rounding)
-        start = time.perf_counter()
-        one = run_scenarios(config, jobs, threads=1)
-        out["blas1_sequential"] = time.perf_counter() - start
-        start = time.perf_counter()
-        two = run_scenarios(config, jobs, threads=2)
-        out["blas1_threads_2"] = time.perf_counter() - start
-    out["blas1_identical"] = all(
-        np.array_equal(a.controlled.states, b.controlled.states, equal_nan=True)
-        and a.criteria == b.criteria for a, b in zip(one, two, strict=True))
-    best = min(out["rounds"], key=lambda r: r["threads_2"])
-    out |= {k: best[k] for k in ("sequential", "sequential_cpu", "threads_2", "threads_2_cpu")}
-    speedups = [r["sequential"] / r["threads_2"] for r in out["rounds"]]
-    out["speedup_min"], out["speedup_max"] = min(speedups), max(speedups)
-    start = time.perf_counter()
-    with process_pool(2) as pool:
-        halves = [pool.submit(_scenario_chunk, config.source, jobs[i::2]) for i in (0, 1)]
-        processes = [f.result() for f in halves]
-    out["processes_2"] = time.perf_counter() - start
+    out: dict = {"scenarios": len(jobs), "load_before": _load(), "rounds": [],
+                 "default": SimulationSettings().parallel}
+    identical = dict.fromkeys(WAYS, True)
+    for _ in range(rounds):  # back to back, so that each round sees about the same load
+        sequential, row = _timed(lambda: run_scenarios(config, jobs, threads=1))
+        entry = {"sequential": row, "load": _load()[0]}
+        for way in WAYS:
+            batched, entry[way] = _timed(lambda way=way: run_scenarios(
+                config, jobs, threads=2, parallel=way))
+            identical[way] = identical[way] and _same_runs(sequential, batched)
+        out["rounds"].append(entry)
     out["load_after"] = _load()
+    for way in WAYS:
+        best = min(out["rounds"], key=lambda r, way=way: r[way]["wall"])
+        speedups = [r["sequential"]["wall"] / r[way]["wall"] for r in out["rounds"]]
+        out[way] = {"best": best[way], "sequential": best["sequential"],
+                    "speedup": best["sequential"]["wall"] / best[way]["wall"],
+                    "speedup_min": min(speedups), "speedup_max": max(speedups),
+                    "cpu_bound": max(cpu_bound(r["sequential"]["cpu"], r[way])
+                                     for r in out["rounds"]),
+                    "identical": identical[way]}
+    quiet = max(r["load"] for r in out["rounds"]) < 1.0
+    key = "speedup" if quiet else "cpu_bound"
+    out["chosen_by"] = "wall time (load below 1)" if quiet else "CPU-time bound (loaded)"
+    out["chosen"] = max(WAYS, key=lambda way: out[way][key])
+    # the former keys of the results file
+    out |= {"sequential": out["processes"]["sequential"]["wall"],
+            "threads_2": out["threads"]["best"]["wall"],
+            "processes_2": out["processes"]["best"]["wall"],
+            "identical": identical["threads"], "processes_identical": identical["processes"]}
     models = [ersa.build_model(config, d) for d in (None, *config.dampers)]
     out["compiled_share"] = compiled_share(models, lambda: run_scenarios(config, jobs,
                                                                           threads=1))
     # Amdahl: what 2 threads can pay at most when only the compiled steps run in parallel
     # (numpy's large array operations also release the GIL, so the true bound is higher)
     out["amdahl_2_threads"] = 1.0 / (1.0 - out["compiled_share"] / 2)
-    out["identical"] = all(
-        np.array_equal(a.controlled.states, b.controlled.states, equal_nan=True)
-        and np.array_equal(a.uncontrolled.states, b.uncontrolled.states, equal_nan=True)
-        and a.criteria == b.criteria for a, b in zip(sequential, batched, strict=True))
-    by_process = [r for i in (0, 1) for r in processes[i]]
-    out["processes_identical"] = all(
-        np.array_equal(a.controlled.states, b.controlled.states, equal_nan=True)
-        for a, b in zip([*sequential[0::2], *sequential[1::2]], by_process, strict=True))
     return out
+
+
+def analysis_batches(config: Config, duration: float = 300.0, rounds: int = 2) -> dict:
+    """(b2) the batched analyses: ``ersa compare``'s Table 2 (3 intensities × the file's
+    dampers, J1 given so that only the batch is timed, and once with its J1 search) and
+    the flutter boundary of ERA at Table 1's amplitudes, sequentially against 2 workers
+    (compare: each way of :data:`WAYS`; boundary: forked batches of each bisection step
+    in this process, ``workers=1``, and the process pool of ``workers=2``), back to back
+    ``rounds`` times; the best round of each, its CPU times and whether the results are
+    the same."""
+    import ersa.boundary as boundary
+    from ersa.scenarios import compare_dampers, critical_speed_gain_of
+    from ersa.sim import SimulationSettings
+
+    j1 = {name: critical_speed_gain_of(config, name) for name in config.dampers}
+    settings = boundary.BoundarySettings(duration=duration)
+    contenders = {
+        "compare_sequential": lambda: compare_dampers(config, duration=duration, j1=j1,
+                                                      threads=1),
+        **{f"compare_{way}": lambda way=way: compare_dampers(
+            config, duration=duration, j1=j1, threads=2, parallel=way) for way in WAYS},
+        "compare_with_j1_sequential": lambda: compare_dampers(config, duration=duration,
+                                                              threads=1),
+        "compare_with_j1_processes": lambda: compare_dampers(config, duration=duration,
+                                                             threads=2),
+        "boundary_sequential": lambda: _one_worker_boundary(config, settings),
+        "boundary_processes": lambda: boundary.flutter_boundary(config, "era",
+                                                                settings=settings, workers=1),
+        "boundary_pool": lambda: boundary.flutter_boundary(config, "era", settings=settings,
+                                                           workers=2)}
+    contenders["compare_sequential"]()  # build and compile
+    _one_worker_boundary(config, settings)
+    best: dict = {}
+    values: dict = {}
+    out: dict = {"load_before": _load(), "loads": []}
+    for _ in range(rounds):
+        for name, fn in contenders.items():
+            values[name], timing = _timed(fn)
+            if name not in best or timing["wall"] < best[name]["wall"]:
+                best[name] = timing
+        out["loads"].append(_load()[0])
+    out["load_after"] = _load()
+    out["best"] = best
+    for name in best:
+        kind = name.rsplit("_", 1)[0]
+        base = best[f"{kind}_sequential"]
+        out.setdefault("speedup", {})[name] = base["wall"] / best[name]["wall"]
+        out.setdefault("cpu_bound", {})[name] = cpu_bound(base["cpu"], best[name])
+    out["identical"] = {
+        "compare": all(values[f"compare_{w}"] == values["compare_sequential"] for w in WAYS),
+        "compare_with_j1": values["compare_with_j1_processes"]
+        == values["compare_with_j1_sequential"],
+        "boundary": values["boundary_processes"].v_crit == values["boundary_pool"].v_crit
+        == values["boundary_sequential"].v_crit}
+    out["default"] = SimulationSettings().parallel
+    return out
+
+
+def _one_worker_boundary(config: Config, settings):
+    """The boundary of ERA with every run one after the other (the sequential baseline):
+    no pool, and the bisection's batches on one worker."""
+    import ersa.boundary as boundary
+    from ersa.sim import SimulationSettings
+
+    saved = boundary.SimulationSettings
+    boundary.SimulationSettings = lambda **kw: SimulationSettings(threads=1, **kw)
+    try:
+        return boundary.flutter_boundary(config, "era", settings=settings, workers=1)
+    finally:
+        boundary.SimulationSettings = saved
 
 
 def compiled_share(models, work: Callable[[], object]) -> float:
@@ -1398,8 +1502,12 @@ def scenario_benchmarks(config: Config, results: dict, quick: bool, repeats: int
     results["times"]["scenario_batch_sequential"] = batch["sequential"]
     results["times"]["scenario_batch_threads"] = batch["threads_2"]
     results["times"]["scenario_batch_processes"] = batch["processes_2"]
-    results["ratios"]["scenario_batch_speedup"] = batch["sequential"] / batch["threads_2"]
-    results["ratios"]["scenario_processes_speedup"] = batch["sequential"] / batch["processes_2"]
+    # the way the library batches by default, against sequential in the same rounds
+    results["ratios"]["scenario_batch_speedup"] = batch[batch["default"]]["speedup"]
+    results["ratios"]["scenario_threads_speedup"] = batch["threads"]["speedup"]
+    results["ratios"]["scenario_processes_speedup"] = batch["processes"]["speedup"]
+    results["analysis_batches"] = analysis_batches(config, 30.0 if quick else 300.0,
+                                                   1 if quick else 2)
     results["scenario_growth"] = scenario_growth(config, quick, repeats)
 
 
@@ -1411,34 +1519,47 @@ def _fmt_exponent(p: float | None) -> str:
     return "–" if p is None else f"{p:.2f}"
 
 
+def batch_report(results: dict) -> list[str]:
+    """The lines of (b2)."""
+    b, r = results["scenario_batch"], results["ratios"]
+    a = results.get("analysis_batches")
+    lines = [
+        f"(b2) {b['scenarios']} scenarios (3 dampers x wind records), load {b['load_before']}"
+        f" -> {b['load_after']}, rounds at loads "
+        + ", ".join(f"{x['load']:.1f}" for x in b["rounds"]) + ":"]
+    for way in WAYS:
+        w = b[way]
+        lines.append(
+            f"    {way}: {w['best']['wall']:.3f} s against sequential "
+            f"{w['sequential']['wall']:.3f} s ({w['speedup']:.2f}x; rounds "
+            f"{w['speedup_min']:.2f}-{w['speedup_max']:.2f}x; target >= 1.8x), CPU "
+            f"{w['best']['cpu']:.3f} s + children {w['best']['children_cpu']:.3f} s against "
+            f"{w['sequential']['cpu']:.3f} s: CPU-time bound {w['cpu_bound']:.2f}x; "
+            f"identical: {w['identical']}")
+    lines += [
+        f"    chosen by {b['chosen_by']}: {b['chosen']}; the library's default: "
+        f"{b['default']} (scenario_batch_speedup {r['scenario_batch_speedup']:.2f}x)",
+        f"    CPU in the compiled steps (no GIL) {100 * b['compiled_share']:.0f} % of the "
+        f"sequential run's: threads at most {b['amdahl_2_threads']:.2f}x by Amdahl "
+        "(load-independent)"]
+    if a:
+        lines.append("    batched analyses (wall against sequential; CPU-time bound):")
+        for name, t in a["best"].items():
+            lines.append(f"      {name}: {t['wall']:.3f} s ({a['speedup'][name]:.2f}x; "
+                         f"{a['cpu_bound'][name]:.2f}x), CPU {t['cpu']:.3f} s + children "
+                         f"{t['children_cpu']:.3f} s")
+        lines.append(f"      identical: {a['identical']}; loads {a['loads']}")
+    return lines
+
+
 def scenario_report(results: dict) -> list[str]:
     """The lines of (b2) and (q)."""
     if "scenario_batch" not in results:
         return []
-    b, r = results["scenario_batch"], results["ratios"]
     d = results["scenario_growth"]["by_duration"]
     s = results["scenario_growth"]["by_stations"]
     ratios = ", ".join("–" if x is None else f"{x:.0f}x" for x in d["ratio_numpy_to_simulate"])
-    return [
-        f"(b2) {b['scenarios']} scenarios (3 dampers x wind records), load {b['load_before']}"
-        f" -> {b['load_after']}:",
-        f"    sequential {b['sequential']:.2f} s, 2 threads {b['threads_2']:.2f} s "
-        f"({r['scenario_batch_speedup']:.2f}x, target >= 1.8x, identical: {b['identical']}),"
-        f" 2 processes {b['processes_2']:.2f} s ({r['scenario_processes_speedup']:.2f}x, "
-        f"start-up included, identical: {b['processes_identical']})",
-        f"    over {len(b['rounds'])} back-to-back rounds: {b['speedup_min']:.2f}x to "
-        f"{b['speedup_max']:.2f}x at loads "
-        + ", ".join(f"{x['load']:.1f}" for x in b["rounds"]),
-        ("    OpenBLAS on one thread: sequential "
-         f"{b['blas1_sequential']:.2f} s, 2 threads {b['blas1_threads_2']:.2f} s "
-         f"({b['blas1_sequential'] / b['blas1_threads_2']:.2f}x, identical: "
-         f"{b['blas1_identical']})" if "blas1_sequential" in b else
-         "    OpenBLAS's thread count not found: no one-thread pair"),
-        f"    process CPU: sequential {b['sequential_cpu']:.2f} s, 2 threads "
-        f"{b['threads_2_cpu']:.2f} s",
-        f"    CPU in the compiled steps (no GIL) {100 * b['compiled_share']:.0f} % of the "
-        f"sequential run's: at most {b['amdahl_2_threads']:.2f}x on 2 threads by Amdahl "
-        "(load-independent)",
+    return batch_report(results) + [
         "(q) growth of a scenario",
         f"    ERA scenario at {', '.join(f'{x:g}' for x in d['duration_s'])} s: "
         f"{_fmt_times(d['scenario'])} (exponent {_fmt_exponent(d['exponent_scenario'])})",

@@ -275,8 +275,9 @@ def single_threaded_blas() -> Iterator[None]:
     (its dgemv threshold), and on a 2-core machine shared with other work a call then waits
     for a second core: 848 × 12 rows took 6–16 ms of CPU (25–60 ms wall) against 0.2 ms on
     one thread. One thread costs nothing on these sizes. The limit is set by the first of
-    nested or concurrent users and restored by the last (setting it scans the loaded
-    libraries: about 10 ms).
+    nested or concurrent users and restored by the last. The loaded BLAS libraries are
+    found once (a scan of about 5 ms); setting the limit then takes some 20 µs, so that a
+    wind record (:mod:`ersa.wind.synthesis`) can take it on every call.
 
     Examples
     --------
@@ -288,10 +289,12 @@ def single_threaded_blas() -> Iterator[None]:
     """
     with _BLAS_LOCK:
         if _BLAS_STATE["users"] == 0:
-            import scipy.linalg  # noqa: F401 - scipy's own OpenBLAS: loaded now, limited too
-            from threadpoolctl import threadpool_limits
+            if "controller" not in _BLAS_STATE:
+                import scipy.linalg  # noqa: F401 - scipy's own OpenBLAS: loaded, limited too
+                from threadpoolctl import ThreadpoolController
 
-            _BLAS_STATE["limit"] = threadpool_limits(1, user_api="blas")
+                _BLAS_STATE["controller"] = ThreadpoolController()
+            _BLAS_STATE["limit"] = _BLAS_STATE["controller"].limit(limits=1, user_api="blas")
         _BLAS_STATE["users"] += 1
     try:
         yield

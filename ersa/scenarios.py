@@ -177,14 +177,16 @@ def run_scenario(config: Config, damper: str | Damper | None, scenario: Scenario
 
 def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scenario]], *,
                   settings: SimulationSettings | None = None, threads: int = 2,
-                  uncontrolled: Sequence[SimulationResult | None] | None = None
-                  ) -> list[ScenarioResult]:
+                  uncontrolled: Sequence[SimulationResult | None] | None = None,
+                  parallel: str | None = None) -> list[ScenarioResult]:
     """Many scenarios at once: :func:`run_scenario` of each ``(damper, scenario)`` of
     ``jobs``, with the same results, in order.
 
     The models are built once per damper (and once for the bare deck), the wind and the
-    bare-deck run once per distinct scenario, and the runs share ``threads`` threads (the
-    compiled RK4 steps release the GIL; ``ersa bench`` measures what this pays).
+    bare-deck run once per distinct scenario, and the runs share ``threads`` workers:
+    forked processes by default, which inherit the models and the winds and send back
+    only the controlled runs and their criteria (:func:`ersa.sim.integrators.map_runs`;
+    ``ersa bench`` (b2) measures what each way pays, benchmarks/README.md).
 
     Parameters
     ----------
@@ -193,9 +195,12 @@ def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scen
     settings : SimulationSettings, optional
         Integrator settings of every run (RK4 at each scenario's dt by default).
     threads : int
-        Threads of the runs (1: one after the other).
+        Workers of the runs (1: one after the other).
     uncontrolled : sequence, optional
         Per job, a bare-deck run of its scenario to reuse (or None).
+    parallel : {"processes", "threads"}, optional
+        How the workers run (:attr:`SimulationSettings.parallel`, whose default is
+        taken when None); the results do not depend on it, nor on ``threads``.
 
     Returns
     -------
@@ -264,20 +269,27 @@ def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scen
         return wind, samples, bare
 
     pooled = settings or SimulationSettings(threads=threads)
-    pooled = dataclasses.replace(pooled, threads=threads)
+    pooled = dataclasses.replace(pooled, threads=threads, **(
+        {} if parallel is None else {"parallel": parallel}))
     shared = dict(zip(distinct, map_runs(wind_and_bare, distinct, pooled), strict=True))
 
-    def controlled(i: int) -> ScenarioResult:
+    def controlled(i: int) -> tuple[SimulationResult, dict[str, float]]:
+        # only what the wind and the bare run do not already hold: a worker process
+        # sends it back, and the rest is shared here
         scenario, damper_obj, model = jobs[i][1], dampers[i], models[i]
-        wind, samples, bare = shared[keys[i]]
+        _, samples, bare = shared[keys[i]]
         own = run(model, scenario, samples)
         criteria = performance_criteria(own, bare, damper_obj, config.section,
                                         None if model.modal is None else model.modal.mass_ratio)
         if own.diverged or bare.diverged:
             # a run that left its bounds has no meaningful statistics: no criteria but J2
             criteria = {k: (v if k == "J2" else math.nan) for k, v in criteria.items()}
-        return ScenarioResult(scenario, wind, bare, own, criteria, damper_obj.name)
-    return map_runs(controlled, range(len(jobs)), pooled)
+        return own, criteria
+    runs = map_runs(controlled, range(len(jobs)), pooled)
+    return [ScenarioResult(scenario, shared[key][0], shared[key][2], own, criteria,
+                           damper_obj.name)
+            for (_, scenario), key, damper_obj, (own, criteria)
+            in zip(jobs, keys, dampers, runs, strict=True)]
 
 
 def linear_critical_speed_gain(config: Config, damper: str | Damper | None
@@ -320,13 +332,14 @@ def compare_dampers(config: Config, turbulence_intensities=(0.01, 0.05, 0.2), *,
                     f_max: float = SCENARIO_CUTOFF,
                     j1: Mapping[str, tuple[float | None, str]] | None = None,
                     progress: Callable[[str], None] | None = None,
-                    threads: int = 2) -> dict:
+                    threads: int = 2, parallel: str | None = None) -> dict:
     """Table 2 for every damper of ``config``.
 
     Parameters
     ----------
-    threads : int
-        Threads of the scenarios (:func:`run_scenarios`); the table does not depend on it.
+    threads, parallel
+        Workers of the scenarios and how they run (:func:`run_scenarios`); the table
+        does not depend on them.
     j1 : mapping, optional
         J1 [%] and its label per damper name, e.g. the amplitude-dependent value for ERA;
         the linear critical speed is used where none is given.
@@ -362,7 +375,7 @@ def compare_dampers(config: Config, turbulence_intensities=(0.01, 0.05, 0.2), *,
     # every (intensity, damper) at once, one bare-deck run per intensity
     jobs = [(name, Scenario(wind_speed, tu, duration, dt, seed, spectrum, f_max))
             for tu in tus for name in names]
-    results = iter(run_scenarios(config, jobs, threads=threads))
+    results = iter(run_scenarios(config, jobs, threads=threads, parallel=parallel))
     for tu in tus:
         for name in names:
             result = next(results)

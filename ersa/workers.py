@@ -6,15 +6,24 @@ with SIGKILL and has no chance to end them: on Linux through ``prctl(PR_SET_PDEA
 elsewhere through a thread that watches the parent's process id. (The death signal
 follows the thread that started the worker: pools are made and used by one thread, the
 caller's, so it lives as long as the pool is needed.)
+
+:func:`fork_map` shares a batch between this process and forked children that inherit
+everything built before (models, compiled steps, inputs): nothing is rebuilt or sent to
+them, and their results come back as one pickle stream whose arrays travel out of band
+through a memory file (protocol 5), mapped by the parent without a copy.
 """
 
 from __future__ import annotations
 
+import mmap
 import os
+import pickle
 import signal
 import sys
+import tempfile
 import threading
 import time
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
@@ -56,8 +65,12 @@ def _die_with_parent(parent: int) -> None:
     threading.Thread(target=watch, name="ersa-parent-watch", daemon=True).start()
 
 
+_IN_WORKER = [False]  # set in every worker: a worker does not start workers of its own
+
+
 def worker_init(parent: int) -> None:
     """Initializer of a pool worker whose parent is process ``parent``."""
+    _IN_WORKER[0] = True
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # the parent's handler is inherited
     _die_with_parent(parent)
@@ -80,3 +93,193 @@ def stop_pool(pool: ProcessPoolExecutor, finished: bool) -> None:
         process.terminate()
     for process in processes:
         process.join(5)
+
+
+def can_fork() -> bool:
+    """Whether :func:`fork_map` can fork here: on Linux (elsewhere fork is either missing
+    or unsafe with the system's libraries), from a process that is not itself a worker,
+    with no other Python thread running (a lock held by one would stay held in a child)."""
+    return (sys.platform.startswith("linux") and hasattr(os, "fork") and not _IN_WORKER[0]
+            and threading.active_count() == 1)
+
+
+_ALIGN = 64  # bytes: each array of a result starts on a cache line
+_ARENA: dict = {}  # in a forked child: its results file and the arrays made in it
+
+
+def result_array(shape: tuple[int, ...]):
+    """An uninitialised float64 array for a large result (a run's states and outputs).
+
+    In a child of :func:`fork_map` it lives in the child's results file, so that sending
+    it back copies nothing; anywhere else it is ``numpy.empty(shape)``.
+    """
+    import numpy as np
+
+    if not _ARENA:
+        return np.empty(shape)
+    count = 1
+    for n in shape:
+        count *= int(n)
+    size = max(mmap.PAGESIZE, -(-8 * count // mmap.PAGESIZE) * mmap.PAGESIZE)
+    fd, offset = _ARENA["fd"], _ARENA["end"]
+    os.ftruncate(fd, offset + size)
+    region = mmap.mmap(fd, size, offset=offset)
+    array = np.frombuffer(region, dtype=np.float64, count=count).reshape(shape)
+    _ARENA["regions"].append((array.ctypes.data, size, offset))
+    _ARENA["end"] = offset + size
+    return array
+
+
+def _results_file() -> int:
+    """A file descriptor of an anonymous file for a child's arrays: never linked into a
+    folder, so nothing is left behind whatever happens to either process."""
+    if hasattr(os, "memfd_create"):
+        return os.memfd_create("ersa-results", os.MFD_CLOEXEC)
+    handle = tempfile.TemporaryFile()
+    fd = os.dup(handle.fileno())
+    handle.close()
+    return fd
+
+
+def _send(fd: int, pipe: int, results: list) -> None:
+    """Write ``results`` for the parent: their arrays into file ``fd``, the rest (and the
+    layout of the arrays) as a pickle stream into ``pipe``."""
+    import numpy as np
+
+    buffers: list[pickle.PickleBuffer] = []
+    data = pickle.dumps(results, protocol=5, buffer_callback=buffers.append)
+    regions = _ARENA.get("regions", [])
+    layout, end, copies = [], _ARENA.get("end", 0), []
+    for buffer in buffers:
+        raw = buffer.raw()
+        address = np.frombuffer(raw, dtype=np.uint8).ctypes.data if raw.nbytes else 0
+        found = [offset + address - start for start, size, offset in regions
+                 if start <= address and address + raw.nbytes <= start + size]
+        if found:  # made by result_array: already in the file
+            layout.append((found[0], raw.nbytes))
+            continue
+        start = -(-end // _ALIGN) * _ALIGN
+        layout.append((start, raw.nbytes))
+        copies.append((start, raw))
+        end = start + raw.nbytes
+    os.ftruncate(fd, max(end, _ARENA.get("end", 0)))
+    for start, raw in copies:
+        done = 0
+        while done < raw.nbytes:
+            done += os.pwrite(fd, raw[done:], start + done)
+    _write_all(pipe, pickle.dumps(("ok", data, layout), protocol=5))
+
+
+def _write_all(pipe: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(pipe, view):]
+
+
+def _receive(fd: int, message: bytes):
+    """The results of a child from its pipe ``message`` and its array file ``fd``. The
+    arrays are private (copy-on-write) mappings of the file: writable, never copied."""
+    kind, data, layout = pickle.loads(message)
+    if kind != "ok":
+        raise data
+    size = os.fstat(fd).st_size
+    if not layout or size == 0:
+        return pickle.loads(data, buffers=[b"" for _ in layout])
+    mapped = memoryview(mmap.mmap(fd, size, flags=mmap.MAP_PRIVATE,
+                                  prot=mmap.PROT_READ | mmap.PROT_WRITE))
+    return pickle.loads(data, buffers=[mapped[start:start + n] for start, n in layout])
+
+
+def _read_all(pipe: int) -> bytes:
+    parts = []
+    while chunk := os.read(pipe, 1 << 20):
+        parts.append(chunk)
+    return b"".join(parts)
+
+
+def _child(function: Callable, items: Sequence, share: Sequence[int], fd: int, pipe: int,
+           parent: int) -> None:
+    """The body of a forked child: its share of the items, sent back; it never returns."""
+    code = 1
+    try:
+        worker_init(parent)
+        _ARENA.update(fd=fd, end=0, regions=[])
+        try:
+            results = [function(items[i]) for i in share]
+            _send(fd, pipe, results)
+        except BaseException as exc:  # noqa: BLE001 - every failure goes to the parent
+            try:
+                message = pickle.dumps(("error", exc, None), protocol=5)
+            except Exception:  # noqa: BLE001 - an exception that does not pickle
+                message = pickle.dumps(("error", RuntimeError(f"{type(exc).__name__}: "
+                                                              f"{exc}"), None))
+            _write_all(pipe, message)
+        code = 0
+    finally:
+        os._exit(code)
+
+
+def fork_map(function: Callable, items: Sequence, workers: int = 2) -> list:
+    """``[function(item) for item in items]``, shared between this process and
+    ``workers - 1`` forked children, in order, with the same results.
+
+    The children inherit everything ``function`` uses as it is at the call (built models,
+    compiled code, inputs): nothing is pickled to them. Each child runs every
+    ``workers``-th item and returns its results through :func:`_send`; this process runs
+    the first share meanwhile. Children die with this process, ignore Ctrl-C (this
+    process ends them) and are ended on any error here. Where :func:`can_fork` says no,
+    or there is one item or worker, the items run here one after the other.
+
+    Examples
+    --------
+    >>> fork_map(lambda x: x * x, [1, 2, 3, 4, 5])
+    [1, 4, 9, 16, 25]
+    """
+    items = list(items)
+    workers = min(int(workers), len(items))
+    if workers <= 1 or not can_fork():
+        return [function(item) for item in items]
+    shares = [range(k, len(items), workers) for k in range(workers)]
+    for stream in (sys.stdout, sys.stderr):  # or a child would write them once more
+        stream.flush()
+    parent, children = os.getpid(), []
+    try:
+        for share in shares[1:]:
+            fd = _results_file()
+            read_end, write_end = os.pipe()
+            children.append((fd, read_end, None))
+            pid = os.fork()
+            if pid == 0:
+                os.close(read_end)
+                _child(function, items, share, fd, write_end, parent)
+            os.close(write_end)
+            children[-1] = (fd, read_end, pid)
+        results: list = [None] * len(items)
+        for i in shares[0]:
+            results[i] = function(items[i])
+        for share, (fd, read_end, pid) in zip(shares[1:], children, strict=True):
+            message = _read_all(read_end)
+            status = os.waitpid(pid, 0)[1]
+            children = [c if c[2] != pid else (c[0], c[1], None) for c in children]
+            if not message:
+                raise RuntimeError(f"a worker process ended without its results "
+                                   f"({_status_text(status)})")
+            for i, result in zip(share, _receive(fd, message), strict=True):
+                results[i] = result
+        return results
+    finally:
+        for fd, read_end, pid in children:
+            if pid is not None:  # an error or a signal here: end the child, not wait for it
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                    os.waitpid(pid, 0)
+                except (ProcessLookupError, ChildProcessError):
+                    pass
+            os.close(fd)
+            os.close(read_end)
+
+
+def _status_text(status: int) -> str:
+    if os.WIFSIGNALED(status):
+        return f"signal {os.WTERMSIG(status)}"
+    return f"exit code {os.waitstatus_to_exitcode(status)}"

@@ -30,6 +30,7 @@ from ersa.sim.actuated import (
 )
 from ersa.sim.compiled import compile_function, external_function, jit_enabled
 from ersa.sim.result import SimulationResult
+from ersa.workers import can_fork, fork_map, result_array
 
 WindInput = None | Callable[[np.ndarray], np.ndarray] | tuple[np.ndarray, np.ndarray]
 """Wind fluctuation v(t) [m/s]: none, a function of time, or samples ``(t, u)``; for a
@@ -57,7 +58,13 @@ class SimulationSettings:
         Generate C for the step (or the CVODES right-hand side) and the outputs, and
         compile it once (:mod:`ersa.sim.compiled`); False keeps CasADi's virtual machine.
     threads : int
-        Threads of a batch (:func:`simulate_batch`).
+        Workers of a batch (:func:`simulate_batch`, :func:`ersa.run_scenarios`): threads
+        or processes, as ``parallel`` says; 1 runs it one run after the other.
+    parallel : {"processes", "threads"}
+        How a batch shares its workers (:func:`map_runs`): forked processes, this one
+        taking a share (:func:`ersa.workers.fork_map`), or threads; the results are the
+        same bit for bit. The default is what ``ersa bench`` (b2) measured to pay
+        (benchmarks/README.md).
     """
 
     dt: float = 0.02
@@ -69,6 +76,7 @@ class SimulationSettings:
     atol: float = 1e-11
     compiled: bool = True
     threads: int = 2
+    parallel: str = "processes"
 
     def __post_init__(self) -> None:
         if not (self.dt > 0 and math.isfinite(self.dt)):
@@ -76,6 +84,17 @@ class SimulationSettings:
         if self.integrator not in ("rk4", "cvodes"):
             raise SimulationError(f"integrator must be rk4 or cvodes, got {self.integrator!r}",
                                   "integrator")
+        if self.parallel not in PARALLEL:
+            raise SimulationError(f"parallel must be {' or '.join(PARALLEL)}, got "
+                                  f"{self.parallel!r}", "parallel")
+        if isinstance(self.threads, bool) or not isinstance(self.threads, int) \
+                or self.threads < 1:
+            raise SimulationError(f"threads must be a whole number of at least 1, got "
+                                  f"{self.threads!r}", "threads")
+
+
+PARALLEL = ("processes", "threads")
+"""The ways a batch shares its workers (:attr:`SimulationSettings.parallel`)."""
 
 
 MAX_WIND_SPEED = 1e4
@@ -349,18 +368,27 @@ def _nmpc_run(model: BridgeModel, speed: float, duration: float, x0: np.ndarray,
 
 
 def map_runs(run: Callable, items, settings: SimulationSettings) -> list:
-    """``[run(item) for item in items]``, on ``settings.threads`` threads where the runs are
-    compiled RK4 (whose steps release the GIL); in order either way, with the same results.
+    """``[run(item) for item in items]`` on ``settings.threads`` workers, in order either
+    way, with the same results bit for bit.
+
+    ``settings.parallel`` chooses the workers. ``"processes"``: forked children share the
+    items with this process (:func:`ersa.workers.fork_map`); they inherit the built models
+    and the inputs, and ``run`` should return only what the caller needs, since its
+    results come back by pickling (their arrays through shared memory, not copied).
+    ``"threads"``: a thread pool, for compiled RK4 only (whose steps release the GIL; the
+    Python around them does not). Where processes cannot be forked (not Linux, inside a
+    worker, other Python threads running) the threads are used; where neither pays, the
+    items run one after the other.
 
     The models of the runs must be prepared (:func:`prepare`) first: nothing is built
-    in a thread.
+    in a worker.
     """
     items = list(items)
-    threads = min(settings.threads, len(items))
-    if threads > 1 and settings.integrator == "rk4" and settings.compiled and jit_enabled():
-        # OpenBLAS's threads stay as they are: capping them would change the rounding of
-        # the BLAS products inside a run (the wind synthesis), and so its last bits
-        with ThreadPoolExecutor(threads) as pool:
+    workers = min(settings.threads, len(items))
+    if workers > 1 and settings.parallel == "processes" and can_fork():
+        return fork_map(run, items, workers)
+    if workers > 1 and settings.integrator == "rk4" and settings.compiled and jit_enabled():
+        with ThreadPoolExecutor(workers) as pool:
             return list(pool.map(run, items))
     return [run(item) for item in items]
 
@@ -439,9 +467,10 @@ def _run(model: BridgeModel, settings: SimulationSettings, n_steps: int, chunk: 
     # column-major, so that a chunk's columns are the contiguous block the compiled step
     # reads without a copy; it writes states and outputs straight into the run's arrays
     winds = np.hstack(rows).T
-    states = np.empty((n_steps + 1, state.size))
+    # a worker process of a batch sends these back without a copy (ersa.workers)
+    states = result_array((n_steps + 1, state.size))
     states[0] = state
-    outputs = np.empty((n_steps + 1, len(model.output_names) + (
+    outputs = result_array((n_steps + 1, len(model.output_names) + (
         0 if plan is None else len(actuator_output_names(model))))) \
         if settings.integrator == "rk4" else None
     functions = {steps: _chunk_function(model, settings, steps)

@@ -34,6 +34,7 @@ import scipy.fft
 import scipy.signal
 
 from ersa.errors import SimulationError
+from ersa.numerics import single_threaded_blas
 from ersa.wind.records import Series, WindRecord
 from ersa.wind.spectra import Spectrum, spectrum_by_name
 
@@ -266,6 +267,13 @@ def _cosine_sum(n: int, dt: float, f: np.ndarray, amplitudes: np.ndarray,
     of samples is [cos ωτ, −sin ωτ] @ [A cos(ωt_b + φ); A sin(ωt_b + φ)]: only
     (m + number of blocks) × N_f cosines instead of n × N_f, and no array of more
     than 16 MB.
+
+    The products run on one BLAS thread, wherever the record is made: OpenBLAS's split
+    among threads changes the last bits of a sum, so one thread gives every caller (a
+    scenario alone, a batch on threads or processes, ``ersa wind``) the same record. It
+    costs little wall time (a 300 s record: about 12 ms either way on the 2-core
+    machine) and spares the busy-waiting of OpenBLAS's second thread after each product,
+    which took a core from the runs beside it.
     """
     omega = 2.0 * np.pi * f
     m = max(1, min(math.isqrt(n) + 1, _BLOCK_ELEMENTS // (2 * f.size)))
@@ -274,12 +282,13 @@ def _cosine_sum(n: int, dt: float, f: np.ndarray, amplitudes: np.ndarray,
     n_blocks = -(-n // m)
     per_group = max(1, _BLOCK_ELEMENTS // (2 * f.size))
     u = np.empty(n_blocks * m)
-    for first in range(0, n_blocks, per_group):
-        starts = (m * dt) * np.arange(first, min(n_blocks, first + per_group))
-        arg = np.multiply.outer(omega, starts) + phases[:, None]
-        weights = np.vstack([amplitudes[:, None] * np.cos(arg),
-                             amplitudes[:, None] * np.sin(arg)])  # 2 N_f × blocks
-        u[first * m:(first + starts.size) * m] = (offsets @ weights).T.ravel()
+    with single_threaded_blas():  # see above: the same bits for every caller
+        for first in range(0, n_blocks, per_group):
+            starts = (m * dt) * np.arange(first, min(n_blocks, first + per_group))
+            arg = np.multiply.outer(omega, starts) + phases[:, None]
+            weights = np.vstack([amplitudes[:, None] * np.cos(arg),
+                                 amplitudes[:, None] * np.sin(arg)])  # 2 N_f × blocks
+            u[first * m:(first + starts.size) * m] = (offsets @ weights).T.ravel()
     return u[:n]
 
 

@@ -1,0 +1,196 @@
+"""Batches on workers give the results of one run after the other, bit for bit (issue 24,
+item 3): forked processes (:func:`ersa.workers.fork_map`) and threads, for scenarios,
+their comparison table, free vibrations and the flutter boundary; results come back whole
+from a child (arrays through its memory file, writable, in order), a child's error is
+raised here, and a wind record does not depend on the BLAS threads around it. No timing
+is tested here: ``ersa bench`` (b2) measures what each way pays."""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+
+import numpy as np
+import pytest
+
+import ersa
+from ersa import workers
+from ersa.boundary import BoundarySettings, flutter_boundary
+from ersa.errors import SimulationError
+from ersa.numerics import single_threaded_blas
+from ersa.scenarios import Scenario, compare_dampers, run_scenarios
+from ersa.sim import SimulationSettings, simulate_batch
+from ersa.wind import generate_wind
+
+linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"),
+                                reason="processes are forked on Linux only")
+
+
+def same_run(a, b) -> None:
+    assert a.diverged == b.diverged and a.t_diverged == b.t_diverged
+    assert np.array_equal(a.time, b.time)
+    assert np.array_equal(a.states, b.states, equal_nan=True)
+    assert np.array_equal(a.outputs, b.outputs, equal_nan=True)
+
+
+def same_criteria(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for key in a:
+        assert a[key] == b[key] or (math.isnan(a[key]) and math.isnan(b[key])), key
+
+
+@linux_only
+def test_this_test_process_can_fork():
+    """Else the tests below would compare threads, or sequential runs, with themselves."""
+    assert workers.can_fork()
+
+
+@linux_only
+@pytest.mark.parametrize("parallel", ["processes", "threads"])
+def test_batched_scenarios_equal_sequential_ones_bit_for_bit(example, parallel):
+    """A Monte Carlo over wind records with three dampers, one job repeated (its bare run
+    shared) and an odd number of jobs: every array and criterion as in the sequential
+    batch, the shared wind and bare run still shared."""
+    jobs = [(d, Scenario(duration=12.0, turbulence_intensity=0.2, seed=s))
+            for s in (1, 2) for d in ("era", "rmd", "memd")] + [
+        ("era", Scenario(duration=12.0, turbulence_intensity=0.1, seed=5))]
+    sequential = run_scenarios(example, jobs, threads=1)
+    batched = run_scenarios(example, jobs, threads=2, parallel=parallel)
+    for got, want in zip(batched, sequential, strict=True):
+        assert (got.damper, got.scenario) == (want.damper, want.scenario)
+        assert np.array_equal(got.wind.u, want.wind.u)
+        same_run(got.controlled, want.controlled)
+        same_run(got.uncontrolled, want.uncontrolled)
+        same_criteria(got.criteria, want.criteria)
+    assert batched[0].uncontrolled is batched[2].uncontrolled
+    assert batched[0].wind is batched[1].wind
+    assert batched[0].uncontrolled is not batched[3].uncontrolled
+    # arrays that came from a child are ordinary, writable numpy arrays
+    batched[1].controlled.states[0, 0] += 1.0
+
+
+@linux_only
+def test_compare_table_does_not_depend_on_the_workers(example):
+    j1 = {name: (0.0, "not computed here") for name in example.dampers}
+    tables = [compare_dampers(example, (0.05, 0.2), duration=10.0, j1=j1, threads=t,
+                              parallel=p) for t, p in ((1, None), (2, "processes"),
+                                                       (3, "processes"), (2, "threads"))]
+    assert tables[0] == tables[1] == tables[2] == tables[3]
+
+
+@linux_only
+def test_free_vibrations_on_processes_equal_sequential_ones_with_a_divergence(example):
+    """simulate_batch in 2 and 3 processes against 1 worker; the run at 62 m/s flutters
+    and ends early (a shorter view of its array in the child)."""
+    model = ersa.build_model(example, "era")
+    wind = generate_wind(35.0, 0.2, 40.0, 0.02, seed=3)
+    speeds = [30.0, 62.0, 35.0, 38.0, 33.0]
+    args = (model, speeds, 40.0, [{"alpha": 0.01}] * 5)
+    one = simulate_batch(*args, winds=[wind.samples] * 5,
+                         settings=SimulationSettings(threads=1))
+    assert [r.diverged for r in one] == [False, True, False, False, False]
+    assert one[1].t_final < 40.0
+    for threads in (2, 3):
+        many = simulate_batch(*args, winds=[wind.samples] * 5,
+                              settings=SimulationSettings(threads=threads))
+        for a, b in zip(one, many, strict=True):
+            same_run(a, b)
+
+
+@linux_only
+def test_the_boundary_does_not_depend_on_how_its_runs_are_shared(example, monkeypatch):
+    """Table 1's bisection with each step's batch forked (workers=1) against every run
+    one after the other."""
+    import ersa.boundary as boundary
+
+    settings = BoundarySettings(duration=60.0, tol=0.5)
+    alpha0 = [0.0035, 0.0349, 0.1745]
+    forked = flutter_boundary(example, "era", alpha0, settings, workers=1)
+    monkeypatch.setattr(boundary, "SimulationSettings",
+                        lambda **kw: SimulationSettings(threads=1, **kw))
+    alone = flutter_boundary(example, "era", alpha0, settings, workers=1)
+    assert forked.v_crit == alone.v_crit and forked.evaluations == alone.evaluations
+
+
+@linux_only
+def test_fork_map_keeps_order_and_returns_whole_objects():
+    big = np.arange(300_000, dtype=float)
+    results = workers.fork_map(lambda k: {"k": k, "a": big * k, "small": np.arange(k),
+                                          "view": big[k::2]}, list(range(7)), 3)
+    for k, r in enumerate(results):
+        assert r["k"] == k
+        assert np.array_equal(r["a"], big * k) and np.array_equal(r["small"], np.arange(k))
+        assert np.array_equal(r["view"], big[k::2])
+    assert workers.fork_map(str, [], 2) == []
+    assert workers.fork_map(str, [1], 2) == ["1"]
+
+
+@linux_only
+def test_result_arrays_made_in_a_child_come_back_without_loss():
+    def made(k: int):
+        a = workers.result_array((1000, 3))
+        a[:] = k
+        return a[: 10 + k]  # a prefix view, as a diverged run returns
+    got = workers.fork_map(made, list(range(4)), 2)
+    for k, a in enumerate(got):
+        assert a.shape == (10 + k, 3) and np.all(a == k)
+        a[0, 0] = -1.0  # writable here: a private mapping of the child's file
+    assert workers.result_array((2, 2)).shape == (2, 2)  # here: numpy.empty
+
+
+@linux_only
+def test_an_error_in_a_child_is_raised_here_and_no_child_is_left():
+    def fail(k: int) -> int:
+        if k == 1:  # a child's item (the first share is this process's)
+            raise SimulationError(f"item {k} refused", "dt")
+        return k
+    before = _children()
+    with pytest.raises(SimulationError, match="item 1 refused"):
+        workers.fork_map(fail, [0, 1, 2, 3], 2)
+    assert _children() == before
+
+    def fail_here(k: int) -> int:
+        if k == 0:
+            raise ValueError("here")
+        return k
+    with pytest.raises(ValueError, match="here"):
+        workers.fork_map(fail_here, [0, 1, 2, 3], 2)
+    assert _children() == before
+
+
+def _children() -> set[int]:
+    """Process ids of this process's children (zombies included)."""
+    found = set()
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as stat:
+                    fields = stat.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == os.getpid():
+                found.add(int(entry))
+    return found
+
+
+@linux_only
+def test_a_worker_does_not_fork_workers_of_its_own():
+    assert workers.fork_map(lambda k: workers.can_fork(), [0, 1], 2) == [True, False]
+
+
+def test_a_wind_record_does_not_depend_on_the_blas_threads_around_it():
+    """The cosine sums run on one BLAS thread whoever calls them, so a record made inside
+    a batch (one thread) is the one made alone."""
+    alone = generate_wind(35.0, 0.05, 300.0, 0.02, seed=4, method="shinozuka")
+    with single_threaded_blas():
+        inside = generate_wind(35.0, 0.05, 300.0, 0.02, seed=4, method="shinozuka")
+    assert np.array_equal(alone.u, inside.u)
+
+
+def test_bad_batch_settings_are_refused():
+    with pytest.raises(SimulationError, match="parallel must be processes or threads"):
+        SimulationSettings(parallel="mpi")
+    for bad in (0, 1.5, True):
+        with pytest.raises(SimulationError, match="threads must be a whole number"):
+            SimulationSettings(threads=bad)
