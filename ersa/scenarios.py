@@ -268,16 +268,11 @@ def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scen
         bare = bare_given.get(key) or run(bare_models[key], scenario, samples)
         return wind, samples, bare
 
-    pooled = settings or SimulationSettings(threads=threads)
-    pooled = dataclasses.replace(pooled, threads=threads, **(
-        {} if parallel is None else {"parallel": parallel}))
-    shared = dict(zip(distinct, map_runs(wind_and_bare, distinct, pooled), strict=True))
-
-    def controlled(i: int) -> tuple[SimulationResult, dict[str, float]]:
+    def controlled(i: int, samples, bare: SimulationResult
+                   ) -> tuple[SimulationResult, dict[str, float]]:
         # only what the wind and the bare run do not already hold: a worker process
         # sends it back, and the rest is shared here
         scenario, damper_obj, model = jobs[i][1], dampers[i], models[i]
-        _, samples, bare = shared[keys[i]]
         own = run(model, scenario, samples)
         criteria = performance_criteria(own, bare, damper_obj, config.section,
                                         None if model.modal is None else model.modal.mass_ratio)
@@ -285,11 +280,60 @@ def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scen
             # a run that left its bounds has no meaningful statistics: no criteria but J2
             criteria = {k: (v if k == "J2" else math.nan) for k, v in criteria.items()}
         return own, criteria
-    runs = map_runs(controlled, range(len(jobs)), pooled)
+
+    pooled = settings or SimulationSettings(threads=threads)
+    pooled = dataclasses.replace(pooled, threads=threads, **(
+        {} if parallel is None else {"parallel": parallel}))
+    def steps(scenario: Scenario) -> int:
+        return int(round(scenario.duration / settings_of(scenario).dt))
+    bare_steps = sum(steps(sc) for key, sc in distinct.items() if key not in bare_given)
+    own_steps = sum(steps(sc) for _, sc in jobs)
+    groups = _balanced_groups(keys, [key not in bare_given for key in distinct], pooled)
+    if groups is None:  # the winds and bare runs first, then the controlled runs
+        shared = dict(zip(distinct, map_runs(wind_and_bare, distinct, pooled,
+                                             steps=bare_steps), strict=True))
+        runs = map_runs(lambda i: controlled(i, *shared[keys[i]][1:]), range(len(jobs)),
+                        pooled, steps=own_steps)
+    else:  # one share of whole scenarios per worker: a single fork
+        def whole(group: list[str]) -> tuple[dict, dict]:
+            part = {key: wind_and_bare(key) for key in group}
+            return part, {i: controlled(i, *part[key][1:]) for i, key in enumerate(keys)
+                          if key in part}
+        shared, by_job = {}, {}
+        for part, done in map_runs(whole, groups, pooled, steps=bare_steps + own_steps):
+            shared.update(part)
+            by_job.update(done)
+        runs = [by_job[i] for i in range(len(jobs))]
     return [ScenarioResult(scenario, shared[key][0], shared[key][2], own, criteria,
                            damper_obj.name)
             for (_, scenario), key, damper_obj, (own, criteria)
             in zip(jobs, keys, dampers, runs, strict=True)]
+
+
+BALANCE = 1.125
+"""Largest share of a worker, relative to an even split, for which :func:`run_scenarios`
+hands each worker process whole scenarios (one fork) rather than two rounds of runs."""
+
+
+def _balanced_groups(keys: list[str], bare: list[bool], settings: SimulationSettings
+                     ) -> list[list[str]] | None:
+    """The distinct scenarios of ``keys`` in one group per worker process, each with about
+    the same number of runs (largest first, to the least loaded), or None where processes
+    are not used or no such split is within :data:`BALANCE` of even."""
+    workers = settings.threads
+    distinct = list(dict.fromkeys(keys))
+    if settings.parallel != "processes" or workers < 2 or len(distinct) < workers:
+        return None
+    cost = {key: keys.count(key) + int(b) for key, b in zip(distinct, bare, strict=True)}
+    groups: list[list[str]] = [[] for _ in range(workers)]
+    loads = [0] * workers
+    for key in sorted(distinct, key=lambda k: -cost[k]):
+        k = loads.index(min(loads))
+        groups[k].append(key)
+        loads[k] += cost[key]
+    if max(loads) > BALANCE * sum(loads) / workers:
+        return None
+    return groups
 
 
 def linear_critical_speed_gain(config: Config, damper: str | Damper | None

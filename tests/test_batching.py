@@ -15,16 +15,23 @@ import numpy as np
 import pytest
 
 import ersa
+import ersa.numerics
 from ersa import workers
 from ersa.boundary import BoundarySettings, flutter_boundary
 from ersa.errors import SimulationError
 from ersa.numerics import single_threaded_blas
-from ersa.scenarios import Scenario, compare_dampers, run_scenarios
-from ersa.sim import SimulationSettings, simulate_batch
+from ersa.scenarios import Scenario, _balanced_groups, compare_dampers, run_scenarios
+from ersa.sim import SimulationSettings, integrators, simulate_batch
 from ersa.wind import generate_wind
 
 linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"),
                                 reason="processes are forked on Linux only")
+
+
+@pytest.fixture(autouse=True)
+def fork_any_batch(monkeypatch):
+    """The batches here are small (a few seconds of runs): fork them all the same."""
+    monkeypatch.setattr(integrators, "FORK_STEPS", 0)
 
 
 def same_run(a, b) -> None:
@@ -48,13 +55,20 @@ def test_this_test_process_can_fork():
 
 @linux_only
 @pytest.mark.parametrize("parallel", ["processes", "threads"])
-def test_batched_scenarios_equal_sequential_ones_bit_for_bit(example, parallel):
-    """A Monte Carlo over wind records with three dampers, one job repeated (its bare run
-    shared) and an odd number of jobs: every array and criterion as in the sequential
-    batch, the shared wind and bare run still shared."""
+@pytest.mark.parametrize("extra", [True, False])
+def test_batched_scenarios_equal_sequential_ones_bit_for_bit(example, parallel, extra):
+    """A Monte Carlo over wind records with three dampers (each bare run shared by its
+    dampers): every array and criterion as in the sequential batch, the shared wind and
+    bare run still shared. Without the extra job the processes get whole scenarios (one
+    fork), with it the split is uneven and they run the bare runs, then the others."""
     jobs = [(d, Scenario(duration=12.0, turbulence_intensity=0.2, seed=s))
-            for s in (1, 2) for d in ("era", "rmd", "memd")] + [
-        ("era", Scenario(duration=12.0, turbulence_intensity=0.1, seed=5))]
+            for s in (1, 2) for d in ("era", "rmd", "memd")]
+    if extra:
+        jobs.append(("era", Scenario(duration=12.0, turbulence_intensity=0.1, seed=5)))
+    keys = [ersa.numerics.content_key(scenario) for _, scenario in jobs]
+    grouped = _balanced_groups(keys, [True] * len(set(keys)),
+                               SimulationSettings(threads=2, parallel=parallel))
+    assert (grouped is not None) == (parallel == "processes" and not extra)
     sequential = run_scenarios(example, jobs, threads=1)
     batched = run_scenarios(example, jobs, threads=2, parallel=parallel)
     for got, want in zip(batched, sequential, strict=True):
@@ -194,3 +208,13 @@ def test_bad_batch_settings_are_refused():
     for bad in (0, 1.5, True):
         with pytest.raises(SimulationError, match="threads must be a whole number"):
             SimulationSettings(threads=bad)
+
+
+@linux_only
+def test_a_batch_below_the_fork_threshold_stays_in_this_process(monkeypatch):
+    monkeypatch.setattr(integrators, "FORK_STEPS", 1000)
+    settings = SimulationSettings()
+    assert len(set(integrators.map_runs(lambda _: os.getpid(), [0, 1], settings,
+                                        steps=999))) == 1
+    assert len(set(integrators.map_runs(lambda _: os.getpid(), [0, 1], settings,
+                                        steps=1000))) == 2

@@ -340,7 +340,7 @@ def simulate_batch(model: BridgeModel, wind_speeds, duration: float, x0s=None, *
         speed, state, wind = args
         return _run(model, settings, n_steps, chunk, speed, state,
                     _wind_samples(wind, half_times, model.n_wind))
-    return map_runs(run, runs, settings)
+    return map_runs(run, runs, settings, steps=n_steps * batch)
 
 
 def _nmpc_model(model: BridgeModel) -> bool:
@@ -367,7 +367,15 @@ def _nmpc_run(model: BridgeModel, speed: float, duration: float, x0: np.ndarray,
     return simulate_nmpc(model, speed, duration, x0, half, dt, bounds)
 
 
-def map_runs(run: Callable, items, settings: SimulationSettings) -> list:
+FORK_STEPS = 60_000
+"""Fewest RK4 steps of a batch (all its runs) that :func:`map_runs` forks processes for:
+about 25 ms of work on the 2-DOF deck with ERA (0.4 µs a step), against the 5–10 ms a
+child costs to fork, start and end (``ersa bench`` (b2)); a smaller batch runs in this
+process, one run after the other."""
+
+
+def map_runs(run: Callable, items, settings: SimulationSettings,
+             steps: int | None = None) -> list:
     """``[run(item) for item in items]`` on ``settings.threads`` workers, in order either
     way, with the same results bit for bit.
 
@@ -378,7 +386,8 @@ def map_runs(run: Callable, items, settings: SimulationSettings) -> list:
     ``"threads"``: a thread pool, for compiled RK4 only (whose steps release the GIL; the
     Python around them does not). Where processes cannot be forked (not Linux, inside a
     worker, other Python threads running) the threads are used; where neither pays, the
-    items run one after the other.
+    items run one after the other. ``steps``, the RK4 steps of all the items where
+    known, keeps a batch smaller than :data:`FORK_STEPS` in this process.
 
     The models of the runs must be prepared (:func:`prepare`) first: nothing is built
     in a worker.
@@ -386,6 +395,8 @@ def map_runs(run: Callable, items, settings: SimulationSettings) -> list:
     items = list(items)
     workers = min(settings.threads, len(items))
     if workers > 1 and settings.parallel == "processes" and can_fork():
+        if steps is not None and steps < FORK_STEPS:
+            return [run(item) for item in items]
         return fork_map(run, items, workers)
     if workers > 1 and settings.integrator == "rk4" and settings.compiled and jit_enabled():
         with ThreadPoolExecutor(workers) as pool:
