@@ -1270,6 +1270,12 @@ def cpu_bound(sequential_cpu: float, timing: dict) -> float:
     return sequential_cpu / (timing["cpu"] / 2)
 
 
+def threads_bound(sequential_cpu: float, timing: dict, compiled: float) -> float:
+    """:func:`cpu_bound` of a threaded batch, and at most Amdahl's bound with only the
+    ``compiled`` share of the CPU (the compiled steps) free of the GIL."""
+    return min(cpu_bound(sequential_cpu, timing), 1.0 / (1.0 - compiled / 2))
+
+
 def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3) -> dict:
     """(b2): the example's 3 dampers × ``seeds`` wind records (a Monte Carlo over the
     records, as ``ersa compare`` runs them) through :func:`ersa.scenarios.run_scenarios`
@@ -1300,13 +1306,21 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
             identical[way] = identical[way] and _same_runs(sequential, batched)
         out["rounds"].append(entry)
     out["load_after"] = _load()
+    models = [ersa.build_model(config, d) for d in (None, *config.dampers)]
+    out["compiled_share"] = compiled_share(models, lambda: run_scenarios(config, jobs,
+                                                                          threads=1))
+    # Amdahl: what 2 threads can pay at most when only the compiled steps run in parallel
+    # (numpy's large array operations also release the GIL, so the true bound is higher)
+    out["amdahl_2_threads"] = 1.0 / (1.0 - out["compiled_share"] / 2)
+    bounds = {"threads": lambda seq, t: threads_bound(seq, t, out["compiled_share"]),
+              "processes": cpu_bound}
     for way in WAYS:
         best = min(out["rounds"], key=lambda r, way=way: r[way]["wall"])
         speedups = [r["sequential"]["wall"] / r[way]["wall"] for r in out["rounds"]]
         out[way] = {"best": best[way], "sequential": best["sequential"],
                     "speedup": best["sequential"]["wall"] / best[way]["wall"],
                     "speedup_min": min(speedups), "speedup_max": max(speedups),
-                    "cpu_bound": max(cpu_bound(r["sequential"]["cpu"], r[way])
+                    "cpu_bound": max(bounds[way](r["sequential"]["cpu"], r[way])
                                      for r in out["rounds"]),
                     "identical": identical[way]}
     quiet = max(r["load"] for r in out["rounds"]) < 1.0
@@ -1318,12 +1332,6 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
             "threads_2": out["threads"]["best"]["wall"],
             "processes_2": out["processes"]["best"]["wall"],
             "identical": identical["threads"], "processes_identical": identical["processes"]}
-    models = [ersa.build_model(config, d) for d in (None, *config.dampers)]
-    out["compiled_share"] = compiled_share(models, lambda: run_scenarios(config, jobs,
-                                                                          threads=1))
-    # Amdahl: what 2 threads can pay at most when only the compiled steps run in parallel
-    # (numpy's large array operations also release the GIL, so the true bound is higher)
-    out["amdahl_2_threads"] = 1.0 / (1.0 - out["compiled_share"] / 2)
     return out
 
 

@@ -15,6 +15,7 @@ through a memory file (protocol 5), mapped by the parent without a copy.
 
 from __future__ import annotations
 
+import gc
 import mmap
 import os
 import pickle
@@ -202,6 +203,9 @@ def _child(function: Callable, items: Sequence, share: Sequence[int], fd: int, p
     """The body of a forked child: its share of the items, sent back; it never returns."""
     code = 1
     try:
+        # no cyclic collection in a short-lived child: each would write to every object
+        # it inherited, and so copy their pages from the parent's (freed at the exit)
+        gc.disable()
         worker_init(parent)
         _ARENA.update(fd=fd, end=0, regions=[])
         try:
