@@ -288,20 +288,22 @@ def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scen
         return int(round(scenario.duration / settings_of(scenario).dt))
     bare_steps = sum(steps(sc) for key, sc in distinct.items() if key not in bare_given)
     own_steps = sum(steps(sc) for _, sc in jobs)
-    groups = _balanced_groups(keys, [key not in bare_given for key in distinct], pooled)
-    if groups is None:  # the winds and bare runs first, then the controlled runs
+    shares = _shares(keys, {key: key not in bare_given for key in distinct}, pooled.threads) \
+        if pooled.parallel == "processes" and pooled.threads > 1 else None
+    if shares is None:  # the winds and bare runs first, then the controlled runs
         shared = dict(zip(distinct, map_runs(wind_and_bare, distinct, pooled,
                                              steps=bare_steps), strict=True))
         runs = map_runs(lambda i: controlled(i, *shared[keys[i]][1:]), range(len(jobs)),
                         pooled, steps=own_steps)
-    else:  # one share of whole scenarios per worker: a single fork
-        def whole(group: list[str]) -> tuple[dict, dict]:
-            part = {key: wind_and_bare(key) for key in group}
-            return part, {i: controlled(i, *part[key][1:]) for i, key in enumerate(keys)
-                          if key in part}
+    else:  # one share of scenarios per worker process: a single fork
+        def share_of(share: dict[str, list[int]]) -> tuple[dict, dict]:
+            part = {key: wind_and_bare(key) for key in share}
+            return part, {i: controlled(i, *part[key][1:]) for key, own in share.items()
+                          for i in own}
         shared, by_job = {}, {}
-        for part, done in map_runs(whole, groups, pooled, steps=bare_steps + own_steps):
-            shared.update(part)
+        for part, done in map_runs(share_of, shares, pooled, steps=bare_steps + own_steps):
+            for key, value in part.items():  # a scenario split between two: the first
+                shared.setdefault(key, value)
             by_job.update(done)
         runs = [by_job[i] for i in range(len(jobs))]
     return [ScenarioResult(scenario, shared[key][0], shared[key][2], own, criteria,
@@ -311,29 +313,39 @@ def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scen
 
 
 BALANCE = 1.125
-"""Largest share of a worker, relative to an even split, for which :func:`run_scenarios`
-hands each worker process whole scenarios (one fork) rather than two rounds of runs."""
+"""Largest load of a worker, relative to an even split, to which :func:`_shares` adds a
+whole scenario rather than spread its jobs."""
 
 
-def _balanced_groups(keys: list[str], bare: list[bool], settings: SimulationSettings
-                     ) -> list[list[str]] | None:
-    """The distinct scenarios of ``keys`` in one group per worker process, each with about
-    the same number of runs (largest first, to the least loaded), or None where processes
-    are not used or no such split is within :data:`BALANCE` of even."""
-    workers = settings.threads
-    distinct = list(dict.fromkeys(keys))
-    if settings.parallel != "processes" or workers < 2 or len(distinct) < workers:
-        return None
-    cost = {key: keys.count(key) + int(b) for key, b in zip(distinct, bare, strict=True)}
-    groups: list[list[str]] = [[] for _ in range(workers)]
+def _shares(keys: list[str], bare: Mapping[str, bool], workers: int
+            ) -> list[dict[str, list[int]]]:
+    """The jobs of ``keys`` (a scenario's key per job) split into one share per worker
+    process, ``{key: [job, …]}``, of about equal work counted in runs: a scenario goes
+    whole to the least loaded worker where it fits, else its jobs are spread, and each
+    worker that holds part of it makes its wind and bare run (where ``bare[key]``) too.
+    Those are the same bit for bit in every worker, so a split costs one run more, never
+    a second round of forks."""
+    by_key: dict[str, list[int]] = {}
+    for i, key in enumerate(keys):
+        by_key.setdefault(key, []).append(i)
+    cost = {key: len(jobs) + int(bare[key]) for key, jobs in by_key.items()}
+    target = sum(cost.values()) / workers
+    shares: list[dict[str, list[int]]] = [{} for _ in range(workers)]
     loads = [0] * workers
-    for key in sorted(distinct, key=lambda k: -cost[k]):
+    for key in sorted(by_key, key=lambda k: -cost[k]):  # the largest first
+        jobs = list(by_key[key])
         k = loads.index(min(loads))
-        groups[k].append(key)
-        loads[k] += cost[key]
-    if max(loads) > BALANCE * sum(loads) / workers:
-        return None
-    return groups
+        if loads[k] + cost[key] <= BALANCE * target or len(jobs) == 1:
+            shares[k][key], loads[k] = jobs, loads[k] + cost[key]
+            continue
+        while jobs:
+            k = loads.index(min(loads))
+            extra = 0 if key in shares[k] else int(bare[key])
+            room = max(1, math.floor(target - loads[k] - extra))
+            shares[k].setdefault(key, []).extend(jobs[:room])
+            loads[k] += extra + len(jobs[:room])
+            jobs = jobs[room:]
+    return [share for share in shares if share]
 
 
 def linear_critical_speed_gain(config: Config, damper: str | Damper | None

@@ -126,7 +126,9 @@ def result_array(shape: tuple[int, ...]):
     os.ftruncate(fd, offset + size)
     region = mmap.mmap(fd, size, offset=offset)
     array = np.frombuffer(region, dtype=np.float64, count=count).reshape(shape)
-    _ARENA["regions"].append((array.ctypes.data, size, offset))
+    # the mapping is kept until the child ends, so that its addresses are never reused
+    # by another array that _send would take for this one
+    _ARENA["regions"].append((array.ctypes.data, size, offset, region))
     _ARENA["end"] = offset + size
     return array
 
@@ -154,7 +156,7 @@ def _send(fd: int, pipe: int, results: list) -> None:
     for buffer in buffers:
         raw = buffer.raw()
         address = np.frombuffer(raw, dtype=np.uint8).ctypes.data if raw.nbytes else 0
-        found = [offset + address - start for start, size, offset in regions
+        found = [offset + address - start for start, size, offset, _ in regions
                  if start <= address and address + raw.nbytes <= start + size]
         if found:  # made by result_array: already in the file
             layout.append((found[0], raw.nbytes))

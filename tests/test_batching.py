@@ -20,7 +20,7 @@ from ersa import workers
 from ersa.boundary import BoundarySettings, flutter_boundary
 from ersa.errors import SimulationError
 from ersa.numerics import single_threaded_blas
-from ersa.scenarios import Scenario, _balanced_groups, compare_dampers, run_scenarios
+from ersa.scenarios import Scenario, _shares, compare_dampers, run_scenarios
 from ersa.sim import SimulationSettings, integrators, simulate_batch
 from ersa.wind import generate_wind
 
@@ -53,22 +53,29 @@ def test_this_test_process_can_fork():
     assert workers.can_fork()
 
 
+CASES = {  # (seeds, extra job): the shares of 2 processes
+    "whole scenarios": ((1, 2), False),  # one seed each
+    "uneven": ((1, 2), True),  # 4 + 4 + 2 runs: 6 and 4
+    "one scenario split": ((3,), False),  # 4 runs: both make its wind and bare run
+}
+
+
 @linux_only
 @pytest.mark.parametrize("parallel", ["processes", "threads"])
-@pytest.mark.parametrize("extra", [True, False])
-def test_batched_scenarios_equal_sequential_ones_bit_for_bit(example, parallel, extra):
+@pytest.mark.parametrize("case", list(CASES))
+def test_batched_scenarios_equal_sequential_ones_bit_for_bit(example, parallel, case):
     """A Monte Carlo over wind records with three dampers (each bare run shared by its
     dampers): every array and criterion as in the sequential batch, the shared wind and
-    bare run still shared. Without the extra job the processes get whole scenarios (one
-    fork), with it the split is uneven and they run the bare runs, then the others."""
+    bare run still shared, whether a process gets whole scenarios or part of one."""
+    seeds, extra = CASES[case]
     jobs = [(d, Scenario(duration=12.0, turbulence_intensity=0.2, seed=s))
-            for s in (1, 2) for d in ("era", "rmd", "memd")]
+            for s in seeds for d in ("era", "rmd", "memd")]
     if extra:
         jobs.append(("era", Scenario(duration=12.0, turbulence_intensity=0.1, seed=5)))
     keys = [ersa.numerics.content_key(scenario) for _, scenario in jobs]
-    grouped = _balanced_groups(keys, [True] * len(set(keys)),
-                               SimulationSettings(threads=2, parallel=parallel))
-    assert (grouped is not None) == (parallel == "processes" and not extra)
+    split = [sum(key in share for share in _shares(keys, dict.fromkeys(keys, True), 2))
+             for key in dict.fromkeys(keys)]
+    assert max(split) == (2 if case == "one scenario split" else 1)
     sequential = run_scenarios(example, jobs, threads=1)
     batched = run_scenarios(example, jobs, threads=2, parallel=parallel)
     for got, want in zip(batched, sequential, strict=True):
@@ -79,7 +86,8 @@ def test_batched_scenarios_equal_sequential_ones_bit_for_bit(example, parallel, 
         same_criteria(got.criteria, want.criteria)
     assert batched[0].uncontrolled is batched[2].uncontrolled
     assert batched[0].wind is batched[1].wind
-    assert batched[0].uncontrolled is not batched[3].uncontrolled
+    if len(seeds) > 1:
+        assert batched[0].uncontrolled is not batched[3].uncontrolled
     # arrays that came from a child are ordinary, writable numpy arrays
     batched[1].controlled.states[0, 0] += 1.0
 
@@ -218,3 +226,20 @@ def test_a_batch_below_the_fork_threshold_stays_in_this_process(monkeypatch):
                                         steps=999))) == 1
     assert len(set(integrators.map_runs(lambda _: os.getpid(), [0, 1], settings,
                                         steps=1000))) == 2
+
+
+@pytest.mark.parametrize("layout", [(3, 3, 3), (3,) * 6, (1,), (5,), (4, 1), (2, 7, 1, 1)])
+@pytest.mark.parametrize("workers", [2, 3])
+def test_shares_hold_every_job_once_and_are_about_even(layout, workers):
+    """Each job in one share; the largest share (runs, each held scenario's bare run
+    counted) at most two runs above an even split of the work with the bare runs once."""
+    keys = [f"s{k}" for k, n in enumerate(layout) for _ in range(n)]
+    shares = _shares(keys, dict.fromkeys(keys, True), workers)
+    jobs = sorted(i for share in shares for own in share.values() for i in own)
+    assert jobs == list(range(len(keys)))
+    for share in shares:
+        assert all(keys[i] == key for key, own in share.items() for i in own)
+    loads = [sum(len(own) + 1 for own in share.values()) for share in shares]
+    even = (len(keys) + len(layout)) / workers
+    assert max(loads) <= even + 2
+    assert len(shares) == min(workers, len(keys))
