@@ -1259,14 +1259,15 @@ WAYS = ("threads", "processes")
 """The contenders of (b2): :attr:`ersa.sim.SimulationSettings.parallel`."""
 
 
-def cpu_bound(sequential_cpu: float, timing: dict) -> float:
+def cpu_bound(sequential_cpu: float, timing: dict, children: int = 1) -> float:
     """The speed-up a batch can have on 2 idle cores by its CPU times alone, whatever the
-    load: the sequential CPU time over the larger of this process's and its children's
-    (each worker of 2 runs at most on one core). For threads, whose CPU is all this
-    process's, it is the sequential CPU over half the batched CPU, an upper bound that
-    does not see the GIL (:func:`compiled_share` does)."""
+    load: the sequential CPU time over the larger of this process's and a child's (each
+    worker of 2 runs at most on one core; with ``children`` children at once, their CPU
+    is taken as evenly split among them). For threads, whose CPU is all this process's,
+    it is the sequential CPU over half the batched CPU, an upper bound that does not see
+    the GIL (:func:`threads_bound` does)."""
     if timing["children_cpu"] > 0:
-        return sequential_cpu / max(timing["cpu"], timing["children_cpu"])
+        return sequential_cpu / max(timing["cpu"], timing["children_cpu"] / children)
     return sequential_cpu / (timing["cpu"] / 2)
 
 
@@ -1380,7 +1381,10 @@ def analysis_batches(config: Config, duration: float = 300.0, rounds: int = 2) -
         kind = name.rsplit("_", 1)[0]
         base = best[f"{kind}_sequential"]
         out.setdefault("speedup", {})[name] = base["wall"] / best[name]["wall"]
-        out.setdefault("cpu_bound", {})[name] = cpu_bound(base["cpu"], best[name])
+        # the pool's 2 children run at once; the forked batches have one child each
+        out.setdefault("cpu_bound", {})[name] = cpu_bound(
+            base["cpu"], best[name], 2 if name == "boundary_pool" else 1) \
+            if best[name]["children_cpu"] > 0 else None
     out["identical"] = {
         "compare": all(values[f"compare_{w}"] == values["compare_sequential"] for w in WAYS),
         "compare_with_j1": values["compare_with_j1_processes"]
@@ -1553,9 +1557,10 @@ def batch_report(results: dict) -> list[str]:
     if a:
         lines.append("    batched analyses (wall against sequential; CPU-time bound):")
         for name, t in a["best"].items():
+            bound = a["cpu_bound"][name]
             lines.append(f"      {name}: {t['wall']:.3f} s ({a['speedup'][name]:.2f}x; "
-                         f"{a['cpu_bound'][name]:.2f}x), CPU {t['cpu']:.3f} s + children "
-                         f"{t['children_cpu']:.3f} s")
+                         f"{'-' if bound is None else f'{bound:.2f}x'}), CPU {t['cpu']:.3f}"
+                         f" s + children {t['children_cpu']:.3f} s")
         lines.append(f"      identical: {a['identical']}; loads {a['loads']}")
     return lines
 

@@ -24,6 +24,7 @@ import sys
 import tempfile
 import threading
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 
@@ -254,7 +255,11 @@ def fork_map(function: Callable, items: Sequence, workers: int = 2) -> list:
             fd = _results_file()
             read_end, write_end = os.pipe()
             children.append((fd, read_end, None))
-            pid = os.fork()
+            with warnings.catch_warnings():
+                # Python 3.12+ warns of any other OS thread: here only OpenBLAS's idle
+                # pool (which OpenBLAS itself resets in a child); no Python thread runs
+                warnings.simplefilter("ignore", DeprecationWarning)
+                pid = os.fork()
             if pid == 0:
                 os.close(read_end)
                 _child(function, items, share, fd, write_end, parent)
