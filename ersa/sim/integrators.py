@@ -368,11 +368,13 @@ def _nmpc_run(model: BridgeModel, speed: float, duration: float, x0: np.ndarray,
     return simulate_nmpc(model, speed, duration, x0, half, dt, bounds)
 
 
-FORK_STEPS = 60_000
+FORK_STEPS = 150_000
 """Fewest RK4 steps of a batch (all its runs) that :func:`map_runs` forks processes for:
-about 25 ms of work on the 2-DOF deck with ERA (0.4 µs a step), against the 5–10 ms a
-child costs to fork, start and end (``ersa bench`` (b2)); a smaller batch runs in this
-process, one run after the other."""
+about 60 ms of work on the 2-DOF deck with ERA (0.4 µs a step). A child costs 5–10 ms to
+fork, start and end, and a fork ends OpenBLAS's idle threads, which come back after the
+batch and busy-wait some 0.05–0.1 s of CPU on the other core (``ersa bench`` (b2)); a
+smaller batch, such as one bisection step of the flutter boundary (5 runs of 300 s),
+runs in this process, one run after the other."""
 
 
 def map_runs(run: Callable, items, settings: SimulationSettings,
