@@ -378,6 +378,8 @@ def critical_speed_gain_of(config: Config, damper: str) -> tuple[float | None, s
     return linear_critical_speed_gain(config, damper)[0], "linear flutter analysis"
 
 
+CHECK_SAMPLES = 100
+"""Samples of the record on which :func:`compare_dampers` checks its wind inputs."""
 MAX_INTENSITIES = 100
 """Most turbulence intensities of one comparison (Table 2 has three)."""
 
@@ -416,7 +418,11 @@ def compare_dampers(config: Config, turbulence_intensities=(0.01, 0.05, 0.2), *,
     if not all(math.isfinite(tu) and tu >= 0 for tu in tus):
         raise InputError(f"turbulence intensities must be finite and not negative, got {tus}",
                          "turbulence_intensities")
-    Scenario(wind_speed, max(tus), duration, dt, seed, spectrum, f_max).wind()  # checks first
+    # the wind's checks first, before the J1 searches: the grid of the whole record, the
+    # rest on a short record of the same step (a whole one is 12 ms of serial work)
+    record_grid(wind_speed, max(tus), duration, dt)
+    Scenario(wind_speed, max(tus), min(duration, CHECK_SAMPLES * dt), dt, seed, spectrum,
+             f_max).wind()
     table: dict[str, dict] = {name: {} for name in config.dampers}
     labels: dict[str, str] = {}
     for name in config.dampers:

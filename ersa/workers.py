@@ -99,10 +99,15 @@ def stop_pool(pool: ProcessPoolExecutor, finished: bool) -> None:
 
 def can_fork() -> bool:
     """Whether :func:`fork_map` can fork here: on Linux (elsewhere fork is either missing
-    or unsafe with the system's libraries), from a process that is not itself a worker,
-    with no other Python thread running (a lock held by one would stay held in a child)."""
+    or unsafe with the system's libraries), from the main thread of a process that is not
+    itself a worker, with no other thread of the program's own running (a lock held by
+    one would stay held in a child). Daemon threads do not count: they are background
+    services that a child never waits for (e.g. Dask's offload thread, which stays once
+    a Dask client has run)."""
     return (sys.platform.startswith("linux") and hasattr(os, "fork") and not _IN_WORKER[0]
-            and threading.active_count() == 1)
+            and threading.current_thread() is threading.main_thread()
+            and not any(t is not threading.main_thread() and not t.daemon
+                        for t in threading.enumerate()))
 
 
 _ALIGN = 64  # bytes: each array of a result starts on a cache line
@@ -257,7 +262,7 @@ def fork_map(function: Callable, items: Sequence, workers: int = 2) -> list:
             children.append((fd, read_end, None))
             with warnings.catch_warnings():
                 # Python 3.12+ warns of any other OS thread: here only OpenBLAS's idle
-                # pool (which OpenBLAS itself resets in a child); no Python thread runs
+                # pool (which OpenBLAS itself resets in a child); no thread of ours runs
                 warnings.simplefilter("ignore", DeprecationWarning)
                 pid = os.fork()
             if pid == 0:

@@ -243,3 +243,27 @@ def test_shares_hold_every_job_once_and_are_about_even(layout, workers):
     even = (len(keys) + len(layout)) / workers
     assert max(loads) <= even + 2
     assert len(shares) == min(workers, len(keys))
+
+
+@linux_only
+def test_no_fork_beside_a_running_thread_of_the_program():
+    """A lock held by another thread would stay held in a child: no fork while a
+    (non-daemon) thread runs, nor from a thread other than the main one; a daemon
+    service thread (as Dask leaves one) does not prevent it."""
+    import threading
+
+    stop = threading.Event()
+    for daemon, expected in ((False, False), (True, True)):
+        thread = threading.Thread(target=stop.wait, daemon=daemon)
+        thread.start()
+        try:
+            assert workers.can_fork() is expected
+        finally:
+            stop.set()
+            thread.join()
+        stop.clear()
+    seen = []
+    thread = threading.Thread(target=lambda: seen.append(workers.can_fork()))
+    thread.start()
+    thread.join()
+    assert seen == [False]

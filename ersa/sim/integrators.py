@@ -388,7 +388,7 @@ def map_runs(run: Callable, items, settings: SimulationSettings,
     results come back by pickling (their arrays through shared memory, not copied).
     ``"threads"``: a thread pool, for compiled RK4 only (whose steps release the GIL; the
     Python around them does not). Where processes cannot be forked (not Linux, inside a
-    worker, other Python threads running) the threads are used; where neither pays, the
+    worker, other threads of the program running) the threads are used; where neither pays, the
     items run one after the other. ``steps``, the RK4 steps of all the items where
     known, keeps a batch smaller than :data:`FORK_STEPS` in this process.
 
