@@ -254,45 +254,49 @@ def fork_map(function: Callable, items: Sequence, workers: int = 2) -> list:
     shares = [range(k, len(items), workers) for k in range(workers)]
     for stream in (sys.stdout, sys.stderr):  # or a child would write them once more
         stream.flush()
-    parent, children = os.getpid(), []
+    parent = os.getpid()
+    children: list[dict] = []  # per child: its results file, its pipe, its pid until reaped
     try:
         for share in shares[1:]:
-            fd = _results_file()
-            read_end, write_end = os.pipe()
-            children.append((fd, read_end, None))
-            with warnings.catch_warnings():
-                # Python 3.12+ warns of any other OS thread: here only OpenBLAS's idle
-                # pool (which OpenBLAS itself resets in a child); no thread of ours runs
-                warnings.simplefilter("ignore", DeprecationWarning)
-                pid = os.fork()
-            if pid == 0:
-                os.close(read_end)
-                _child(function, items, share, fd, write_end, parent)
-            os.close(write_end)
-            children[-1] = (fd, read_end, pid)
+            child = {"fd": _results_file(), "share": share, "pid": None}
+            children.append(child)
+            child["pipe"], write_end = os.pipe()
+            try:
+                with warnings.catch_warnings():
+                    # Python 3.12+ warns of any other OS thread: here only OpenBLAS's idle
+                    # pool (which OpenBLAS itself resets in a child); no thread of ours runs
+                    warnings.simplefilter("ignore", DeprecationWarning)
+                    child["pid"] = os.fork()
+                if child["pid"] == 0:
+                    os.close(child["pipe"])
+                    _child(function, items, share, child["fd"], write_end, parent)
+            finally:
+                if child["pid"] != 0:
+                    os.close(write_end)  # or this process would never see the child's EOF
         results: list = [None] * len(items)
         for i in shares[0]:
             results[i] = function(items[i])
-        for share, (fd, read_end, pid) in zip(shares[1:], children, strict=True):
-            message = _read_all(read_end)
-            status = os.waitpid(pid, 0)[1]
-            children = [c if c[2] != pid else (c[0], c[1], None) for c in children]
+        for child in children:
+            message = _read_all(child["pipe"])
+            status = os.waitpid(child["pid"], 0)[1]
+            child["pid"] = None
             if not message:
                 raise RuntimeError(f"a worker process ended without its results "
                                    f"({_status_text(status)})")
-            for i, result in zip(share, _receive(fd, message), strict=True):
+            for i, result in zip(child["share"], _receive(child["fd"], message), strict=True):
                 results[i] = result
         return results
     finally:
-        for fd, read_end, pid in children:
-            if pid is not None:  # an error or a signal here: end the child, not wait for it
+        for child in children:
+            if child["pid"]:  # an error or a signal here: end the child, not wait for it
                 try:
-                    os.kill(pid, signal.SIGKILL)
-                    os.waitpid(pid, 0)
+                    os.kill(child["pid"], signal.SIGKILL)
+                    os.waitpid(child["pid"], 0)
                 except (ProcessLookupError, ChildProcessError):
                     pass
-            os.close(fd)
-            os.close(read_end)
+            os.close(child["fd"])
+            if "pipe" in child:
+                os.close(child["pipe"])
 
 
 def _status_text(status: int) -> str:
