@@ -1321,9 +1321,11 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
         out[way] = {"best": best[way], "sequential": best["sequential"],
                     "speedup": best["sequential"]["wall"] / best[way]["wall"],
                     "speedup_min": min(speedups), "speedup_max": max(speedups),
-                    "cpu_bound": max(bounds[way](r["sequential"]["cpu"], r[way])
-                                     for r in out["rounds"]),
+                    # each round's own sequential CPU against its batched one
+                    "cpu_bounds": [bounds[way](r["sequential"]["cpu"], r[way])
+                                   for r in out["rounds"]],
                     "identical": identical[way]}
+        out[way]["cpu_bound"] = float(np.median(out[way]["cpu_bounds"]))
     quiet = max(r["load"] for r in out["rounds"]) < 1.0
     key = "speedup" if quiet else "cpu_bound"
     out["chosen_by"] = "wall time (load below 1)" if quiet else "CPU-time bound (loaded)"
@@ -1546,7 +1548,8 @@ def batch_report(results: dict) -> list[str]:
             f"{w['sequential']['wall']:.3f} s ({w['speedup']:.2f}x; rounds "
             f"{w['speedup_min']:.2f}-{w['speedup_max']:.2f}x; target >= 1.8x), CPU "
             f"{w['best']['cpu']:.3f} s + children {w['best']['children_cpu']:.3f} s against "
-            f"{w['sequential']['cpu']:.3f} s: CPU-time bound {w['cpu_bound']:.2f}x; "
+            f"{w['sequential']['cpu']:.3f} s: CPU-time bound {w['cpu_bound']:.2f}x (median;"
+            f" rounds {min(w['cpu_bounds']):.2f}-{max(w['cpu_bounds']):.2f}x); "
             f"identical: {w['identical']}")
     lines += [
         f"    chosen by {b['chosen_by']}: {b['chosen']}; the library's default: "
