@@ -1255,6 +1255,17 @@ def _same_runs(a, b) -> bool:
         and same_criteria(r.criteria, q.criteria) for r, q in zip(a, b, strict=True))
 
 
+BLAS_SPIN_SECONDS = 0.3
+"""Longer than OpenBLAS's threads busy-wait before they sleep (2^28 cycles, about 0.1 s)."""
+
+
+def _let_blas_sleep() -> None:
+    """Wait, untimed, until OpenBLAS's threads sleep again: a fork ends them and they come
+    back after the batch, busy-waiting on the other core, whose CPU time would otherwise
+    be counted in the next contender's (on an idle machine it costs no wall time)."""
+    time.sleep(BLAS_SPIN_SECONDS)
+
+
 WAYS = ("threads", "processes")
 """The contenders of (b2): :attr:`ersa.sim.SimulationSettings.parallel`."""
 
@@ -1305,6 +1316,7 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
             batched, entry[way] = _timed(lambda way=way: run_scenarios(
                 config, jobs, threads=2, parallel=way))
             identical[way] = identical[way] and _same_runs(sequential, batched)
+            _let_blas_sleep()
         out["rounds"].append(entry)
     out["load_after"] = _load()
     models = [ersa.build_model(config, d) for d in (None, *config.dampers)]
@@ -1374,6 +1386,7 @@ def analysis_batches(config: Config, duration: float = 300.0, rounds: int = 2) -
     for _ in range(rounds):
         for name, fn in contenders.items():
             values[name], timing = _timed(fn)
+            _let_blas_sleep()
             if name not in best or timing["wall"] < best[name]["wall"]:
                 best[name] = timing
         out["loads"].append(_load()[0])
