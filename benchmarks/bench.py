@@ -63,7 +63,9 @@ machine: each contender is timed several times and the best time kept.
     warm (fit and check cached), as a ratio to ``import numpy, casadi`` in the same run;
     the cold run once beside it.
 (b2) batched scenarios: the example's 3 dampers × wind records through
-    ``ersa.run_scenarios`` on 2 threads, 1, and 2 processes (:func:`scenario_batch`);
+    ``ersa.run_scenarios`` sequentially, on 2 threads and on 2 forked processes, with CPU
+    times and the way chosen (:func:`scenario_batch`); ``ersa compare``'s table and the
+    flutter boundary the same way (:func:`analysis_batches`);
 (q) a scenario's time against its duration and the span's stations, fitted exponents,
     numpy baselines beside (:func:`scenario_growth`).
 (r) p-k (continuation) and the state space on the sine-mode spans of (m) with 2 to 48
