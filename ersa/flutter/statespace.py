@@ -476,9 +476,9 @@ def _blas_threads(states: int) -> contextlib.AbstractContextManager:
     Measured on 2 shared cores (``bench.mode_growth``): OpenBLAS on 2 threads took the
     stacked eigenvalues of a 48-mode span (146 states) 3–15 s of CPU against 0.63–0.65 s
     on one, and those of a 24-mode span (74 states) 0.118–0.145 s against 0.117–0.121 s,
-    no gain for the limit to pay back: setting it costs about 4 ms (and the sweep's CPU
-    time at 74 states rose by 10–20 % with it) and loads scipy.linalg, so smaller models
-    keep the process's setting."""
+    no gain (the sweep's CPU time at 74 states rose by 10–20 % with the limit, when it
+    still cost a 4 ms scan per call), so smaller models keep the process's setting and
+    do not load scipy.linalg for it."""
     if states < ONE_BLAS_THREAD_FROM:
         return contextlib.nullcontext()
     from ersa.numerics import single_threaded_blas
