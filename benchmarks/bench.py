@@ -1108,7 +1108,8 @@ def format_report(results: dict) -> str:
                      f"controller's {b['v_controller']} m/s at alpha0 = {b['alpha0']:g} rad")
     if "nmpc" in results:
         n = results["nmpc"]
-        lines.append(f"(t) NMPC step (6 s horizon, 24 intervals): median "
+        lines.append(f"(t) NMPC step ({n['horizon']:g} s horizon, {n['intervals']} intervals, "
+                     f"terminal cost {n['terminal_cost']}): median "
                      f"{1e3 * n['median_solve_s']:.0f} ms wall, {1e3 * n['median_cpu_s']:.0f} ms "
                      f"CPU against the sample time {1e3 * n['sample_time']:.0f} ms "
                      f"({'real time' if n['real_time'] else 'NOT real time'}; "

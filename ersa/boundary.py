@@ -307,3 +307,76 @@ def flutter_boundary(config: Config, damper: str | Damper | None,
     return BoundaryResult(tuple(alpha0s), tuple(done[a][0] for a in alpha0s),
                           tuple(done[a][1] for a in alpha0s), damper_name, settings,
                           None if actuator is None else actuator.summary())
+
+
+@dataclass(frozen=True)
+class EnergyComparison:
+    """J9 of two controllers' free vibrations, each at the stable edge of its own boundary.
+
+    Lists are in the order of ``alpha0``; an amplitude whose boundary was not found has
+    None. ``controller`` holds the loop figures of the first controller's runs (NMPC: its
+    solve times against the sample time, :mod:`ersa.sim.nmpc`), or None.
+    """
+
+    alpha0: tuple[float, ...]
+    v_edge: tuple[float | None, ...]
+    J9: tuple[float | None, ...]
+    kind: tuple[str | None, ...]
+    reference_v_edge: tuple[float | None, ...]
+    reference_J9: tuple[float | None, ...]
+    reference_kind: tuple[str | None, ...]
+    duration: float
+    controller: tuple[dict | None, ...]
+
+    @property
+    def ratio(self) -> tuple[float | None, ...]:
+        """J9 / the reference's J9 at each amplitude."""
+        return tuple(None if a is None or b is None or b <= 0 else a / b
+                     for a, b in zip(self.J9, self.reference_J9, strict=True))
+
+    def summary(self) -> dict:
+        return {"alpha0": list(self.alpha0), "v_edge": list(self.v_edge), "J9": list(self.J9),
+                "kind": list(self.kind), "reference_v_edge": list(self.reference_v_edge),
+                "reference_J9": list(self.reference_J9),
+                "reference_kind": list(self.reference_kind), "J9_ratio": list(self.ratio),
+                "duration": self.duration, "controller": list(self.controller)}
+
+
+def _edge_energy(config: Config, damper: str | Damper | None, result: BoundaryResult
+                 ) -> tuple[list, list, list, list]:
+    """J9 [J/m] and class of the free vibration at the lower end of each final bracket."""
+    s = result.settings
+    edges, j9s, kinds, loops = [], [], [], []
+    for a, v in zip(result.alpha0, result.v_crit, strict=True):
+        if v is None:
+            row = (None, None, None, None)
+        else:
+            edge = v - s.tol / 2
+            run, response = free_vibration(config, damper, edge, a, duration=s.duration,
+                                           dt=s.dt, classifier=s.classifier)
+            row = (edge, run.energy("power"), response.kind, run.controller)
+        for column, value in zip((edges, j9s, kinds, loops), row, strict=True):
+            column.append(value)
+    return edges, j9s, kinds, loops
+
+
+def energy_at_boundary(config: Config, damper: str | Damper, reference: str | Damper,
+                       result: BoundaryResult,
+                       reference_settings: BoundarySettings | None = None,
+                       workers: int | None = None) -> EnergyComparison:
+    """The control energy J9 = ∫|W_c| dt of ``damper`` beside that of ``reference``.
+
+    Each is taken from the free vibration of ``flutter_boundary``'s test (from α0, the
+    result's duration and step) at the stable edge of its own boundary, v_crit − tol/2:
+    ``result`` is ``damper``'s boundary; the reference's is bisected here with
+    ``reference_settings`` (by default ``result``'s with the default first bracket, so
+    that the reference's boundary need not lie in the other's bracket).
+    """
+    s = result.settings
+    ref_settings = reference_settings or BoundarySettings(
+        tol=s.tol, duration=s.duration, dt=s.dt, classifier=s.classifier)
+    ref = flutter_boundary(config, reference, result.alpha0, ref_settings, workers=workers)
+    v, j, k, loops = _edge_energy(config, damper, result)
+    rv, rj, rk, _ = _edge_energy(config, reference, ref)
+    return EnergyComparison(result.alpha0, tuple(v), tuple(j), tuple(k), tuple(rv),
+                            tuple(rj), tuple(rk), s.duration, tuple(loops))

@@ -922,13 +922,46 @@ def _boundary(args: argparse.Namespace) -> int:
                            and args.controller is None) else None
         plot_boundary({damper.name: (result.alpha0, result.v_crit)}, args.plot, paper)
         message(f"wrote {args.plot}")
+    energy = _boundary_energy(args, config, damper, result)
     if args.json:
-        emit_json(result.summary())
+        emit_json({**result.summary(), **({} if energy is None else
+                                          {"energy": energy.summary()})})
         return 0
     print(f"{'alpha0 [rad]':>12} {'v_crit [m/s]':>13}")
     for a, v in zip(result.alpha0, result.v_crit, strict=True):
         print(f"{a:12.4f} {'–' if v is None else f'{v:13.2f}':>13}")
+    if energy is not None:
+        _print_boundary_energy(energy, args.energy_against)
     return 0
+
+
+def _boundary_energy(args: argparse.Namespace, config, damper, result):
+    """--energy-against: J9 at the stable edge of each boundary (ersa.boundary)."""
+    if not args.energy_against:
+        return None
+    import ersa
+    from ersa.boundary import energy_at_boundary
+    from ersa.models.system import replace_controller
+
+    reference = replace_controller(damper, ersa.load_controller(args.energy_against),
+                                   args.energy_against)
+    message(f"J9 at the stable edges against {args.energy_against}")
+    return energy_at_boundary(config, damper, reference, result, workers=args.workers)
+
+
+def _print_boundary_energy(energy, label: str) -> None:
+    print(f"J9 = ∫|W_c| dt over {energy.duration:g} s at the stable edge v_crit - tol/2, "
+          f"against {label}:")
+    print(f"{'alpha0 [rad]':>12} {'v [m/s]':>8} {'J9 [J/m]':>10} {'ref v':>8} "
+          f"{'ref J9':>10} {'ratio':>7}")
+    for row in zip(energy.alpha0, energy.v_edge, energy.J9, energy.reference_v_edge,
+                   energy.reference_J9, energy.ratio, strict=True):
+        a, cells = row[0], [("–" if x is None else f"{x:.4g}") for x in row[1:]]
+        print(f"{a:12.4f} {cells[0]:>8} {cells[1]:>10} {cells[2]:>8} {cells[3]:>10} "
+              f"{cells[4]:>7}")
+    for a, loop in zip(energy.alpha0, energy.controller, strict=True):
+        if loop is not None:
+            print(f"alpha0 = {a:g} rad: {nmpc_line(loop)}")
 
 
 # ------------------------------------------------------------------ bound (optimal control)
@@ -1623,6 +1656,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     bnd.add_argument("--checkpoint", metavar="FILE.json", help="resume from / save to FILE")
     bnd.add_argument("--plot", metavar="FILE.png", help="v_crit against alpha0")
     bnd.add_argument("--quiet", action="store_true", help="no progress bar")
+    bnd.add_argument("--energy-against", metavar="FILE.toml",
+                     help="J9 at the stable edge of the boundary beside FILE's controller's "
+                          "at its own (each v_crit - tol/2); NMPC's solve times")
 
     _bound_parser(sub)
 

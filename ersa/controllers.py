@@ -146,6 +146,10 @@ register_controller("scheduled-state-feedback", ScheduledStateFeedback)
 
 
 # ------------------------------------------------------------------ model predictive control
+TERMINAL_COSTS = ("none", "lyapunov")
+"""NMPC's terminal costs: none (the deck's energy at the horizon's end) or the linear law's
+Lyapunov cost-to-go (:func:`ersa.sim.nmpc.terminal_matrix`)."""
+
 @dataclass(frozen=True)
 class ModelPredictive:
     """Nonlinear model predictive control (NMPC) of any damper with inputs (docs/design.md).
@@ -153,8 +157,11 @@ class ModelPredictive:
     Every ``sample_time`` the inputs that minimise
     ``deck_energy · E_deck(t + horizon) + control_power · ∫|W_c| dt`` (both J/m, divided by
     E_deck(t)) over the next ``horizon`` are found on ersa's own model from the measured
-    state (direct multiple shooting, IPOPT, :mod:`ersa.sim.nmpc`); the first interval's
-    inputs are applied and held.
+    state (single shooting, IPOPT, :mod:`ersa.sim.nmpc`); the first interval's inputs are
+    applied and held. With ``terminal_cost = "lyapunov"`` the deck's term is instead its
+    energy's time integral to infinity, ``∫_t^{t+T} E_deck dt + ½ x_N' P x_N`` [J s/m], the
+    tail priced by the linear law's closed loop (A' P + P A = −Q_deck), and
+    ``control_power`` is then in seconds.
 
     Parameters
     ----------
@@ -176,6 +183,10 @@ class ModelPredictive:
     fallback : controller description, optional
         The damper's linear law, applied (within the limits) when the solver fails at a
         sample; None: zero input.
+    terminal_cost : {"none", "lyapunov"}
+        What prices the deck beyond the horizon: nothing (its energy at the horizon's end)
+        or the Lyapunov cost-to-go of the linear law's linearised closed loop at the
+        speed (:func:`ersa.sim.nmpc.terminal_matrix`).
     """
 
     horizon: float = param(unit="s", check="positive")
@@ -186,6 +197,7 @@ class ModelPredictive:
     max_iterations: int = 15
     max_input: tuple[float, ...] | None = None
     fallback: object = None
+    terminal_cost: str = "none"
 
     @property
     def n_intervals(self) -> int:
@@ -207,6 +219,9 @@ class ModelPredictive:
                 return key, f"must be a whole number from 1 to 1000, got {value!r}"
         if self.max_input is not None and not all(x > 0 for x in self.max_input):
             return "max_input", "must be positive"
+        if self.terminal_cost not in TERMINAL_COSTS:
+            return "terminal_cost", (f"must be one of {', '.join(TERMINAL_COSTS)}, got "
+                                     f"{self.terminal_cost!r}")
         return None
 
     @classmethod
@@ -215,7 +230,7 @@ class ModelPredictive:
         from ersa.config import read_controller
 
         reader.known |= {"type", "horizon", "sample_time", "weights", "substeps",
-                         "max_iterations", "max_input", "fallback"}
+                         "max_iterations", "max_input", "fallback", "terminal_cost"}
         weights = reader.table("weights", optional=True)
         values = {"horizon": reader.number("horizon", "positive"),
                   "sample_time": reader.number("sample_time", "positive")}
@@ -229,6 +244,7 @@ class ModelPredictive:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise reader.error(key, f"must be a whole number >= 1, got {value!r}")
             values[key] = value
+        values["terminal_cost"] = reader.string("terminal_cost", TERMINAL_COSTS, "none")
         if reader.has("max_input"):
             values["max_input"] = tuple(float(x) for x in reader.array("max_input", (None,),
                                                                         check="positive"))
@@ -244,7 +260,8 @@ class ModelPredictive:
         table = {"type": "nmpc", "horizon": self.horizon, "sample_time": self.sample_time,
                  "weights": {"deck_energy": self.deck_energy,
                              "control_power": self.control_power},
-                 "substeps": self.substeps, "max_iterations": self.max_iterations}
+                 "substeps": self.substeps, "max_iterations": self.max_iterations,
+                 "terminal_cost": self.terminal_cost}
         if self.max_input is not None:
             table["max_input"] = list(self.max_input)
         if self.fallback is not None:

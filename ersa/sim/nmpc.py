@@ -43,7 +43,8 @@ from ersa.models.system import BridgeModel
 from ersa.sim.openloop import deck_energy, held_interval, interval_function
 from ersa.sim.result import SimulationResult
 
-__all__ = ["NMPC", "hardware", "is_nmpc", "nmpc_controller", "simulate_nmpc"]
+__all__ = ["NMPC", "deck_energy_matrix", "hardware", "is_nmpc", "nmpc_controller",
+           "simulate_nmpc", "terminal_matrix"]
 
 _ACCEPTED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _BUDGET = ("Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded")
@@ -183,18 +184,26 @@ def nmpc_controller(model: BridgeModel) -> NMPC:
     S = ca.SX.sym("S", m, N)
     x0, v, s_prev, e0 = ca.SX.sym("x0", n), ca.SX.sym("v"), ca.SX.sym("s_prev", m), \
         ca.SX.sym("e0")
-    state, work = x0, 0
+    lyapunov = c.terminal_cost == "lyapunov"
+    P = ca.SX.sym("P", n, n) if lyapunov else ca.SX(0, 1)
+    state, work, integral = x0, 0, 0
+    before = deck_energy(x0, model.state_names, model.section)
     for k in range(N):
         state, w_k = F(state, ca.DM(limit) * S[:, k], v, e0 / c.sample_time)
         work += w_k
-    objective = (c.deck_energy * deck_energy(state, model.state_names, model.section)
-                 + c.control_power * work) / e0
+        after = deck_energy(state, model.state_names, model.section)
+        # trapezoid on the sample nodes: E_deck is smooth on T_s (it moves by the work
+        # of the flow and the damper, not by the deck's own exchange of h and alpha)
+        integral += c.sample_time / 2 * (before + after)
+        before = after
+    deck = integral + 0.5 * ca.bilin(P, state, state) if lyapunov else before
+    objective = (c.deck_energy * deck + c.control_power * work) / e0
     g, lbg, ubg = [], [], []
     if jump is not None:
         g.append(ca.vec(ca.horzcat(S[:, :1] - s_prev, S[:, 1:] - S[:, :-1])))
         lbg.append(-np.tile(jump, N))
         ubg.append(np.tile(jump, N))
-    nlp = {"x": ca.vec(S), "p": ca.vertcat(x0, v, s_prev, e0), "f": objective,
+    nlp = {"x": ca.vec(S), "p": ca.vertcat(x0, v, s_prev, e0, ca.vec(P)), "f": objective,
            "g": ca.vertcat(*g) if g else ca.SX(0, 1)}
     lbg, ubg = (np.concatenate(lbg), np.concatenate(ubg)) if g else (np.zeros(0),
                                                                      np.zeros(0))
@@ -213,6 +222,42 @@ def nmpc_controller(model: BridgeModel) -> NMPC:
     problem = NMPC(model, c, solver, cold, limit, jump, lbg, ubg, F)
     _PROBLEMS[model] = problem
     return problem
+
+
+def deck_energy_matrix(model: BridgeModel) -> np.ndarray:
+    """Q with E_deck(x) = ½ x' Q x [J/m] (the deck's energy is a quadratic form of x)."""
+    x = ca.SX.sym("x", model.n_states)
+    energy = deck_energy(x, model.state_names, model.section)
+    return np.array(ca.Function("deck_hessian", [x], [ca.hessian(energy, x)[0]])(
+        np.zeros(model.n_states)), dtype=float)
+
+
+def terminal_matrix(model: BridgeModel, wind_speed: float) -> np.ndarray:
+    """P of the terminal cost ½ x' P x: the linear law's cost-to-go ∫_0^∞ E_deck dt [J s/m].
+
+    P solves A' P + P A + Q = 0 (:func:`scipy.linalg.solve_continuous_lyapunov`), with A
+    the closed loop of the damper's linear law (the NMPC's fallback) linearised at rest at
+    ``wind_speed`` [m/s] (:func:`ersa.models.linear.closed_loop`) and Q the deck's energy
+    (:func:`deck_energy_matrix`): along ẋ = A x, d(½ x' P x)/dt = −E_deck.
+
+    Raises
+    ------
+    SimulationError
+        When that closed loop is not asymptotically stable (the integral is infinite).
+    """
+    from scipy.linalg import solve_continuous_lyapunov
+
+    from ersa.models.linear import closed_loop
+
+    A = closed_loop(model, float(wind_speed))[0]
+    growth = float(np.max(np.linalg.eigvals(A).real))
+    if not growth < 0:
+        raise SimulationError(
+            f"{model.damper_name}: terminal_cost = \"lyapunov\" needs the fallback law's "
+            f"linearised closed loop to be stable at {wind_speed:g} m/s; its largest "
+            f"Re(lambda) is {growth:.3g} 1/s", "terminal_cost")
+    P = solve_continuous_lyapunov(A.T, -deck_energy_matrix(model))
+    return 0.5 * (P + P.T)
 
 
 def _shift(values: np.ndarray, m: int) -> np.ndarray:
@@ -255,6 +300,8 @@ def simulate_nmpc(model: BridgeModel, wind_speed: float, duration: float, x0: np
     samples = int(math.ceil(duration / c.sample_time - 1e-9))
     chunk = held_interval(model, dt, steps)
     m = len(model.input_names)
+    terminal = terminal_matrix(model, wind_speed).ravel(order="F") \
+        if c.terminal_cost == "lyapunov" else np.zeros(0)
     state = np.asarray(x0, dtype=float).ravel()
     previous = np.zeros(m)
     states, applied = [state[None, :]], []
@@ -264,7 +311,7 @@ def simulate_nmpc(model: BridgeModel, wind_speed: float, duration: float, x0: np
     calm = np.zeros((model.n_wind, 2 * steps + 1))
     for k in range(samples):
         e0 = _energy(model, state)
-        p = np.concatenate([state, [wind_speed], previous, [max(e0, 1e-12)]])
+        p = np.concatenate([state, [wind_speed], previous, [max(e0, 1e-12)], terminal])
         solver = problem.solver if warm is not None else problem.cold_solver
         x_init = warm["x"] if warm is not None else problem.guess(state, wind_speed, previous)
         args = {"x0": x_init, "p": p, "lbg": problem.lbg, "ubg": problem.ubg,
@@ -315,7 +362,8 @@ def simulate_nmpc(model: BridgeModel, wind_speed: float, duration: float, x0: np
     y = _outputs(model, states, held, wind_half, wind_speed, dt)
     t = dt * np.arange(states.shape[0])
     wall = np.asarray(walls)
-    figures = {"type": "nmpc", "samples": len(walls), "fallbacks": fallbacks,
+    figures = {"type": "nmpc", "horizon": c.horizon, "intervals": c.n_intervals,
+               "terminal_cost": c.terminal_cost, "samples": len(walls), "fallbacks": fallbacks,
                "statuses": statuses, "sample_time": c.sample_time,
                "median_solve_s": float(np.median(wall)), "max_solve_s": float(np.max(wall)),
                "median_cpu_s": float(np.median(cpus)),
