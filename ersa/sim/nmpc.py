@@ -9,6 +9,10 @@ lag states included: the model is the observer), the optimal control problem
 
 over N = horizon / T_s intervals, with the deck's energy E_deck and Eq. (29)'s |W_c| of
 :mod:`ersa.sim.openloop` (the interval of the optimal-control bound, :mod:`ersa.bound`).
+With ``terminal_cost = "lyapunov"``, w_E multiplies ∫_0^T E_deck dt (trapezoid on the
+samples) + ½ x_N' P x_N instead of E_deck(x_N): P (:func:`terminal_matrix`) is the
+fallback law's cost-to-go of the deck's energy on its linearised closed loop at the speed,
+a parameter of the problem like x, so a short horizon prices the whole decay.
 The states are eliminated (single shooting): every iterate is a trajectory of the model,
 so an iterate stopped by the iteration budget is still admissible. The problem is built
 once per model as one CasADi ``nlpsol`` (IPOPT, limited-memory BFGS: the exact Hessian of
@@ -86,7 +90,7 @@ class NMPC:
     Attributes
     ----------
     solver, cold_solver : casadi.Function
-        ``nlpsol`` with parameters p = (x, v, u_prev / u_max, E_deck(x)) and the
+        ``nlpsol`` with parameters p = (x, v, u_prev / u_max, E_deck(x), vec P) and the
         normalised inputs u / u_max (interval-major) as variables: the warm one with the
         budget ``max_iterations``, the cold one (first sample, after a fallback) 5× it.
     max_input : numpy.ndarray
