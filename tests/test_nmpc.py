@@ -267,3 +267,28 @@ def test_energy_at_boundary_is_eq29_at_each_stable_edge(config):
                                    rel=1e-6)
     assert energy.ratio[0] == pytest.approx(energy.J9[0] / energy.reference_J9[0])
     assert energy.summary()["J9_ratio"] == list(energy.ratio)
+
+
+def test_nmpc_with_the_lyapunov_cost_beats_its_linear_law_on_the_deck_energy(config):
+    """With the Lyapunov terminal cost and no control-power weight, the NMPC minimises
+    ∫_0^∞ E_deck dt, and the linear law (its fallback) is one admissible answer, so in the
+    linear range (α0 = 0.01 rad, torques far inside the limit) the NMPC's closed loop
+    stores less: its ∫E_deck dt over 40 s, from its own states, is below the linear law's
+    ∫_0^∞ E_deck dt of e^{At} x0 computed here (measured: 315 against 850 J s/m)."""
+    from scipy.linalg import expm
+
+    from ersa.models.linear import closed_loop
+
+    tuned = ersa.load_controller(Path(__file__).parents[1] / "examples" /
+                                 "era_tuned_controller.toml")
+    model = _nmpc_model(config, terminal_cost="lyapunov", control_power=0.0, horizon=2.0,
+                        max_iterations=10, fallback=tuned)
+    run = ersa.simulate(model, 43.0, 40.0, {"alpha": 0.01}, dt=0.025)
+    assert run.controller["fallbacks"] == 0
+    Q = _deck_energy_matrix(config.section, list(model.state_names))
+    nmpc = float(np.trapezoid([0.5 * x @ Q @ x for x in run.states], run.time))
+    step, x, linear = expm(closed_loop(model, 43.0)[0] * 0.05), run.states[0], []
+    for _ in range(6001):
+        linear.append(0.5 * x @ Q @ x)
+        x = step @ x
+    assert nmpc < 0.75 * float(np.trapezoid(linear, dx=0.05))
