@@ -256,10 +256,13 @@ def terminal_matrix(model: BridgeModel, wind_speed: float) -> np.ndarray:
     A = closed_loop(model, float(wind_speed))[0]
     growth = float(np.max(np.linalg.eigvals(A).real))
     if not growth < 0:
+        law = "fallback law's" if model.damper.controller.fallback is not None else \
+            "zero input's (no fallback law)"
         raise SimulationError(
-            f"{model.damper_name}: terminal_cost = \"lyapunov\" needs the fallback law's "
+            f"{model.damper_name}: controller.terminal_cost = \"lyapunov\" needs the {law} "
             f"linearised closed loop to be stable at {wind_speed:g} m/s; its largest "
-            f"Re(lambda) is {growth:.3g} 1/s", "terminal_cost")
+            f"Re(lambda) is {growth:.3g} 1/s (give a stabilising fallback or terminal_cost = "
+            f"\"none\")", "terminal_cost")
     P = solve_continuous_lyapunov(A.T, -deck_energy_matrix(model))
     return 0.5 * (P + P.T)
 
