@@ -1358,7 +1358,8 @@ OUTPUTS = ("out", "csv", "plot", "phase_plot", "checkpoint", "table")
 """Options naming a file the command writes (``reproduce --out`` is a folder)."""
 INPUTS = {"config": "the description", "controller": "the controller file of --controller",
           "section": "the description of --section", "data": "the derivative file (DATA)",
-          "compare": "a controller file of --compare"}
+          "compare": "a controller file of --compare",
+          "energy_against": "the controller file of --energy-against"}
 """Options naming a file the command reads, with their role; the TOML ones may name more
 files (:func:`ersa.config.referenced_files`)."""
 
