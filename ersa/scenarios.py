@@ -177,14 +177,16 @@ def run_scenario(config: Config, damper: str | Damper | None, scenario: Scenario
 
 def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scenario]], *,
                   settings: SimulationSettings | None = None, threads: int = 2,
-                  uncontrolled: Sequence[SimulationResult | None] | None = None
-                  ) -> list[ScenarioResult]:
+                  uncontrolled: Sequence[SimulationResult | None] | None = None,
+                  parallel: str | None = None) -> list[ScenarioResult]:
     """Many scenarios at once: :func:`run_scenario` of each ``(damper, scenario)`` of
     ``jobs``, with the same results, in order.
 
     The models are built once per damper (and once for the bare deck), the wind and the
-    bare-deck run once per distinct scenario, and the runs share ``threads`` threads (the
-    compiled RK4 steps release the GIL; ``ersa bench`` measures what this pays).
+    bare-deck run once per distinct scenario, and the runs share ``threads`` workers:
+    forked processes by default, which inherit the models and the winds and send back
+    only the controlled runs and their criteria (:func:`ersa.sim.integrators.map_runs`;
+    ``ersa bench`` (b2) measures what each way pays, benchmarks/README.md).
 
     Parameters
     ----------
@@ -193,9 +195,12 @@ def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scen
     settings : SimulationSettings, optional
         Integrator settings of every run (RK4 at each scenario's dt by default).
     threads : int
-        Threads of the runs (1: one after the other).
+        Workers of the runs (1: one after the other).
     uncontrolled : sequence, optional
         Per job, a bare-deck run of its scenario to reuse (or None).
+    parallel : {"processes", "threads"}, optional
+        How the workers run (:attr:`SimulationSettings.parallel`, whose default is
+        taken when None); the results do not depend on it, nor on ``threads``.
 
     Returns
     -------
@@ -263,21 +268,84 @@ def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scen
         bare = bare_given.get(key) or run(bare_models[key], scenario, samples)
         return wind, samples, bare
 
-    pooled = settings or SimulationSettings(threads=threads)
-    pooled = dataclasses.replace(pooled, threads=threads)
-    shared = dict(zip(distinct, map_runs(wind_and_bare, distinct, pooled), strict=True))
-
-    def controlled(i: int) -> ScenarioResult:
+    def controlled(i: int, samples, bare: SimulationResult
+                   ) -> tuple[SimulationResult, dict[str, float]]:
+        # only what the wind and the bare run do not already hold: a worker process
+        # sends it back, and the rest is shared here
         scenario, damper_obj, model = jobs[i][1], dampers[i], models[i]
-        wind, samples, bare = shared[keys[i]]
         own = run(model, scenario, samples)
         criteria = performance_criteria(own, bare, damper_obj, config.section,
                                         None if model.modal is None else model.modal.mass_ratio)
         if own.diverged or bare.diverged:
             # a run that left its bounds has no meaningful statistics: no criteria but J2
             criteria = {k: (v if k == "J2" else math.nan) for k, v in criteria.items()}
-        return ScenarioResult(scenario, wind, bare, own, criteria, damper_obj.name)
-    return map_runs(controlled, range(len(jobs)), pooled)
+        return own, criteria
+
+    pooled = settings or SimulationSettings(threads=threads)
+    pooled = dataclasses.replace(pooled, threads=threads, **(
+        {} if parallel is None else {"parallel": parallel}))
+    def steps(scenario: Scenario) -> int:
+        return int(round(scenario.duration / settings_of(scenario).dt))
+    bare_steps = sum(steps(sc) for key, sc in distinct.items() if key not in bare_given)
+    own_steps = sum(steps(sc) for _, sc in jobs)
+    shares = _shares(keys, {key: key not in bare_given for key in distinct}, pooled.threads) \
+        if pooled.parallel == "processes" and pooled.threads > 1 else None
+    if shares is None:  # the winds and bare runs first, then the controlled runs
+        shared = dict(zip(distinct, map_runs(wind_and_bare, distinct, pooled,
+                                             steps=bare_steps), strict=True))
+        runs = map_runs(lambda i: controlled(i, *shared[keys[i]][1:]), range(len(jobs)),
+                        pooled, steps=own_steps)
+    else:  # one share of scenarios per worker process: a single fork
+        def share_of(share: dict[str, list[int]]) -> tuple[dict, dict]:
+            part = {key: wind_and_bare(key) for key in share}
+            return part, {i: controlled(i, *part[key][1:]) for key, own in share.items()
+                          for i in own}
+        shared, by_job = {}, {}
+        for part, done in map_runs(share_of, shares, pooled, steps=bare_steps + own_steps):
+            for key, value in part.items():  # a scenario split between two: the first
+                shared.setdefault(key, value)
+            by_job.update(done)
+        runs = [by_job[i] for i in range(len(jobs))]
+    return [ScenarioResult(scenario, shared[key][0], shared[key][2], own, criteria,
+                           damper_obj.name)
+            for (_, scenario), key, damper_obj, (own, criteria)
+            in zip(jobs, keys, dampers, runs, strict=True)]
+
+
+BALANCE = 1.125
+"""Largest load of a worker, relative to an even split, to which :func:`_shares` adds a
+whole scenario rather than spread its jobs."""
+
+
+def _shares(keys: list[str], bare: Mapping[str, bool], workers: int
+            ) -> list[dict[str, list[int]]]:
+    """The jobs of ``keys`` (a scenario's key per job) split into one share per worker
+    process, ``{key: [job, …]}``, of about equal work counted in runs: a scenario goes
+    whole to the least loaded worker where it fits, else its jobs are spread, and each
+    worker that holds part of it makes its wind and bare run (where ``bare[key]``) too.
+    Those are the same bit for bit in every worker, so a split costs one run more, never
+    a second round of forks."""
+    by_key: dict[str, list[int]] = {}
+    for i, key in enumerate(keys):
+        by_key.setdefault(key, []).append(i)
+    cost = {key: len(jobs) + int(bare[key]) for key, jobs in by_key.items()}
+    target = sum(cost.values()) / workers
+    shares: list[dict[str, list[int]]] = [{} for _ in range(workers)]
+    loads = [0] * workers
+    for key in sorted(by_key, key=lambda k: -cost[k]):  # the largest first
+        jobs = list(by_key[key])
+        k = loads.index(min(loads))
+        if loads[k] + cost[key] <= BALANCE * target or len(jobs) == 1:
+            shares[k][key], loads[k] = jobs, loads[k] + cost[key]
+            continue
+        while jobs:
+            k = loads.index(min(loads))
+            extra = 0 if key in shares[k] else int(bare[key])
+            room = max(1, math.floor(target - loads[k] - extra))
+            shares[k].setdefault(key, []).extend(jobs[:room])
+            loads[k] += extra + len(jobs[:room])
+            jobs = jobs[room:]
+    return [share for share in shares if share]
 
 
 def linear_critical_speed_gain(config: Config, damper: str | Damper | None
@@ -310,6 +378,8 @@ def critical_speed_gain_of(config: Config, damper: str) -> tuple[float | None, s
     return linear_critical_speed_gain(config, damper)[0], "linear flutter analysis"
 
 
+CHECK_SAMPLES = 100
+"""Samples of the record on which :func:`compare_dampers` checks its wind inputs."""
 MAX_INTENSITIES = 100
 """Most turbulence intensities of one comparison (Table 2 has three)."""
 
@@ -320,13 +390,14 @@ def compare_dampers(config: Config, turbulence_intensities=(0.01, 0.05, 0.2), *,
                     f_max: float = SCENARIO_CUTOFF,
                     j1: Mapping[str, tuple[float | None, str]] | None = None,
                     progress: Callable[[str], None] | None = None,
-                    threads: int = 2) -> dict:
+                    threads: int = 2, parallel: str | None = None) -> dict:
     """Table 2 for every damper of ``config``.
 
     Parameters
     ----------
-    threads : int
-        Threads of the scenarios (:func:`run_scenarios`); the table does not depend on it.
+    threads, parallel
+        Workers of the scenarios and how they run (:func:`run_scenarios`); the table
+        does not depend on them.
     j1 : mapping, optional
         J1 [%] and its label per damper name, e.g. the amplitude-dependent value for ERA;
         the linear critical speed is used where none is given.
@@ -347,7 +418,11 @@ def compare_dampers(config: Config, turbulence_intensities=(0.01, 0.05, 0.2), *,
     if not all(math.isfinite(tu) and tu >= 0 for tu in tus):
         raise InputError(f"turbulence intensities must be finite and not negative, got {tus}",
                          "turbulence_intensities")
-    Scenario(wind_speed, max(tus), duration, dt, seed, spectrum, f_max).wind()  # checks first
+    # the wind's checks first, before the J1 searches: the grid of the whole record, the
+    # rest on a short record of the same step (a whole one is 12 ms of serial work)
+    record_grid(wind_speed, max(tus), duration, dt)
+    Scenario(wind_speed, max(tus), min(duration, CHECK_SAMPLES * dt), dt, seed, spectrum,
+             f_max).wind()
     table: dict[str, dict] = {name: {} for name in config.dampers}
     labels: dict[str, str] = {}
     for name in config.dampers:
@@ -362,7 +437,7 @@ def compare_dampers(config: Config, turbulence_intensities=(0.01, 0.05, 0.2), *,
     # every (intensity, damper) at once, one bare-deck run per intensity
     jobs = [(name, Scenario(wind_speed, tu, duration, dt, seed, spectrum, f_max))
             for tu in tus for name in names]
-    results = iter(run_scenarios(config, jobs, threads=threads))
+    results = iter(run_scenarios(config, jobs, threads=threads, parallel=parallel))
     for tu in tus:
         for name in names:
             result = next(results)

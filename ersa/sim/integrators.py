@@ -22,6 +22,7 @@ from ersa.controllers import ModelPredictive
 from ersa.errors import SimulationError, raise_if_interrupted
 from ersa.models.linear import closed_loop, jacobians
 from ersa.models.system import BridgeModel
+from ersa.numerics import single_threaded_blas
 from ersa.sim.actuated import (
     actuated_step,
     actuation_plan,
@@ -30,6 +31,7 @@ from ersa.sim.actuated import (
 )
 from ersa.sim.compiled import compile_function, external_function, jit_enabled
 from ersa.sim.result import SimulationResult
+from ersa.workers import can_fork, fork_map, result_array
 
 WindInput = None | Callable[[np.ndarray], np.ndarray] | tuple[np.ndarray, np.ndarray]
 """Wind fluctuation v(t) [m/s]: none, a function of time, or samples ``(t, u)``; for a
@@ -57,7 +59,13 @@ class SimulationSettings:
         Generate C for the step (or the CVODES right-hand side) and the outputs, and
         compile it once (:mod:`ersa.sim.compiled`); False keeps CasADi's virtual machine.
     threads : int
-        Threads of a batch (:func:`simulate_batch`).
+        Workers of a batch (:func:`simulate_batch`, :func:`ersa.run_scenarios`): threads
+        or processes, as ``parallel`` says; 1 runs it one run after the other.
+    parallel : {"processes", "threads"}
+        How a batch shares its workers (:func:`map_runs`): forked processes, this one
+        taking a share (:func:`ersa.workers.fork_map`), or threads; the results are the
+        same bit for bit. The default is what ``ersa bench`` (b2) measured to pay
+        (benchmarks/README.md).
     """
 
     dt: float = 0.02
@@ -69,6 +77,7 @@ class SimulationSettings:
     atol: float = 1e-11
     compiled: bool = True
     threads: int = 2
+    parallel: str = "processes"
 
     def __post_init__(self) -> None:
         if not (self.dt > 0 and math.isfinite(self.dt)):
@@ -76,6 +85,17 @@ class SimulationSettings:
         if self.integrator not in ("rk4", "cvodes"):
             raise SimulationError(f"integrator must be rk4 or cvodes, got {self.integrator!r}",
                                   "integrator")
+        if self.parallel not in PARALLEL:
+            raise SimulationError(f"parallel must be {' or '.join(PARALLEL)}, got "
+                                  f"{self.parallel!r}", "parallel")
+        if isinstance(self.threads, bool) or not isinstance(self.threads, int) \
+                or self.threads < 1:
+            raise SimulationError(f"threads must be a whole number of at least 1, got "
+                                  f"{self.threads!r}", "threads")
+
+
+PARALLEL = ("processes", "threads")
+"""The ways a batch shares its workers (:attr:`SimulationSettings.parallel`)."""
 
 
 MAX_WIND_SPEED = 1e4
@@ -321,7 +341,7 @@ def simulate_batch(model: BridgeModel, wind_speeds, duration: float, x0s=None, *
         speed, state, wind = args
         return _run(model, settings, n_steps, chunk, speed, state,
                     _wind_samples(wind, half_times, model.n_wind))
-    return map_runs(run, runs, settings)
+    return map_runs(run, runs, settings, steps=n_steps * batch)
 
 
 def _nmpc_model(model: BridgeModel) -> bool:
@@ -348,21 +368,49 @@ def _nmpc_run(model: BridgeModel, speed: float, duration: float, x0: np.ndarray,
     return simulate_nmpc(model, speed, duration, x0, half, dt, bounds)
 
 
-def map_runs(run: Callable, items, settings: SimulationSettings) -> list:
-    """``[run(item) for item in items]``, on ``settings.threads`` threads where the runs are
-    compiled RK4 (whose steps release the GIL); in order either way, with the same results.
+FORK_STEPS = 150_000
+"""Fewest RK4 steps of a batch (all its runs) that :func:`map_runs` forks processes for:
+about 60 ms of work on the 2-DOF deck with ERA (0.4 µs a step). A child costs 5–10 ms to
+fork, start and end, and a fork ends OpenBLAS's idle threads, which come back after the
+batch and busy-wait some 0.05–0.1 s of CPU on the other core (``ersa bench`` (b2)); a
+smaller batch, such as one bisection step of the flutter boundary (5 runs of 300 s),
+runs in this process, one run after the other."""
+
+
+def map_runs(run: Callable, items, settings: SimulationSettings,
+             steps: int | None = None) -> list:
+    """``[run(item) for item in items]`` on ``settings.threads`` workers, in order either
+    way, with the same results bit for bit.
+
+    ``settings.parallel`` chooses the workers. ``"processes"``: forked children share the
+    items with this process (:func:`ersa.workers.fork_map`); they inherit the built models
+    and the inputs, and ``run`` should return only what the caller needs, since its
+    results come back by pickling (their arrays through shared memory, not copied).
+    ``"threads"``: a thread pool, for compiled RK4 only (whose steps release the GIL; the
+    Python around them does not). Where processes cannot be forked (not Linux, inside a
+    worker, other threads of the program running) the threads are used; where neither pays, the
+    items run one after the other. ``steps``, the RK4 steps of all the items where
+    known, keeps a batch smaller than :data:`FORK_STEPS` in this process.
 
     The models of the runs must be prepared (:func:`prepare`) first: nothing is built
-    in a thread.
+    in a worker.
     """
     items = list(items)
-    threads = min(settings.threads, len(items))
-    if threads > 1 and settings.integrator == "rk4" and settings.compiled and jit_enabled():
-        # OpenBLAS's threads stay as they are: capping them would change the rounding of
-        # the BLAS products inside a run (the wind synthesis), and so its last bits
-        with ThreadPoolExecutor(threads) as pool:
-            return list(pool.map(run, items))
-    return [run(item) for item in items]
+    workers = min(settings.threads, len(items))
+    # one BLAS thread throughout, whichever way: the runs' products round alike in this
+    # process and in a child (which inherits the limit for its life), and OpenBLAS's
+    # second thread, which the fork ends and a change of the limit would start again,
+    # busy-waits on no core that a run needs (0.05-0.1 s of CPU after each fork)
+    forked = workers > 1 and settings.parallel == "processes" and can_fork()
+    threaded = workers > 1 and not forked and settings.integrator == "rk4" \
+        and settings.compiled and jit_enabled()  # threads also where no fork is possible
+    with single_threaded_blas():
+        if forked and (steps is None or steps >= FORK_STEPS):
+            return fork_map(run, items, workers)
+        if threaded:
+            with ThreadPoolExecutor(workers) as pool:
+                return list(pool.map(run, items))
+        return [run(item) for item in items]
 
 
 def _check_duration(duration: float, settings: SimulationSettings) -> None:
@@ -439,9 +487,10 @@ def _run(model: BridgeModel, settings: SimulationSettings, n_steps: int, chunk: 
     # column-major, so that a chunk's columns are the contiguous block the compiled step
     # reads without a copy; it writes states and outputs straight into the run's arrays
     winds = np.hstack(rows).T
-    states = np.empty((n_steps + 1, state.size))
+    # a worker process of a batch sends these back without a copy (ersa.workers)
+    states = result_array((n_steps + 1, state.size))
     states[0] = state
-    outputs = np.empty((n_steps + 1, len(model.output_names) + (
+    outputs = result_array((n_steps + 1, len(model.output_names) + (
         0 if plan is None else len(actuator_output_names(model))))) \
         if settings.integrator == "rk4" else None
     functions = {steps: _chunk_function(model, settings, steps)
