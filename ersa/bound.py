@@ -62,7 +62,8 @@ _SOLVERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 RETRY_BAND = 1.5
 """A trial speed whose optimum leaves √(E_deck(T)/E_deck(0)) below this (but not below the
-decay criterion) is solved once more from the controller's trajectory. On the example at
+decay criterion), or where IPOPT stopped unconverged, is solved once more from the
+controller's trajectory. On the example at
 0.1745 rad, 45.15 m/s, one start ended at 0.97 and another at 0.88 (decays); at 46.15 m/s
 the first start ended at 2.4 and the controller's at 2.9 (both unstable), at twice the
 cost."""
@@ -458,8 +459,9 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
         def unstable(speed: float, x0=x0, limit=limit, solved=solved, alpha0=alpha0) -> bool:
             # IPOPT finds local optima, and which one depends on the start: first the
             # nearest speed's decaying solution (few iterations), then, if that one fails
-            # the criterion by less than RETRY_BAND, the controller's own trajectory at
-            # this speed. A speed is unstable when no start gives decaying inputs.
+            # the criterion by less than RETRY_BAND or IPOPT did not converge, the
+            # controller's own trajectory at this speed. A speed is unstable when no start
+            # gives decaying inputs.
             decaying = [s for s, r in solved.items() if not r.unstable]
             starts: list = [solved[min(decaying, key=lambda s: abs(s - speed))]] \
                 if decaying else []
@@ -478,8 +480,10 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
                     f"{run.iterations} iterations)")
                 if best is None or run.replay_final_energy < best.replay_final_energy:
                     best = run
-                if not run.unstable or run.replay.diverged or math.sqrt(
-                        run.replay_final_energy / run.initial_energy) > RETRY_BAND:
+                converged = run.solver_status in ("Solve_Succeeded",
+                                                  "Solved_To_Acceptable_Level")
+                if not run.unstable or (converged and (run.replay.diverged or math.sqrt(
+                        run.replay_final_energy / run.initial_energy) > RETRY_BAND)):
                     break
             solved[speed] = best
             return best.unstable
