@@ -133,21 +133,23 @@ def test_optimum_dominates_the_gains_at_every_table1_amplitude(config, gains):
 
 
 def test_bound_command_json(config):
-    """`ersa bound --json`: the four lists in the order of --alpha0 (a tiny problem, 4 s)."""
+    """`ersa bound --json`: the four lists in the order of --alpha0 (COARSE's problem, so
+    that its compiled code is shared with the tests above)."""
     import contextlib
     import io
 
     out = io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
         code = cli.main(["bound", str(EXAMPLE), "--damper", "era", "--alpha0", "0.1745",
-                         "--horizon", "4", "--interval", "0.5", "--tol", "4", "--quiet",
+                         "--horizon", str(COARSE.horizon), "--interval", str(COARSE.interval),
+                         "--tol", "4", "--quiet",
                          "--json"])
     assert code == 0
     data = json.loads(out.getvalue())
     assert set(data) == {"alpha0", "v_bound", "J9", "v_controller"}
     assert data["alpha0"] == [0.1745] and len(data["v_bound"]) == 1
     assert data["v_controller"][0] == pytest.approx(42.15, abs=0.1)  # the boundary's Table 1
-    # on a 4 s horizon the end-to-start rule is stricter than the boundary's 300 s envelope,
+    # on a 12 s horizon the end-to-start rule is stricter than the boundary's 300 s envelope,
     # so this bound may fall below the controller's (docs/design.md): only its bracket is
     # checked here, 4 m/s around the controller's boundary at the start
     assert abs(data["v_bound"][0] - data["v_controller"][0]) <= 4.0 + 4.0
