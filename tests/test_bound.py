@@ -199,7 +199,7 @@ def test_issue_figures_with_the_prototypes_settings(config):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="measured: at 0.0873 rad the stable end's replay "
+@pytest.mark.xfail(strict=True, reason="measured: at 0.0873 rad the stable end's replay "
                    "left 0.705 of E_deck(0) where the optimiser claims 0.289 (open-loop "
                    "sensitivity over 60 s; docs/design.md); at 0.1745 rad 1.7e-5 apart")
 @pytest.mark.parametrize("alpha0", [0.0873])
