@@ -899,6 +899,7 @@ def _boundary(args: argparse.Namespace) -> int:
                             if v not in (None, {}) and k != "seed"))
     settings = BoundarySettings(v_range=tuple(args.v_range), tol=args.tol,
                                 duration=args.duration, dt=args.dt)
+    reference = _energy_reference(args, damper)
     bar = None
     if not args.quiet:
         from tqdm import tqdm
@@ -922,7 +923,7 @@ def _boundary(args: argparse.Namespace) -> int:
                            and args.controller is None) else None
         plot_boundary({damper.name: (result.alpha0, result.v_crit)}, args.plot, paper)
         message(f"wrote {args.plot}")
-    energy = _boundary_energy(args, config, damper, result)
+    energy = _boundary_energy(args, config, damper, reference, result)
     if args.json:
         emit_json({**result.summary(), **({} if energy is None else
                                           {"energy": energy.summary()})})
@@ -935,16 +936,24 @@ def _boundary(args: argparse.Namespace) -> int:
     return 0
 
 
-def _boundary_energy(args: argparse.Namespace, config, damper, result):
-    """--energy-against: J9 at the stable edge of each boundary (ersa.boundary)."""
+def _energy_reference(args: argparse.Namespace, damper):
+    """--energy-against's damper (FILE's controller), loaded before any boundary is run so
+    that a bad file is refused before the work."""
     if not args.energy_against:
         return None
     import ersa
-    from ersa.boundary import energy_at_boundary
     from ersa.models.system import replace_controller
 
-    reference = replace_controller(damper, ersa.load_controller(args.energy_against),
-                                   args.energy_against)
+    return replace_controller(damper, ersa.load_controller(args.energy_against),
+                              args.energy_against)
+
+
+def _boundary_energy(args: argparse.Namespace, config, damper, reference, result):
+    """--energy-against: J9 at the stable edge of each boundary (ersa.boundary)."""
+    if reference is None:
+        return None
+    from ersa.boundary import energy_at_boundary
+
     message(f"J9 at the stable edges against {args.energy_against}")
     return energy_at_boundary(config, damper, reference, result, workers=args.workers)
 

@@ -292,3 +292,23 @@ def test_nmpc_with_the_lyapunov_cost_beats_its_linear_law_on_the_deck_energy(con
         linear.append(0.5 * x @ Q @ x)
         x = step @ x
     assert nmpc < 0.75 * float(np.trapezoid(linear, dx=0.05))
+
+
+def test_a_bad_energy_against_file_is_refused_before_the_boundary(tmp_path, monkeypatch,
+                                                                   capsys):
+    """`ersa boundary --energy-against FILE` reads FILE before any boundary run: a bad
+    controller file is one line and exit 2, and the (long) boundary is never started."""
+    import ersa.boundary
+    from ersa import cli
+
+    def never(*_args, **_kwargs):
+        raise AssertionError("the boundary ran before the file was read")
+    monkeypatch.setattr(ersa.boundary, "flutter_boundary", never)
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[controller]\ntype = "nmpc"\nhorizon = 3.0\nsample_time = 0.25\n'
+                   'terminal_cost = "riccati"\nmax_input = [1.0]\n')
+    for path in (bad, tmp_path / "missing.toml"):
+        code = cli.main(["boundary", str(EXAMPLE), "--damper", "era", "--alpha0", "0.1",
+                         "--quiet", "--energy-against", str(path)])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1 and str(path) in err[0], err
