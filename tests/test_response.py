@@ -277,6 +277,26 @@ def test_unbracketed_searches_are_reported():
     assert "lower limit" in found.reason
 
 
+def test_growing_steps_stop_at_the_upper_limit():
+    """growth=2 doubles each widening step (4, 8, 16, ... written out here), and the last
+    step stops at upper_limit, past which the search reports the side and the limit."""
+    found = find_threshold(lambda v: v > 83.0, 50.0, 54.0, tol=0.5, growth=2.0,
+                           upper_limit=200.0)
+    assert [v for v, _ in found.evaluations[:5]] == [50.0, 54.0, 62.0, 78.0, 110.0]
+    assert found.bracketed and found.lo < 83.0 <= found.hi and found.hi - found.lo <= 0.5
+    found = find_threshold(lambda v: False, 50.0, 54.0, growth=2.0, upper_limit=100.0)
+    assert [v for v, _ in found.evaluations] == [50.0, 54.0, 62.0, 78.0, 100.0]
+    assert not found.bracketed and found.value is None and found.hi == 100.0
+    assert "stable at every value tried, up to the upper limit 100" in found.reason
+    found = find_threshold(lambda v: True, 50.0, 54.0, growth=2.0, lower_limit=1.0)
+    assert [v for v, _ in found.evaluations] == [50.0, 46.0, 38.0, 22.0, 1.0]
+    assert "lower limit 1" in found.reason
+    with pytest.raises(ValueError, match="growth"):
+        find_threshold(lambda v: False, 50.0, 54.0, growth=0.5)
+    with pytest.raises(ValueError, match="upper_limit"):
+        find_threshold(lambda v: False, 50.0, 54.0, upper_limit=53.0)
+
+
 def test_batch_follows_the_sequential_search_problem_by_problem():
     limits = np.array([-3.0, 5.0, 12.3, 31.0, 47.31, 49.99, 83.0, 400.0])
     lo = np.array([0.0, 0.0, 10.0, 30.0, 30.0, 30.0, 30.0, 30.0])

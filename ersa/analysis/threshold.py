@@ -65,6 +65,8 @@ class _Search:
     step: float
     max_expand: int
     lower_limit: float
+    growth: float = 1.0
+    upper_limit: float = math.inf
     phase: str = "lo"          # lo, hi, down, up, bisect, done, failed
     expansions: int = 0
     trial: float = math.nan
@@ -86,10 +88,13 @@ class _Search:
                                   f"({self.max_expand} expansion steps)")
             self.trial = max(self.hi - self.step, self.lower_limit)
         elif self.phase == "up":
+            if self.lo >= self.upper_limit:
+                return self._fail(f"stable at every value tried, up to the upper limit "
+                                  f"{self.upper_limit:g}")
             if self.expansions >= self.max_expand:
                 return self._fail(f"stable at every value tried, up to {self.lo:g} "
                                   f"({self.max_expand} expansion steps)")
-            self.trial = self.lo + self.step
+            self.trial = min(self.lo + self.step, self.upper_limit)
         elif self.phase == "bisect":
             if self.hi - self.lo <= self.tol * (1.0 + 1e-9):
                 self.phase = "done"
@@ -120,12 +125,14 @@ class _Search:
                 self.lo, self.phase = value, "up"
         elif self.phase == "down":
             self.expansions += 1
+            self.step *= self.growth
             if unstable:
                 self.hi = value
             else:
                 self.lo, self.phase = value, "bisect"
         elif self.phase == "up":
             self.expansions += 1
+            self.step *= self.growth
             if unstable:
                 self.hi, self.phase = value, "bisect"
             else:
@@ -167,7 +174,8 @@ def _check_search(lo: float, hi: float, tol: float, step: float | None, max_expa
 def find_threshold(is_unstable: Callable[[float], bool], lo: float, hi: float,
                    tol: float = 0.1, step: float | None = None, max_expand: int = 10,
                    on_evaluate: Callable[[float, bool], object] | None = None, *,
-                   lower_limit: float | None = None) -> Threshold:
+                   lower_limit: float | None = None, growth: float = 1.0,
+                   upper_limit: float | None = None) -> Threshold:
     """Bracket and bisect the value where a predicate turns from stable to unstable.
 
     The predicate is assumed monotone: stable (False) below the threshold, unstable (True)
@@ -176,9 +184,11 @@ def find_threshold(is_unstable: Callable[[float], bool], lo: float, hi: float,
     1. Bracket. ``is_unstable(lo)`` is evaluated first. If it is True, lo becomes the
        upper bound and the lower bound steps down by ``step`` until a stable value is
        found. Otherwise ``is_unstable(hi)``; if False, hi becomes the lower bound and the
-       upper bound steps up by ``step`` until an unstable value is found. At most
-       ``max_expand`` steps are taken; beyond them (or when stepping down would pass
-       ``lower_limit``) the result has ``bracketed=False`` and ``value=None``.
+       upper bound steps up by ``step`` until an unstable value is found. Each step is
+       ``growth`` times the one before (1: equal steps; 2: doubling). At most
+       ``max_expand`` steps are taken; beyond them (or when stepping would pass
+       ``lower_limit`` or ``upper_limit``, where the last step stops) the result has
+       ``bracketed=False``, ``value=None`` and a ``reason`` that says on which side.
     2. Bisect the bracket [lo, hi] until ``hi - lo <= tol``.
 
     From a bracket of width w, that is 2 + ceil(log2(w / tol)) evaluations.
@@ -200,6 +210,11 @@ def find_threshold(is_unstable: Callable[[float], bool], lo: float, hi: float,
     lower_limit : float, optional
         The lower bound never steps below this (e.g. 0.0 for a wind speed); none by
         default. Must be <= lo.
+    growth : float
+        Factor of each expansion step over the one before, >= 1 (default 1).
+    upper_limit : float, optional
+        The upper bound never steps above this (the highest value worth evaluating); none
+        by default. Must be >= hi.
 
     Returns
     -------
@@ -209,7 +224,8 @@ def find_threshold(is_unstable: Callable[[float], bool], lo: float, hi: float,
     ------
     ValueError
         For a bracket that is not finite with lo < hi, a tol or step that is not > 0, a
-        max_expand that is not a non-negative integer, or lower_limit > lo.
+        max_expand that is not a non-negative integer, lower_limit > lo, growth < 1 or
+        upper_limit < hi.
 
     Examples
     --------
@@ -219,7 +235,12 @@ def find_threshold(is_unstable: Callable[[float], bool], lo: float, hi: float,
     """
     lo, hi = float(lo), float(hi)
     step_value, limit = _check_search(lo, hi, tol, step, max_expand, lower_limit)
-    search = _Search(lo, hi, float(tol), step_value, int(max_expand), limit)
+    if not (math.isfinite(growth) and growth >= 1.0):
+        raise ValueError(f"growth must be finite and >= 1, got {growth!r}")
+    top = math.inf if upper_limit is None else float(upper_limit)
+    if not top >= hi:
+        raise ValueError(f"upper_limit must be >= hi, got {upper_limit!r} < {hi!r}")
+    search = _Search(lo, hi, float(tol), step_value, int(max_expand), limit, float(growth), top)
     while (value := search.next_value()) is not None:
         unstable = bool(is_unstable(value))
         search.report(unstable)
