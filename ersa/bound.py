@@ -21,10 +21,12 @@ start's), with the deck's energy amplitude √E_deck as the amplitude. The envel
 :func:`ersa.analysis.classify_response` is not used on α here: the optimal torques switch
 between their bounds and add fast wiggles whose extrema it counts as half cycles. The speed is
 bracketed and bisected (:func:`ersa.analysis.find_threshold`) from the current
-controller's boundary upwards; each problem starts from the decaying solution at the
-nearest speed solved so far (the first from the current controller's own trajectory), and
-once more from the controller's trajectory when that start fails the criterion by less
-than :data:`RETRY_BAND` (IPOPT's optima are local, and the start decides which).
+controller's boundary upwards, widened by doubling steps up to ``v_max`` (a bound above it
+is reported as above it, :attr:`BoundResult.bracket`); each problem starts from the
+decaying solution at the nearest speed solved so far (the first from the current
+controller's own trajectory), and once more from the controller's trajectory when that
+start fails the criterion by less than :data:`RETRY_BAND` (IPOPT's optima are local, and
+the start decides which).
 
 The default torque bound is the current controller's own peak |u| over the horizon of its
 free vibration at its boundary speed (the damper's actuator ``max_input`` where it has one,
@@ -95,8 +97,16 @@ class BoundSettings:
     energy_weight : float
         W, the weight of J9 beside the deck's final energy [-] (both J/m).
     v_step : float
-        Width of the first bracket above the controller's boundary, and of each widening
-        step [m/s].
+        Width of the first bracket above the controller's boundary, and of the first
+        widening step [m/s]; each further step doubles (4, 8, 16, ... m/s), so the search
+        reaches a bound far above the controller's in a few solves.
+    v_max : float, optional
+        Highest trial speed [m/s]; None: twice the controller's boundary (twice the
+        boundary's lowest speed ``boundary.v_range[0]`` where it has none). A bound above
+        it is reported as such (:attr:`BoundResult.bracket`, :attr:`BoundResult.reason`),
+        not bisected.
+    max_expand : int
+        Most widening steps on either side of the first bracket.
     tol : float
         Bisection tolerance [m/s]: the final bracket's width; from a 4 m/s bracket, 0.1 m/s
         takes 8 trial speeds.
@@ -116,6 +126,8 @@ class BoundSettings:
     max_rate: tuple[float, ...] | None = None
     energy_weight: float = 0.0
     v_step: float = 4.0
+    v_max: float | None = None
+    max_expand: int = 8
     tol: float = 0.1
     max_iterations: int = 200
     boundary: BoundarySettings = field(default_factory=BoundarySettings)
@@ -129,7 +141,10 @@ class BoundSettings:
         if not (math.isfinite(self.energy_weight) and self.energy_weight >= 0):
             raise InputError(f"energy_weight must be >= 0, got {self.energy_weight:g}",
                              "energy_weight")
-        for name in ("substeps", "max_iterations"):
+        if self.v_max is not None and not (isinstance(self.v_max, int | float)
+                                           and math.isfinite(self.v_max) and self.v_max > 0):
+            raise InputError(f"v_max must be a positive number, got {self.v_max!r}", "v_max")
+        for name in ("substeps", "max_iterations", "max_expand"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise InputError(f"{name} must be a whole number >= 1, got {value!r}", name)
@@ -209,9 +224,20 @@ class OptimalRun:
 class BoundResult:
     """The bound at each α0 beside the current controller's boundary.
 
-    ``evaluations`` counts the trial speeds per α0; ``replay_mismatch`` is
-    |E_replay(T) − E_opt(T)| / E_opt(T) of the solution at the final bracket's stable end
-    (the compiled simulator at ``replay_dt`` against the optimiser's own RK4).
+    ``replay_limited`` is True where, at the bracket's upper end, the optimiser's own
+    trajectory decays and only its replay does not: there the bound is set by the open-loop
+    replay's sensitivity far above the deck's flutter speed (docs/design.md), not by the
+    actuator, and the true open-loop bound is higher.
+
+    ``v_bound`` is the midpoint of the final bracket, None where none was found; then
+    ``bracket`` and ``reason`` say on which side the bound lies. ``bracket`` is, per α0,
+    (highest speed where the optimal inputs made the deck decay, lowest speed where they
+    did not) [m/s], either None when no such speed was tried: ``(X, None)`` means "the
+    bound is above X m/s" (the optimum still decays at the highest speed tried, e.g.
+    ``v_max``), ``(None, Y)`` "below Y m/s". ``reason`` is one line per α0 on the outcome.
+    ``J9`` and ``replay_mismatch`` are those of the solution at ``bracket[i][0]``
+    (|E_replay(T) − E_opt(T)| / E_opt(T), the compiled simulator at ``replay_dt`` against
+    the optimiser's own RK4); ``evaluations`` counts the trial speeds per α0.
     """
 
     alpha0: tuple[float, ...]
@@ -223,11 +249,15 @@ class BoundResult:
     settings: BoundSettings
     evaluations: tuple[int, ...] = ()
     replay_mismatch: tuple[float | None, ...] = ()
+    bracket: tuple[tuple[float | None, float | None], ...] = ()
+    reason: tuple[str, ...] = ()
+    replay_limited: tuple[bool, ...] = ()
 
     def summary(self) -> dict:
-        """The figures ``ersa bound --json`` prints."""
+        """The figures ``ersa bound --json`` prints (``bracket`` as two-item lists)."""
         return {"alpha0": list(self.alpha0), "v_bound": list(self.v_bound),
-                "J9": list(self.J9), "v_controller": list(self.v_controller)}
+                "J9": list(self.J9), "v_controller": list(self.v_controller),
+                "bracket": [list(b) for b in self.bracket], "reason": list(self.reason)}
 
 
 def _transcription(model: BridgeModel, settings: BoundSettings, weighted: bool
@@ -416,10 +446,15 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
     Returns
     -------
     BoundResult
-        ``v_bound`` is the midpoint of the final bracket (None when no speed was found
-        where the optimal inputs make the deck decay, or none where they fail within the
-        bracket's expansions); ``J9`` is that of the optimal solution at the bracket's
-        stable end.
+        ``v_bound`` is the midpoint of the final bracket; where no bracket was found it is
+        None and ``bracket``/``reason`` say on which side the bound lies (above the highest
+        speed tried, ``v_max``, or below the lowest, 1 m/s); ``J9`` is that of the optimal
+        solution at the highest decaying speed.
+
+    Raises
+    ------
+    InputError
+        ``settings.v_max`` not above the controller's boundary at some α0.
     """
     settings = settings or BoundSettings()
     damper_obj = config.resolve_damper(damper)
@@ -442,7 +477,8 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
         (None if actuator is None else actuator.bound("max_rate", m))
     say = progress or (lambda _line: None)
     controller = flutter_boundary(config, damper_obj, alpha0s, settings.boundary, workers=1)
-    bounds, j9s, limits, counts, mismatch = [], [], [], [], []
+    bounds, j9s, limits, counts, mismatch, brackets, reasons, limited = \
+        [], [], [], [], [], [], [], []
     for alpha0, v_c in zip(alpha0s, controller.v_crit, strict=True):
         x0 = model.initial_state(alpha=alpha0)
         start = v_c if v_c is not None else settings.boundary.v_range[0]
@@ -487,17 +523,46 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
                     break
             solved[speed] = best
             return best.unstable
-        found = find_threshold(unstable, start, start + settings.v_step, tol=settings.tol,
-                               max_expand=6, lower_limit=1.0)
+        top = settings.v_max if settings.v_max is not None else 2.0 * start
+        if not top > start:
+            raise InputError(f"v_max = {top:g} m/s is not above the controller's boundary "
+                             f"{start:g} m/s at alpha0 = {alpha0:g} rad", "v_max")
+        # doubling steps: a bound tens of m/s above the controller's (small amplitudes,
+        # where the law's torque is small and the optimum uses all of it) in a few solves
+        found = find_threshold(unstable, start, min(start + settings.v_step, top),
+                               tol=settings.tol, max_expand=settings.max_expand,
+                               lower_limit=1.0, growth=2.0, upper_limit=top)
+        decaying = [s for s, u in found.evaluations if not u]
+        failing = [s for s, u in found.evaluations if u]
+        lo = max(decaying) if decaying else None
+        hi = min(failing) if failing else None
+        reason = found.reason if found.bracketed else \
+            "no bracket: the optimal inputs " + found.reason.replace(
+                "unstable at every value tried", "fail at every speed tried").replace(
+                "stable at every value tried", "make the deck decay at every speed tried") \
+            + " m/s"
+        failed = None if hi is None else solved[hi]
+        by_replay = failed is not None and math.sqrt(
+            failed.final_energy / failed.initial_energy) < settings.classifier.decay_ratio
+        if by_replay:
+            reason += (f"; at {hi:.3f} m/s the optimiser's trajectory decays (E(T)/E(0) "
+                       f"{failed.final_energy / failed.initial_energy:.3g}) and only its "
+                       f"replay does not ({failed.replay_final_energy / failed.initial_energy:.3g}"
+                       "): the replay's sensitivity sets this bound, not the actuator")
+        if not found.bracketed or by_replay:
+            say(f"alpha0 {alpha0:g} rad: {reason}")
+        limited.append(bool(by_replay))
         counts.append(found.n_evaluations)
         bounds.append(found.value)
-        stable = solved.get(found.lo) if found.bracketed else None
+        brackets.append((lo, hi))
+        reasons.append(reason)
+        stable = None if lo is None else solved.get(lo)
         j9s.append(None if stable is None else stable.J9)
         mismatch.append(None if stable is None else abs(
             stable.replay_final_energy - stable.final_energy) / stable.final_energy)
     return BoundResult(tuple(alpha0s), tuple(bounds), tuple(j9s), tuple(controller.v_crit),
                        tuple(limits), model.damper_name, settings, tuple(counts),
-                       tuple(mismatch))
+                       tuple(mismatch), tuple(brackets), tuple(reasons), tuple(limited))
 
 
 def energy_front(config: Config, damper: str | Damper | None, alpha0: float,

@@ -982,7 +982,7 @@ def _bound(args: argparse.Namespace) -> int:
     weights = args.energy_weight if isinstance(args.energy_weight, list) else \
         [args.energy_weight]
     settings = BoundSettings(horizon=args.horizon, interval=args.interval,
-                             energy_weight=weights[0], tol=args.tol,
+                             energy_weight=weights[0], tol=args.tol, v_max=args.v_max,
                              max_input=None if args.max_input is None else tuple(args.max_input),
                              max_rate=None if args.max_rate is None else tuple(args.max_rate))
     say = None if args.quiet else message
@@ -1031,11 +1031,18 @@ def _bound(args: argparse.Namespace) -> int:
         return 0
     print(f"{'alpha0 [rad]':>12} {'bound [m/s]':>12} {'J9 [J/m]':>11} {'controller [m/s]':>17}"
           f" {'max |u|':>10}")
-    for a, v, j, c, u in zip(result.alpha0, result.v_bound, result.J9, result.v_controller,
-                             result.max_input, strict=True):
-        print(f"{a:12.4f} {'-' if v is None else f'{v:.2f}':>12} "
+    for a, v, j, c, u, (lo, hi) in zip(result.alpha0, result.v_bound, result.J9,
+                                       result.v_controller, result.max_input, result.bracket,
+                                       strict=True):
+        # unbracketed: the side the bound lies on ("> X": decays up to X, the last tried)
+        shown = f"{v:.2f}" if v is not None else f"> {lo:.2f}" if lo is not None else \
+            f"< {hi:.2f}" if hi is not None else "-"
+        print(f"{a:12.4f} {shown:>12} "
               f"{'-' if j is None else f'{j:.4g}':>11} {'-' if c is None else f'{c:.2f}':>17}"
               f" {max(u):10.4g}")
+    for a, v, why in zip(result.alpha0, result.v_bound, result.reason, strict=True):
+        if v is None:
+            message(f"alpha0 {a:g} rad: {why}")
     return 0
 
 
@@ -1066,6 +1073,9 @@ def _bound_parser(sub: Any) -> None:
                      help="with --table: further controllers (e.g. tuned gains, nmpc)")
     bou.add_argument("--tol", type=float, default=_lazy(_BOUND, "tol"),
                      help="bisection tolerance [m/s] (%(default)s)")
+    bou.add_argument("--v-max", type=float, metavar="V",
+                     help="highest trial speed [m/s]; above it the bound is reported as "
+                          "'> V' (default: twice the controller's boundary)")
     bou.add_argument("--quiet", action="store_true", help="no line per solved problem")
 
 

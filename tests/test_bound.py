@@ -24,6 +24,14 @@ from ersa.sim.openloop import simulate_inputs
 EXAMPLE = ersa.example_path()
 TUNED = Path(__file__).parents[1] / "examples" / "era_tuned_controller.toml"
 COARSE = BoundSettings(horizon=12.0, interval=0.5, substeps=20, tol=1.0)
+# `ersa design examples/great_belt_erection.toml --damper era --no-verify` (docs/design.md,
+# "The nonlinear stage"): its gains and its boundary at Table 1's amplitudes, the record of
+# that run (inputs of the dominance check below, not expectations)
+DESIGN_GAINS = {"K1": (2.088255846819756, -0.0691519830427352, -0.14915939752783042,
+                       -1.567417745789808),
+                "K2": (-0.9671795623139038, -0.3355799865087904, -1.1726260273517959,
+                       -2.196226491297102)}
+DESIGN_SPEEDS = [55.59, 54.41, 52.15, 46.45, 43.63]
 
 
 @pytest.fixture(scope="module")
@@ -106,14 +114,16 @@ def test_optimal_torques_replayed_give_the_same_final_energy(config):
     assert run.J9 > 0
 
 
-@pytest.mark.parametrize("gains", ["paper", "tuned"])
+@pytest.mark.parametrize("gains", ["paper", "tuned", "design"])
 def test_optimum_dominates_the_gains_at_every_table1_amplitude(config, gains):
     """What the bound rests on, at every amplitude of Table 1 (cheap: the bisections are
     the slow test below). At each α0, at the gains' boundary speed (the paper's Table 1
-    for its gains; the tuned file's record for the tuned ones) and with the gains' own
+    for its gains; the tuned file's record for the tuned ones; the record of `ersa
+    design`'s run for its gains, DESIGN_GAINS) and with the gains' own
     peak torque as the bound, the gains' torques are admissible, so the optimum over the
     same horizon leaves the deck no more energy than the gains do; its torques stay within
     the bound. A bound below a feedback law's boundary would break this first."""
+    from ersa.controllers import GainScheduled
     from ersa.models.system import replace_controller
 
     damper = config.damper("era")
@@ -121,6 +131,9 @@ def test_optimum_dominates_the_gains_at_every_table1_amplitude(config, gains):
     if gains == "tuned":
         damper = replace_controller(damper, ersa.load_controller(TUNED), str(TUNED))
         speeds = [54.65, 53.48, 51.29, 45.35, 42.70]  # the file's header
+    elif gains == "design":
+        damper = replace_controller(damper, GainScheduled(**DESIGN_GAINS))
+        speeds = DESIGN_SPEEDS
     model = ersa.build_model(config, damper)
     for alpha0, speed in zip(TABLE1["alpha0"], speeds, strict=True):
         x0 = model.initial_state(alpha=alpha0)
@@ -146,8 +159,11 @@ def test_bound_command_json(config):
                          "--json"])
     assert code == 0
     data = json.loads(out.getvalue())
-    assert set(data) == {"alpha0", "v_bound", "J9", "v_controller"}
+    assert set(data) == {"alpha0", "v_bound", "J9", "v_controller", "bracket", "reason"}
     assert data["alpha0"] == [0.1745] and len(data["v_bound"]) == 1
+    lo, hi = data["bracket"][0]
+    assert hi - lo <= 4.0 and lo < data["v_bound"][0] < hi
+    assert data["reason"][0].startswith("bracketed to")
     assert data["v_controller"][0] == pytest.approx(42.15, abs=0.1)  # the boundary's Table 1
     # on a 12 s horizon the end-to-start rule is stricter than the boundary's 300 s envelope,
     # so this bound may fall below the controller's (docs/design.md): only its bracket is
@@ -155,11 +171,31 @@ def test_bound_command_json(config):
     assert abs(data["v_bound"][0] - data["v_controller"][0]) <= 4.0 + 4.0
 
 
+def test_a_bound_beyond_v_max_is_reported_above_it(config):
+    """Where the optimal inputs still make the deck decay at v_max (here just above the
+    paper's gains' boundary at 0.1745 rad, where the fixture above shows them decaying),
+    the result says "above v_max" (the bracket's lower end, the reason, the J9 there)
+    instead of a bare None; a v_max not above the controller's boundary is refused."""
+    import dataclasses
+
+    result = optimal_bound(config, "era", [0.1745], dataclasses.replace(COARSE, v_max=42.5))
+    assert result.v_bound == (None,)
+    assert result.bracket == ((42.5, None),)
+    assert "decay at every speed tried, up to the upper limit 42.5 m/s" in result.reason[0]
+    assert result.J9[0] > 0 and result.evaluations == (2,)
+    with pytest.raises(ersa.InputError, match="v_max"):
+        optimal_bound(config, "era", [0.1745], dataclasses.replace(COARSE, v_max=40.0))
+
+
 def test_bad_settings_are_one_line_errors(config):
     with pytest.raises(ersa.InputError, match="whole number"):
         BoundSettings(horizon=3.0, interval=0.7)
     with pytest.raises(ersa.InputError, match="energy_weight"):
         BoundSettings(energy_weight=-1.0)
+    with pytest.raises(ersa.InputError, match="v_max"):
+        BoundSettings(v_max=-1.0)
+    with pytest.raises(ersa.InputError, match="max_expand"):
+        BoundSettings(max_expand=0)
     with pytest.raises(ersa.InputError, match="inputs"):
         optimal_bound(config, "none", [0.1], COARSE)
 
@@ -182,9 +218,14 @@ def test_bound_is_above_feedback_boundaries_at_table1(config, controller):
         designed = design_controller(config, "era", DesignSettings(verify=False))
         damper = replace_controller(damper, designed.controller)
     result = optimal_bound(config, damper, TABLE1["alpha0"], BoundSettings(tol=0.5))
-    for v_bound, v_c in zip(result.v_bound, result.v_controller, strict=True):
-        assert v_c is not None and v_bound is not None
-        assert v_bound >= v_c
+    # the optimum must make the deck decay at some speed at or above v_c: the bracket's
+    # lower end (the bound itself is above it, or reported as above it beyond v_max)
+    failures = [f"alpha0 {a:g} rad: v_c {v_c}, v_bound {v_b}, bracket {b} ({why})"
+                for a, v_b, v_c, b, why in zip(result.alpha0, result.v_bound,
+                                               result.v_controller, result.bracket,
+                                               result.reason, strict=True)
+                if v_c is None or b[0] is None or b[0] < v_c]
+    assert not failures, "; ".join(failures)
 
 
 @pytest.mark.slow
