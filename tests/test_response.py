@@ -278,14 +278,15 @@ def test_unbracketed_searches_are_reported():
 
 
 def test_growing_steps_stop_at_the_upper_limit():
-    """growth=2 doubles each widening step (4, 8, 16, ... written out here), and the last
-    step stops at upper_limit, past which the search reports the side and the limit."""
-    found = find_threshold(lambda v: v > 83.0, 50.0, 54.0, tol=0.5, growth=2.0,
+    """growth=2 doubles each widening step beyond the first bracket (4, 8, 16, ... written
+    out here), and the last step stops at upper_limit, past which the search reports the
+    side and the limit."""
+    found = find_threshold(lambda v: v > 83.3, 50.0, 54.0, tol=0.5, growth=2.0,
                            upper_limit=200.0)
-    assert [v for v, _ in found.evaluations[:5]] == [50.0, 54.0, 62.0, 78.0, 110.0]
-    assert found.bracketed and found.lo < 83.0 <= found.hi and found.hi - found.lo <= 0.5
+    assert [v for v, _ in found.evaluations[:6]] == [50.0, 54.0, 58.0, 66.0, 82.0, 114.0]
+    assert found.bracketed and found.lo < 83.3 <= found.hi and found.hi - found.lo <= 0.5
     found = find_threshold(lambda v: False, 50.0, 54.0, growth=2.0, upper_limit=100.0)
-    assert [v for v, _ in found.evaluations] == [50.0, 54.0, 62.0, 78.0, 100.0]
+    assert [v for v, _ in found.evaluations] == [50.0, 54.0, 58.0, 66.0, 82.0, 100.0]
     assert not found.bracketed and found.value is None and found.hi == 100.0
     assert "stable at every value tried, up to the upper limit 100" in found.reason
     found = find_threshold(lambda v: True, 50.0, 54.0, growth=2.0, lower_limit=1.0)
