@@ -183,8 +183,10 @@ def test_a_bound_beyond_v_max_is_reported_above_it(config):
     assert result.bracket == ((42.5, None),)
     assert "decay at every speed tried, up to the upper limit 42.5 m/s" in result.reason[0]
     assert result.J9[0] > 0 and result.evaluations == (2,)
-    with pytest.raises(ersa.InputError, match="v_max"):
-        optimal_bound(config, "era", [0.1745], dataclasses.replace(COARSE, v_max=40.0))
+    quick = BoundarySettings(tol=4.0, duration=30.0)  # any boundary is above 5 m/s
+    with pytest.raises(ersa.InputError, match="v_max = 5 m/s is not above"):
+        optimal_bound(config, "era", [0.1745], dataclasses.replace(COARSE, v_max=5.0,
+                                                                    boundary=quick))
 
 
 def test_bad_settings_are_one_line_errors(config):
