@@ -1296,10 +1296,16 @@ def _children_cpu() -> float:
 
 
 def _timed(fn: Callable[[], object]) -> tuple[object, dict]:
-    """``fn()`` and its wall time, this process's CPU time and its children's [s]."""
+    """``fn()`` and its wall time, this process's CPU time and its children's [s] (the
+    children of :func:`ersa.workers.fork_map` reaped first: it does not wait for their
+    exits)."""
+    from ersa.workers import reap_children
+
     start, cpu, children = time.perf_counter(), time.process_time(), _children_cpu()
     value = fn()
-    return value, {"wall": time.perf_counter() - start, "cpu": time.process_time() - cpu,
+    wall = time.perf_counter() - start
+    reap_children()
+    return value, {"wall": wall, "cpu": time.process_time() - cpu,
                    "children_cpu": _children_cpu() - children}
 
 
@@ -1364,6 +1370,7 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
     (1-minute average) stayed below 1 during the rounds, by the CPU-time bound otherwise.
     """
     import ersa
+    from ersa import workers
     from ersa.scenarios import Scenario, run_scenarios
     from ersa.sim import SimulationSettings
 
@@ -1379,6 +1386,10 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
         for way in WAYS:
             batched, entry[way] = _timed(lambda way=way: run_scenarios(
                 config, jobs, threads=2, parallel=way))
+            if way == "processes":  # each share's own CPU time, the fork's apart
+                entry["split"] = {"fork_cpu": workers.LAST_SPLIT["fork"][0],
+                                  "shares_cpu": [c for c, _ in workers.LAST_SPLIT["shares"]],
+                                  "shares_faults": [f for _, f in workers.LAST_SPLIT["shares"]]}
             identical[way] = identical[way] and _same_runs(sequential, batched)
             _let_blas_sleep()
         out["rounds"].append(entry)
@@ -1402,6 +1413,17 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
                                    for r in out["rounds"]],
                     "identical": identical[way]}
         out[way]["cpu_bound"] = float(np.median(out[way]["cpu_bounds"]))
+    splits = [r["split"] for r in out["rounds"]]
+    # per round: this process's share over the child's, and the sequential CPU over the
+    # larger share (what the split could pay without the fork and the hand-over)
+    out["split"] = {
+        "fork_cpu": float(np.median([s["fork_cpu"] for s in splits])),
+        "shares_cpu": np.median([s["shares_cpu"] for s in splits], axis=0).tolist(),
+        "shares_faults": np.median([s["shares_faults"] for s in splits], axis=0).tolist(),
+        "share_ratio": float(np.median([s["shares_cpu"][0] / s["shares_cpu"][1]
+                                        for s in splits])),
+        "shares_bound": float(np.median([r["sequential"]["cpu"] / max(r["split"]["shares_cpu"])
+                                         for r in out["rounds"]]))}
     quiet = max(r["load"] for r in out["rounds"]) < 1.0
     key = "speedup" if quiet else "cpu_bound"
     out["chosen_by"] = "wall time (load below 1)" if quiet else "CPU-time bound (loaded)"
@@ -1628,6 +1650,14 @@ def batch_report(results: dict) -> list[str]:
             f"{w['sequential']['cpu']:.3f} s: CPU-time bound {w['cpu_bound']:.2f}x (median;"
             f" rounds {min(w['cpu_bounds']):.2f}-{max(w['cpu_bounds']):.2f}x); "
             f"identical: {w['identical']}")
+    if "split" in b:
+        s = b["split"]
+        lines.append(
+            f"    processes, per share (median of the rounds): this process "
+            f"{s['shares_cpu'][0]:.3f} s CPU ({s['shares_faults'][0]:.0f} page faults), the "
+            f"child {s['shares_cpu'][1]:.3f} s ({s['shares_faults'][1]:.0f}): ratio "
+            f"{s['share_ratio']:.3f}; fork {1e3 * s['fork_cpu']:.1f} ms CPU; sequential CPU "
+            f"over the larger share {s['shares_bound']:.2f}x")
     lines += [
         f"    chosen by {b['chosen_by']}: {b['chosen']}; the library's default: "
         f"{b['default']} (scenario_batch_speedup {r['scenario_batch_speedup']:.2f}x)",

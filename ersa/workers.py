@@ -10,11 +10,13 @@ caller's, so it lives as long as the pool is needed.)
 :func:`fork_map` shares a batch between this process and forked children that inherit
 everything built before (models, compiled steps, inputs): nothing is rebuilt or sent to
 them, and their results come back as one pickle stream whose arrays travel out of band
-through a memory file (protocol 5), mapped by the parent without a copy.
+through a memory file (protocol 5), mapped by the parent without a copy. What each
+share cost (CPU time, page faults) is kept in :data:`LAST_SPLIT` for ``ersa bench``.
 """
 
 from __future__ import annotations
 
+import atexit
 import gc
 import mmap
 import os
@@ -112,21 +114,26 @@ def can_fork() -> bool:
 
 _ALIGN = 64  # bytes: each array of a result starts on a cache line
 _ARENA: dict = {}  # in a forked child: its results file and the arrays made in it
+_OWN_ARENA: dict = {}  # here, during this process's share of fork_map: a region, its use
+_HUGE = 1 << 21  # bytes: a transparent huge page (x86-64 and arm64 with 4 KiB pages)
+_REGION = 16 * _HUGE  # bytes: the smallest region of _OWN_ARENA
 
 
 def result_array(shape: tuple[int, ...]):
     """An uninitialised float64 array for a large result (a run's states and outputs).
 
     In a child of :func:`fork_map` it lives in the child's results file, so that sending
-    it back copies nothing; anywhere else it is ``numpy.empty(shape)``.
+    it back copies nothing. In this process during its own share of :func:`fork_map` it
+    lives in fresh memory of huge pages (:func:`_own_array`); anywhere else it is
+    ``numpy.empty(shape)``.
     """
     import numpy as np
 
-    if not _ARENA:
-        return np.empty(shape)
     count = 1
     for n in shape:
         count *= int(n)
+    if not _ARENA:
+        return _own_array(count).reshape(shape) if _OWN_ARENA else np.empty(shape)
     size = max(mmap.PAGESIZE, -(-8 * count // mmap.PAGESIZE) * mmap.PAGESIZE)
     fd, offset = _ARENA["fd"], _ARENA["end"]
     os.ftruncate(fd, offset + size)
@@ -137,6 +144,32 @@ def result_array(shape: tuple[int, ...]):
     _ARENA["regions"].append((array.ctypes.data, size, offset, region))
     _ARENA["end"] = offset + size
     return array
+
+
+def _own_array(count: int):
+    """``count`` float64 values for a result made by this process while a child of
+    :func:`fork_map` runs: packed into regions of fresh anonymous memory that ask for
+    transparent huge pages.
+
+    ``numpy.empty`` would reuse the heap's free pages, which the fork made copy-on-write:
+    each 4 KiB page would then be copied on its first write (about 2.4 µs a page here,
+    against 0.1 µs for a 4 KiB share of a fresh huge page), and at 3600 s that was most
+    of the parent's excess over the child (``ersa bench`` (b2), benchmarks/README.md).
+    A region lives as long as one of its arrays.
+    """
+    import numpy as np
+
+    region = _OWN_ARENA.get("region")
+    start = -(-_OWN_ARENA.get("used", 0) // _ALIGN) * _ALIGN
+    if region is None or start + 8 * count > len(region):
+        # a multiple of 2 MiB, which Linux aligns to a huge page
+        size = max(_REGION, -(-8 * count // _HUGE) * _HUGE)
+        region = mmap.mmap(-1, size, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+        if hasattr(mmap, "MADV_HUGEPAGE"):
+            region.madvise(mmap.MADV_HUGEPAGE)
+        start = 0
+    _OWN_ARENA.update(region=region, used=start + 8 * count)
+    return np.frombuffer(region, dtype=np.float64, count=count, offset=start)
 
 
 def _results_file() -> int:
@@ -217,8 +250,12 @@ def _child(function: Callable, items: Sequence, share: Sequence[int], fd: int, p
         worker_init(parent)
         _ARENA.update(fd=fd, end=0, regions=[])
         try:
+            before = _usage()
             results = [function(items[i]) for i in share]
-            _send(fd, pipe, results)
+            _send(fd, pipe, (results, _usage(before)))
+            # the end of the pipe now, not at the exit: the exit first tears down this
+            # address space (about 8 ms at 300 s in (b2)), which the parent need not wait for
+            os.close(pipe)
         except BaseException as exc:  # noqa: BLE001 - every failure goes to the parent
             try:
                 message = pickle.dumps(("error", exc, None), protocol=5)
@@ -242,6 +279,14 @@ def fork_map(function: Callable, items: Sequence, workers: int = 2) -> list:
     process ends them) and are ended on any error here. Where :func:`can_fork` says no,
     or there is one item or worker, the items run here one after the other.
 
+    This process runs its share with the cyclic garbage collector off, as the children
+    do (a collection writes to every object it visits, which the fork made
+    copy-on-write), and its large results in fresh memory (:func:`result_array`). It
+    does not wait for the children's exits, which tear down their copies of this
+    address space: a child ends its pipe once its results are written, and it is reaped
+    at the next call, by :func:`reap_children` or at the exit. What the shares cost is
+    left in :data:`LAST_SPLIT`.
+
     Examples
     --------
     >>> fork_map(lambda x: x * x, [1, 2, 3, 4, 5])
@@ -255,6 +300,8 @@ def fork_map(function: Callable, items: Sequence, workers: int = 2) -> list:
     for stream in (sys.stdout, sys.stderr):  # or a child would write them once more
         stream.flush()
     parent = os.getpid()
+    reap_children()
+    start = _usage()
     children: list[dict] = []  # per child: its results file, its pipe, its pid until reaped
     try:
         for share in shares[1:]:
@@ -273,17 +320,33 @@ def fork_map(function: Callable, items: Sequence, workers: int = 2) -> list:
             finally:
                 if child["pid"] != 0:
                     os.close(write_end)  # or this process would never see the child's EOF
+        forked = _usage()
         results: list = [None] * len(items)
-        for i in shares[0]:
-            results[i] = function(items[i])
+        collecting = gc.isenabled()
+        gc.disable()
+        _OWN_ARENA["used"] = 0
+        try:
+            for i in shares[0]:
+                results[i] = function(items[i])
+        finally:
+            _OWN_ARENA.clear()
+            if collecting:
+                gc.enable()
+        LAST_SPLIT.clear()
+        LAST_SPLIT.update(fork=(forked[0] - start[0], forked[1] - start[1]),
+                          shares=[_usage(forked)])
         for child in children:
             message = _read_all(child["pipe"])
-            status = os.waitpid(child["pid"], 0)[1]
-            child["pid"] = None
             if not message:
+                status = os.waitpid(child["pid"], 0)[1]
+                child["pid"] = None
                 raise RuntimeError(f"a worker process ended without its results "
                                    f"({_status_text(status)})")
-            for i, result in zip(child["share"], _receive(child["fd"], message), strict=True):
+            got, usage = _receive(child["fd"], message)  # a child's error is raised here
+            _EXITING.append(child["pid"])  # it has sent everything: reaped later
+            child["pid"] = None
+            LAST_SPLIT["shares"].append(usage)
+            for i, result in zip(child["share"], got, strict=True):
                 results[i] = result
         return results
     finally:
@@ -297,6 +360,37 @@ def fork_map(function: Callable, items: Sequence, workers: int = 2) -> list:
             os.close(child["fd"])
             if "pipe" in child:
                 os.close(child["pipe"])
+
+
+LAST_SPLIT: dict = {}
+"""What the last forked :func:`fork_map` cost: ``fork``, this process's to fork its
+children, and ``shares``, each share's own (this process's first, then each child's), as
+(CPU time [s], minor page faults). A share's CPU time excludes the fork, a child's
+start-up and the hand-over of its results: ``ersa bench`` (b2) reports them apart."""
+
+_EXITING: list[int] = []  # children of fork_map that sent their results and are ending
+
+
+def reap_children() -> None:
+    """Wait for the children of :func:`fork_map` that sent their results and may still be
+    ending (their CPU times count in ``RUSAGE_CHILDREN`` only once reaped)."""
+    while _EXITING:
+        try:
+            os.waitpid(_EXITING.pop(), 0)
+        except ChildProcessError:  # reaped by someone else's wait()
+            pass
+
+
+atexit.register(reap_children)
+
+
+def _usage(since: tuple[float, int] | None = None) -> tuple[float, int]:
+    """This process's CPU time [s] and minor page faults, or their growth ``since``."""
+    import resource
+
+    use = resource.getrusage(resource.RUSAGE_SELF)
+    now = (use.ru_utime + use.ru_stime, use.ru_minflt)
+    return now if since is None else (now[0] - since[0], now[1] - since[1])
 
 
 def _status_text(status: int) -> str:

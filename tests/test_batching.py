@@ -162,11 +162,48 @@ def test_result_arrays_made_in_a_child_come_back_without_loss():
 
 
 @linux_only
+def test_result_arrays_made_here_during_a_fork_do_not_overlap():
+    """This process's share packs its result arrays into regions of fresh memory: arrays
+    of every size (one larger than a region) stay apart, keep their values after the
+    region they came from is left, and are writable."""
+    sizes = [(5, 3), (1000, 7), (7_000_000, 1), (3, 1), (20_000, 9), (1, 1)]
+
+    def made(k: int):
+        arrays = [workers.result_array(shape) for shape in sizes]
+        for j, a in enumerate(arrays):
+            a[:] = 100 * k + j
+        return arrays
+    got = workers.fork_map(made, list(range(4)), 2)
+    for k, arrays in enumerate(got):
+        for j, (a, shape) in enumerate(zip(arrays, sizes, strict=True)):
+            assert a.shape == shape and np.all(a == 100 * k + j)
+            a[-1] = -1.0
+
+
+@linux_only
+def test_fork_map_restores_the_collector_and_leaves_no_child_once_reaped():
+    import gc
+
+    assert gc.isenabled()
+    assert workers.fork_map(str, [1, 2], 2) == ["1", "2"]
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        workers.fork_map(str, [1, 2], 2)
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
+    workers.reap_children()  # fork_map does not wait for its children's exits
+    assert _children() == set()
+
+
+@linux_only
 def test_an_error_in_a_child_is_raised_here_and_no_child_is_left():
     def fail(k: int) -> int:
         if k == 1:  # a child's item (the first share is this process's)
             raise SimulationError(f"item {k} refused", "dt")
         return k
+    workers.reap_children()  # the children of earlier calls, which end on their own
     before = _children()
     with pytest.raises(SimulationError, match="item 1 refused"):
         workers.fork_map(fail, [0, 1, 2, 3], 2)
