@@ -15,6 +15,8 @@
   sequences, numbers, arrays), the key of every in-memory cache of built models.
 * :func:`single_threaded_blas`: one BLAS thread while ersa's many small dense solves run
   (the RFA fits): a threaded BLAS makes them 30–100 times slower on a busy machine.
+* :func:`without_huge_pages`: numpy's large arrays without transparent huge pages while
+  the runs of a simulation batch make and drop them.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from typing import Any
 
 __all__ = ["RootResult", "Scaling", "balancing", "blend_gains", "content_key", "find_root",
            "pchip_coefficients", "single_threaded_blas", "solve_convex", "solved",
-           "status_text"]
+           "status_text", "without_huge_pages"]
 
 
 @dataclass(frozen=True)
@@ -304,6 +306,40 @@ def single_threaded_blas() -> Iterator[None]:
             if _BLAS_STATE["users"] == 0:
                 _BLAS_STATE.pop("limit").restore_original_limits()
                 _BLAS_STATE["limit"] = None
+
+
+_PAGES_STATE: dict[str, Any] = {"users": 0, "before": True}  # numpy's setting is global
+
+
+@contextmanager
+def without_huge_pages() -> Iterator[None]:
+    """Run the block with numpy asking no transparent huge pages for its large arrays
+    (numpy's default on Linux is ``madvise(MADV_HUGEPAGE)`` on each one of 4 MiB or
+    more), then restore; set by the first of nested or concurrent users, restored by the
+    last. A forked child inherits the setting.
+
+    Why: the runs of a batch make and drop arrays of tens of MB (winds, states, outputs).
+    With huge pages, 18 scenarios of 3600 s took 0.45-0.77 s of kernel time (of 2.5 s)
+    in one process, and this process's share of them beside a forked child 0.58-0.65 s;
+    without, that share took 0.16-0.22 s and its user time was the same (``ersa bench``
+    (b2), benchmarks/README.md). Where numpy offers no switch (a private function), the
+    block runs unchanged. The results are the same bit for bit.
+    """
+    import numpy as np
+
+    core = getattr(np, "_core", None) or getattr(np, "core", None)
+    switch = getattr(getattr(core, "multiarray", None), "_set_madvise_hugepage", None)
+    with _BLAS_LOCK:
+        if _PAGES_STATE["users"] == 0 and switch is not None:
+            _PAGES_STATE["before"] = bool(switch(False))
+        _PAGES_STATE["users"] += 1
+    try:
+        yield
+    finally:
+        with _BLAS_LOCK:
+            _PAGES_STATE["users"] -= 1
+            if _PAGES_STATE["users"] == 0 and switch is not None:
+                switch(_PAGES_STATE["before"])
 
 
 SOLVED = "optimal"

@@ -114,18 +114,14 @@ def can_fork() -> bool:
 
 _ALIGN = 64  # bytes: each array of a result starts on a cache line
 _ARENA: dict = {}  # in a forked child: its results file and the arrays made in it
-_OWN_ARENA: dict = {}  # here, during this process's share of fork_map: a region, its use
-_HUGE = 1 << 21  # bytes: a transparent huge page (x86-64 and arm64 with 4 KiB pages)
-_REGION = 16 * _HUGE  # bytes: the smallest region of _OWN_ARENA
+
 
 
 def result_array(shape: tuple[int, ...]):
     """An uninitialised float64 array for a large result (a run's states and outputs).
 
     In a child of :func:`fork_map` it lives in the child's results file, so that sending
-    it back copies nothing. In this process during its own share of :func:`fork_map` it
-    lives in fresh memory of huge pages (:func:`_own_array`); anywhere else it is
-    ``numpy.empty(shape)``.
+    it back copies nothing; anywhere else it is ``numpy.empty(shape)``.
     """
     import numpy as np
 
@@ -133,7 +129,7 @@ def result_array(shape: tuple[int, ...]):
     for n in shape:
         count *= int(n)
     if not _ARENA:
-        return _own_array(count).reshape(shape) if _OWN_ARENA else np.empty(shape)
+        return np.empty(shape)
     size = max(mmap.PAGESIZE, -(-8 * count // mmap.PAGESIZE) * mmap.PAGESIZE)
     fd, offset = _ARENA["fd"], _ARENA["end"]
     os.ftruncate(fd, offset + size)
@@ -144,32 +140,6 @@ def result_array(shape: tuple[int, ...]):
     _ARENA["regions"].append((array.ctypes.data, size, offset, region))
     _ARENA["end"] = offset + size
     return array
-
-
-def _own_array(count: int):
-    """``count`` float64 values for a result made by this process while a child of
-    :func:`fork_map` runs: packed into regions of fresh anonymous memory that ask for
-    transparent huge pages.
-
-    ``numpy.empty`` would reuse the heap's free pages, which the fork made copy-on-write:
-    each 4 KiB page would then be copied on its first write (about 2.4 µs a page here,
-    against 0.1 µs for a 4 KiB share of a fresh huge page), and at 3600 s that was most
-    of the parent's excess over the child (``ersa bench`` (b2), benchmarks/README.md).
-    A region lives as long as one of its arrays.
-    """
-    import numpy as np
-
-    region = _OWN_ARENA.get("region")
-    start = -(-_OWN_ARENA.get("used", 0) // _ALIGN) * _ALIGN
-    if region is None or start + 8 * count > len(region):
-        # a multiple of 2 MiB, which Linux aligns to a huge page
-        size = max(_REGION, -(-8 * count // _HUGE) * _HUGE)
-        region = mmap.mmap(-1, size, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
-        if hasattr(mmap, "MADV_HUGEPAGE"):
-            region.madvise(mmap.MADV_HUGEPAGE)
-        start = 0
-    _OWN_ARENA.update(region=region, used=start + 8 * count)
-    return np.frombuffer(region, dtype=np.float64, count=count, offset=start)
 
 
 def _results_file() -> int:
@@ -279,10 +249,9 @@ def fork_map(function: Callable, items: Sequence, workers: int = 2) -> list:
     process ends them) and are ended on any error here. Where :func:`can_fork` says no,
     or there is one item or worker, the items run here one after the other.
 
-    This process runs its share with the cyclic garbage collector off, as the children
-    do (a collection writes to every object it visits, which the fork made
-    copy-on-write), and its large results in fresh memory (:func:`result_array`). It
-    does not wait for the children's exits, which tear down their copies of this
+    Every share runs with the cyclic garbage collector off: a collection writes to every
+    object it visits, whose pages the fork made copy-on-write. This process does not
+    wait for the children's exits, which tear down their copies of this
     address space: a child ends its pipe once its results are written, and it is reaped
     at the next call, by :func:`reap_children` or at the exit. What the shares cost is
     left in :data:`LAST_SPLIT`.
@@ -324,12 +293,10 @@ def fork_map(function: Callable, items: Sequence, workers: int = 2) -> list:
         results: list = [None] * len(items)
         collecting = gc.isenabled()
         gc.disable()
-        _OWN_ARENA["used"] = 0
         try:
             for i in shares[0]:
                 results[i] = function(items[i])
         finally:
-            _OWN_ARENA.clear()
             if collecting:
                 gc.enable()
         LAST_SPLIT.clear()

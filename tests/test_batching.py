@@ -162,10 +162,9 @@ def test_result_arrays_made_in_a_child_come_back_without_loss():
 
 
 @linux_only
-def test_result_arrays_made_here_during_a_fork_do_not_overlap():
-    """This process's share packs its result arrays into regions of fresh memory: arrays
-    of every size (one larger than a region) stay apart, keep their values after the
-    region they came from is left, and are writable."""
+def test_result_arrays_of_both_shares_come_back_apart_and_writable():
+    """Arrays of many sizes made in this process's share and in the child's (in its
+    results file, one past any page boundary) keep their values and are writable."""
     sizes = [(5, 3), (1000, 7), (7_000_000, 1), (3, 1), (20_000, 9), (1, 1)]
 
     def made(k: int):
@@ -178,6 +177,21 @@ def test_result_arrays_made_here_during_a_fork_do_not_overlap():
         for j, (a, shape) in enumerate(zip(arrays, sizes, strict=True)):
             assert a.shape == shape and np.all(a == 100 * k + j)
             a[-1] = -1.0
+
+
+def test_without_huge_pages_restores_numpy_setting_after_nested_use():
+    import numpy
+
+    switch = numpy._core.multiarray._set_madvise_hugepage
+    before = switch(True)
+    try:
+        with ersa.numerics.without_huge_pages():
+            with ersa.numerics.without_huge_pages():
+                assert switch(False) is False  # off inside (and left off)
+            assert switch(False) is False  # still off: the outer user holds it
+        assert switch(True) is True  # restored by the last user
+    finally:
+        switch(before)
 
 
 @linux_only

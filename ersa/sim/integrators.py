@@ -22,7 +22,7 @@ from ersa.controllers import ModelPredictive
 from ersa.errors import SimulationError, raise_if_interrupted
 from ersa.models.linear import closed_loop, jacobians
 from ersa.models.system import BridgeModel
-from ersa.numerics import single_threaded_blas
+from ersa.numerics import single_threaded_blas, without_huge_pages
 from ersa.sim.actuated import (
     actuated_step,
     actuation_plan,
@@ -400,11 +400,13 @@ def map_runs(run: Callable, items, settings: SimulationSettings,
     # one BLAS thread throughout, whichever way: the runs' products round alike in this
     # process and in a child (which inherits the limit for its life), and OpenBLAS's
     # second thread, which the fork ends and a change of the limit would start again,
-    # busy-waits on no core that a run needs (0.05-0.1 s of CPU after each fork)
+    # busy-waits on no core that a run needs (0.05-0.1 s of CPU after each fork); and
+    # no huge pages for the runs' large arrays, which cost more kernel time than they save
+    # (ersa.numerics.without_huge_pages)
     forked = workers > 1 and settings.parallel == "processes" and can_fork()
     threaded = workers > 1 and not forked and settings.integrator == "rk4" \
         and settings.compiled and jit_enabled()  # threads also where no fork is possible
-    with single_threaded_blas():
+    with single_threaded_blas(), without_huge_pages():
         if forked and (steps is None or steps >= FORK_STEPS):
             return fork_map(run, items, workers)
         if threaded:
