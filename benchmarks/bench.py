@@ -1298,15 +1298,15 @@ def _children_cpu() -> float:
 def _timed(fn: Callable[[], object]) -> tuple[object, dict]:
     """``fn()`` and its wall time, this process's CPU time and its children's [s] (the
     children of :func:`ersa.workers.fork_map` reaped first: it does not wait for their
-    exits)."""
+    exits; this process's CPU is read before, since OpenBLAS's threads, started again
+    after a fork, busy-wait meanwhile)."""
     from ersa.workers import reap_children
 
     start, cpu, children = time.perf_counter(), time.process_time(), _children_cpu()
     value = fn()
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     reap_children()
-    return value, {"wall": wall, "cpu": time.process_time() - cpu,
-                   "children_cpu": _children_cpu() - children}
+    return value, {"wall": wall, "cpu": cpu, "children_cpu": _children_cpu() - children}
 
 
 def _same_runs(a, b) -> bool:
@@ -1368,6 +1368,9 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
     speed-ups over the rounds, its CPU-time bound (:func:`cpu_bound`, what the load
     does not change), and the way chosen: the faster by wall time where the load
     (1-minute average) stayed below 1 during the rounds, by the CPU-time bound otherwise.
+    For processes also each share's own CPU time and page faults (this process's and the
+    child's, :data:`ersa.workers.LAST_SPLIT`) and the fork's CPU time, medians of the
+    rounds: whether the split is even, apart from the fork and the hand-over.
     """
     import ersa
     from ersa import workers
