@@ -319,9 +319,10 @@ def without_huge_pages() -> Iterator[None]:
     last. A forked child inherits the setting.
 
     Why: the runs of a batch make and drop arrays of tens of MB (winds, states, outputs).
-    With huge pages, 18 scenarios of 3600 s took 0.45-0.77 s of kernel time (of 2.5 s)
-    in one process, and this process's share of them beside a forked child 0.58-0.65 s;
-    without, that share took 0.16-0.22 s and its user time was the same (``ersa bench``
+    With huge pages, 18 scenarios of 3600 s took 0.15-0.84 s of kernel time (median
+    0.46 s, of 2.3-3.3 s) in one process, and this process's share of them beside a
+    forked child 0.57-0.65 s; without, that share took 0.16-0.22 s and its user time was
+    the same (``ersa bench``
     (b2), benchmarks/README.md). Where numpy offers no switch (a private function), the
     block runs unchanged. The results are the same bit for bit.
     """
