@@ -28,8 +28,14 @@ than :data:`RETRY_BAND` (IPOPT's optima are local, and the start decides which).
 
 The default torque bound is the current controller's own peak |u| over the horizon of its
 free vibration at its boundary speed (the damper's actuator ``max_input`` where it has one,
-``max_input`` of the settings above both). What the bound proves and does not is in
-docs/design.md ("Optimal-control bound").
+``max_input`` of the settings above both); for an input the controller does not drive (no
+controller), the damper's stated limit (:meth:`ersa.Damper.input_limits`: the AMD's force
+limit, the MEMD's half width, ERA's m_c e_c g). The bracket is widened by ``v_step``
+steps, and beyond six of them by steps that double (:data:`MAX_DOUBLINGS`), so a bound far
+from the controller's boundary is still found. For a damper whose control power needs the
+inputs' rates (the MEMD: :func:`ersa.sim.openloop.has_input_power`) J9 of held inputs is
+not defined: it is reported as None, and ``energy_weight`` must be 0. What the bound proves
+and does not is in docs/design.md ("Optimal-control bound").
 """
 
 from __future__ import annotations
@@ -43,7 +49,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ersa.analysis import ClassifierSettings, find_threshold
+from ersa.analysis import ClassifierSettings, Threshold, find_threshold
 from ersa.boundary import AMPLITUDES, BoundarySettings, flutter_boundary
 from ersa.config import Config
 from ersa.errors import InputError
@@ -52,7 +58,7 @@ from ersa.models.damper import Damper
 from ersa.models.system import BridgeModel
 from ersa.sim.compiled import compiled_nlpsol
 from ersa.sim.integrators import simulate
-from ersa.sim.openloop import deck_energy, interval_function, simulate_inputs
+from ersa.sim.openloop import deck_energy, has_input_power, interval_function, simulate_inputs
 from ersa.sim.result import SimulationResult
 
 __all__ = ["BoundResult", "BoundSettings", "OptimalRun", "energy_front", "optimal_bound",
@@ -67,6 +73,11 @@ controller's trajectory. On the example at
 0.1745 rad, 45.15 m/s, one start ended at 0.97 and another at 0.88 (decays); at 46.15 m/s
 the first start ended at 2.4 and the controller's at 2.9 (both unstable), at twice the
 cost."""
+
+MAX_DOUBLINGS = 6
+"""Widenings of the bound's bracket beyond the six steps of ``v_step``, each twice the last
+(with 4 m/s steps: up to 508 m/s beyond the first 24 m/s)."""
+
 
 @dataclass(frozen=True)
 class BoundSettings:
@@ -91,7 +102,8 @@ class BoundSettings:
         optimiser's; Δ must be a whole number of it.
     max_input, max_rate : tuple of float, optional
         Bounds |u_i| [input unit] and |u̇_i| [input unit/s], one value or one per input;
-        None: the actuator's, and for ``max_input`` else the current controller's peak.
+        None: the actuator's, and for ``max_input`` else the current controller's peak
+        (the damper's stated limit for an input the controller does not drive).
     energy_weight : float
         W, the weight of J9 beside the deck's final energy [-] (both J/m).
     v_step : float
@@ -395,6 +407,68 @@ def _controller_guess(model: BridgeModel, speed: float, x0: np.ndarray,
     return run, states, inputs
 
 
+def _input_label(damper: Damper) -> str:
+    """The inputs with their units, e.g. ``M1, M2 [N m/m]``, for messages."""
+    units = sorted(set(damper.input_units))
+    return f"{', '.join(damper.inputs)} [{', '.join(units)}]"
+
+
+def _controller_peak(model: BridgeModel, speed: float, x0: np.ndarray,
+                     settings: BoundSettings, stated: Sequence[float | None],
+                     alpha0: float, source: str) -> tuple[float, ...]:
+    """The default bound of |u_i|: the controller's own peak over the horizon of its free
+    vibration at ``speed`` (on the replay's step, as its boundary run measures it); where
+    it applies none to an input (no controller), the damper's stated limit
+    (:meth:`ersa.Damper.input_limits`)."""
+    run = simulate(model, speed, settings.horizon, x0, dt=settings.replay_dt)
+    peaks = [run.peak(name) for name in model.input_names]
+    limit = tuple(p if p > 0 else s for p, s in zip(peaks, stated, strict=True))
+    if None in limit or not min(limit) > 0:
+        raise InputError(f"{source}: {model.damper_name}'s controller applies no input at "
+                         f"alpha0 = {alpha0:g} rad and the damper states no limit of "
+                         f"{_input_label(model.damper)}; give --max-input", "max_input")
+    return tuple(float(x) for x in limit)
+
+
+def _bracket_and_bisect(unstable: Callable[[float], bool], solved: dict,
+                        start: float, settings: BoundSettings) -> Threshold:
+    """:func:`ersa.analysis.find_threshold` from [start, start + v_step] with six linear
+    widenings, and where those find no change of verdict, further widenings that double
+    each time (:data:`MAX_DOUBLINGS`; downwards to 1 m/s): on another bridge, or with a
+    weak or absent controller, the bound may lie tens of m/s from the controller's
+    boundary. Speeds already solved (``solved``) are not solved again."""
+    def cached(speed: float) -> bool:
+        return solved[speed].unstable if speed in solved else unstable(speed)
+    found = find_threshold(cached, start, start + settings.v_step, tol=settings.tol,
+                           max_expand=6, lower_limit=1.0)
+    if found.bracketed:
+        return found
+    verdicts = dict(found.evaluations)
+    step = settings.v_step
+    if not any(verdicts.values()):  # every speed decays: widen upwards
+        lo = max(verdicts)
+        for _ in range(MAX_DOUBLINGS):
+            step *= 2
+            if cached(lo + step):
+                return find_threshold(cached, lo, lo + step, tol=settings.tol, max_expand=0)
+            lo += step
+        return dataclasses.replace(found, hi=lo, reason=f"the optimal inputs still make the "
+                                   f"deck decay at {lo:.4g} m/s")
+    if all(verdicts.values()):  # none decays: widen downwards to 1 m/s
+        hi = min(verdicts)
+        for _ in range(MAX_DOUBLINGS):
+            if hi <= 1.0:
+                break
+            step *= 2
+            lo = max(1.0, hi - step)
+            if not cached(lo):
+                return find_threshold(cached, lo, hi, tol=settings.tol, max_expand=0)
+            hi = lo
+        return dataclasses.replace(found, lo=hi, reason=f"no optimal inputs make the deck "
+                                   f"decay down to {hi:.4g} m/s")
+    return found
+
+
 def optimal_bound(config: Config, damper: str | Damper | None = None,
                   alpha0s: Sequence[float] = AMPLITUDES,
                   settings: BoundSettings | None = None, *,
@@ -434,25 +508,30 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
         raise InputError(f"the initial amplitudes must be non-zero finite rotations up to "
                          f"pi/2 rad, got {alpha0s}", "alpha0s")
     model = build_model(config, damper_obj)
+    if settings.energy_weight > 0 and not has_input_power(model):
+        raise InputError(f"{config.source}: {model.damper_name}'s control power needs the "
+                         "rate of its inputs, which held inputs do not have; J9 cannot be "
+                         "weighted (energy_weight 0)", "energy_weight")
     m = len(model.input_names)
     given = _per_input(settings.max_input, m, "max_input")
     actuator = getattr(damper_obj, "actuator", None)
     own = None if actuator is None else actuator.bound("max_input", m)
     rate = _per_input(settings.max_rate, m, "max_rate") or \
         (None if actuator is None else actuator.bound("max_rate", m))
+    stated = damper_obj.input_limits(model.section)
+    if given is None and own is None and damper_obj.controller is None and None in stated:
+        # refused before the boundary's runs: nothing would give the missing bound
+        raise InputError(f"{config.source}: {model.damper_name} has no controller, no "
+                         f"actuator max_input and no stated limit of "
+                         f"{_input_label(damper_obj)}; give --max-input", "max_input")
     say = progress or (lambda _line: None)
     controller = flutter_boundary(config, damper_obj, alpha0s, settings.boundary, workers=1)
     bounds, j9s, limits, counts, mismatch = [], [], [], [], []
     for alpha0, v_c in zip(alpha0s, controller.v_crit, strict=True):
         x0 = model.initial_state(alpha=alpha0)
         start = v_c if v_c is not None else settings.boundary.v_range[0]
-        # the controller's own peak on the replay's step, as its boundary run measures it
-        own_run = simulate(model, start, settings.horizon, x0, dt=settings.replay_dt)
-        limit = given or own or tuple(own_run.peak(name) for name in model.input_names)
-        if not min(limit) > 0:
-            raise InputError(f"{config.source}: {model.damper_name}'s controller applies no "
-                             f"input at alpha0 = {alpha0:g} rad; give the torque bound",
-                             "max_input")
+        limit = given or own or _controller_peak(model, start, x0, settings, stated, alpha0,
+                                                 config.source)
         limits.append(limit)
         solved: dict[float, OptimalRun] = {}
 
@@ -487,12 +566,14 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
                     break
             solved[speed] = best
             return best.unstable
-        found = find_threshold(unstable, start, start + settings.v_step, tol=settings.tol,
-                               max_expand=6, lower_limit=1.0)
-        counts.append(found.n_evaluations)
+        found = _bracket_and_bisect(unstable, solved, start, settings)
+        if not found.bracketed:
+            say(f"alpha0 {alpha0:g} rad: no bound: {found.reason}")
+        counts.append(len(solved))
         bounds.append(found.value)
         stable = solved.get(found.lo) if found.bracketed else None
-        j9s.append(None if stable is None else stable.J9)
+        # NaN where held inputs have no control power (has_input_power)
+        j9s.append(None if stable is None or not math.isfinite(stable.J9) else stable.J9)
         mismatch.append(None if stable is None else abs(
             stable.replay_final_energy - stable.final_energy) / stable.final_energy)
     return BoundResult(tuple(alpha0s), tuple(bounds), tuple(j9s), tuple(controller.v_crit),

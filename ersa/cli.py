@@ -1046,7 +1046,8 @@ def _bound_parser(sub: Any) -> None:
     _alpha0_option(bou)
     bou.add_argument("--max-input", type=float, nargs="+", metavar="U",
                      help="|u| bound per input (one or one per input) [input unit]; default "
-                          "the actuator's, else the controller's own peak at each amplitude")
+                          "the actuator's, else the controller's own peak at each amplitude, "
+                          "else the damper's stated limit")
     bou.add_argument("--max-rate", type=float, nargs="+", metavar="R",
                      help="|du/dt| bound [input unit/s] (default the actuator's, else none)")
     bou.add_argument("--horizon", type=float, default=_lazy(_BOUND, "horizon"),

@@ -178,8 +178,9 @@ class ModelPredictive:
     max_iterations : int
         IPOPT's iteration budget per sample (a cold first sample gets five times it).
     max_input : tuple of float, optional
-        Bound of |u_i| [input unit] where the damper has no actuator table with
-        ``max_input`` (the actuator's limits, where given, are the hard constraints).
+        Bound of |u_i| [input unit]; with an actuator ``max_input`` too, the tighter of
+        the two per input is the hard constraint; without either, the damper's stated
+        limit (:meth:`ersa.Damper.input_limits`).
     fallback : controller description, optional
         The damper's linear law, applied (within the limits) when the solver fails at a
         sample; None: zero input.

@@ -44,7 +44,7 @@ import numpy as np
 from ersa.controllers import ModelPredictive
 from ersa.errors import SimulationError
 from ersa.models.system import BridgeModel
-from ersa.sim.openloop import deck_energy, held_interval, interval_function
+from ersa.sim.openloop import deck_energy, has_input_power, held_interval, interval_function
 from ersa.sim.result import SimulationResult
 
 __all__ = ["NMPC", "deck_energy_matrix", "hardware", "is_nmpc", "nmpc_controller",
@@ -152,9 +152,13 @@ def _limits(model: BridgeModel, controller: ModelPredictive) -> tuple[np.ndarray
     own = None if actuator is None else actuator.bound("max_input", m)
     given = None if controller.max_input is None else (
         controller.max_input * m if len(controller.max_input) == 1 else controller.max_input)
-    limit = own or given
-    if limit is None:
-        raise SimulationError(f"{model.damper_name}: nmpc needs a bound of |u|: give the "
+    # the tighter of the actuator's and the controller's (a controller may keep a margin
+    # below its actuator), else the damper's stated limit (Damper.input_limits)
+    limit = tuple(min(a, b) for a, b in zip(own, given, strict=True)) if own and given \
+        else own or given or model.damper.input_limits(model.section)
+    if None in limit:
+        raise SimulationError(f"{model.damper_name}: nmpc needs a bound of |u| "
+                              f"[{', '.join(model.damper.input_units)}]: give the "
                               "controller's max_input or the actuator's", "max_input")
     rate = None if actuator is None else actuator.bound("max_rate", m)
     if actuator is not None:
@@ -180,6 +184,10 @@ def nmpc_controller(model: BridgeModel) -> NMPC:
     if model.modal is not None:
         raise SimulationError("nmpc works on section models; this one is a span")
     limit, jump = _limits(model, c)
+    if c.control_power > 0 and not has_input_power(model):
+        raise SimulationError(f"{model.damper_name}: its control power needs the rate of its "
+                              "inputs, which held inputs do not have; set weights."
+                              "control_power = 0", "weights.control_power")
     n, m, N = model.n_states, len(model.input_names), c.n_intervals
     F = interval_function(model, c.sample_time, c.substeps)
     # single shooting on the inputs alone: every iterate is a trajectory of the model, so
@@ -396,8 +404,9 @@ def _outputs(model: BridgeModel, states: np.ndarray, u: np.ndarray,
     rate = np.gradient(w, dt, axis=0) if n > 1 else np.zeros_like(w)
     if model.outputs_open is not None:
         y = np.asarray(model.outputs_open.map(n)(states.T, u.T, w.T, rate.T, speed)).T
-    else:
+    else:  # the law's power is not the applied inputs' (openloop.has_input_power)
         y = np.asarray(model.outputs.map(n)(states.T, w.T, rate.T, speed)).T
+        y[:, model.output_names.index("power")] = np.nan
     y = np.atleast_2d(y)
     y[:, :m] = u  # the applied inputs, not the law at x
     return y

@@ -25,7 +25,8 @@ from ersa.models.system import BridgeModel
 from ersa.sim.compiled import compile_function
 from ersa.sim.result import SimulationResult
 
-__all__ = ["deck_energy", "held_interval", "interval_function", "simulate_inputs"]
+__all__ = ["deck_energy", "has_input_power", "held_interval", "interval_function",
+           "simulate_inputs"]
 
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _TRANSCRIPTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -72,7 +73,10 @@ def interval_function(model: BridgeModel, interval: float, substeps: int) -> ca.
     :mod:`ersa.sim.nmpc`).
 
     |W_c| is smoothed as √(W_c² + (ε p_ref)²) with ε = 1e-3 so that the optimiser sees a
-    differentiable control energy; p_ref [W/m] sets the scale.
+    differentiable control energy; p_ref [W/m] sets the scale. For a damper whose power
+    needs the rate of its inputs (:func:`has_input_power` False, e.g. the MEMD's slider,
+    whose held position has no finite velocity) the work is zero: callers refuse to weight
+    it.
     """
     per_model = _TRANSCRIPTIONS.setdefault(model, {})
     key = (interval, substeps)
@@ -89,10 +93,9 @@ def interval_function(model: BridgeModel, interval: float, substeps: int) -> ca.
         return model.rhs_open(state, u, calm, v)
 
     def p(state: ca.SX) -> ca.SX:
-        if model.outputs_open is None:  # the law's power: the best available
-            raw = model.outputs(state, calm, calm, v)[power]
-        else:
-            raw = model.outputs_open(state, u, calm, calm, v)[power]
+        if model.outputs_open is None:  # no power of held inputs (see has_input_power)
+            return ca.SX(0)
+        raw = model.outputs_open(state, u, calm, calm, v)[power]
         return ca.sqrt(raw ** 2 + (SMOOTH * p_ref) ** 2)
     state, work = x, 0
     for _ in range(substeps):
@@ -106,6 +109,13 @@ def interval_function(model: BridgeModel, interval: float, substeps: int) -> ca.
     fn = ca.Function("ocp_interval", [x, u, v, p_ref], [state, work])
     per_model[key] = fn
     return fn
+
+
+def has_input_power(model: BridgeModel) -> bool:
+    """Whether the control power |W_c| of given inputs is defined for ``model``: False for a
+    damper whose power needs the inputs' rates (the MEMD's slider position: a held
+    position jumps at every interval), whose J9 of a held schedule is then not defined."""
+    return model.outputs_open is not None
 
 
 def deck_energy(state: np.ndarray | ca.SX | ca.MX, names: Sequence[str], section
@@ -146,8 +156,8 @@ def simulate_inputs(model: BridgeModel, wind_speed: float, x0: np.ndarray,
     -------
     SimulationResult
         States at every step, outputs ``outputs_open`` at the applied inputs (the input
-        columns hold the applied u; ``power`` is |W_c| of the applied torques), duration
-        N · interval.
+        columns hold the applied u; ``power`` is |W_c| of the applied torques, NaN where
+        :func:`has_input_power` is False), duration N · interval.
     """
     inputs = np.atleast_2d(np.asarray(inputs, dtype=float))
     m = len(model.input_names)
@@ -189,6 +199,8 @@ def simulate_inputs(model: BridgeModel, wind_speed: float, x0: np.ndarray,
         fn = model.outputs.map(states.shape[0])
         zeros = np.zeros((model.n_wind, states.shape[0]))
         y = np.asarray(fn(states.T, zeros, zeros, wind_speed)).T
+        # the law's power is not that of the applied inputs, which has none (has_input_power)
+        y[:, model.output_names.index("power")] = np.nan
     y[:, :m] = u  # the applied inputs, not the law at x
     time = dt * np.arange(states.shape[0])
     return SimulationResult(time=time, states=states, state_names=model.state_names,
