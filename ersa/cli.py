@@ -471,6 +471,8 @@ def _scenario(args: argparse.Namespace) -> int:
         return 0
     for key, value in result.criteria.items():
         print(f"{key:>16} = {value:.4g}")
+    if result.controlled.controller is not None:
+        print(nmpc_line(result.controlled.controller))
     return 0
 
 

@@ -140,7 +140,10 @@ class ScenarioResult:
                 "diverged": {"uncontrolled": self.uncontrolled.diverged,
                              "controlled": self.controlled.diverged},
                 "sigma_alpha": {"uncontrolled": float(np.std(self.uncontrolled["alpha"])),
-                                "controlled": float(np.std(self.controlled["alpha"]))}}
+                                "controlled": float(np.std(self.controlled["alpha"]))},
+                # an nmpc loop's solve times against its sample time (ersa.sim.nmpc)
+                **({} if self.controlled.controller is None else
+                   {"controller": self.controlled.controller})}
 
 
 def _require_static(config: Config) -> None:

@@ -228,3 +228,20 @@ def test_the_amd_nmpc_example_holds_the_deck_above_the_passive_flutter_speed(con
     figures = run.controller
     assert figures["samples"] == 40 and figures["max_input"] == [5000.0]
     assert figures["median_solve_s"] > 0 and isinstance(figures["real_time"], bool)
+
+
+def test_a_scenario_reports_the_nmpc_solve_times(config):
+    """`ersa scenario --controller nmpc.toml` prints the loop's solve times against the
+    sample time (as `simulate` does) and gives them in --json as `controller`."""
+    import json
+
+    argv = ["scenario", str(OTHER), "--damper", "amd", "--controller", str(AMD_NMPC), "--v",
+            "60", "--tu", "0.05", "--duration", "5"]
+    code, out, _ = _run(argv)
+    assert code == 0
+    last = out.strip().splitlines()[-1]
+    assert last.startswith("nmpc: 20 samples") and "against the sample time 250 ms" in last
+    code, out, _ = _run(argv + ["--json"])
+    figures = json.loads(out)["controller"]
+    assert code == 0 and figures["samples"] == 20 and figures["sample_time"] == 0.25
+    assert figures["max_input"] == [5000.0]
