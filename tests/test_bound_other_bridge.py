@@ -245,3 +245,40 @@ def test_a_scenario_reports_the_nmpc_solve_times(config):
     figures = json.loads(out)["controller"]
     assert code == 0 and figures["samples"] == 20 and figures["sample_time"] == 0.25
     assert figures["max_input"] == [5000.0]
+
+
+def test_failed_nmpc_solves_apply_the_clipped_fallback_on_the_amd(config, monkeypatch):
+    """Every solve failing, the AMD's loop is its fallback law sampled every 0.25 s,
+    clipped to the damper's 5 kN/m and held: here that loop is written out sample by
+    sample, the law from the fallback's gain and the measured coordinates in numpy."""
+    from ersa.models.system import replace_controller
+    from ersa.sim import nmpc
+
+    controller = ersa.load_controller(AMD_NMPC)
+    model = ersa.build_model(config, replace_controller(config.damper("amd"), controller,
+                                                        str(AMD_NMPC)))
+    problem = nmpc.nmpc_controller(model)
+    n = problem.solver.nnz_in(0)
+
+    class Failing:
+        def __call__(self, **_):
+            return {"x": np.full(n, np.nan), "g": np.zeros(problem.lbg.size), "f": np.nan,
+                    "lam_x": np.zeros(n), "lam_g": np.zeros(problem.lbg.size)}
+
+        def stats(self):
+            return {"return_status": "Infeasible_Problem_Detected"}
+
+    monkeypatch.setitem(nmpc._PROBLEMS, model, dataclasses.replace(
+        problem, solver=Failing(), cold_solver=Failing()))
+    x0 = model.initial_state(alpha=0.0873)
+    run = ersa.simulate(model, 70.0, 5.0, x0, dt=0.025)
+    assert run.controller["fallbacks"] == run.controller["samples"] == 20
+    gain = np.array(controller.fallback.gain[0])
+    index = [model.state_names.index(name) for name in controller.fallback.measurements]
+    state, forces = x0, []
+    for _ in range(20):
+        forces.append(float(np.clip(gain @ state[index], -5000.0, 5000.0)))
+        state = simulate_inputs(model, 70.0, state, [[forces[-1]]], 0.25, 0.025).states[-1]
+    assert max(abs(f) for f in forces) == pytest.approx(5000.0)  # the clip binds
+    assert np.allclose(run["F"][::10][:20], forces, rtol=1e-6, atol=1e-6)
+    assert np.allclose(run.states[-1], state, rtol=1e-6, atol=1e-9)
