@@ -188,6 +188,10 @@ def test_nmpc_limits_come_from_the_damper_and_the_tighter_of_actuator_and_contro
     amd = _with_nmpc(config, "amd")
     limit, jump = _limits(ersa.build_model(config, amd), amd.controller)
     assert limit.tolist() == [5000.0] and jump is None
+    # ERA's two motors: m_c e_c g each, 145 kg/m x 2 m x g, from the description
+    bare = _with_nmpc(config, "era")
+    limit, _ = _limits(ersa.build_model(config, bare), bare.controller)
+    assert limit == pytest.approx([145.0 * 2.0 * 9.81] * 2, rel=1e-3)
     era = _with_nmpc(config, "era", max_input=(6000.0, 9000.0))
     for own, expected in (((8000.0,), [6000.0, 8000.0]), ((4000.0, 9500.0), [4000.0, 9000.0])):
         actuated = dataclasses.replace(era, actuator=Actuator(max_input=own, max_rate=(2e4,)))
