@@ -116,7 +116,6 @@ _ALIGN = 64  # bytes: each array of a result starts on a cache line
 _ARENA: dict = {}  # in a forked child: its results file and the arrays made in it
 
 
-
 def result_array(shape: tuple[int, ...]):
     """An uninitialised float64 array for a large result (a run's states and outputs).
 
@@ -125,11 +124,11 @@ def result_array(shape: tuple[int, ...]):
     """
     import numpy as np
 
+    if not _ARENA:
+        return np.empty(shape)
     count = 1
     for n in shape:
         count *= int(n)
-    if not _ARENA:
-        return np.empty(shape)
     size = max(mmap.PAGESIZE, -(-8 * count // mmap.PAGESIZE) * mmap.PAGESIZE)
     fd, offset = _ARENA["fd"], _ARENA["end"]
     os.ftruncate(fd, offset + size)
@@ -251,10 +250,10 @@ def fork_map(function: Callable, items: Sequence, workers: int = 2) -> list:
 
     Every share runs with the cyclic garbage collector off: a collection writes to every
     object it visits, whose pages the fork made copy-on-write. This process does not
-    wait for the children's exits, which tear down their copies of this
-    address space: a child ends its pipe once its results are written, and it is reaped
-    at the next call, by :func:`reap_children` or at the exit. What the shares cost is
-    left in :data:`LAST_SPLIT`.
+    wait for the children's exits, which tear down their copies of this address space:
+    a child ends its pipe once its results are written, and is reaped at the next call,
+    by :func:`reap_children` or at the exit. What the shares cost is left in
+    :data:`LAST_SPLIT`.
 
     Examples
     --------
