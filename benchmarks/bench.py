@@ -1387,9 +1387,10 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
         sequential, row = _timed(lambda: run_scenarios(config, jobs, threads=1))
         entry = {"sequential": row, "load": _load()[0]}
         for way in WAYS:
+            workers.LAST_SPLIT.clear()  # a batch too small to fork leaves it empty
             batched, entry[way] = _timed(lambda way=way: run_scenarios(
                 config, jobs, threads=2, parallel=way))
-            if way == "processes":  # each share's own CPU time, the fork's apart
+            if way == "processes" and workers.LAST_SPLIT:  # each share's own CPU time
                 entry["split"] = {"fork_cpu": workers.LAST_SPLIT["fork"][0],
                                   "shares_cpu": [c for c, _ in workers.LAST_SPLIT["shares"]],
                                   "shares_faults": [f for _, f in workers.LAST_SPLIT["shares"]]}
@@ -1416,17 +1417,17 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
                                    for r in out["rounds"]],
                     "identical": identical[way]}
         out[way]["cpu_bound"] = float(np.median(out[way]["cpu_bounds"]))
-    splits = [r["split"] for r in out["rounds"]]
+    splits = [r["split"] for r in out["rounds"] if "split" in r]
     # per round: this process's share over the child's, and the sequential CPU over the
     # larger share (what the split could pay without the fork and the hand-over)
-    out["split"] = {
+    out["split"] = None if not splits else {
         "fork_cpu": float(np.median([s["fork_cpu"] for s in splits])),
         "shares_cpu": np.median([s["shares_cpu"] for s in splits], axis=0).tolist(),
         "shares_faults": np.median([s["shares_faults"] for s in splits], axis=0).tolist(),
         "share_ratio": float(np.median([s["shares_cpu"][0] / s["shares_cpu"][1]
                                         for s in splits])),
         "shares_bound": float(np.median([r["sequential"]["cpu"] / max(r["split"]["shares_cpu"])
-                                         for r in out["rounds"]]))}
+                                         for r in out["rounds"] if "split" in r]))}
     quiet = max(r["load"] for r in out["rounds"]) < 1.0
     key = "speedup" if quiet else "cpu_bound"
     out["chosen_by"] = "wall time (load below 1)" if quiet else "CPU-time bound (loaded)"
@@ -1653,7 +1654,7 @@ def batch_report(results: dict) -> list[str]:
             f"{w['sequential']['cpu']:.3f} s: CPU-time bound {w['cpu_bound']:.2f}x (median;"
             f" rounds {min(w['cpu_bounds']):.2f}-{max(w['cpu_bounds']):.2f}x); "
             f"identical: {w['identical']}")
-    if "split" in b:
+    if b.get("split"):
         s = b["split"]
         lines.append(
             f"    processes, per share (median of the rounds): this process "
