@@ -308,6 +308,7 @@ def single_threaded_blas() -> Iterator[None]:
                 _BLAS_STATE["limit"] = None
 
 
+_PAGES_LOCK = threading.Lock()
 _PAGES_STATE: dict[str, Any] = {"users": 0, "before": True}  # numpy's setting is global
 
 
@@ -330,14 +331,14 @@ def without_huge_pages() -> Iterator[None]:
 
     core = getattr(np, "_core", None) or getattr(np, "core", None)
     switch = getattr(getattr(core, "multiarray", None), "_set_madvise_hugepage", None)
-    with _BLAS_LOCK:
+    with _PAGES_LOCK:
         if _PAGES_STATE["users"] == 0 and switch is not None:
             _PAGES_STATE["before"] = bool(switch(False))
         _PAGES_STATE["users"] += 1
     try:
         yield
     finally:
-        with _BLAS_LOCK:
+        with _PAGES_LOCK:
             _PAGES_STATE["users"] -= 1
             if _PAGES_STATE["users"] == 0 and switch is not None:
                 switch(_PAGES_STATE["before"])
