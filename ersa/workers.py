@@ -10,11 +10,13 @@ caller's, so it lives as long as the pool is needed.)
 :func:`fork_map` shares a batch between this process and forked children that inherit
 everything built before (models, compiled steps, inputs): nothing is rebuilt or sent to
 them, and their results come back as one pickle stream whose arrays travel out of band
-through a memory file (protocol 5), mapped by the parent without a copy.
+through a memory file (protocol 5), mapped by the parent without a copy. What each
+share cost (CPU time, page faults) is kept in :data:`LAST_SPLIT` for ``ersa bench``.
 """
 
 from __future__ import annotations
 
+import atexit
 import gc
 import mmap
 import os
@@ -217,8 +219,12 @@ def _child(function: Callable, items: Sequence, share: Sequence[int], fd: int, p
         worker_init(parent)
         _ARENA.update(fd=fd, end=0, regions=[])
         try:
+            before = _usage()
             results = [function(items[i]) for i in share]
-            _send(fd, pipe, results)
+            _send(fd, pipe, (results, _usage(before)))
+            # the end of the pipe now, not at the exit: the exit first tears down this
+            # address space (about 8 ms at 300 s in (b2)), which the parent need not wait for
+            os.close(pipe)
         except BaseException as exc:  # noqa: BLE001 - every failure goes to the parent
             try:
                 message = pickle.dumps(("error", exc, None), protocol=5)
@@ -242,6 +248,13 @@ def fork_map(function: Callable, items: Sequence, workers: int = 2) -> list:
     process ends them) and are ended on any error here. Where :func:`can_fork` says no,
     or there is one item or worker, the items run here one after the other.
 
+    Every share runs with the cyclic garbage collector off: a collection writes to every
+    object it visits, whose pages the fork made copy-on-write. This process does not
+    wait for the children's exits, which tear down their copies of this address space:
+    a child ends its pipe once its results are written, and is reaped at the next call,
+    by :func:`reap_children` or at the exit. What the shares cost is left in
+    :data:`LAST_SPLIT`.
+
     Examples
     --------
     >>> fork_map(lambda x: x * x, [1, 2, 3, 4, 5])
@@ -255,6 +268,8 @@ def fork_map(function: Callable, items: Sequence, workers: int = 2) -> list:
     for stream in (sys.stdout, sys.stderr):  # or a child would write them once more
         stream.flush()
     parent = os.getpid()
+    reap_children()
+    start = _usage()
     children: list[dict] = []  # per child: its results file, its pipe, its pid until reaped
     try:
         for share in shares[1:]:
@@ -273,17 +288,31 @@ def fork_map(function: Callable, items: Sequence, workers: int = 2) -> list:
             finally:
                 if child["pid"] != 0:
                     os.close(write_end)  # or this process would never see the child's EOF
+        forked = _usage()
         results: list = [None] * len(items)
-        for i in shares[0]:
-            results[i] = function(items[i])
+        collecting = gc.isenabled()
+        gc.disable()
+        try:
+            for i in shares[0]:
+                results[i] = function(items[i])
+        finally:
+            if collecting:
+                gc.enable()
+        LAST_SPLIT.clear()
+        LAST_SPLIT.update(fork=(forked[0] - start[0], forked[1] - start[1]),
+                          shares=[_usage(forked)])
         for child in children:
             message = _read_all(child["pipe"])
-            status = os.waitpid(child["pid"], 0)[1]
-            child["pid"] = None
             if not message:
+                status = os.waitpid(child["pid"], 0)[1]
+                child["pid"] = None
                 raise RuntimeError(f"a worker process ended without its results "
                                    f"({_status_text(status)})")
-            for i, result in zip(child["share"], _receive(child["fd"], message), strict=True):
+            got, usage = _receive(child["fd"], message)  # a child's error is raised here
+            _EXITING.append(child["pid"])  # it has sent everything: reaped later
+            child["pid"] = None
+            LAST_SPLIT["shares"].append(usage)
+            for i, result in zip(child["share"], got, strict=True):
                 results[i] = result
         return results
     finally:
@@ -297,6 +326,37 @@ def fork_map(function: Callable, items: Sequence, workers: int = 2) -> list:
             os.close(child["fd"])
             if "pipe" in child:
                 os.close(child["pipe"])
+
+
+LAST_SPLIT: dict = {}
+"""What the last forked :func:`fork_map` cost: ``fork``, this process's to fork its
+children, and ``shares``, each share's own (this process's first, then each child's), as
+(CPU time [s], minor page faults). A share's CPU time excludes the fork, a child's
+start-up and the hand-over of its results: ``ersa bench`` (b2) reports them apart."""
+
+_EXITING: list[int] = []  # children of fork_map that sent their results and are ending
+
+
+def reap_children() -> None:
+    """Wait for the children of :func:`fork_map` that sent their results and may still be
+    ending (their CPU times count in ``RUSAGE_CHILDREN`` only once reaped)."""
+    while _EXITING:
+        try:
+            os.waitpid(_EXITING.pop(), 0)
+        except ChildProcessError:  # reaped by someone else's wait()
+            pass
+
+
+atexit.register(reap_children)
+
+
+def _usage(since: tuple[float, int] | None = None) -> tuple[float, int]:
+    """This process's CPU time [s] and minor page faults, or their growth ``since``."""
+    import resource
+
+    use = resource.getrusage(resource.RUSAGE_SELF)
+    now = (use.ru_utime + use.ru_stime, use.ru_minflt)
+    return now if since is None else (now[0] - since[0], now[1] - since[1])
 
 
 def _status_text(status: int) -> str:

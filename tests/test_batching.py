@@ -162,11 +162,62 @@ def test_result_arrays_made_in_a_child_come_back_without_loss():
 
 
 @linux_only
+def test_result_arrays_of_both_shares_come_back_apart_and_writable():
+    """Arrays of many sizes made in this process's share and in the child's (in its
+    results file, one past any page boundary) keep their values and are writable."""
+    sizes = [(5, 3), (1000, 7), (7_000_000, 1), (3, 1), (20_000, 9), (1, 1)]
+
+    def made(k: int):
+        arrays = [workers.result_array(shape) for shape in sizes]
+        for j, a in enumerate(arrays):
+            a[:] = 100 * k + j
+        return arrays
+    got = workers.fork_map(made, list(range(4)), 2)
+    for k, arrays in enumerate(got):
+        for j, (a, shape) in enumerate(zip(arrays, sizes, strict=True)):
+            assert a.shape == shape and np.all(a == 100 * k + j)
+            a[-1] = -1.0
+
+
+def test_without_huge_pages_restores_numpy_setting_after_nested_use():
+    import numpy
+
+    switch = numpy._core.multiarray._set_madvise_hugepage
+    before = switch(True)
+    try:
+        with ersa.numerics.without_huge_pages():
+            with ersa.numerics.without_huge_pages():
+                assert switch(False) is False  # off inside (and left off)
+            assert switch(False) is False  # still off: the outer user holds it
+        assert switch(True) is True  # restored by the last user
+    finally:
+        switch(before)
+
+
+@linux_only
+def test_fork_map_restores_the_collector_and_leaves_no_child_once_reaped():
+    import gc
+
+    assert gc.isenabled()
+    assert workers.fork_map(str, [1, 2], 2) == ["1", "2"]
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        workers.fork_map(str, [1, 2], 2)
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
+    workers.reap_children()  # fork_map does not wait for its children's exits
+    assert _children() == set()
+
+
+@linux_only
 def test_an_error_in_a_child_is_raised_here_and_no_child_is_left():
     def fail(k: int) -> int:
         if k == 1:  # a child's item (the first share is this process's)
             raise SimulationError(f"item {k} refused", "dt")
         return k
+    workers.reap_children()  # the children of earlier calls, which end on their own
     before = _children()
     with pytest.raises(SimulationError, match="item 1 refused"):
         workers.fork_map(fail, [0, 1, 2, 3], 2)
