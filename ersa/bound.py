@@ -21,8 +21,8 @@ start's), with the deck's energy amplitude √E_deck as the amplitude. The envel
 :func:`ersa.analysis.classify_response` is not used on α here: the optimal torques switch
 between their bounds and add fast wiggles whose extrema it counts as half cycles. The speed is
 bracketed and bisected (:func:`ersa.analysis.find_threshold`) from the current
-controller's boundary upwards, widened by doubling steps up to ``v_max`` (a bound above it
-is reported as above it, :attr:`BoundResult.bracket`); each problem starts from the
+controller's boundary upwards (:func:`_bracket_and_bisect`; an unbracketed bound is
+reported with the side it lies on, :attr:`BoundResult.bracket`); each problem starts from the
 decaying solution at the nearest speed solved so far (the first from the current
 controller's own trajectory), and once more from the controller's trajectory when that
 start fails the criterion by less than :data:`RETRY_BAND` (IPOPT's optima are local, and
@@ -30,8 +30,14 @@ the start decides which).
 
 The default torque bound is the current controller's own peak |u| over the horizon of its
 free vibration at its boundary speed (the damper's actuator ``max_input`` where it has one,
-``max_input`` of the settings above both). What the bound proves and does not is in
-docs/design.md ("Optimal-control bound").
+``max_input`` of the settings above both); for an input the controller does not drive (no
+controller), the damper's stated limit (:meth:`ersa.Damper.input_limits`: the AMD's force
+limit, the MEMD's half width, ERA's m_c e_c g). The bracket is widened by ``v_step``
+steps, and beyond six of them by steps that double (:data:`MAX_DOUBLINGS`), so a bound far
+from the controller's boundary is still found. For a damper whose control power needs the
+inputs' rates (the MEMD: :func:`ersa.sim.openloop.has_input_power`) J9 of held inputs is
+not defined: it is reported as None, and ``energy_weight`` must be 0. What the bound proves
+and does not is in docs/design.md ("Optimal-control bound").
 """
 
 from __future__ import annotations
@@ -45,7 +51,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ersa.analysis import ClassifierSettings, find_threshold
+from ersa.analysis import ClassifierSettings, Threshold, find_threshold
 from ersa.boundary import AMPLITUDES, BoundarySettings, flutter_boundary
 from ersa.config import Config
 from ersa.errors import InputError
@@ -54,7 +60,7 @@ from ersa.models.damper import Damper
 from ersa.models.system import BridgeModel
 from ersa.sim.compiled import compiled_nlpsol
 from ersa.sim.integrators import simulate
-from ersa.sim.openloop import deck_energy, interval_function, simulate_inputs
+from ersa.sim.openloop import deck_energy, has_input_power, interval_function, simulate_inputs
 from ersa.sim.result import SimulationResult
 
 __all__ = ["BoundResult", "BoundSettings", "OptimalRun", "energy_front", "optimal_bound",
@@ -69,6 +75,11 @@ controller's trajectory. On the example at
 0.1745 rad, 45.15 m/s, one start ended at 0.97 and another at 0.88 (decays); at 46.15 m/s
 the first start ended at 2.4 and the controller's at 2.9 (both unstable), at twice the
 cost."""
+
+MAX_DOUBLINGS = 6
+"""Widenings of the bound's bracket beyond the six steps of ``v_step``, each twice the last
+(with 4 m/s steps: up to 508 m/s beyond the first 24 m/s)."""
+
 
 @dataclass(frozen=True)
 class BoundSettings:
@@ -93,20 +104,13 @@ class BoundSettings:
         optimiser's; Δ must be a whole number of it.
     max_input, max_rate : tuple of float, optional
         Bounds |u_i| [input unit] and |u̇_i| [input unit/s], one value or one per input;
-        None: the actuator's, and for ``max_input`` else the current controller's peak.
+        None: the actuator's, and for ``max_input`` else the current controller's peak
+        (the damper's stated limit for an input the controller does not drive).
     energy_weight : float
         W, the weight of J9 beside the deck's final energy [-] (both J/m).
     v_step : float
-        Width of the first bracket above the controller's boundary, and of the first
-        widening step [m/s]; each further step doubles (4, 8, 16, ... m/s), so the search
-        reaches a bound far above the controller's in a few solves.
-    v_max : float, optional
-        Highest trial speed [m/s]; None: twice the controller's boundary (twice the
-        boundary's lowest speed ``boundary.v_range[0]`` where it has none). A bound above
-        it is reported as such (:attr:`BoundResult.bracket`, :attr:`BoundResult.reason`),
-        not bisected.
-    max_expand : int
-        Most widening steps on either side of the first bracket.
+        Width of the first bracket above the controller's boundary, and of each widening
+        step [m/s] (after six, the steps double: :func:`_bracket_and_bisect`).
     tol : float
         Bisection tolerance [m/s]: the final bracket's width; from a 4 m/s bracket, 0.1 m/s
         takes 8 trial speeds.
@@ -126,8 +130,6 @@ class BoundSettings:
     max_rate: tuple[float, ...] | None = None
     energy_weight: float = 0.0
     v_step: float = 4.0
-    v_max: float | None = None
-    max_expand: int = 8
     tol: float = 0.1
     max_iterations: int = 200
     boundary: BoundarySettings = field(default_factory=BoundarySettings)
@@ -141,10 +143,7 @@ class BoundSettings:
         if not (math.isfinite(self.energy_weight) and self.energy_weight >= 0):
             raise InputError(f"energy_weight must be >= 0, got {self.energy_weight:g}",
                              "energy_weight")
-        if self.v_max is not None and not (isinstance(self.v_max, int | float)
-                                           and math.isfinite(self.v_max) and self.v_max > 0):
-            raise InputError(f"v_max must be a positive number, got {self.v_max!r}", "v_max")
-        for name in ("substeps", "max_iterations", "max_expand"):
+        for name in ("substeps", "max_iterations"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise InputError(f"{name} must be a whole number >= 1, got {value!r}", name)
@@ -233,8 +232,8 @@ class BoundResult:
     ``bracket`` and ``reason`` say on which side the bound lies. ``bracket`` is, per α0,
     (highest speed where the optimal inputs made the deck decay, lowest speed where they
     did not) [m/s], either None when no such speed was tried: ``(X, None)`` means "the
-    bound is above X m/s" (the optimum still decays at the highest speed tried, e.g.
-    ``v_max``), ``(None, Y)`` "below Y m/s". ``reason`` is one line per α0 on the outcome.
+    bound is above X m/s" (the optimum still decays at the highest speed tried),
+    ``(None, Y)`` "below Y m/s". ``reason`` is one line per α0 on the outcome.
     ``J9`` and ``replay_mismatch`` are those of the solution at ``bracket[i][0]``
     (|E_replay(T) − E_opt(T)| / E_opt(T), the compiled simulator at ``replay_dt`` against
     the optimiser's own RK4); ``evaluations`` counts the trial speeds per α0.
@@ -425,6 +424,76 @@ def _controller_guess(model: BridgeModel, speed: float, x0: np.ndarray,
     return run, states, inputs
 
 
+def _input_label(damper: Damper) -> str:
+    """The inputs with their units, e.g. ``M1, M2 [N m/m]``, for messages."""
+    units = sorted(set(damper.input_units))
+    return f"{', '.join(damper.inputs)} [{', '.join(units)}]"
+
+
+def _controller_peak(model: BridgeModel, speed: float, x0: np.ndarray,
+                     settings: BoundSettings, stated: Sequence[float | None],
+                     alpha0: float, source: str) -> tuple[float, ...]:
+    """The default bound of |u_i|: the controller's own peak over the horizon of its free
+    vibration at ``speed`` (on the replay's step, as its boundary run measures it); where
+    it applies none to an input (no controller), the damper's stated limit
+    (:meth:`ersa.Damper.input_limits`)."""
+    run = simulate(model, speed, settings.horizon, x0, dt=settings.replay_dt)
+    peaks = [run.peak(name) for name in model.input_names]
+    limit = tuple(p if p > 0 else s for p, s in zip(peaks, stated, strict=True))
+    if None in limit or not min(limit) > 0:
+        raise InputError(f"{source}: {model.damper_name}'s controller applies no input at "
+                         f"alpha0 = {alpha0:g} rad and the damper states no limit of "
+                         f"{_input_label(model.damper)}; give --max-input", "max_input")
+    return tuple(float(x) for x in limit)
+
+
+def _bracket_and_bisect(unstable: Callable[[float], bool], solved: dict,
+                        start: float, settings: BoundSettings) -> Threshold:
+    """:func:`ersa.analysis.find_threshold` from [start, start + v_step] with six linear
+    widenings, and where those find no change of verdict, further widenings that double
+    each time (:data:`MAX_DOUBLINGS`; downwards to 1 m/s): on another bridge, or with a
+    weak or absent controller, the bound may lie tens of m/s from the controller's
+    boundary. Speeds already solved (``solved``) are not solved again."""
+    def cached(speed: float) -> bool:
+        return solved[speed].unstable if speed in solved else unstable(speed)
+    found = find_threshold(cached, start, start + settings.v_step, tol=settings.tol,
+                           max_expand=6, lower_limit=1.0)
+    if found.bracketed:
+        return found
+    verdicts = dict(found.evaluations)
+    step = settings.v_step
+    if not any(verdicts.values()):  # every speed decays: widen upwards
+        lo = max(verdicts)
+        for _ in range(MAX_DOUBLINGS):
+            step *= 2
+            if cached(lo + step):
+                return find_threshold(cached, lo, lo + step, tol=settings.tol, max_expand=0)
+            lo += step
+        return dataclasses.replace(found, hi=lo, reason=f"the optimal inputs still make the "
+                                   f"deck decay at {lo:.4g} m/s")
+    if all(verdicts.values()):  # none decays: widen downwards to 1 m/s
+        hi = min(verdicts)
+        for _ in range(MAX_DOUBLINGS):
+            if hi <= 1.0:
+                break
+            step *= 2
+            lo = max(1.0, hi - step)
+            if not cached(lo):
+                return find_threshold(cached, lo, hi, tol=settings.tol, max_expand=0)
+            hi = lo
+        return dataclasses.replace(found, lo=hi, reason=f"no optimal inputs make the deck "
+                                   f"decay down to {hi:.4g} m/s")
+    return found
+
+
+def _sides(solved: dict) -> tuple[float | None, float | None]:
+    """(highest decaying, lowest failing) speed of an unbracketed search: where every speed
+    decayed only the first is known, where none did only the second."""
+    decaying = [s for s, r in solved.items() if not r.unstable]
+    failing = [s for s, r in solved.items() if r.unstable]
+    return (max(decaying) if decaying else None, min(failing) if failing else None)
+
+
 def optimal_bound(config: Config, damper: str | Damper | None = None,
                   alpha0s: Sequence[float] = AMPLITUDES,
                   settings: BoundSettings | None = None, *,
@@ -448,13 +517,8 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
     BoundResult
         ``v_bound`` is the midpoint of the final bracket; where no bracket was found it is
         None and ``bracket``/``reason`` say on which side the bound lies (above the highest
-        speed tried, ``v_max``, or below the lowest, 1 m/s); ``J9`` is that of the optimal
+        speed tried, or below the lowest, 1 m/s); ``J9`` is that of the optimal
         solution at the highest decaying speed.
-
-    Raises
-    ------
-    InputError
-        ``settings.v_max`` not above the controller's boundary at some α0.
     """
     settings = settings or BoundSettings()
     damper_obj = config.resolve_damper(damper)
@@ -469,12 +533,22 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
         raise InputError(f"the initial amplitudes must be non-zero finite rotations up to "
                          f"pi/2 rad, got {alpha0s}", "alpha0s")
     model = build_model(config, damper_obj)
+    if settings.energy_weight > 0 and not has_input_power(model):
+        raise InputError(f"{config.source}: {model.damper_name}'s control power needs the "
+                         "rate of its inputs, which held inputs do not have; J9 cannot be "
+                         "weighted (energy_weight 0)", "energy_weight")
     m = len(model.input_names)
     given = _per_input(settings.max_input, m, "max_input")
     actuator = getattr(damper_obj, "actuator", None)
     own = None if actuator is None else actuator.bound("max_input", m)
     rate = _per_input(settings.max_rate, m, "max_rate") or \
         (None if actuator is None else actuator.bound("max_rate", m))
+    stated = damper_obj.input_limits(model.section)
+    if given is None and own is None and damper_obj.controller is None and None in stated:
+        # refused before the boundary's runs: nothing would give the missing bound
+        raise InputError(f"{config.source}: {model.damper_name} has no controller, no "
+                         f"actuator max_input and no stated limit of "
+                         f"{_input_label(damper_obj)}; give --max-input", "max_input")
     say = progress or (lambda _line: None)
     controller = flutter_boundary(config, damper_obj, alpha0s, settings.boundary, workers=1)
     bounds, j9s, limits, counts, mismatch, brackets, reasons, limited = \
@@ -482,13 +556,8 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
     for alpha0, v_c in zip(alpha0s, controller.v_crit, strict=True):
         x0 = model.initial_state(alpha=alpha0)
         start = v_c if v_c is not None else settings.boundary.v_range[0]
-        # the controller's own peak on the replay's step, as its boundary run measures it
-        own_run = simulate(model, start, settings.horizon, x0, dt=settings.replay_dt)
-        limit = given or own or tuple(own_run.peak(name) for name in model.input_names)
-        if not min(limit) > 0:
-            raise InputError(f"{config.source}: {model.damper_name}'s controller applies no "
-                             f"input at alpha0 = {alpha0:g} rad; give the torque bound",
-                             "max_input")
+        limit = given or own or _controller_peak(model, start, x0, settings, stated, alpha0,
+                                                 config.source)
         limits.append(limit)
         solved: dict[float, OptimalRun] = {}
 
@@ -523,24 +592,9 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
                     break
             solved[speed] = best
             return best.unstable
-        top = settings.v_max if settings.v_max is not None else 2.0 * start
-        if not top > start:
-            raise InputError(f"v_max = {top:g} m/s is not above the controller's boundary "
-                             f"{start:g} m/s at alpha0 = {alpha0:g} rad", "v_max")
-        # doubling steps: a bound tens of m/s above the controller's (small amplitudes,
-        # where the law's torque is small and the optimum uses all of it) in a few solves
-        found = find_threshold(unstable, start, min(start + settings.v_step, top),
-                               tol=settings.tol, max_expand=settings.max_expand,
-                               lower_limit=1.0, growth=2.0, upper_limit=top)
-        decaying = [s for s, u in found.evaluations if not u]
-        failing = [s for s, u in found.evaluations if u]
-        lo = max(decaying) if decaying else None
-        hi = min(failing) if failing else None
-        reason = found.reason if found.bracketed else \
-            "no bracket: the optimal inputs " + found.reason.replace(
-                "unstable at every value tried", "fail at every speed tried").replace(
-                "stable at every value tried", "make the deck decay at every speed tried") \
-            + " m/s"
+        found = _bracket_and_bisect(unstable, solved, start, settings)
+        lo, hi = (found.lo, found.hi) if found.bracketed else _sides(solved)
+        reason = found.reason if found.bracketed else f"no bound: {found.reason}"
         failed = None if hi is None else solved[hi]
         by_replay = failed is not None and math.sqrt(
             failed.final_energy / failed.initial_energy) < settings.classifier.decay_ratio
@@ -552,12 +606,13 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
         if not found.bracketed or by_replay:
             say(f"alpha0 {alpha0:g} rad: {reason}")
         limited.append(bool(by_replay))
-        counts.append(found.n_evaluations)
+        counts.append(len(solved))
         bounds.append(found.value)
         brackets.append((lo, hi))
         reasons.append(reason)
         stable = None if lo is None else solved.get(lo)
-        j9s.append(None if stable is None else stable.J9)
+        # NaN where held inputs have no control power (has_input_power)
+        j9s.append(None if stable is None or not math.isfinite(stable.J9) else stable.J9)
         mismatch.append(None if stable is None else abs(
             stable.replay_final_energy - stable.final_energy) / stable.final_energy)
     return BoundResult(tuple(alpha0s), tuple(bounds), tuple(j9s), tuple(controller.v_crit),

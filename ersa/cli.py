@@ -471,6 +471,8 @@ def _scenario(args: argparse.Namespace) -> int:
         return 0
     for key, value in result.criteria.items():
         print(f"{key:>16} = {value:.4g}")
+    if result.controlled.controller is not None:
+        print(nmpc_line(result.controlled.controller))
     return 0
 
 
@@ -982,7 +984,7 @@ def _bound(args: argparse.Namespace) -> int:
     weights = args.energy_weight if isinstance(args.energy_weight, list) else \
         [args.energy_weight]
     settings = BoundSettings(horizon=args.horizon, interval=args.interval,
-                             energy_weight=weights[0], tol=args.tol, v_max=args.v_max,
+                             energy_weight=weights[0], tol=args.tol,
                              max_input=None if args.max_input is None else tuple(args.max_input),
                              max_rate=None if args.max_rate is None else tuple(args.max_rate))
     say = None if args.quiet else message
@@ -1053,7 +1055,8 @@ def _bound_parser(sub: Any) -> None:
     _alpha0_option(bou)
     bou.add_argument("--max-input", type=float, nargs="+", metavar="U",
                      help="|u| bound per input (one or one per input) [input unit]; default "
-                          "the actuator's, else the controller's own peak at each amplitude")
+                          "the actuator's, else the controller's own peak at each amplitude, "
+                          "else the damper's stated limit")
     bou.add_argument("--max-rate", type=float, nargs="+", metavar="R",
                      help="|du/dt| bound [input unit/s] (default the actuator's, else none)")
     bou.add_argument("--horizon", type=float, default=_lazy(_BOUND, "horizon"),
@@ -1073,9 +1076,6 @@ def _bound_parser(sub: Any) -> None:
                      help="with --table: further controllers (e.g. tuned gains, nmpc)")
     bou.add_argument("--tol", type=float, default=_lazy(_BOUND, "tol"),
                      help="bisection tolerance [m/s] (%(default)s)")
-    bou.add_argument("--v-max", type=float, metavar="V",
-                     help="highest trial speed [m/s]; above it the bound is reported as "
-                          "'> V' (default: twice the controller's boundary)")
     bou.add_argument("--quiet", action="store_true", help="no line per solved problem")
 
 

@@ -171,33 +171,11 @@ def test_bound_command_json(config):
     assert abs(data["v_bound"][0] - data["v_controller"][0]) <= 4.0 + 4.0
 
 
-def test_a_bound_beyond_v_max_is_reported_above_it(config):
-    """Where the optimal inputs still make the deck decay at v_max (here just above the
-    paper's gains' boundary at 0.1745 rad, where the fixture above shows them decaying),
-    the result says "above v_max" (the bracket's lower end, the reason, the J9 there)
-    instead of a bare None; a v_max not above the controller's boundary is refused."""
-    import dataclasses
-
-    result = optimal_bound(config, "era", [0.1745], dataclasses.replace(COARSE, v_max=42.5))
-    assert result.v_bound == (None,)
-    assert result.bracket == ((42.5, None),)
-    assert "decay at every speed tried, up to the upper limit 42.5 m/s" in result.reason[0]
-    assert result.J9[0] > 0 and result.evaluations == (2,)
-    quick = BoundarySettings(tol=4.0, duration=30.0)  # any boundary is above 5 m/s
-    with pytest.raises(ersa.InputError, match="v_max = 5 m/s is not above"):
-        optimal_bound(config, "era", [0.1745], dataclasses.replace(COARSE, v_max=5.0,
-                                                                    boundary=quick))
-
-
 def test_bad_settings_are_one_line_errors(config):
     with pytest.raises(ersa.InputError, match="whole number"):
         BoundSettings(horizon=3.0, interval=0.7)
     with pytest.raises(ersa.InputError, match="energy_weight"):
         BoundSettings(energy_weight=-1.0)
-    with pytest.raises(ersa.InputError, match="v_max"):
-        BoundSettings(v_max=-1.0)
-    with pytest.raises(ersa.InputError, match="max_expand"):
-        BoundSettings(max_expand=0)
     with pytest.raises(ersa.InputError, match="inputs"):
         optimal_bound(config, "none", [0.1], COARSE)
 
