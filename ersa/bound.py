@@ -21,10 +21,12 @@ start's), with the deck's energy amplitude √E_deck as the amplitude. The envel
 :func:`ersa.analysis.classify_response` is not used on α here: the optimal torques switch
 between their bounds and add fast wiggles whose extrema it counts as half cycles. The speed is
 bracketed and bisected (:func:`ersa.analysis.find_threshold`) from the current
-controller's boundary upwards; each problem starts from the decaying solution at the
-nearest speed solved so far (the first from the current controller's own trajectory), and
-once more from the controller's trajectory when that start fails the criterion by less
-than :data:`RETRY_BAND` (IPOPT's optima are local, and the start decides which).
+controller's boundary upwards (:func:`_bracket_and_bisect`; an unbracketed bound is
+reported with the side it lies on, :attr:`BoundResult.bracket`); each problem starts from the
+decaying solution at the nearest speed solved so far (the first from the current
+controller's own trajectory), and once more from the controller's trajectory when that
+start fails the criterion by less than :data:`RETRY_BAND` (IPOPT's optima are local, and
+the start decides which).
 
 The default torque bound is the current controller's own peak |u| over the horizon of its
 free vibration at its boundary speed (the damper's actuator ``max_input`` where it has one,
@@ -108,7 +110,7 @@ class BoundSettings:
         W, the weight of J9 beside the deck's final energy [-] (both J/m).
     v_step : float
         Width of the first bracket above the controller's boundary, and of each widening
-        step [m/s].
+        step [m/s] (after six, the steps double: :func:`_bracket_and_bisect`).
     tol : float
         Bisection tolerance [m/s]: the final bracket's width; from a 4 m/s bracket, 0.1 m/s
         takes 8 trial speeds.
@@ -221,9 +223,20 @@ class OptimalRun:
 class BoundResult:
     """The bound at each α0 beside the current controller's boundary.
 
-    ``evaluations`` counts the trial speeds per α0; ``replay_mismatch`` is
-    |E_replay(T) − E_opt(T)| / E_opt(T) of the solution at the final bracket's stable end
-    (the compiled simulator at ``replay_dt`` against the optimiser's own RK4).
+    ``replay_limited`` is True where, at the bracket's upper end, the optimiser's own
+    trajectory decays and only its replay does not: there the bound is set by the open-loop
+    replay's sensitivity far above the deck's flutter speed (docs/design.md), not by the
+    actuator, and the true open-loop bound is higher.
+
+    ``v_bound`` is the midpoint of the final bracket, None where none was found; then
+    ``bracket`` and ``reason`` say on which side the bound lies. ``bracket`` is, per α0,
+    (highest speed where the optimal inputs made the deck decay, lowest speed where they
+    did not) [m/s], either None when no such speed was tried: ``(X, None)`` means "the
+    bound is above X m/s" (the optimum still decays at the highest speed tried),
+    ``(None, Y)`` "below Y m/s". ``reason`` is one line per α0 on the outcome.
+    ``J9`` and ``replay_mismatch`` are those of the solution at ``bracket[i][0]``
+    (|E_replay(T) − E_opt(T)| / E_opt(T), the compiled simulator at ``replay_dt`` against
+    the optimiser's own RK4); ``evaluations`` counts the trial speeds per α0.
     """
 
     alpha0: tuple[float, ...]
@@ -235,11 +248,15 @@ class BoundResult:
     settings: BoundSettings
     evaluations: tuple[int, ...] = ()
     replay_mismatch: tuple[float | None, ...] = ()
+    bracket: tuple[tuple[float | None, float | None], ...] = ()
+    reason: tuple[str, ...] = ()
+    replay_limited: tuple[bool, ...] = ()
 
     def summary(self) -> dict:
-        """The figures ``ersa bound --json`` prints."""
+        """The figures ``ersa bound --json`` prints (``bracket`` as two-item lists)."""
         return {"alpha0": list(self.alpha0), "v_bound": list(self.v_bound),
-                "J9": list(self.J9), "v_controller": list(self.v_controller)}
+                "J9": list(self.J9), "v_controller": list(self.v_controller),
+                "bracket": [list(b) for b in self.bracket], "reason": list(self.reason)}
 
 
 def _transcription(model: BridgeModel, settings: BoundSettings, weighted: bool
@@ -469,6 +486,14 @@ def _bracket_and_bisect(unstable: Callable[[float], bool], solved: dict,
     return found
 
 
+def _sides(solved: dict) -> tuple[float | None, float | None]:
+    """(highest decaying, lowest failing) speed of an unbracketed search: where every speed
+    decayed only the first is known, where none did only the second."""
+    decaying = [s for s, r in solved.items() if not r.unstable]
+    failing = [s for s, r in solved.items() if r.unstable]
+    return (max(decaying) if decaying else None, min(failing) if failing else None)
+
+
 def optimal_bound(config: Config, damper: str | Damper | None = None,
                   alpha0s: Sequence[float] = AMPLITUDES,
                   settings: BoundSettings | None = None, *,
@@ -490,10 +515,10 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
     Returns
     -------
     BoundResult
-        ``v_bound`` is the midpoint of the final bracket (None when no speed was found
-        where the optimal inputs make the deck decay, or none where they fail within the
-        bracket's expansions); ``J9`` is that of the optimal solution at the bracket's
-        stable end.
+        ``v_bound`` is the midpoint of the final bracket; where no bracket was found it is
+        None and ``bracket``/``reason`` say on which side the bound lies (above the highest
+        speed tried, or below the lowest, 1 m/s); ``J9`` is that of the optimal
+        solution at the highest decaying speed.
     """
     settings = settings or BoundSettings()
     damper_obj = config.resolve_damper(damper)
@@ -526,7 +551,8 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
                          f"{_input_label(damper_obj)}; give --max-input", "max_input")
     say = progress or (lambda _line: None)
     controller = flutter_boundary(config, damper_obj, alpha0s, settings.boundary, workers=1)
-    bounds, j9s, limits, counts, mismatch = [], [], [], [], []
+    bounds, j9s, limits, counts, mismatch, brackets, reasons, limited = \
+        [], [], [], [], [], [], [], []
     for alpha0, v_c in zip(alpha0s, controller.v_crit, strict=True):
         x0 = model.initial_state(alpha=alpha0)
         start = v_c if v_c is not None else settings.boundary.v_range[0]
@@ -567,18 +593,31 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
             solved[speed] = best
             return best.unstable
         found = _bracket_and_bisect(unstable, solved, start, settings)
-        if not found.bracketed:
-            say(f"alpha0 {alpha0:g} rad: no bound: {found.reason}")
+        lo, hi = (found.lo, found.hi) if found.bracketed else _sides(solved)
+        reason = found.reason if found.bracketed else f"no bound: {found.reason}"
+        failed = None if hi is None else solved[hi]
+        by_replay = failed is not None and math.sqrt(
+            failed.final_energy / failed.initial_energy) < settings.classifier.decay_ratio
+        if by_replay:
+            reason += (f"; at {hi:.3f} m/s the optimiser's trajectory decays (E(T)/E(0) "
+                       f"{failed.final_energy / failed.initial_energy:.3g}) and only its "
+                       f"replay does not ({failed.replay_final_energy / failed.initial_energy:.3g}"
+                       "): the replay's sensitivity sets this bound, not the actuator")
+        if not found.bracketed or by_replay:
+            say(f"alpha0 {alpha0:g} rad: {reason}")
+        limited.append(bool(by_replay))
         counts.append(len(solved))
         bounds.append(found.value)
-        stable = solved.get(found.lo) if found.bracketed else None
+        brackets.append((lo, hi))
+        reasons.append(reason)
+        stable = None if lo is None else solved.get(lo)
         # NaN where held inputs have no control power (has_input_power)
         j9s.append(None if stable is None or not math.isfinite(stable.J9) else stable.J9)
         mismatch.append(None if stable is None else abs(
             stable.replay_final_energy - stable.final_energy) / stable.final_energy)
     return BoundResult(tuple(alpha0s), tuple(bounds), tuple(j9s), tuple(controller.v_crit),
                        tuple(limits), model.damper_name, settings, tuple(counts),
-                       tuple(mismatch))
+                       tuple(mismatch), tuple(brackets), tuple(reasons), tuple(limited))
 
 
 def energy_front(config: Config, damper: str | Damper | None, alpha0: float,

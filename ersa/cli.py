@@ -1033,11 +1033,18 @@ def _bound(args: argparse.Namespace) -> int:
         return 0
     print(f"{'alpha0 [rad]':>12} {'bound [m/s]':>12} {'J9 [J/m]':>11} {'controller [m/s]':>17}"
           f" {'max |u|':>10}")
-    for a, v, j, c, u in zip(result.alpha0, result.v_bound, result.J9, result.v_controller,
-                             result.max_input, strict=True):
-        print(f"{a:12.4f} {'-' if v is None else f'{v:.2f}':>12} "
+    for a, v, j, c, u, (lo, hi) in zip(result.alpha0, result.v_bound, result.J9,
+                                       result.v_controller, result.max_input, result.bracket,
+                                       strict=True):
+        # unbracketed: the side the bound lies on ("> X": decays up to X, the last tried)
+        shown = f"{v:.2f}" if v is not None else f"> {lo:.2f}" if lo is not None else \
+            f"< {hi:.2f}" if hi is not None else "-"
+        print(f"{a:12.4f} {shown:>12} "
               f"{'-' if j is None else f'{j:.4g}':>11} {'-' if c is None else f'{c:.2f}':>17}"
               f" {max(u):10.4g}")
+    for a, v, why in zip(result.alpha0, result.v_bound, result.reason, strict=True):
+        if v is None:
+            message(f"alpha0 {a:g} rad: {why}")
     return 0
 
 
