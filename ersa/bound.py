@@ -4,11 +4,12 @@ For a damper with inputs, :func:`optimal_bound` finds at each initial rotation �
 highest wind speed at which *some* input history within the actuator's limits still makes
 the deck's free vibration decay, on the model ersa builds (the deck, the damper, the RFA
 lag states). Per trial speed v an optimal control problem is solved by direct multiple
-shooting in CasADi (IPOPT, exact Hessian), with a shooting node at every RK4 step and the
-NLP's functions compiled to C once per model and grid (:func:`_transcription`):
+shooting in CasADi (IPOPT, exact Hessian), with a shooting node at every step of an
+explicit Runge–Kutta scheme (DOP853's eighth-order step by default, ``BoundSettings.method``)
+and the NLP's functions compiled to C once per model and grid (:func:`_transcription`):
 
     minimise   E_deck(T) + W · J9        over u(t) piecewise constant on intervals Δ
-    subject to x(0) = x0(α0), x_{k+1} = F(x_k, u_k, v) (RK4 sub-steps), |u| ≤ u_max,
+    subject to x(0) = x0(α0), x_{k+1} = F(x_k, u_k, v) (Runge–Kutta steps), |u| ≤ u_max,
                |u_{k+1} − u_k| ≤ r_max Δ,
 
 with E_deck = ½mḣ² + ½Iα̇² + ½k_h h² + ½k_α α² [J/m] (the deck's own energy) and J9 the
@@ -52,7 +53,7 @@ from ersa.models.damper import Damper
 from ersa.models.system import BridgeModel
 from ersa.sim.compiled import compiled_nlpsol
 from ersa.sim.integrators import simulate
-from ersa.sim.openloop import deck_energy, interval_function, simulate_inputs
+from ersa.sim.openloop import SCHEMES, deck_energy, interval_function, simulate_inputs
 from ersa.sim.result import SimulationResult
 
 __all__ = ["BoundResult", "BoundSettings", "OptimalRun", "energy_front", "optimal_bound",
@@ -80,15 +81,24 @@ class BoundSettings:
     interval : float
         Length Δ of the control intervals (inputs held) [s].
     substeps : int
-        RK4 steps of the optimiser's integrator per interval, each a shooting node. The
-        step must resolve the arms, which the optimal torques spin up (to about 28 rad/s):
-        at 0.1 s the optimiser exploits RK4's error (the replay at 0.025 s left 60 % more
-        energy), and at 0.025 s it still does near the bound (on the example at 0.0873 rad,
-        48.15 m/s, 0.0007 of E_deck(0) for the optimiser, 0.44 in the replay at 0.0125 s);
-        at 0.0125 s the replay at 0.00625 s agrees to 0.1 % there.
+        Steps of the optimiser's integrator per interval, each a shooting node.
+    method : str
+        The optimiser's explicit Runge–Kutta step: "rk8" (DOP853's eighth-order step,
+        12 stages) or "rk4". Over 60 s of open-loop input far above the flutter speed, the
+        final state is extremely sensitive to the state along the way: on the example at
+        0.0873 rad, 48.34 m/s, the largest singular value of ∂x(T)/∂x(t) along the optimal
+        trajectory is 1e10 at t = 0 (a growth of about 0.38 1/s, the arms' coupling to the
+        deck's motion; the deck alone grows at 0.049 1/s), so the optimiser's integration
+        error reaches the final energy magnified, and the optimiser exploits it. With RK4
+        at 0.0125 s it claimed 0.035 of E_deck(0) where the replays converge to 0.143
+        (RK4 at 0.00625, 0.003125, 0.0015625 s: 0.167, 0.145, 0.143); the same inputs
+        through DOP853's step at 0.025 s give 0.143298 (converged to 4e-5) for 12 stages per
+        0.025 s, where RK4 needs 0.0015625 s (64 stages) for 6e-4 (docs/design.md,
+        "Optimal-control bound").
     replay_dt : float
-        Step of the compiled simulator that replays the optimal inputs [s], finer than the
-        optimiser's; Δ must be a whole number of it.
+        Step of the compiled simulator (RK4) that replays the optimal inputs [s]; Δ must be
+        a whole number of it. It must be fine for the same reason: the replay at 0.00625 s
+        was 16 % off its converged final energy in the case above, at 0.0015625 s 6e-4.
     max_input, max_rate : tuple of float, optional
         Bounds |u_i| [input unit] and |u̇_i| [input unit/s], one value or one per input;
         None: the actuator's, and for ``max_input`` else the current controller's peak.
@@ -110,8 +120,9 @@ class BoundSettings:
 
     horizon: float = 60.0
     interval: float = 0.25
-    substeps: int = 20
-    replay_dt: float = 0.00625
+    substeps: int = 10
+    method: str = "rk8"
+    replay_dt: float = 0.0015625
     max_input: tuple[float, ...] | None = None
     max_rate: tuple[float, ...] | None = None
     energy_weight: float = 0.0
@@ -133,6 +144,9 @@ class BoundSettings:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise InputError(f"{name} must be a whole number >= 1, got {value!r}", name)
+        if self.method not in SCHEMES:
+            raise InputError(f"method must be one of {', '.join(sorted(SCHEMES))}, got "
+                             f"{self.method!r}", "method")
         intervals = self.horizon / self.interval
         if abs(intervals - round(intervals)) > 1e-9 * intervals or round(intervals) < 4:
             raise InputError(f"the horizon {self.horizon:g} s must be a whole number (>= 4) of "
@@ -180,7 +194,7 @@ class OptimalRun:
     replay_final_energy : float
         E_deck(T) of the replay [J/m].
     solution : numpy.ndarray
-        The optimiser's decision vector (states at every RK4 node, then the scaled
+        The optimiser's decision vector (states at every step's node, then the scaled
         inputs), the warm start of a neighbouring speed.
     iterations : int
         IPOPT's iterations.
@@ -211,7 +225,7 @@ class BoundResult:
 
     ``evaluations`` counts the trial speeds per α0; ``replay_mismatch`` is
     |E_replay(T) − E_opt(T)| / E_opt(T) of the solution at the final bracket's stable end
-    (the compiled simulator at ``replay_dt`` against the optimiser's own RK4).
+    (the compiled simulator at ``replay_dt`` against the optimiser's own integrator).
     """
 
     alpha0: tuple[float, ...]
@@ -235,24 +249,24 @@ def _transcription(model: BridgeModel, settings: BoundSettings, weighted: bool
     """The multiple-shooting NLP of ``model`` on ``settings``' grid as an IPOPT solver on
     compiled functions (:func:`ersa.sim.compiled.compiled_nlpsol`), cached per model.
 
-    Decision variables w = [vec(X); vec(S)]: the state at every RK4 node (N · substeps + 1
+    Decision variables w = [vec(X); vec(S)]: the state at every step's node (N · substeps + 1
     of them, each a shooting node: the Jacobian and the Hessian of one step are small and
     compile in about a minute, where those of a whole interval took ten) and the held
     inputs S = u / u_max. Parameters p = [v, u_max (m), E_deck(x0), W]. Constraints
-    g = [x_{j+1} − RK4(x_j, u_k, v); S_{k+1} − S_k], the first zero, the second within the
+    g = [x_{j+1} − step(x_j, u_k, v); S_{k+1} − S_k], the first zero, the second within the
     rate limit (given per solve as bounds). A warm start is the primal solution of a
     neighbouring speed alone: its multipliers and a smaller initial barrier (``mu_init``
     1e-3) took more iterations on the example (33 against 23 from 44 to 44.5 m/s).
     """
     per_model = _SOLVERS.setdefault(model, {})
-    key = (settings.horizon, settings.interval, settings.substeps, weighted,
+    key = (settings.horizon, settings.interval, settings.substeps, settings.method, weighted,
            settings.max_iterations)
     if key in per_model:
         return per_model[key]
     n, m, N, sub = model.n_states, len(model.input_names), settings.n_intervals, \
         settings.substeps
     K = N * sub
-    step = interval_function(model, settings.interval / sub, 1)
+    step = interval_function(model, settings.interval / sub, 1, settings.method)
     x, u, v, p_ref = (ca.SX.sym("x", n), ca.SX.sym("u", m), ca.SX.sym("v"), ca.SX.sym("p_ref"))
     after, work = step(x, u, v, p_ref)
     # a function of the state alone where J9 is not weighted: the power's terms drop out
@@ -275,7 +289,7 @@ def _transcription(model: BridgeModel, settings: BoundSettings, weighted: bool
                          # the shooting gaps, unscaled: at IPOPT's 1e-4 they summed to a
                          # replay 6 % off the optimiser's final energy near the bound
                          "constr_viol_tol": 1e-8}}
-    solver = compiled_nlpsol(f"bound_{model.damper_name}_{K}", "ipopt",
+    solver = compiled_nlpsol(f"bound_{model.damper_name}_{settings.method}_{K}", "ipopt",
                              {"x": w, "p": p, "f": objective, "g": g}, options)
     per_model[key] = solver
     return solver
@@ -298,7 +312,7 @@ def solve_free_vibration(model: BridgeModel, speed: float, x0: np.ndarray,
         |u_i| bound per input [input unit].
     settings : BoundSettings
     guess : (states, inputs) or OptimalRun, optional
-        Start: states (n, N · substeps + 1) at the RK4 nodes, e.g. a controller's run at
+        Start: states (n, N · substeps + 1) at the step's nodes, e.g. a controller's run at
         the optimiser's step, or (n, N + 1) at the interval boundaries (held between
         them), and inputs (m, N); or the solution at another speed (a warm start). Else
         the state is held at x0 and the inputs are zero.
@@ -383,7 +397,7 @@ def _per_input(values: Sequence[float] | None, m: int, name: str) -> tuple[float
 def _controller_guess(model: BridgeModel, speed: float, x0: np.ndarray,
                       settings: BoundSettings) -> tuple[SimulationResult, np.ndarray,
                                                         np.ndarray]:
-    """The current controller's free vibration at the optimiser's RK4 step: its states at
+    """The current controller's free vibration at the optimiser's step (RK4): its states at
     every node (n, N · substeps + 1) and its inputs at the start of each interval (m, N)."""
     run = simulate(model, speed, settings.horizon, x0,
                    dt=settings.interval / settings.substeps)

@@ -23,7 +23,7 @@ from ersa.sim.openloop import simulate_inputs
 
 EXAMPLE = ersa.example_path()
 TUNED = Path(__file__).parents[1] / "examples" / "era_tuned_controller.toml"
-COARSE = BoundSettings(horizon=12.0, interval=0.5, substeps=20, tol=1.0)
+COARSE = BoundSettings(horizon=12.0, interval=0.5, substeps=10, tol=1.0)
 
 
 @pytest.fixture(scope="module")
@@ -89,12 +89,43 @@ def _numpy_rk4(model, speed, x0, inputs, interval, dt):
     return x
 
 
+def test_eighth_order_step_against_an_adaptive_reference(config):
+    """The optimiser's "rk8" step (DOP853's eighth-order weights, ersa.sim.openloop) on the
+    example's nonlinear open loop, arms spinning and a torque held, against scipy's adaptive
+    DOP853 at rtol 1e-13 (an independent integrator): one 0.25 s interval of 10 steps is
+    within 1e-11, RK4's 10 steps are 1e5 times further off, and from 6 to 12 steps rk8's
+    error falls by 2⁷–2⁹ (order 8; RK4's by 2³–2⁵)."""
+    from scipy.integrate import solve_ivp
+
+    from ersa.sim.openloop import interval_function
+
+    model = ersa.build_model(config, "era")
+    x0 = model.initial_state(alpha=0.0873)
+    x0[model.index("gamma1_dot")], x0[model.index("gamma2_dot")] = 12.0, -9.0
+    x0[model.index("h_dot")] = 0.5
+    u = np.array([5000.0, -3000.0])
+    calm = np.zeros(model.n_wind)
+    exact = solve_ivp(lambda _t, x: np.asarray(model.rhs_open(x, u, calm, 48.0)).ravel(),
+                      (0.0, 0.25), x0, method="DOP853", rtol=1e-13, atol=1e-15).y[:, -1]
+
+    def error(substeps, method):
+        after, _ = interval_function(model, 0.25, substeps, method)(x0, u, 48.0, 1.0)
+        return np.abs(np.asarray(after).ravel() - exact).max() / np.abs(exact).max()
+    assert error(10, "rk8") < 1e-11
+    assert error(10, "rk4") > 1e5 * error(10, "rk8")
+    assert 2 ** 7 < error(6, "rk8") / error(12, "rk8") < 2 ** 9
+    assert 2 ** 3 < error(6, "rk4") / error(12, "rk4") < 2 ** 5
+    with pytest.raises(ValueError, match="rk8"):
+        interval_function(model, 0.25, 1, "euler")
+    with pytest.raises(ersa.InputError, match="method"):
+        BoundSettings(method="euler")
+
+
 def test_optimal_torques_replayed_give_the_same_final_energy(config):
     """The optimal torques at 0.1745 rad, 44 m/s (where E(T) is a sizeable share of E(0),
     so that 1 % means something) replayed open loop: the compiled simulator (RK4 at
-    0.0125 s, what the verdicts use) and a numpy RK4 written here both give the
-    optimiser's final deck energy (its own RK4 at 0.025 s on the shooting nodes) within
-    1 %."""
+    ``replay_dt``, what the verdicts use) and a numpy RK4 written here both give the
+    optimiser's final deck energy (its own step on the shooting nodes) within 1 %."""
     model = ersa.build_model(config, "era")
     x0 = model.initial_state(alpha=0.1745)
     run = solve_free_vibration(model, 44.0, x0, (12125.0, 12125.0), COARSE)
@@ -208,6 +239,55 @@ def test_replay_of_the_bound_agrees_within_one_percent(config, alpha0):
     compiled simulator, give the optimiser's final energy within 1 %."""
     result = optimal_bound(config, "era", [alpha0], BoundSettings())
     assert result.replay_mismatch[0] < 0.01
+
+
+@pytest.mark.slow
+def test_open_loop_sensitivity_far_above_flutter(config):
+    """Why the optimiser's step matters (docs/design.md, "Optimal-control bound"): at
+    0.0873 rad, 48.34 m/s, with the paper's gains' own peak torque at their boundary
+    (43.40 m/s), the final state of 60 s of open-loop input is extremely sensitive to the
+    state along the way. Measured here with finite differences of the compiled simulator
+    (RK4 at 0.0015625 s, not the optimiser's integrator nor CasADi's derivatives): a
+    perturbation of α̇(0) grows more than 1e6 times in the deck's energy norm
+    √(2 E_deck) by T (linearly: twice the perturbation, twice the change), so RK4's error
+    at the former 0.0125 s step moves the final energy of the same inputs by more than
+    half. With the default "rk8" step the optimiser's final energy is the converged
+    replays' within 1 % (replays at 0.003125 and 0.0015625 s within 0.1 % of each other)."""
+    model = ersa.build_model(config, "era")
+    x0 = model.initial_state(alpha=0.0873)
+    peak = ersa.simulate(model, 43.40, 60.0, x0, dt=0.0015625).peak("M1")
+    settings = BoundSettings()
+    run = solve_free_vibration(model, 48.34, x0, (peak, peak), settings)
+    assert run.solver_status == "Solve_Succeeded" and not run.unstable
+
+    def final(x_start, dt):
+        replay = simulate_inputs(model, 48.34, x_start, run.inputs, settings.interval, dt)
+        return replay.states[-1]
+
+    def energy(x):
+        return deck_energy(x, model.state_names, model.section)
+    converged = energy(final(x0, 0.0015625))
+    assert energy(final(x0, 0.003125)) == pytest.approx(converged, rel=1e-3)
+    assert run.final_energy == pytest.approx(converged, rel=0.01)
+    assert abs(energy(final(x0, 0.0125)) - converged) > 0.5 * converged
+    # the deck's energy norm: √(2 E) of the deck's states alone is linear in them
+    deck = [model.index(s) for s in ("h", "alpha", "h_dot", "alpha_dot")]
+
+    def norm(dx):
+        picked = np.zeros(model.n_states)
+        picked[deck] = dx[deck]
+        return np.sqrt(2 * energy(picked))
+    rate = model.index("alpha_dot")
+    changes = []
+    for eps in (1e-12, 2e-12):
+        up, down = x0.copy(), x0.copy()
+        up[rate] += eps
+        down[rate] -= eps
+        changes.append((final(up, 0.0015625) - final(down, 0.0015625)) / 2)
+    kick = np.zeros(model.n_states)
+    kick[rate] = 1e-12
+    assert norm(changes[0]) / norm(kick) > 1e6
+    assert norm(changes[1]) == pytest.approx(2 * norm(changes[0]), rel=0.05)
 
 
 def test_front_plot_draws_on_a_given_axes(tmp_path):

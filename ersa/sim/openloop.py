@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import weakref
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import casadi as ca
 import numpy as np
@@ -25,13 +25,60 @@ from ersa.models.system import BridgeModel
 from ersa.sim.compiled import compile_function
 from ersa.sim.result import SimulationResult
 
-__all__ = ["deck_energy", "held_interval", "interval_function", "simulate_inputs"]
+__all__ = ["DOP853", "RK4", "deck_energy", "held_interval", "interval_function",
+           "simulate_inputs"]
 
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _TRANSCRIPTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 SMOOTH = 1e-3
 """Relative smoothing of |W_c| in an optimiser's J9 (√(p² + (ε p_ref)²))."""
+
+RK4 = (((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)), (1 / 6, 1 / 3, 1 / 3, 1 / 6))
+"""The classic fourth-order Runge–Kutta step as (rows of A, b); the nodes c are not needed:
+over a step the inputs are held and the air is calm, so the right-hand side is autonomous."""
+
+DOP853 = (
+    ((),
+     (0.05260015195876773,),
+     (0.0197250569845379, 0.0591751709536137),
+     (0.02958758547680685, 0.0, 0.08876275643042054),
+     (0.2413651341592667, 0.0, -0.8845494793282861, 0.924834003261792),
+     (0.037037037037037035, 0.0, 0.0, 0.17082860872947386, 0.12546768756682242),
+     (0.037109375, 0.0, 0.0, 0.17025221101954405, 0.06021653898045596, -0.017578125),
+     (0.03709200011850479, 0.0, 0.0, 0.17038392571223998, 0.10726203044637328,
+      -0.015319437748624402, 0.008273789163814023),
+     (0.6241109587160757, 0.0, 0.0, -3.3608926294469414, -0.868219346841726,
+      27.59209969944671, 20.154067550477894, -43.48988418106996),
+     (0.47766253643826434, 0.0, 0.0, -2.4881146199716677, -0.590290826836843,
+      21.230051448181193, 15.279233632882423, -33.28821096898486, -0.020331201708508627),
+     (-0.9371424300859873, 0.0, 0.0, 5.186372428844064, 1.0914373489967295,
+      -8.149787010746927, -18.52006565999696, 22.739487099350505, 2.4936055526796523,
+      -3.0467644718982196),
+     (2.273310147516538, 0.0, 0.0, -10.53449546673725, -2.0008720582248625,
+      -17.9589318631188, 27.94888452941996, -2.8589982771350235, -8.87285693353063,
+      12.360567175794303, 0.6433927460157636)),
+    (0.054293734116568765, 0.0, 0.0, 0.0, 0.0, 4.450312892752409, 1.8915178993145003,
+     -5.801203960010585, 0.3111643669578199, -0.1521609496625161, 0.20136540080403034,
+     0.04471061572777259))
+"""The eighth-order step of Dormand and Prince's DOP853 (12 stages; Hairer, Nørsett and
+Wanner, *Solving Ordinary Differential Equations I*, 2nd ed., §II.10), without its error
+estimator, as (rows of A, b). For optimal control over long open-loop horizons, where the
+final state's sensitivity to the step's error is large (:mod:`ersa.bound`)."""
+
+SCHEMES = {"rk4": RK4, "rk8": DOP853}
+"""Explicit Runge–Kutta steps by name."""
+
+
+def _explicit_step(f: Callable[[ca.SX], ca.SX], state: ca.SX, h: float, table) -> ca.SX:
+    """One explicit Runge–Kutta step of ``table`` (rows of A, b) from ``state``."""
+    rows, weights = table
+    stages: list[ca.SX] = []
+    for row in rows:
+        stages.append(f(state + h * sum((a * k for a, k in zip(row, stages, strict=False)
+                                          if a != 0), ca.SX.zeros(state.shape))))
+    return state + h * sum((b * k for b, k in zip(weights, stages, strict=True) if b != 0),
+                           ca.SX.zeros(state.shape))
 
 
 def held_interval(model: BridgeModel, dt: float, steps: int) -> ca.Function:
@@ -66,16 +113,21 @@ def held_interval(model: BridgeModel, dt: float, steps: int) -> ca.Function:
     return per_model[key]
 
 
-def interval_function(model: BridgeModel, interval: float, substeps: int) -> ca.Function:
+def interval_function(model: BridgeModel, interval: float, substeps: int,
+                      method: str = "rk4") -> ca.Function:
     """``F(x, u, v, p_ref) -> (x after one interval, ∫ smoothed |W_c| dt over it)`` in calm
-    air by ``substeps`` RK4 steps, as symbolic SX (for optimal control: :mod:`ersa.bound`,
-    :mod:`ersa.sim.nmpc`).
+    air by ``substeps`` explicit Runge–Kutta steps of ``method`` (:data:`SCHEMES`: "rk4",
+    or "rk8", DOP853's eighth-order step), as symbolic SX (for optimal control:
+    :mod:`ersa.bound`, :mod:`ersa.sim.nmpc`).
 
     |W_c| is smoothed as √(W_c² + (ε p_ref)²) with ε = 1e-3 so that the optimiser sees a
-    differentiable control energy; p_ref [W/m] sets the scale.
+    differentiable control energy; p_ref [W/m] sets the scale. Its integral is the
+    trapezoid of each step.
     """
+    if method not in SCHEMES:
+        raise ValueError(f"unknown Runge–Kutta scheme {method!r}; one of {sorted(SCHEMES)}")
     per_model = _TRANSCRIPTIONS.setdefault(model, {})
-    key = (interval, substeps)
+    key = (interval, substeps, method)
     if key in per_model:
         return per_model[key]
     x, u, v = ca.SX.sym("x", model.n_states), ca.SX.sym("u", len(model.input_names)), \
@@ -96,11 +148,14 @@ def interval_function(model: BridgeModel, interval: float, substeps: int) -> ca.
         return ca.sqrt(raw ** 2 + (SMOOTH * p_ref) ** 2)
     state, work = x, 0
     for _ in range(substeps):
-        k1 = f(state)
-        k2 = f(state + h / 2 * k1)
-        k3 = f(state + h / 2 * k2)
-        k4 = f(state + h * k3)
-        after = state + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if method == "rk4":  # written out: the same expressions (and compiled code) as before
+            k1 = f(state)
+            k2 = f(state + h / 2 * k1)
+            k3 = f(state + h / 2 * k2)
+            k4 = f(state + h * k3)
+            after = state + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        else:
+            after = _explicit_step(f, state, h, SCHEMES[method])
         work += h / 2 * (p(state) + p(after))
         state = after
     fn = ca.Function("ocp_interval", [x, u, v, p_ref], [state, work])
