@@ -222,21 +222,21 @@ def test_bound_is_above_feedback_boundaries_at_table1(config, controller):
 def test_issue_figures_with_the_prototypes_settings(config):
     """Issue 23's prototype (60 s, 0.25 s, the paper's peak torque, here to 0.1 m/s): at
     least 47.5 m/s at 0.0873 rad and 43.5 m/s at 0.1745 rad (it found 48.23 and 44.07;
-    measured 48.37 and 45.30). The verdicts are the replay's, so these hold for the
-    compiled simulator's trajectories."""
+    measured 48.55 and 45.30 with the default DOP853 step, docs/design.md). The verdicts
+    are the replay's, so these hold for the compiled simulator's trajectories."""
     result = optimal_bound(config, "era", [0.0873, 0.1745], BoundSettings())
     assert result.v_bound[0] >= 47.5
     assert result.v_bound[1] >= 43.5
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured: at 0.0873 rad the stable end's replay "
-                   "left 0.705 of E_deck(0) where the optimiser claims 0.289 (open-loop "
-                   "sensitivity over 60 s; docs/design.md); at 0.1745 rad 1.7e-5 apart")
-@pytest.mark.parametrize("alpha0", [0.0873])
+@pytest.mark.parametrize("alpha0", [0.0873, 0.1745])
 def test_replay_of_the_bound_agrees_within_one_percent(config, alpha0):
     """Issue 23: the optimal torques at the bracket's stable end, replayed through the
-    compiled simulator, give the optimiser's final energy within 1 %."""
+    compiled simulator, give the optimiser's final energy within 1 % (with the former RK4 at
+    0.0125 s, 0.705 of E_deck(0) against 0.289 at 0.0873 rad; the default DOP853 step
+    removes the error that the open loop magnifies:
+    test_open_loop_sensitivity_far_above_flutter)."""
     result = optimal_bound(config, "era", [alpha0], BoundSettings())
     assert result.replay_mismatch[0] < 0.01
 
