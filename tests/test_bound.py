@@ -257,8 +257,17 @@ def test_open_loop_sensitivity_far_above_flutter(config):
     x0 = model.initial_state(alpha=0.0873)
     peak = ersa.simulate(model, 43.40, 60.0, x0, dt=0.0015625).peak("M1")
     settings = BoundSettings()
-    run = solve_free_vibration(model, 48.34, x0, (peak, peak), settings)
+    # started from the paper's gains' own run at the optimiser's step, as optimal_bound
+    # starts: from rest the optimum cancels almost all of the energy (5e-6 of E_deck(0)),
+    # and relative errors of a near-zero energy say nothing
+    step = settings.interval / settings.substeps
+    own = ersa.simulate(model, 48.34, 60.0, x0, dt=step)
+    starts = np.arange(0, settings.n_intervals * settings.substeps, settings.substeps)
+    guess = (own.states[:settings.n_intervals * settings.substeps + 1].T,
+             np.vstack([own["M1"][starts], own["M2"][starts]]))
+    run = solve_free_vibration(model, 48.34, x0, (peak, peak), settings, guess)
     assert run.solver_status == "Solve_Succeeded" and not run.unstable
+    assert run.final_energy > 0.05 * run.initial_energy
 
     def final(x_start, dt):
         replay = simulate_inputs(model, 48.34, x_start, run.inputs, settings.interval, dt)
