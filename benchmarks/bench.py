@@ -1358,6 +1358,37 @@ def threads_bound(sequential_cpu: float, timing: dict, compiled: float) -> float
     return min(cpu_bound(sequential_cpu, timing), 1.0 / (1.0 - compiled / 2))
 
 
+def two_core_ceiling(repeats: int = 3) -> dict:
+    """What 2 processes can pay on this machine for compute-bound and memory-bound work:
+    the baseline of (b2). The same kernel runs in one process, then in this process and
+    a forked child at once (:func:`ersa.workers.fork_map`); the ratio is twice the one
+    process's CPU time over the larger of the two concurrent ones (2.0 where the cores
+    share nothing). The compute kernel is a Python integer loop; the memory kernel streams
+    a 32 MB array (larger than the caches), as a long scenario's winds and states do.
+    Best of ``repeats``."""
+    from ersa.workers import fork_map
+
+    def compute(_: int) -> float:
+        start, total = time.process_time(), 0
+        for i in range(2_000_000):
+            total += i * i
+        return time.process_time() - start
+
+    def memory(_: int) -> float:
+        array = np.random.default_rng(0).random(4_000_000)
+        start = time.process_time()
+        for _ in range(30):
+            array = array * 1.0000001 + 0.5
+        return time.process_time() - start
+
+    out = {}
+    for name, kernel in (("compute", compute), ("memory", memory)):
+        alone = min(kernel(0) for _ in range(repeats))
+        both = min(max(fork_map(kernel, [0, 1], 2)) for _ in range(repeats))
+        out[name] = {"alone_cpu": alone, "concurrent_cpu": both, "ceiling": 2 * alone / both}
+    return out
+
+
 def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3) -> dict:
     """(b2): the example's 3 dampers × ``seeds`` wind records (a Monte Carlo over the
     records, as ``ersa compare`` runs them) through :func:`ersa.scenarios.run_scenarios`
@@ -1408,9 +1439,13 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
               "processes": cpu_bound}
     for way in WAYS:
         best = min(out["rounds"], key=lambda r, way=way: r[way]["wall"])
+        # best against best: a round's sequential run slowed by the machine would make that
+        # round's own ratio read above what 2 cores can give (3.2x was seen)
+        best_sequential = min(out["rounds"], key=lambda r: r["sequential"]["wall"])
         speedups = [r["sequential"]["wall"] / r[way]["wall"] for r in out["rounds"]]
-        out[way] = {"best": best[way], "sequential": best["sequential"],
-                    "speedup": best["sequential"]["wall"] / best[way]["wall"],
+        out[way] = {"best": best[way], "sequential": best_sequential["sequential"],
+                    "speedup": best_sequential["sequential"]["wall"] / best[way]["wall"],
+                    "speedup_median": float(np.median(speedups)),
                     "speedup_min": min(speedups), "speedup_max": max(speedups),
                     # each round's own sequential CPU against its batched one
                     "cpu_bounds": [bounds[way](r["sequential"]["cpu"], r[way])
@@ -1616,6 +1651,7 @@ def scenario_benchmarks(config: Config, results: dict, quick: bool, repeats: int
     batch = scenario_batch(config, 30.0 if quick else 300.0, 2 if quick else 6,
                            1 if quick else 3)
     results["scenario_batch"] = batch
+    results["two_core_ceiling"] = two_core_ceiling()
     results["times"]["scenario_batch_sequential"] = batch["sequential"]
     results["times"]["scenario_batch_threads"] = batch["threads_2"]
     results["times"]["scenario_batch_processes"] = batch["processes_2"]
@@ -1648,12 +1684,20 @@ def batch_report(results: dict) -> list[str]:
         w = b[way]
         lines.append(
             f"    {way}: {w['best']['wall']:.3f} s against sequential "
-            f"{w['sequential']['wall']:.3f} s ({w['speedup']:.2f}x; rounds "
+            f"{w['sequential']['wall']:.3f} s, best against best ({w['speedup']:.2f}x; "
+            f"rounds median {w.get('speedup_median', w['speedup']):.2f}x, "
             f"{w['speedup_min']:.2f}-{w['speedup_max']:.2f}x; target >= 1.8x), CPU "
             f"{w['best']['cpu']:.3f} s + children {w['best']['children_cpu']:.3f} s against "
             f"{w['sequential']['cpu']:.3f} s: CPU-time bound {w['cpu_bound']:.2f}x (median;"
             f" rounds {min(w['cpu_bounds']):.2f}-{max(w['cpu_bounds']):.2f}x); "
             f"identical: {w['identical']}")
+    if results.get("two_core_ceiling"):
+        c = results["two_core_ceiling"]
+        lines.append(
+            "    the machine's own 2-process ceiling (same kernel alone, then two at once): "
+            f"compute-bound {c['compute']['ceiling']:.2f}x, memory-bound "
+            f"{c['memory']['ceiling']:.2f}x ({c['memory']['alone_cpu']:.3f} s alone, "
+            f"{c['memory']['concurrent_cpu']:.3f} s each at once)")
     if b.get("split"):
         s = b["split"]
         lines.append(
