@@ -155,12 +155,12 @@ def bound_bisection(config, quick: bool = False) -> tuple[dict, dict]:
         [s] and ``bound_per_problem`` [s wall]; results ``alpha0``, ``horizon``, ``tol``,
         ``v_bound``, ``v_controller`` and ``problems``.
     """
-    from ersa.bound import BoundSettings, _transcription, optimal_bound
+    from ersa.bound import BoundSettings, bound_solver, optimal_bound
     from ersa.flutter.aeromodel import build_model
 
     settings = BoundSettings(horizon=8.0 if quick else 60.0)
     start = time.perf_counter()
-    _transcription(build_model(config, config.resolve_damper("era")), settings, False)
+    bound_solver(build_model(config, config.resolve_damper("era")), settings, False)
     compile_s = time.perf_counter() - start
     start, cpu = time.perf_counter(), time.process_time()
     bound = optimal_bound(config, "era", [0.1745], settings)

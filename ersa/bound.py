@@ -6,7 +6,7 @@ the deck's free vibration decay, on the model ersa builds (the deck, the damper,
 lag states). Per trial speed v an optimal control problem is solved by direct multiple
 shooting in CasADi (IPOPT, exact Hessian), with a shooting node at every step of an
 explicit Runge–Kutta scheme (DOP853's eighth-order step by default, ``BoundSettings.method``)
-and the NLP's functions compiled to C once per model and grid (:func:`_transcription`):
+and the NLP's functions compiled to C once per model and grid (:func:`bound_solver`):
 
     minimise   E_deck(T) + W · J9        over u(t) piecewise constant on intervals Δ
     subject to x(0) = x0(α0), x_{k+1} = F(x_k, u_k, v) (Runge–Kutta steps), |u| ≤ u_max,
@@ -70,8 +70,8 @@ from ersa.sim.openloop import (
 )
 from ersa.sim.result import SimulationResult
 
-__all__ = ["BoundResult", "BoundSettings", "OptimalRun", "energy_front", "optimal_bound",
-           "solve_free_vibration", "table1_columns"]
+__all__ = ["BoundResult", "BoundSettings", "OptimalRun", "bound_solver", "energy_front",
+           "optimal_bound", "solve_free_vibration", "table1_columns"]
 
 _SOLVERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
@@ -279,10 +279,12 @@ class BoundResult:
                 "bracket": [list(b) for b in self.bracket], "reason": list(self.reason)}
 
 
-def _transcription(model: BridgeModel, settings: BoundSettings, weighted: bool
-                   ) -> ca.Function:
+def bound_solver(model: BridgeModel, settings: BoundSettings, weighted: bool = False
+                 ) -> ca.Function:
     """The multiple-shooting NLP of ``model`` on ``settings``' grid as an IPOPT solver on
-    compiled functions (:func:`ersa.sim.compiled.compiled_nlpsol`), cached per model.
+    compiled functions (:func:`ersa.sim.compiled.compiled_nlpsol`), cached per model: what
+    :func:`optimal_bound` solves at each trial speed (public so that its build, a minute or
+    more on a fresh cache, can be done, and timed, ahead). ``weighted``: J9 in the objective.
 
     Decision variables w = [vec(X); vec(S)]: the state at every step's node (N · substeps + 1
     of them, each a shooting node: the Jacobian and the Hessian of one step are small and
@@ -369,7 +371,7 @@ def solve_free_vibration(model: BridgeModel, speed: float, x0: np.ndarray,
     e0 = deck_energy(x0, model.state_names, model.section)
     if not e0 > 0:
         raise InputError("the initial state holds no deck energy to remove", "x0")
-    solver = _transcription(model, settings, settings.energy_weight > 0)
+    solver = bound_solver(model, settings, settings.energy_weight > 0)
     if isinstance(guess, OptimalRun):
         start = guess.solution
     else:
