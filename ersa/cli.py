@@ -984,6 +984,7 @@ def _bound(args: argparse.Namespace) -> int:
     weights = args.energy_weight if isinstance(args.energy_weight, list) else \
         [args.energy_weight]
     settings = BoundSettings(horizon=args.horizon, interval=args.interval,
+                             substeps=args.substeps, method=args.method,
                              energy_weight=weights[0], tol=args.tol,
                              max_input=None if args.max_input is None else tuple(args.max_input),
                              max_rate=None if args.max_rate is None else tuple(args.max_rate))
@@ -1063,6 +1064,11 @@ def _bound_parser(sub: Any) -> None:
                      help="optimisation horizon [s] (%(default)s)")
     bou.add_argument("--interval", type=float, default=_lazy(_BOUND, "interval"),
                      help="control interval [s] (%(default)s)")
+    bou.add_argument("--substeps", type=int, default=_lazy(_BOUND, "substeps"),
+                     help="steps of the optimiser's integrator per interval (%(default)s)")
+    bou.add_argument("--method", choices=("rk8", "rk4"), default=_lazy(_BOUND, "method"),
+                     help="the optimiser's Runge-Kutta step (%(default)s: DOP853's eighth "
+                          "order; rk4: a smaller NLP to compile, less accurate)")
     bou.add_argument("--energy-weight", type=float, nargs="+",
                      default=_lazy(_BOUND, "energy_weight"), metavar="W",
                      help="weight W of J9 beside the deck's final energy (%(default)s); "

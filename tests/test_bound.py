@@ -1,9 +1,12 @@
 """The optimal-control bound (ersa.bound): optimality against feedback laws, the replay
 through the compiled simulator, the command.
 
-The default tests use a coarse problem (12 s horizon, 0.5 s intervals, one amplitude); the
-Table 1 checks and the issue's figures (60 s, 0.25 s, as the prototype of issue 23) are
-slow.
+The default tests use a coarse problem (12 s horizon, 0.5 s intervals, RK4 at 0.025 s:
+COARSE, compiled once and shared by the fixture, the dominance checks and the command)
+and, for the default "rk8" transcription, a 4 s problem in CasADi's virtual machine
+(EXACT: compiling the rk8 NLP's exact Hessian took 101-188 s of a cold default suite);
+the Table 1 checks and the issue's figures (60 s, 0.25 s, rk8, as the prototype of
+issue 23) are slow.
 """
 
 from __future__ import annotations
@@ -23,7 +26,11 @@ from ersa.sim.openloop import simulate_inputs
 
 EXAMPLE = ersa.example_path()
 TUNED = Path(__file__).parents[1] / "examples" / "era_tuned_controller.toml"
-COARSE = BoundSettings(horizon=12.0, interval=0.5, substeps=10, tol=1.0)
+# RK4 (4 stages) where the step's accuracy is not what is checked: its NLP is half the C
+# source of rk8's (8 MB against 16 MB) and each solve evaluates a third of the stages
+COARSE = BoundSettings(horizon=12.0, interval=0.5, substeps=20, method="rk4", tol=1.0)
+# the default transcription (rk8 at 0.025 s) on a problem small enough for the virtual machine
+EXACT = BoundSettings(horizon=4.0, interval=0.5, substeps=10, tol=1.0)
 # `ersa design examples/great_belt_erection.toml --damper era --no-verify` (docs/design.md,
 # "The nonlinear stage"): its gains and its boundary at Table 1's amplitudes, the record of
 # that run (inputs of the dominance check below, not expectations)
@@ -53,8 +60,9 @@ def test_zero_schedule_replays_the_uncontrolled_run(config):
 
 @pytest.fixture(scope="module")
 def at_controller_boundary(config):
-    """The coarse optimal problem at 0.1745 rad at the paper's gains' boundary speed, with
-    the controller's own peak torque, beside the controller's run."""
+    """The coarse optimal problem (COARSE: RK4, compiled once for the module) at 0.1745 rad
+    at the paper's gains' boundary speed, with the controller's own peak torque, beside the
+    controller's run."""
     alpha0 = 0.1745
     v_c = flutter_boundary(config, "era", [alpha0], BoundarySettings(), workers=1).v_crit[0]
     model = ersa.build_model(config, "era")
@@ -129,17 +137,24 @@ def test_eighth_order_step_against_an_adaptive_reference(config):
         BoundSettings(method="euler")
 
 
-def test_optimal_torques_replayed_give_the_same_final_energy(config):
-    """The optimal torques at 0.1745 rad, 44 m/s (where E(T) is a sizeable share of E(0),
-    so that 1 % means something) replayed open loop: the compiled simulator (RK4 at
-    ``replay_dt``, what the verdicts use) and a numpy RK4 written here both give the
-    optimiser's final deck energy (its own step on the shooting nodes) within 1 %."""
+def test_optimal_torques_replayed_give_the_same_final_energy(config, monkeypatch):
+    """The default transcription end to end (the "rk8" step at 0.025 s, BoundSettings'
+    defaults but a 4 s horizon: EXACT) at 0.1745 rad, 44 m/s, in CasADi's virtual machine
+    (4 s of CPU, where compiling the rk8 NLP took minutes): the solve converges, the
+    optimum removes energy but E(T) stays a sizeable share of E(0) (so that 1 % means
+    something), and the optimal torques replayed open loop through the compiled simulator
+    (RK4 at ``replay_dt``, what the verdicts use) and through a numpy RK4 written here both
+    give the optimiser's final deck energy (its own step on the shooting nodes) within
+    1 %."""
+    monkeypatch.setenv("ERSA_JIT", "0")
     model = ersa.build_model(config, "era")
     x0 = model.initial_state(alpha=0.1745)
-    run = solve_free_vibration(model, 44.0, x0, (12125.0, 12125.0), COARSE)
-    assert run.final_energy > 0.05 * run.initial_energy
+    run = solve_free_vibration(model, 44.0, x0, (12125.0, 12125.0), EXACT)
+    assert EXACT.method == "rk8" and EXACT.substeps == BoundSettings().substeps
+    assert run.solver_status == "Solve_Succeeded"
+    assert 0.05 * run.initial_energy < run.final_energy < run.initial_energy
     assert run.replay_final_energy == pytest.approx(run.final_energy, rel=0.01)
-    x_end = _numpy_rk4(model, 44.0, x0, run.inputs, COARSE.interval, COARSE.replay_dt)
+    x_end = _numpy_rk4(model, 44.0, x0, run.inputs, EXACT.interval, EXACT.replay_dt)
     assert deck_energy(x_end, model.state_names, model.section) == pytest.approx(
         run.final_energy, rel=0.01)
     assert run.J9 > 0
@@ -153,7 +168,9 @@ def test_optimum_dominates_the_gains_at_every_table1_amplitude(config, gains):
     design`'s run for its gains, DESIGN_GAINS) and with the gains' own
     peak torque as the bound, the gains' torques are admissible, so the optimum over the
     same horizon leaves the deck no more energy than the gains do; its torques stay within
-    the bound. A bound below a feedback law's boundary would break this first."""
+    the bound. A bound below a feedback law's boundary would break this first. (COARSE's
+    RK4 transcription: the energies compared are both the compiled simulator's at
+    ``replay_dt``, so the optimiser's step only decides how good the optimum is.)"""
     from ersa.controllers import GainScheduled
     from ersa.models.system import replace_controller
 
@@ -177,8 +194,9 @@ def test_optimum_dominates_the_gains_at_every_table1_amplitude(config, gains):
 
 
 def test_bound_command_json(config):
-    """`ersa bound --json`: the four lists in the order of --alpha0 (COARSE's problem, so
-    that its compiled code is shared with the tests above)."""
+    """`ersa bound --json`: the four lists in the order of --alpha0, the bracket and the
+    reason; the controller's boundary is Table 1's. COARSE's problem (--method rk4
+    --substeps 20, so that its compiled code is shared with the tests above)."""
     import contextlib
     import io
 
@@ -186,6 +204,7 @@ def test_bound_command_json(config):
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
         code = cli.main(["bound", str(EXAMPLE), "--damper", "era", "--alpha0", "0.1745",
                          "--horizon", str(COARSE.horizon), "--interval", str(COARSE.interval),
+                         "--substeps", str(COARSE.substeps), "--method", COARSE.method,
                          "--tol", "4", "--quiet",
                          "--json"])
     assert code == 0

@@ -29,8 +29,10 @@ from ersa.bound import BoundSettings, _bracket_and_bisect, optimal_bound, solve_
 from ersa.sim.openloop import deck_energy, has_input_power, simulate_inputs
 
 OTHER = Path(__file__).parents[1] / "examples" / "other_bridge.toml"
-# a short problem: 6 s of 0.5 s intervals, so that a fresh cache compiles it in seconds
-SHORT = BoundSettings(horizon=6.0, interval=0.5, substeps=20, tol=0.25)
+# a short problem: 6 s of 0.5 s intervals, RK4 at 0.025 s (the verdicts are the compiled
+# simulator's replay; rk4's NLP is half the C source of the default rk8's to compile; the
+# rk8 transcription is checked end to end in tests/test_bound.py and below)
+SHORT = BoundSettings(horizon=6.0, interval=0.5, substeps=20, method="rk4", tol=0.25)
 
 
 @pytest.fixture(scope="module")
