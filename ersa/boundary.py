@@ -3,10 +3,14 @@
 A free-vibration test starts from α(0) = α0 (other states zero, or a given initial state)
 in smooth flow at speed v and classifies the response of α by its envelope
 (:func:`ersa.analysis.classify_response`: decaying, limit cycle, growing or diverged; a
-limit cycle counts as the boundary reached, as in the paper). For each amplitude the
-critical speed is bracketed and then bisected to ``tol`` (0.1 m/s), all amplitudes in
-lockstep so that one batched simulation (:func:`ersa.simulate_batch`) serves every
-amplitude's trial speed.
+limit cycle counts as the boundary reached, as in the paper). The boundary is about the
+deck, so :func:`classify_free_vibration` also checks where a sustained deck motion draws
+its energy from: with no control input, a deck motion that does not decay while wind and
+structure together take energy out of the deck is driven by the damper's free coordinates
+(ERA's freely spinning arms), is not self-excited, and counts as decaying.
+For each amplitude the critical speed is bracketed and then bisected to ``tol``
+(0.1 m/s), all amplitudes in lockstep so that one batched simulation
+(:func:`ersa.simulate_batch`) serves every amplitude's trial speed.
 
 Sweeps split the amplitudes into tasks and run them through any
 ``concurrent.futures.Executor``: a local process pool by default, or a
@@ -26,14 +30,16 @@ from concurrent.futures import Executor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 from ersa.analysis.envelope import ClassifierSettings, ResponseClass, classify_response
 from ersa.analysis.threshold import find_thresholds_batch
 from ersa.config import Config
 from ersa.errors import ConfigError, InputError
-from ersa.flutter.aeromodel import build_model
+from ersa.flutter.aeromodel import aero_model, build_model
 from ersa.io import atomic_write_text
+from ersa.models.aero import aeroelastic_terms
 from ersa.models.damper import Damper
 from ersa.paper import TABLE1  # also re-exported: ersa.boundary.TABLE1
 from ersa.sim.integrators import MAX_STEPS, SimulationSettings, simulate_batch
@@ -102,12 +108,19 @@ class BoundaryResult:
     settings: BoundarySettings
     actuator: dict | None = None
     """The damper's actuator (docs/actuators.md), simulated in every run; None if ideal."""
+    notes: tuple[str | None, ...] = ()
+    """Per α0, why v_crit is None when the search could not establish it (the controller
+    not defined above some speed), else None; empty for a result without any. Not kept
+    in a checkpoint."""
 
     def summary(self) -> dict:
-        return {"alpha0": list(self.alpha0), "v_crit": list(self.v_crit),
-                "evaluations": list(self.evaluations), "damper": self.damper,
-                "tolerance": self.settings.tol, "duration": self.settings.duration,
-                "actuator": self.actuator}
+        out = {"alpha0": list(self.alpha0), "v_crit": list(self.v_crit),
+               "evaluations": list(self.evaluations), "damper": self.damper,
+               "tolerance": self.settings.tol, "duration": self.settings.duration,
+               "actuator": self.actuator}
+        if any(self.notes):
+            out["notes"] = list(self.notes)
+        return out
 
 
 def free_vibration(config: Config, damper: str | Damper | None, wind_speed: float, alpha0: float, *,
@@ -142,30 +155,170 @@ def free_vibration(config: Config, damper: str | Damper | None, wind_speed: floa
     x0.setdefault("alpha", alpha0)
     run = simulate_batch(model, [wind_speed], duration, [x0],
                          settings=SimulationSettings(dt=dt))[0]
-    return run, classify_response(run.time, run["alpha"], run.diverged, classifier)
+    return run, classify_free_vibration(config, run, classifier, damper=damper)
+
+
+DECK_SIGNALS = ("h", "alpha", "h_dot", "alpha_dot", "h_ddot", "alpha_ddot")
+"""The section model's deck signals the aerodynamic work needs."""
+
+
+def aerodynamic_power(config: Config):
+    """P_aero(run) -> the power of the self-excited forces on the deck [W/m] at each sample.
+
+    P = F_ae · (ḣ, α̇), with F_ae the forces of Eq. (19) as the model builds them
+    (:func:`ersa.models.aero.aeroelastic_terms`, its A2 term included); None for a model
+    without the section's deck signals (a span model) or without aerodynamics.
+    """
+    rfa = aero_model(config).rfa
+    deck, rates, accel = ca.SX.sym("q", 2), ca.SX.sym("qd", 2), ca.SX.sym("qdd", 2)
+    lags, speed = ca.SX.sym("ae", rfa.n_lags), ca.SX.sym("v")
+    terms = aeroelastic_terms(rfa, config.air.density, config.section.half_width, deck, rates,
+                              lags, speed)
+    # the A2 term sits in the mass matrix: its force is -added_mass · (ḧ, α̈)
+    power = ca.Function("P_aero", [deck, rates, accel, lags, speed],
+                        [ca.dot(terms.forces - ca.mtimes(terms.added_mass, accel), rates)])
+    lag_names = tuple(f"ae{i + 1}" for i in range(rfa.n_lags))
+
+    def evaluate(run: SimulationResult) -> np.ndarray | None:
+        if not set(DECK_SIGNALS + lag_names) <= set(run.names):
+            return None
+        n = run.time.size
+        q, qd, qdd = (np.vstack([run[a], run[b]]) for a, b in
+                      (("h", "alpha"), ("h_dot", "alpha_dot"), ("h_ddot", "alpha_ddot")))
+        ae = np.vstack([run[name] for name in lag_names]) if lag_names else np.zeros((0, n))
+        return np.asarray(power.map(n)(q, qd, qdd, ae, run.wind_speed)).ravel()
+    return evaluate
+
+
+def _passive(run: SimulationResult, damper: Damper | None) -> bool:
+    """True when the damper applied no control input over the run (none, or all zero)."""
+    names = () if damper is None else tuple(getattr(damper, "inputs", ()))
+    return all(name in run.names and not np.any(run[name]) for name in names)
+
+
+def classify_free_vibration(config: Config, run: SimulationResult,
+                            settings: ClassifierSettings | None = None, *,
+                            damper: str | Damper | None = None, power=None) -> ResponseClass:
+    """The class of a free vibration's deck motion: α's envelope, then its energy source.
+
+    α's envelope is classified by :func:`~ersa.analysis.classify_response`. A non-decaying
+    verdict that did not diverge is then checked, when the damper applied no control input,
+    against the deck's own energy input over the envelope's fit window (after the
+    transient without a fit): W = ∫ (P_ae − c_h ḣ² − c_α α̇²) dt, the wind's work
+    (:func:`aerodynamic_power`) less the structure's dissipation. Flutter is self-excited:
+    the wind gives the deck more than its structure dissipates, W > 0, and a limit cycle is
+    that surplus taken out by the damper. With W <= 0 the deck on its own loses energy, and
+    what keeps it moving is the damper: ERA's free arms, spun up by a large first swing,
+    force the deck at their spin rate (their gravity compensation doing the work). That is
+    not flutter: the verdict is "decaying", and its reason says so. With a control input
+    the envelope's verdict stands: a controller that pumps the deck is unstable whatever
+    the wind does.
+
+    Parameters
+    ----------
+    config : Config
+    run : SimulationResult
+        A free vibration of ``config``'s section model, in smooth flow.
+    settings : ClassifierSettings, optional
+    damper : str, Damper or None
+        The run's damper (a name of ``config``, a description, or None for the bare deck).
+    power : callable, optional
+        :func:`aerodynamic_power` of ``config``, when the caller has built it already.
+    """
+    response = classify_response(run.time, run["alpha"], run.diverged, settings)
+    if not response.unstable or response.kind == "diverged" \
+            or not _passive(run, config.resolve_damper(damper)):
+        return response
+    p = (power or aerodynamic_power(config))(run)
+    if p is None:
+        return response
+    t0, t1 = response.fit_window
+    if not (math.isfinite(t0) and math.isfinite(t1)):
+        s = settings or ClassifierSettings()
+        t0, t1 = run.time[0] + s.skip_fraction * (run.time[-1] - run.time[0]), run.time[-1]
+    window = (run.time >= t0) & (run.time <= t1)
+    section = config.section
+    own = p - (section.damping_vertical * run["h_dot"] ** 2
+               + section.damping_torsional * run["alpha_dot"] ** 2)
+    work = float(np.trapezoid(own[window], run.time[window]))
+    if work > 0.0:
+        return response
+    return ResponseClass("decaying", response.growth_rate, response.amplitude_start,
+                         response.amplitude_end, response.n_peaks, response.fit_window,
+                         f"{response.kind} of alpha ({response.reason}) not self-excited: "
+                         f"wind and structural damping did {work:.3g} J/m of work on the "
+                         f"deck from {t0:.0f} to {t1:.0f} s and the damper applied no input "
+                         "(a motion driven by the damper's free coordinates)")
+
+
+def controller_defined(model) -> Callable[[float], bool]:
+    """defined(v) -> whether the damper's controller exists at wind speed v [m/s].
+
+    NMPC's ``terminal_cost = "lyapunov"`` is its fallback law's cost-to-go
+    (:func:`ersa.sim.nmpc.terminal_matrix`), finite only where that law's linearised closed
+    loop is stable; every other controller is defined at every speed.
+    """
+    controller = getattr(getattr(model, "damper", None), "controller", None)
+    if getattr(controller, "terminal_cost", None) != "lyapunov":
+        return lambda _speed: True
+    from ersa.errors import SimulationError
+    from ersa.sim.nmpc import terminal_matrix
+
+    def defined(speed: float) -> bool:
+        try:
+            terminal_matrix(model, speed)
+        except SimulationError:
+            return False
+        return True
+    return defined
 
 
 def _amplitude_task(config: Config, damper: str | Damper | None, alpha0s: Sequence[float],
-                    settings: BoundarySettings) -> list[tuple[float, float | None, int]]:
-    """Bisect the boundary of several amplitudes in lockstep (runs in a worker)."""
+                    settings: BoundarySettings
+                    ) -> list[tuple[float, float | None, int, str | None]]:
+    """Bisect the boundary of several amplitudes in lockstep (runs in a worker).
+
+    A trial speed where the controller is not defined (:func:`controller_defined`) is not
+    simulated and counts as unstable, so that the bracket stays below it; an amplitude
+    whose final bracket ends at such a speed has no v_crit, and its note says why.
+    """
     model = build_model(config, damper)
     sim = SimulationSettings(dt=settings.dt)
     x0s = [{"alpha": a} for a in alpha0s]
+    power = aerodynamic_power(config)
+    defined = controller_defined(model)
+    undefined: set[float] = set()
 
     def unstable(speeds: np.ndarray) -> np.ndarray:
-        live = np.flatnonzero(np.isfinite(speeds))
+        out = np.zeros(speeds.size, dtype=bool)
+        live = []
+        for i in np.flatnonzero(np.isfinite(speeds)):
+            if defined(float(speeds[i])):
+                live.append(i)
+            else:
+                undefined.add(float(speeds[i]))
+                out[i] = True
+        if not live:
+            return out
         runs = simulate_batch(model, speeds[live], settings.duration, [x0s[i] for i in live],
                               settings=sim)
-        out = np.zeros(speeds.size, dtype=bool)
         for i, run in zip(live, runs, strict=True):
-            out[i] = classify_response(run.time, run["alpha"], run.diverged,
-                                       settings.classifier).unstable
+            out[i] = classify_free_vibration(config, run, settings.classifier, damper=damper,
+                                             power=power).unstable
         return out
     lo, hi = settings.v_range
     found = find_thresholds_batch(unstable, lo, hi, len(alpha0s), tol=settings.tol,
                                   max_expand=settings.max_expand, lower_limit=1.0)
-    return [(float(a), None if t.value is None else float(t.value), t.n_evaluations)
-            for a, t in zip(alpha0s, found, strict=True)]
+    rows = []
+    for a, t in zip(alpha0s, found, strict=True):
+        value, note = None if t.value is None else float(t.value), None
+        if value is not None and float(t.hi) in undefined:
+            value = None
+            note = (f"stable up to {t.lo:.4g} m/s; the controller is not defined from "
+                    f"{t.hi:.4g} m/s on (terminal_cost = \"lyapunov\" needs the fallback's "
+                    "linearised closed loop stable), so the boundary is not established")
+        rows.append((float(a), value, t.n_evaluations, note))
+    return rows
 
 
 def _checkpoint_key(config: Config, damper: str | Damper | None, settings: BoundarySettings) -> str:
@@ -278,9 +431,13 @@ def flutter_boundary(config: Config, damper: str | Damper | None,
     report = progress or (lambda _done, _all: None)
     report(len(alpha0s) - len(todo), len(alpha0s))
 
+    notes: dict[float, str] = {}
+
     def record(results) -> None:
-        for a, v, n in results:
+        for a, v, n, note in results:
             done[a] = (v, n)
+            if note:
+                notes[a] = note
         if checkpoint is not None:
             atomic_write_text(checkpoint, json.dumps(
                 {"key": key, "results": [[a, v, n] for a, (v, n) in sorted(done.items())]},
@@ -306,7 +463,8 @@ def flutter_boundary(config: Config, damper: str | Damper | None,
     actuator = getattr(config.resolve_damper(damper), "actuator", None)
     return BoundaryResult(tuple(alpha0s), tuple(done[a][0] for a in alpha0s),
                           tuple(done[a][1] for a in alpha0s), damper_name, settings,
-                          None if actuator is None else actuator.summary())
+                          None if actuator is None else actuator.summary(),
+                          tuple(notes.get(a) for a in alpha0s))
 
 
 @dataclass(frozen=True)

@@ -933,6 +933,9 @@ def _boundary(args: argparse.Namespace) -> int:
     print(f"{'alpha0 [rad]':>12} {'v_crit [m/s]':>13}")
     for a, v in zip(result.alpha0, result.v_crit, strict=True):
         print(f"{a:12.4f} {'–' if v is None else f'{v:13.2f}':>13}")
+    for a, note in zip(result.alpha0, result.notes, strict=False):  # () when none
+        if note:
+            print(f"alpha0 = {a:g} rad: {note}")
     if energy is not None:
         _print_boundary_energy(energy, args.energy_against)
     return 0

@@ -266,6 +266,8 @@ def verify_design(config: Config, damper: str | Damper | None, *,
         disagreement += _fit_note(config, ss_result)
     checks += _paper_checks(config, damper_obj, ss, boundary.alpha0, boundary.v_crit)
     warnings = ss_result.warnings + pk_result.warnings
+    warnings += tuple(f"boundary at alpha0 = {a:g} rad: {note}"
+                      for a, note in zip(boundary.alpha0, boundary.notes, strict=False) if note)
     warnings += (disagreement,) if disagreement else ()
     if isinstance(config.aero, DerivativeAero):  # p-k ran on the raw measured derivatives
         warning = compare_with_pk(ss, pk)[1]
