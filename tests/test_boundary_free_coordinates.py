@@ -58,16 +58,22 @@ def _deck_energy(run, section) -> np.ndarray:
                   + section.inertia * w_a**2 * run["alpha"] ** 2)
 
 
+def _dissipation(run, section) -> np.ndarray:
+    """c_h ḣ² + c_α α̇² [W/m], the structure's viscous damping from the section's data."""
+    w_h = 2 * np.pi * section.frequency_vertical
+    w_a = 2 * np.pi * section.frequency_torsional
+    return (2 * section.mass * section.damping_ratio_vertical * w_h * run["h_dot"] ** 2
+            + 2 * section.inertia * section.damping_ratio_torsional * w_a
+            * run["alpha_dot"] ** 2)
+
+
 @pytest.mark.parametrize("speed", [30.0, 69.0])
 def test_the_wind_power_closes_the_bare_decks_energy_balance(other, speed):
     """Bare deck: ΔE_deck = ∫ P_aero dt − ∫ (c_h ḣ² + c_α α̇²) dt, sample by sample."""
     run, _ = free_vibration(other, None, speed, 0.05, duration=60.0)
     s = other.section
     p_aero = aerodynamic_power(other)(run)
-    w_h = 2 * np.pi * s.frequency_vertical
-    w_a = 2 * np.pi * s.frequency_torsional
-    p_damp = (2 * s.mass * s.damping_ratio_vertical * w_h * run["h_dot"] ** 2
-              + 2 * s.inertia * s.damping_ratio_torsional * w_a * run["alpha_dot"] ** 2)
+    p_damp = _dissipation(run, s)
     e = _deck_energy(run, s)
     t = run.time
     flow = np.concatenate([[0.0], np.cumsum(0.5 * np.diff(t) * ((p_aero - p_damp)[1:]
@@ -126,33 +132,30 @@ def test_other_passive_dampers_keep_their_linear_boundary(other, damper):
     assert result.v_crit[0] == pytest.approx(linear, abs=tol / 2 + 0.03)
 
 
-def test_a_controlled_limit_cycle_is_fed_by_the_wind_and_still_counts():
-    """The paper's ERA law at 0.1745 rad above its boundary (about 42 m/s): the arms' torque
-    is at its geometric limit and the deck does not decay. The wind gives the deck more
-    than its structure dissipates (the arms take the rest), and the verdict is the
-    envelope's."""
+def test_growth_through_a_saturated_actuator_is_fed_by_the_wind_and_still_counts():
+    """The paper's ERA law behind a 300 N m/m saturation at 0.0349 rad and 46.5 m/s: the
+    torques sit at their limit for about 90 % of the run and the deck grows (it diverges
+    after 100 s). The wind gives the deck more than its structure dissipates, and the
+    verdict is the envelope's; the energy check itself keeps it, on the same record with
+    its inputs blanked out as if the damper had applied none."""
+    from ersa.actuator import Actuator
+
     config = ersa.load_config(EXAMPLES / "great_belt_erection.toml")
-    run, response = free_vibration(config, "era", 44.0, 0.1745)
+    era = dataclasses.replace(config.damper("era"), actuator=Actuator(max_input=(300.0,)))
+    run, response = free_vibration(config, era, 46.5, 0.0349, duration=100.0)
     envelope = classify_response(run.time, run["alpha"], run.diverged)
-    assert response.unstable and response.kind == envelope.kind
-    if not run.diverged:
-        t0, t1 = envelope.fit_window
-        window = (run.time >= t0) & (run.time <= t1)
-        s = config.section
-        w_h = 2 * np.pi * s.frequency_vertical
-        w_a = 2 * np.pi * s.frequency_torsional
-        own = aerodynamic_power(config)(run) - (
-            2 * s.mass * s.damping_ratio_vertical * w_h * run["h_dot"] ** 2
-            + 2 * s.inertia * s.damping_ratio_torsional * w_a * run["alpha_dot"] ** 2)
-        assert np.trapezoid(own[window], run.time[window]) > 0
-    # the energy check itself keeps it: the same record with its inputs blanked out, as if
-    # the damper had applied none, is still judged unstable
+    assert not run.diverged and run.actuator["saturation_fraction"]["M1"] > 0.8
+    assert response.kind == envelope.kind == "growing"
+    t0, t1 = envelope.fit_window
+    window = (run.time >= t0) & (run.time <= t1)
+    own = aerodynamic_power(config)(run) - _dissipation(run, config.section)
+    assert np.trapezoid(own[window], run.time[window]) > 0
     assert np.any(run["M1"])
     blank = run.outputs.copy()
     for name in ("M1", "M2"):
         blank[:, run.output_names.index(name)] = 0.0
     passive = dataclasses.replace(run, outputs=blank)
-    assert classify_free_vibration(config, passive, damper="era").kind == response.kind
+    assert classify_free_vibration(config, passive, damper=era).kind == "growing"
 
 
 def test_the_boundary_stays_where_the_nmpc_terminal_cost_exists(other, monkeypatch):
