@@ -122,9 +122,9 @@ def _simulate(args: argparse.Namespace) -> int:
 
         plot_phase_portrait(result, args.phase_plot)
         message(f"wrote {args.phase_plot}")
-    from ersa.analysis import classify_response
+    from ersa.boundary import classify_free_vibration
 
-    response = classify_response(result.time, result["alpha"], result.diverged)
+    response = classify_free_vibration(config, result, damper=damper)
     summary = result.summary()
     summary["response"] = {"kind": response.kind, "growth_rate": response.growth_rate,
                            "unstable": response.unstable}
