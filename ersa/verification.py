@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 from ersa.boundary import AMPLITUDES, BoundarySettings, flutter_boundary
 from ersa.config import Config, DerivativeAero
+from ersa.controllers import ModelPredictive
 from ersa.dampers.era import ERA
 from ersa.errors import ErsaError, InputError
 from ersa.flutter import FlutterResult, critical_speed, pk_critical_speed
@@ -268,6 +269,9 @@ def verify_design(config: Config, damper: str | Damper | None, *,
     warnings = ss_result.warnings + pk_result.warnings
     warnings += tuple(f"boundary at alpha0 = {a:g} rad: {note}"
                       for a, note in zip(boundary.alpha0, boundary.notes, strict=False) if note)
+    if isinstance(getattr(damper_obj, "controller", None), ModelPredictive):
+        warnings += ("the linear critical speeds are those of the NMPC's fallback law "
+                     "(zero input without one): an NMPC has no linearisation",)
     warnings += (disagreement,) if disagreement else ()
     if isinstance(config.aero, DerivativeAero):  # p-k ran on the raw measured derivatives
         warning = compare_with_pk(ss, pk)[1]

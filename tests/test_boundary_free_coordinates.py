@@ -195,3 +195,33 @@ def test_the_boundary_stays_where_the_nmpc_terminal_cost_exists(other, monkeypat
     above = flutter_boundary(other, damper, [0.0873], settings, workers=1)
     assert above.v_crit[0] is None
     assert "not defined" in above.notes[0] and "notes" in above.summary()
+
+
+def test_verify_lists_the_nmpc_notes_as_warnings(other, monkeypatch):
+    """``ersa verify`` with the AMD's NMPC: the boundary's note and the fact that the linear
+    speeds are the fallback's (84.41 m/s, the plate's divergence, which holds no damper
+    back) come back as warnings; the time-domain runs are replaced by stand-ins here
+    (``ersa verify`` on the examples took 865 s and 1316 s wall)."""
+    import ersa.verification as verification
+    from ersa.boundary import BoundaryResult
+
+    nmpc = ersa.load_controller(EXAMPLES / "amd_nmpc_controller.toml")
+    damper = replace_controller(other.damper("amd"), nmpc)
+
+    def fake_boundary(config, damper, alpha0, settings, workers=None):
+        return BoundaryResult(tuple(alpha0), (None,), (9,), "amd", settings, None,
+                              ("stable up to 84.4 m/s; the controller is not defined",))
+
+    class Scenario:
+        criteria = {"J9": 1.0}
+
+        class controlled:
+            names = ()
+
+    monkeypatch.setattr(verification, "flutter_boundary", fake_boundary)
+    monkeypatch.setattr(verification, "run_scenario", lambda *a, **k: Scenario())
+    result = verification.verify_design(other, damper, alpha0=(0.0873,), duration=60.0)
+    assert result.v_crit_statespace == pytest.approx(84.41, abs=0.01)
+    assert any("alpha0 = 0.0873 rad: stable up to" in w for w in result.warnings)
+    assert any("NMPC's fallback law" in w for w in result.warnings)
+    assert result.v_crit_boundary == (None,)
