@@ -166,9 +166,12 @@ def aerodynamic_power(config: Config):
     """P_aero(run) -> the power of the self-excited forces on the deck [W/m] at each sample.
 
     P = F_ae · (ḣ, α̇), with F_ae the forces of Eq. (19) as the model builds them
-    (:func:`ersa.models.aero.aeroelastic_terms`, its A2 term included); None for a model
-    without the section's deck signals (a span model) or without aerodynamics.
+    (:func:`ersa.models.aero.aeroelastic_terms`, its A2 term included). The callable gives
+    None for a span model (its lag states are the modes', not the section's) and for a run
+    without the section's deck signals.
     """
+    if config.structure is not None:
+        return lambda _run: None
     rfa = aero_model(config).rfa
     deck, rates, accel = ca.SX.sym("q", 2), ca.SX.sym("qd", 2), ca.SX.sym("qdd", 2)
     lags, speed = ca.SX.sym("ae", rfa.n_lags), ca.SX.sym("v")

@@ -225,3 +225,11 @@ def test_verify_lists_the_nmpc_notes_as_warnings(other, monkeypatch):
     assert any("alpha0 = 0.0873 rad: stable up to" in w for w in result.warnings)
     assert any("NMPC's fallback law" in w for w in result.warnings)
     assert result.v_crit_boundary == (None,)
+
+
+def test_a_span_model_keeps_the_envelopes_verdict():
+    """A span model's lag states are the modes', so no section work is computed for it."""
+    span = ersa.load_config(EXAMPLES / "great_belt_span.toml")
+    run, response = free_vibration(span, "era", 30.0, 0.01, duration=30.0)
+    assert aerodynamic_power(span)(run) is None
+    assert response == classify_response(run.time, run["alpha"], run.diverged)
