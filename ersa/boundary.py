@@ -128,7 +128,8 @@ def free_vibration(config: Config, damper: str | Damper | None, wind_speed: floa
                    initial_state: dict | None = None,
                    classifier: ClassifierSettings | None = None
                    ) -> tuple[SimulationResult, ResponseClass]:
-    """One free-vibration test in smooth flow and the class of its α response.
+    """One free-vibration test in smooth flow and the class of its deck motion
+    (:func:`classify_free_vibration`).
 
     Parameters
     ----------
