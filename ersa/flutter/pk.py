@@ -31,6 +31,8 @@ from ersa.flutter.statespace import (
     FlutterResult,
     analyse_sweep,
     coupled_states,
+    free_coordinates,
+    free_states,
     operating_point,
     static_label,
     structural_labels,
@@ -216,6 +218,12 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
     n_f = B_f.shape[1]
     keep = coupled_states(A_s + B_f @ np.ones((n_f, n_f)) @ C_q)
     A_s, B_f, C_q = A_s[np.ix_(keep, keep)], B_f[keep], C_q[:, keep]
+    # A(v, k) = A_s + B_f Q C_q: first integrals of every Q (two generic ones and none)
+    generic = np.random.default_rng(0).standard_normal((n_f, n_f))
+    keep, reduction = free_states(model, keep, [A_s + B_f @ G @ C_q for G in (
+        np.zeros((n_f, n_f)), np.ones((n_f, n_f)), generic)])
+    A_s, B_f = reduction.apply(A_s), B_f[reduction.keep]
+    C_q = C_q[:, reduction.keep] + C_q[:, reduction.removed] @ reduction.L
     b, rho = config.section.half_width, config.air.density
     coupling = aero_coupling(config, B_f, C_q, q_of(np.array([1.0])).shape[-1])
     speeds = sweep_speeds(v_range, v_step)
@@ -388,7 +396,7 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
                                                                  np.nan)])
         tracked = np.concatenate([tracked, np.full((speeds.size - swept, tracked.shape[1]),
                                                    np.nan)])
-    details: dict = {"aero": aero.kind}
+    details: dict = {"aero": aero.kind, "free_coordinates": free_coordinates(model, keep)}
     real_low = np.linalg.eigvals(static(speeds[0]))
     details["_real_unstable_at_lowest"] = bool(np.any(real_low[real_low.imag == 0].real > 0))
     if flutter_values[0] > 0 or details["_real_unstable_at_lowest"]:

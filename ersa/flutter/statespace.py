@@ -114,6 +114,114 @@ def coupled_states(A: np.ndarray, protect: tuple[int, ...] | list[int] = ()) -> 
     return np.array(keep, dtype=int)
 
 
+CONSERVED_TOLERANCE = 1e-10
+"""Relative size below which a singular value of the stacked, normalised state matrices
+counts as zero in :func:`conserved_reduction`. A structural zero is round-off (1e-17 to
+1e-16 of the largest entry on the ERA's free arms); a genuine coupling of a mode is many
+decades larger (the ERA's weakest, the compensation torque's reaction on the deck, is 1e-3
+of the largest entry at γ = 0.5 rad)."""
+
+
+@dataclass(frozen=True)
+class ConservedReduction:
+    """The states left once the system's speed-independent first integrals are removed.
+
+    A coordinate on which no force acts (a free ERA arm without controller: gravity
+    compensated, no stiffness, no damping) keeps its momentum, y₀ᵀx = const with
+    y₀ᵀA(v) = 0 at every speed, and that momentum's integral, y₁ᵀA(v) = y₀ᵀ. These rows span
+    a left-invariant subspace on which A acts nilpotently: they carry exactly as many
+    zero eigenvalues, structural and neutral (a family of equilibria: the arms rest at any
+    angle), which round-off puts at ±1e-9 1/s, read as growth. On the invariant subspace
+    Yx = 0 (the integrals' level of the motion about the equilibrium) the removed states are
+    ``L @ kept``, and the restriction of A there, ``A[k, k] + A[k, r] L``, has the other
+    eigenvalues of A, unchanged. A real root crossing zero at one speed (static divergence)
+    is no first integral: its left null vector varies with v, so it is never removed.
+
+    Attributes
+    ----------
+    keep, removed : numpy.ndarray
+        Indices (into the matrices given) of the states kept and eliminated.
+    L : numpy.ndarray
+        (len(removed), len(keep)): the eliminated states as functions of the kept ones.
+    """
+
+    keep: np.ndarray
+    removed: np.ndarray
+    L: np.ndarray
+
+    def apply(self, A: np.ndarray) -> np.ndarray:
+        """The restricted matrix (or stack of matrices, last two axes)."""
+        k, r = self.keep, self.removed
+        reduced = A[..., k, :][..., :, k]
+        if r.size:
+            reduced = reduced + A[..., k, :][..., :, r] @ self.L
+        return reduced
+
+
+def conserved_reduction(matrices: list[np.ndarray], prefer: tuple[int, ...] = ()
+                        ) -> ConservedReduction:
+    """The speed-independent first integrals of A(v) and their states' elimination.
+
+    Parameters
+    ----------
+    matrices : list of array
+        A(v) at three or more distinct speeds (with A affine or quadratic in v, a row null
+        at three speeds is null at every speed).
+    prefer : tuple of int
+        States to eliminate first (a damper's free coordinates and rates), so that the
+        deck's states stay named in the result.
+
+    The chain Y₀ ⊂ Y₁ ⊂ … with yᵀA(v) ∈ span Yⱼ₋₁ at every speed is found from the
+    singular values of the normalised matrices side by side
+    (:data:`CONSERVED_TOLERANCE`).
+    """
+    n = matrices[0].shape[0]
+    scaled = [m / max(float(np.max(np.abs(m))), 1e-300) for m in matrices]
+    Y = np.zeros((0, n))
+    while Y.shape[0] < n:
+        projector = np.eye(n) - Y.T @ Y
+        U, sigma, _ = np.linalg.svd(np.hstack([m @ projector for m in scaled]))
+        null = U[:, sigma <= CONSERVED_TOLERANCE * max(float(sigma[0]), 1e-300)]
+        if null.shape[1] <= Y.shape[0]:
+            break
+        Y = np.linalg.qr(null)[0].T  # orthonormal rows, Y_j ⊆ Y_{j+1}
+    d = Y.shape[0]
+    if d == 0:
+        return ConservedReduction(np.arange(n), np.zeros(0, dtype=int), np.zeros((0, n)))
+    chosen: list[int] = []
+    for i in list(prefer) + [j for j in range(n) if j not in prefer]:
+        trial = Y[:, chosen + [i]]
+        if np.linalg.svd(trial, compute_uv=False)[-1] > 1e-6:
+            chosen.append(i)
+        if len(chosen) == d:
+            break
+    removed = np.array(sorted(chosen), dtype=int)
+    keep = np.setdiff1d(np.arange(n), removed)
+    L = -np.linalg.solve(Y[:, removed], Y[:, keep])
+    return ConservedReduction(keep, removed, L)
+
+
+def free_states(model: BridgeModel, keep: np.ndarray, matrices: list[np.ndarray]
+                ) -> tuple[np.ndarray, ConservedReduction]:
+    """:func:`conserved_reduction` of ``matrices`` (A at three or more speeds, over the
+    states ``keep``), preferring the damper's coordinates and rates; returns the new
+    ``keep`` (indices of the model's states) and the reduction."""
+    names = [model.state_names[i] for i in keep]
+    deck = set(model.coordinate_names[:2]) if model.modal is None else \
+        {f"q_{m}" for m in model.modal.modes}
+    damper = [c for c in model.coordinate_names if c not in deck]
+    prefer = tuple(j for j, name in enumerate(names)
+                   if name in damper or name.removesuffix("_dot") in damper)
+    reduction = conserved_reduction(matrices, prefer)
+    return keep[reduction.keep], reduction
+
+
+def free_coordinates(model: BridgeModel, keep: np.ndarray) -> list[str]:
+    """The model's coordinates none of whose states is analysed (free: neutral)."""
+    names = {model.state_names[i] for i in keep}
+    return [c for c in model.coordinate_names if c not in names and f"{c}_dot" not in names]
+
+
 @dataclass(frozen=True, eq=False)
 class FlutterResult:
     """Outcome of a flutter analysis.
@@ -401,6 +509,9 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
         v_mid = 0.5 * (lo + hi)
         keep = coupled_states(c0 + v_mid * c1 + v_mid**2 * c2)
         c0, c1, c2 = (c[np.ix_(keep, keep)] for c in polynomial)
+        keep, reduction = free_states(model, keep, [c0 + v * c1 + v**2 * c2
+                                                    for v in (lo, v_mid, hi)])
+        c0, c1, c2 = (reduction.apply(c) for c in (c0, c1, c2))
 
         def matrix(v: float) -> np.ndarray:
             return c0 + v * c1 + v**2 * c2
@@ -410,10 +521,16 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
         stack = (powers @ np.stack([c0, c1, c2]).reshape(3, -1)).reshape(
             speeds.size, keep.size, keep.size)
     else:
-        keep = coupled_states(state_matrices(model, 0.5 * (lo + hi), x0)[0])
+        coupled = coupled_states(state_matrices(model, 0.5 * (lo + hi), x0)[0])
+
+        def coupled_matrix(v: float) -> np.ndarray:
+            return state_matrices(model, v, x0)[0][np.ix_(coupled, coupled)]
+
+        keep, reduction = free_states(model, coupled, [coupled_matrix(v)
+                                                       for v in (lo, 0.5 * (lo + hi), hi)])
 
         def matrix(v: float) -> np.ndarray:
-            return state_matrices(model, v, x0)[0][np.ix_(keep, keep)]
+            return reduction.apply(coupled_matrix(v))
 
         stack = np.array([matrix(v) for v in speeds])
     with _blas_threads(keep.size):  # OpenBLAS's threads cost 5-20x on 146 states
@@ -435,6 +552,7 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
         flutter_values = np.max(np.where(sets.imag > 0, sets.real, -np.inf), axis=1)
         det_values = np.prod(sets, axis=1).real
         details: dict = {"states": [model.state_names[i] for i in keep],
+                         "free_coordinates": free_coordinates(model, keep),
                          "_real_unstable_at_lowest": bool(np.max(sets[0].real) > 0)}
         if flutter_values[0] > 0 or details["_real_unstable_at_lowest"]:
             details["lowest_speed_reason"] = _lowest_speed_reason(model, x0, keep, sets[0],

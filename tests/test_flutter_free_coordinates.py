@@ -1,0 +1,178 @@
+"""Free coordinates in the linear flutter analysis: neutral, not flutter.
+
+On examples/other_bridge.toml the ERA without controller has free arms (I_c = 0, gravity
+compensated): no force acts on an arm, its momentum is a first integral, and the
+linearised state matrix has four structural zero eigenvalues at every speed (two Jordan
+blocks). Round-off put them at +1e-17 to +3e-9 1/s and ``ersa flutter --gamma 0.5`` read
+"already unstable at 1 m/s". The analyses now remove the first integrals
+(``ersa.flutter.statespace.conserved_reduction``) and report the arms as free coordinates.
+
+Independent expectation, derived here and not from ersa: a free massless rod carries
+force only along itself, so each arm's mass m moves with its hinge along the arm and not
+across it (its transverse momentum is the first integral, zero about the equilibrium).
+At arm angle γ (s = sin γ, c = cos γ) the hinges at x = ∓e_c move by (e_c α ∓ h) upward;
+the masses add the inertia diag(2 m s², 2 m e_c² s²) to (h, α), and the compensated
+weights, which act at the masses, move sideways by ±s c (e_c α ∓ h): a moment 2 m g s c h
+on α (a circulatory stiffness, zero at γ = 0 and π, where the deck does not feel the arms
+at all). With these 2×2 matrices Theodorsen's flutter determinant gives the flutter speed
+and the quasi-steady plate (lift 2πρbU²α, moment πρb²U²α about mid-chord) the divergence.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+from scipy.special import hankel2
+
+import ersa
+from ersa.cli import main
+from ersa.flutter import critical_speed, pk_critical_speed
+from ersa.flutter.statespace import conserved_reduction, operating_point, state_matrices
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+OTHER = EXAMPLES / "other_bridge.toml"
+with OTHER.open("rb") as _file:
+    _DATA = tomllib.load(_file)
+RHO, SECTION, ARM = _DATA["air"]["density"], _DATA["section"], _DATA["dampers"]["era"]
+G = 9.81
+ANGLES = [0.0, 0.5, 1.0, math.pi / 2, 2.1, math.pi]
+
+
+def _deck_with_free_arms(gamma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """M, C, K [SI] of (h down, α nose-up) with the two free arms at angle γ (above)."""
+    m, inertia = SECTION["mass"], SECTION["inertia"]
+    w_h, w_a = 2 * math.pi * SECTION["frequency_vertical"], \
+        2 * math.pi * SECTION["frequency_torsional"]
+    m_c, e_c = ARM["mass"], ARM["eccentricity"]
+    s, c = math.sin(gamma), math.cos(gamma)
+    M = np.diag([m + 2 * m_c * s**2, inertia + 2 * m_c * e_c**2 * s**2])
+    C = np.diag([2 * m * SECTION["damping_ratio_vertical"] * w_h,
+                 2 * inertia * SECTION["damping_ratio_torsional"] * w_a])
+    K = np.array([[m * w_h**2, 0.0], [-2 * m_c * G * s * c, inertia * w_a**2]])
+    return M, C, K
+
+
+def _theodorsen(k: float) -> complex:
+    h1, h0 = hankel2(1, k), hankel2(0, k)
+    return h1 / (h1 + 1j * h0)
+
+
+def determinant_flutter(gamma: float) -> float:
+    """Flutter speed [m/s] of the plate (pitch axis at mid-chord) on the 2×2 structure."""
+    M, C, K = _deck_with_free_arms(gamma)
+    b = SECTION["half_width"]
+    q = math.pi * RHO * b**2
+
+    def roots(k: float) -> np.ndarray:
+        T = _theodorsen(k)
+        aero = [[q * (-1 + 2j * T / k), q * b * (1j / k + 2 * T / k**2 + 1j * T / k)],
+                [-q * b * 1j * T / k,
+                 -q * b**2 * (1 / 8 - 0.5j / k + T / k**2 + 0.5j * T / k)]]
+        # each entry a polynomial in ω of e^{iωt}: (−M + aero) ω² + i C ω + K
+        e = [[[-M[i, j] + aero[i][j], 1j * C[i, j], K[i, j]] for j in range(2)]
+             for i in range(2)]
+        r = np.roots(np.polysub(np.polymul(e[0][0], e[1][1]), np.polymul(e[0][1], e[1][0])))
+        return r[r.real > 0]
+
+    def growth(k: float) -> float:
+        return float(np.min(roots(k).imag))
+
+    ks = np.geomspace(3.0, 0.05, 400)
+    g = [growth(k) for k in ks]
+    speeds = []
+    for i in range(len(ks) - 1):
+        if g[i] > 0 >= g[i + 1]:
+            k = brentq(growth, ks[i + 1], ks[i], xtol=1e-12)
+            w = roots(k)[np.argmin(np.abs(roots(k).imag))].real
+            speeds.append(w * b / k)
+    return min(speeds)
+
+
+def determinant_divergence(gamma: float) -> float:
+    """U_D [m/s]: det [[k_h, 2πρbU²], [K_αh, k_α − πρb²U²]] = 0 (quasi-steady plate)."""
+    _, _, K = _deck_with_free_arms(gamma)
+    b = SECTION["half_width"]
+    return math.sqrt(K[0, 0] * K[1, 1] / (math.pi * RHO * b**2 * K[0, 0]
+                                          + 2 * math.pi * RHO * b * K[1, 0]))
+
+
+@pytest.fixture(scope="module")
+def other():
+    return ersa.load_config(OTHER)
+
+
+@pytest.fixture(scope="module")
+def era(other):
+    return ersa.build_model(other, "era")
+
+
+def test_the_determinant_reproduces_the_bare_plate():
+    """γ = 0: the arms are not felt; the bare plate's 70.7 m/s and 84.4 m/s (issue 20)."""
+    assert determinant_flutter(0.0) == pytest.approx(70.75, abs=0.01)
+    assert determinant_divergence(0.0) == pytest.approx(84.41, abs=0.01)
+
+
+@pytest.mark.parametrize("gamma", ANGLES)
+def test_free_arms_flutter_where_the_determinant_says(other, era, gamma):
+    """p-k (Theodorsen's C(k) itself) within 0.05 % of the determinant, the state space
+    (the RFA, 0.13 % off C(k) at the flutter frequency) within 0.3 %, at every arm angle;
+    the divergence of both within 0.05 % of the quasi-steady plate's; the arms named."""
+    v_f, v_d = determinant_flutter(gamma), determinant_divergence(gamma)
+    pk = pk_critical_speed(other, "era", gamma=gamma, v_range=(1.0, 100.0))
+    ss = critical_speed(era, (1.0, 100.0), state=operating_point(era, gamma))
+    for result, tol in ((pk, 5e-4), (ss, 3e-3)):
+        assert not result.unstable_at_lowest_speed, result.message
+        assert result.kind == "flutter" and result.critical_mode == "torsion 1"
+        assert result.v_crit == pytest.approx(v_f, rel=tol)
+        assert result.v_divergence == pytest.approx(v_d, rel=5e-4)
+        assert result.details["free_coordinates"] == ["gamma1", "gamma2"]
+    assert abs(pk.v_crit - ss.v_crit) < 3e-3 * pk.v_crit
+
+
+def test_the_removed_roots_are_the_structural_zeros_and_the_rest_unchanged(era):
+    """At γ = 0.5 rad the arms' angles enter the deck's moment (the compensation's
+    reaction), so no column of A is zero; four eigenvalues of the full A lie within 1e-8
+    1/s of zero at every speed, and the reduced A has exactly the other ones."""
+    x0 = operating_point(era, 0.5)
+    matrices = [state_matrices(era, v, x0)[0] for v in (1.0, 50.5, 100.0)]
+    gammas = [era.index(n) for n in ("gamma1", "gamma2")]
+    assert np.all(np.max(np.abs(matrices[0][:, gammas]), axis=0) > 1e-3)
+    reduction = conserved_reduction(matrices)
+    assert reduction.removed.size == 4
+    for A in matrices + [state_matrices(era, 72.0, x0)[0]]:
+        full = np.linalg.eigvals(A)
+        order = np.argsort(np.abs(full))
+        assert np.all(np.abs(full[order[:4]]) < 1e-8)
+        rest = np.sort_complex(full[order[4:]])
+        reduced = np.sort_complex(np.linalg.eigvals(reduction.apply(A)))
+        assert np.allclose(reduced, rest, rtol=1e-9, atol=1e-12)
+
+
+def test_a_divergence_is_no_first_integral(other):
+    """The bare quasi-steady plate diverges at U_D (a real root through zero at one speed):
+    its singular A(U_D) has a left null vector, but not at the other speeds, so nothing is
+    removed and the divergence is found at the formula's speed."""
+    bare = ersa.build_model(other, None)
+    v_d = determinant_divergence(0.0)
+    matrices = [state_matrices(bare, v, bare.initial_state())[0]
+                for v in (1.0, v_d, 100.0)]
+    assert conserved_reduction(matrices).removed.size == 0
+    result = critical_speed(bare, (1.0, 100.0))
+    assert result.v_divergence == pytest.approx(v_d, rel=5e-4)
+    assert result.details["free_coordinates"] == []
+
+
+@pytest.mark.parametrize("gamma", ["0.5", "3.141592653589793"])
+def test_cli_reports_the_flutter_not_the_free_arms(capsys, gamma):
+    """The user's command: the flutter speed, not "already unstable at 1 m/s"."""
+    assert main(["flutter", str(OTHER), "--damper", "era", "--gamma", gamma, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert "already unstable" not in out["message"]
+    assert out["v_crit"] == pytest.approx(determinant_flutter(float(gamma)), rel=3e-3)
+    assert out["free_coordinates"] == ["gamma1", "gamma2"]
