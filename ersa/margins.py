@@ -159,14 +159,27 @@ def loop_at(model: BridgeModel, wind_speed: float, state: np.ndarray | None = No
     """
     if not model.input_names:
         raise InputError("the margins need a damper with control inputs")
-    from ersa.flutter.statespace import coupled_states, operating_point  # python-control
+    from ersa.flutter.statespace import (  # python-control
+        coupled_states,
+        free_states,
+        operating_point,
+    )
 
     x0 = operating_point(model) if state is None else np.asarray(state, dtype=float)
     A, B, K = _jacobians(model, x0, wind_speed)
     n, m = B.shape
     keep = coupled_states(np.block([[A, B], [K, np.zeros((m, m))]]))
     keep = keep[keep < n]
-    loop = Loop(A[np.ix_(keep, keep)], B[keep], K[:, keep])
+    A, B, K = A[np.ix_(keep, keep)], B[keep], K[:, keep]
+    # first integrals of every loop gain (a free arm's momentum, ersa.flutter.critical_speed)
+    # are removed when no input reaches them or there is no feedback at all (a passive
+    # damper: the closed loop is block triangular, its roots A's and the actuator's)
+    reduction = free_states(model, keep, [A + g * B @ K for g in (0.0, 1.0, 2.0)])[1]
+    if reduction.removed.size and (not np.any(K) or np.allclose(
+            reduction.integrals @ B, 0.0, atol=1e-12 * max(float(np.max(np.abs(B))), 1e-300))):
+        A, B = reduction.apply(A), B[reduction.keep]
+        K = K[:, reduction.keep] + K[:, reduction.removed] @ reduction.L
+    loop = Loop(A, B, K)
     return loop if ideal else loop.with_actuator(model.actuator)
 
 

@@ -176,3 +176,17 @@ def test_cli_reports_the_flutter_not_the_free_arms(capsys, gamma):
     assert "already unstable" not in out["message"]
     assert out["v_crit"] == pytest.approx(determinant_flutter(float(gamma)), rel=3e-3)
     assert out["free_coordinates"] == ["gamma1", "gamma2"]
+
+
+@pytest.mark.parametrize("gamma", [0.5, 2.1])
+def test_margins_of_the_passive_arms_see_the_same_flutter(era, gamma):
+    """``ersa margins`` on the passive arms: no loop (zero gains: delay margin infinite,
+    gain margins 0 to inf) and the linear critical speed with the actuator is the
+    determinant's, not "no flutter" (it read a delay margin of 0 s and NaN gains)."""
+    from ersa.margins import MarginSettings, compute_margins
+
+    result = compute_margins(era, MarginSettings(v=60.0, gamma=gamma, curve_points=2))
+    assert result.delay_margin == math.inf
+    assert result.gain_margin_low == 0.0 and result.gain_margin_high == math.inf
+    for v in (result.v_crit, result.v_crit_ideal):
+        assert v == pytest.approx(determinant_flutter(gamma), rel=3e-3)

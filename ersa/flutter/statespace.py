@@ -143,11 +143,14 @@ class ConservedReduction:
         Indices (into the matrices given) of the states kept and eliminated.
     L : numpy.ndarray
         (len(removed), len(keep)): the eliminated states as functions of the kept ones.
+    integrals : numpy.ndarray
+        (len(removed), n): the first integrals' rows Y (orthonormal).
     """
 
     keep: np.ndarray
     removed: np.ndarray
     L: np.ndarray
+    integrals: np.ndarray
 
     def apply(self, A: np.ndarray) -> np.ndarray:
         """The restricted matrix (or stack of matrices, last two axes)."""
@@ -187,7 +190,8 @@ def conserved_reduction(matrices: list[np.ndarray], prefer: tuple[int, ...] = ()
         Y = np.linalg.qr(null)[0].T  # orthonormal rows, Y_j ⊆ Y_{j+1}
     d = Y.shape[0]
     if d == 0:
-        return ConservedReduction(np.arange(n), np.zeros(0, dtype=int), np.zeros((0, n)))
+        return ConservedReduction(np.arange(n), np.zeros(0, dtype=int), np.zeros((0, n)),
+                                  Y)
     chosen: list[int] = []
     for i in list(prefer) + [j for j in range(n) if j not in prefer]:
         trial = Y[:, chosen + [i]]
@@ -198,7 +202,7 @@ def conserved_reduction(matrices: list[np.ndarray], prefer: tuple[int, ...] = ()
     removed = np.array(sorted(chosen), dtype=int)
     keep = np.setdiff1d(np.arange(n), removed)
     L = -np.linalg.solve(Y[:, removed], Y[:, keep])
-    return ConservedReduction(keep, removed, L)
+    return ConservedReduction(keep, removed, L, Y)
 
 
 def free_states(model: BridgeModel, keep: np.ndarray, matrices: list[np.ndarray]
