@@ -4,7 +4,10 @@ The closed-loop CasADi model is linearised about an equilibrium by its Jacobians
 the aerodynamic lag states), wrapped as a :class:`control.StateSpace`, and its
 eigenvalues are swept over the wind speed v. Flutter is the root of max Re λ(v) = 0 over
 the oscillating eigenvalues, static divergence a sign change of det A(v) (a real root
-crossing zero), each refined inside the first bracket of the sweep.
+crossing zero), each refined inside the first bracket of the sweep. States that only
+integrate (:func:`coupled_states`) and speed-independent first integrals (a free arm's
+momentum, :func:`conserved_reduction`) carry structural zero roots, neutral: they are left
+out, and the coordinates left without a state are ``details["free_coordinates"]``.
 """
 
 from __future__ import annotations
