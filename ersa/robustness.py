@@ -46,7 +46,13 @@ from ersa.config import Config, DerivativeAero
 from ersa.errors import ConfigError, ErsaError, InputError
 from ersa.flutter.aeromodel import build_model, with_aero_model
 from ersa.flutter.modes import first_crossing
-from ersa.flutter.statespace import coupled_states, operating_point, sweep_speeds
+from ersa.flutter.statespace import (
+    ConservedReduction,
+    coupled_states,
+    free_states,
+    operating_point,
+    sweep_speeds,
+)
 from ersa.models.aero import aeroelastic_terms
 from ersa.models.aerodata import aero_derivatives, config_rfa
 from ersa.models.damper import Damper
@@ -330,9 +336,16 @@ class _Evaluator:
     speeds: np.ndarray
     tol: float
     block: int = 16
+    reduction: ConservedReduction | None = None  # the free arms' first integrals, if any
+
+    def restrict(self, A: np.ndarray) -> np.ndarray:
+        """The analysed block of A (last two axes): the coupled states, without the
+        first integrals (:func:`ersa.flutter.statespace.conserved_reduction`)."""
+        A = A[..., self.keep, :][..., :, self.keep]
+        return A if self.reduction is None else self.reduction.apply(A)
 
     def growth(self, v: float, theta: np.ndarray) -> float:
-        A = np.array(self.matrix(v, theta))[np.ix_(self.keep, self.keep)]
+        A = self.restrict(np.array(self.matrix(v, theta)))
         return float(np.max(np.linalg.eigvals(A).real))
 
     def critical(self, theta: np.ndarray) -> float:
@@ -348,7 +361,7 @@ class _Evaluator:
             speeds = self.speeds[start:start + block]
             padded = np.pad(speeds, (0, block - speeds.size), mode="edge")
             stacked = np.array(self.sweep(padded[None, :], theta)).reshape(n, block, n)
-            A = stacked.transpose(1, 0, 2)[:speeds.size][:, self.keep][:, :, self.keep]
+            A = self.restrict(stacked.transpose(1, 0, 2)[:speeds.size])
             rates.append(np.linalg.eigvals(A).real.max(axis=1))
             if np.any(rates[-1] > 0):
                 break
@@ -365,17 +378,16 @@ class _Evaluator:
         from scipy.linalg import eig
 
         A, dtheta, dv = (np.array(x) for x in self.derivatives(v, theta))
-        n, keep = A.shape[0], self.keep
-        values, left, right = eig(A[np.ix_(keep, keep)], left=True, right=True)
+        n = A.shape[0]
+        values, left, right = eig(self.restrict(A), left=True, right=True)
         j = int(np.argmax(values.real))
         w, u = left[:, j], right[:, j]
         scale = np.conj(w) @ u
-        # vec A is column-major in CasADi: entry (r, c) is row c·n + r
-        index = (keep[None, :] * n + keep[:, None]).ravel()  # (r, c) of the kept block
 
         def d_lambda(dA_vec: np.ndarray) -> np.ndarray:
-            block = dA_vec[index].reshape(keep.size, keep.size, -1)
-            return np.einsum("r,rcp,c->p", np.conj(w), block, u) / scale
+            # vec A is column-major in CasADi: entry (r, c) is row c·n + r
+            block = self.restrict(dA_vec.reshape(n, n, -1).transpose(2, 1, 0))
+            return np.einsum("r,prc,c->p", np.conj(w), block, u) / scale
         d_v = d_lambda(dv).real[0]
         return -d_lambda(dtheta).real / d_v, complex(values[j])
 
@@ -410,10 +422,15 @@ def _evaluator(config: Config, damper: str | Damper | None, rfa: RationalFunctio
     derivatives = ca.Function("dA", [v, theta], [A, ca.jacobian(A, theta),
                                                  ca.jacobian(A, v)])
     speeds = sweep_speeds(settings.v_range, settings.v_step)
-    keep = coupled_states(np.array(matrix(0.5 * sum(settings.v_range), _theta(rfa))))
+    lo, hi = map(float, settings.v_range)
+    keep = coupled_states(np.array(matrix(0.5 * (lo + hi), _theta(rfa))))
+    # the first integrals are the structure's (no aerodynamic force acts on a free arm):
+    # found at the nominal θ, they hold for every θ
+    reduction = free_states(model, keep, [
+        np.array(matrix(s, _theta(rfa)))[np.ix_(keep, keep)] for s in (lo, 0.5 * (lo + hi), hi)])[1]
     block = min(_BLOCK, speeds.size)
     return _Evaluator(matrix, matrix.map(block), derivatives, keep, speeds, settings.tol,
-                      block)
+                      block, reduction if reduction.removed.size else None)
 
 
 # --------------------------------------------------------------------------- the problem

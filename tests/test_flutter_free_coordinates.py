@@ -190,3 +190,30 @@ def test_margins_of_the_passive_arms_see_the_same_flutter(era, gamma):
     assert result.gain_margin_low == 0.0 and result.gain_margin_high == math.inf
     for v in (result.v_crit, result.v_crit_ideal):
         assert v == pytest.approx(determinant_flutter(gamma), rel=3e-3)
+
+
+def test_robustness_sees_the_passive_arms_flutter():
+    """The robustness study's own parametric A(v, θ) (the paper's bridge, measured
+    derivatives): with passive arms at γ = 0.5 rad its nominal critical speed is the
+    flutter analysis's (it read "unstable below the range", NaN), and its gradient by the
+    implicit function theorem matches a central difference of the critical speed."""
+    import dataclasses
+
+    from ersa.robustness import RobustnessSettings, _sensitivities, prepare
+
+    config = ersa.load_config(ersa.example_path())
+    passive = dataclasses.replace(config.damper("era"), controller=None)
+    problem = prepare(config, passive, RobustnessSettings(samples=3, gamma=0.5, tol=1e-6))
+    xi = np.zeros((8, 3))
+    v = problem.critical_speed(xi)
+    model = ersa.build_model(config, passive)
+    expected = critical_speed(model, (1.0, 100.0), state=operating_point(model, 0.5),
+                              tol=1e-6).v_crit
+    assert v == pytest.approx(expected, abs=1e-3)
+    gradient = _sensitivities(problem, v)[1].reshape(xi.shape)
+    step = 1e-3
+    for index in [(2, 0), (1, 1)]:
+        plus, minus = xi.copy(), xi.copy()
+        plus[index], minus[index] = step, -step
+        fd = (problem.critical_speed(plus) - problem.critical_speed(minus)) / (2 * step)
+        assert gradient[index] == pytest.approx(fd, rel=2e-3, abs=1e-3)

@@ -213,7 +213,7 @@ def free_states(model: BridgeModel, keep: np.ndarray, matrices: list[np.ndarray]
     """:func:`conserved_reduction` of ``matrices`` (A at three or more speeds, over the
     states ``keep``), preferring the damper's coordinates and rates; returns the new
     ``keep`` (indices of the model's states) and the reduction."""
-    names = [model.state_names[i] for i in keep]
+    names = [model.state_names[i] if i < len(model.state_names) else "lag" for i in keep]
     deck = set(model.coordinate_names[:2]) if model.modal is None else \
         {f"q_{m}" for m in model.modal.modes}
     damper = [c for c in model.coordinate_names if c not in deck]
