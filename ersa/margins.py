@@ -176,9 +176,8 @@ def loop_at(model: BridgeModel, wind_speed: float, state: np.ndarray | None = No
     # damper: the closed loop is block triangular, its roots A's and the actuator's)
     reduction = free_states(model, keep, [A + g * B @ K for g in (0.0, 1.0, 2.0)])[1]
     if reduction.removed.size and (not np.any(K) or np.allclose(
-            reduction.integrals @ B, 0.0, atol=1e-12 * max(float(np.max(np.abs(B))), 1e-300))):
-        A, B = reduction.apply(A), B[reduction.keep]
-        K = K[:, reduction.keep] + K[:, reduction.removed] @ reduction.L
+            reduction.left @ B, 0.0, atol=1e-12 * max(float(np.max(np.abs(B))), 1e-300))):
+        A, B, K = reduction.apply(A), reduction.P @ B, K @ reduction.Q
     loop = Loop(A, B, K)
     return loop if ideal else loop.with_actuator(model.actuator)
 

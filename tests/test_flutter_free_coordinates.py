@@ -217,3 +217,40 @@ def test_robustness_sees_the_passive_arms_flutter():
         plus[index], minus[index] = step, -step
         fd = (problem.critical_speed(plus) - problem.critical_speed(minus)) / (2 * step)
         assert gradient[index] == pytest.approx(fd, rel=2e-3, abs=1e-3)
+
+
+@pytest.mark.parametrize("gamma", [0.5, 2.1])
+def test_a_law_blind_to_the_arm_angles_leaves_a_cyclic_combination(gamma):
+    """The paper's ERA law with its γ gains zeroed, at γ = 0.5 and 2.1 rad: the torques
+    read α, α̇, γ̇ only, so turning both arms together (γ1 + γ2, whose compensation
+    reactions on the deck cancel) enters no equation: a cyclic combination, not a column
+    of A, with two roots within 1e-8 1/s of zero (before: "already unstable at 1 m/s" or a
+    divergence at 3.9 m/s). Both methods agree to 0.1 %, and the static divergence is the
+    bare deck's (the arms hold no steady torque: they would turn)."""
+    import dataclasses
+
+    config = ersa.load_config(ersa.example_path())
+    era = config.damper("era")
+    law = era.controller
+    blind = dataclasses.replace(era, controller=dataclasses.replace(
+        law, K1=(law.K1[0], law.K1[1], 0.0, law.K1[3]),
+        K2=(law.K2[0], law.K2[1], 0.0, law.K2[3])))
+    model = ersa.build_model(config, blind)
+    x0 = operating_point(model, gamma)
+    matrices = [state_matrices(model, v, x0)[0] for v in (1.0, 50.5, 100.0)]
+    reduction = conserved_reduction(matrices)
+    for A in matrices:
+        full = np.linalg.eigvals(A)
+        order = np.argsort(np.abs(full))
+        assert np.all(np.abs(full[order[:reduction.removed.size]]) < 1e-8)
+        assert np.abs(full[order[reduction.removed.size]]) > 1e-2
+        assert np.allclose(np.sort_complex(np.linalg.eigvals(reduction.apply(A))),
+                           np.sort_complex(full[order[reduction.removed.size:]]),
+                           rtol=1e-9, atol=1e-12)
+    ss = critical_speed(model, (1.0, 100.0), state=x0)
+    pk = pk_critical_speed(config, blind, gamma=gamma, v_range=(1.0, 100.0))
+    bare = critical_speed(ersa.build_model(config, None), (1.0, 100.0))
+    for result in (ss, pk):
+        assert result.kind == "flutter", result.message
+        assert result.v_divergence == pytest.approx(bare.v_divergence, rel=1e-4)
+    assert ss.v_crit == pytest.approx(pk.v_crit, rel=1e-3)

@@ -222,8 +222,7 @@ def pk_critical_speed(config: Config, damper=None, derivatives: FlutterDerivativ
     generic = np.random.default_rng(0).standard_normal((n_f, n_f))
     keep, reduction = free_states(model, keep, [A_s + B_f @ G @ C_q for G in (
         np.zeros((n_f, n_f)), np.ones((n_f, n_f)), generic)])
-    A_s, B_f = reduction.apply(A_s), B_f[reduction.keep]
-    C_q = C_q[:, reduction.keep] + C_q[:, reduction.removed] @ reduction.L
+    A_s, B_f, C_q = reduction.apply(A_s), reduction.P @ B_f, C_q @ reduction.Q
     b, rho = config.section.half_width, config.air.density
     coupling = aero_coupling(config, B_f, C_q, q_of(np.array([1.0])).shape[-1])
     speeds = sweep_speeds(v_range, v_step)

@@ -127,85 +127,116 @@ of the largest entry at γ = 0.5 rad)."""
 
 @dataclass(frozen=True)
 class ConservedReduction:
-    """The states left once the system's speed-independent first integrals are removed.
+    """The system left once its speed-independent structural zero roots are removed.
 
     A coordinate on which no force acts (a free ERA arm without controller: gravity
     compensated, no stiffness, no damping) keeps its momentum, y₀ᵀx = const with
-    y₀ᵀA(v) = 0 at every speed, and that momentum's integral, y₁ᵀA(v) = y₀ᵀ. These rows span
-    a left-invariant subspace on which A acts nilpotently: they carry exactly as many
-    zero eigenvalues, structural and neutral (a family of equilibria: the arms rest at any
-    angle), which round-off puts at ±1e-9 1/s, read as growth. On the invariant subspace
-    Yx = 0 (the integrals' level of the motion about the equilibrium) the removed states are
-    ``L @ kept``, and the restriction of A there, ``A[k, k] + A[k, r] L``, has the other
-    eigenvalues of A, unchanged. A real root crossing zero at one speed (static divergence)
-    is no first integral: its left null vector varies with v, so it is never removed.
+    y₀ᵀA(v) = 0 at every speed, and that momentum's integral, y₁ᵀA(v) = y₀ᵀ: rows spanning a
+    left-invariant subspace on which A acts nilpotently. A combination of coordinates that
+    enters no equation (a cyclic one: A(v) x₀ = 0 at every speed) and its rate span a
+    right-invariant one. Each carries exactly as many zero roots, structural and neutral
+    (a family of equilibria: the arms rest at any angle), which round-off puts at ±1e-9
+    1/s, read as growth. The right ones are divided out (the quotient z = x_k − R x_r, with
+    R = X_k X_r⁻¹) and A restricted to Yx = 0 for the left ones (x_r = L x_k there); both
+    leave the other eigenvalues of A unchanged, and ``apply(A) = P A Q``. A real root
+    crossing zero at one speed (static divergence) is none of these: its null vectors
+    vary with v, so it is never removed.
 
     Attributes
     ----------
     keep, removed : numpy.ndarray
-        Indices (into the matrices given) of the states kept and eliminated.
-    L : numpy.ndarray
-        (len(removed), len(keep)): the eliminated states as functions of the kept ones.
-    integrals : numpy.ndarray
-        (len(removed), n): the first integrals' rows Y (orthonormal).
+        Indices (into the matrices given) of the states kept and eliminated; the reduced
+        system's states are the kept ones (shifted along the cyclic directions, which only
+        move eliminated states' partners, for the right ones).
+    P, Q : numpy.ndarray
+        (len(keep), n) and (n, len(keep)): inputs map by P (B → P B), outputs by Q
+        (C → C Q).
+    left : numpy.ndarray
+        (d, n): the left first integrals' rows, as rows over the original states (an input
+        B they do not see, left @ B = 0, keeps them first integrals).
     """
 
     keep: np.ndarray
     removed: np.ndarray
-    L: np.ndarray
-    integrals: np.ndarray
+    P: np.ndarray
+    Q: np.ndarray
+    left: np.ndarray
 
     def apply(self, A: np.ndarray) -> np.ndarray:
-        """The restricted matrix (or stack of matrices, last two axes)."""
-        k, r = self.keep, self.removed
-        reduced = A[..., k, :][..., :, k]
-        if r.size:
-            reduced = reduced + A[..., k, :][..., :, r] @ self.L
-        return reduced
+        """The reduced matrix (or stack of matrices, last two axes): P A Q."""
+        return self.P @ A @ self.Q
+
+
+def _chain(matrices: list[np.ndarray], transpose: bool) -> np.ndarray:
+    """Orthonormal rows (left, ``transpose``) or columns of the largest subspace on which
+    every matrix acts nilpotently into the chain: x with A x ∈ span Xⱼ₋₁ for all A."""
+    n = matrices[0].shape[0]
+    scaled = [(m.T if transpose else m) / max(float(np.max(np.abs(m))), 1e-300)
+              for m in matrices]
+    X = np.zeros((n, 0))
+    while X.shape[1] < n:
+        off = np.eye(n) - X @ X.T  # the component outside the chain so far
+        _, sigma, vt = np.linalg.svd(np.vstack([off @ m for m in scaled]))
+        null = vt[sigma <= CONSERVED_TOLERANCE * max(float(sigma[0]), 1e-300)].T
+        if null.shape[1] <= X.shape[1]:
+            break
+        X = np.linalg.qr(null)[0]
+    return X.T if transpose else X
+
+
+def _eliminated(basis: np.ndarray, prefer: list[int]) -> np.ndarray:
+    """The states (columns of the d × n ``basis``) to eliminate: ``prefer`` first, each
+    taken if it keeps the chosen columns well conditioned."""
+    d, n = basis.shape
+    chosen: list[int] = []
+    for i in prefer + [j for j in range(n) if j not in prefer]:
+        if len(chosen) == d:
+            break
+        if np.linalg.svd(basis[:, chosen + [i]], compute_uv=False)[-1] > 1e-6:
+            chosen.append(i)
+    return np.array(sorted(chosen), dtype=int)
 
 
 def conserved_reduction(matrices: list[np.ndarray], prefer: tuple[int, ...] = ()
                         ) -> ConservedReduction:
-    """The speed-independent first integrals of A(v) and their states' elimination.
+    """The speed-independent structural zero roots of A(v) and their states' elimination.
 
     Parameters
     ----------
     matrices : list of array
-        A(v) at three or more distinct speeds (with A affine or quadratic in v, a row null
-        at three speeds is null at every speed).
+        A(v) at three or more distinct speeds (with A affine or quadratic in v, what is
+        null at three speeds is null at every speed).
     prefer : tuple of int
         States to eliminate first (a damper's free coordinates and rates), so that the
         deck's states stay named in the result.
 
-    The chain Y₀ ⊂ Y₁ ⊂ … with yᵀA(v) ∈ span Yⱼ₋₁ at every speed is found from the
-    singular values of the normalised matrices side by side
-    (:data:`CONSERVED_TOLERANCE`).
+    The chains are found from the singular values of the normalised matrices side by side
+    (:data:`CONSERVED_TOLERANCE`): first the cyclic (right) one, then the first integrals
+    (left) of the quotient.
     """
     n = matrices[0].shape[0]
-    scaled = [m / max(float(np.max(np.abs(m))), 1e-300) for m in matrices]
-    Y = np.zeros((0, n))
-    while Y.shape[0] < n:
-        projector = np.eye(n) - Y.T @ Y
-        U, sigma, _ = np.linalg.svd(np.hstack([m @ projector for m in scaled]))
-        null = U[:, sigma <= CONSERVED_TOLERANCE * max(float(sigma[0]), 1e-300)]
-        if null.shape[1] <= Y.shape[0]:
-            break
-        Y = np.linalg.qr(null)[0].T  # orthonormal rows, Y_j ⊆ Y_{j+1}
-    d = Y.shape[0]
-    if d == 0:
-        return ConservedReduction(np.arange(n), np.zeros(0, dtype=int), np.zeros((0, n)),
-                                  Y)
-    chosen: list[int] = []
-    for i in list(prefer) + [j for j in range(n) if j not in prefer]:
-        trial = Y[:, chosen + [i]]
-        if np.linalg.svd(trial, compute_uv=False)[-1] > 1e-6:
-            chosen.append(i)
-        if len(chosen) == d:
-            break
-    removed = np.array(sorted(chosen), dtype=int)
-    keep = np.setdiff1d(np.arange(n), removed)
-    L = -np.linalg.solve(Y[:, removed], Y[:, keep])
-    return ConservedReduction(keep, removed, L, Y)
+    eye = np.eye(n)
+    # the cyclic directions: z = x_k − R x_r
+    X = _chain(matrices, transpose=False)
+    removed_right = _eliminated(X.T, list(prefer)) if X.shape[1] else np.zeros(0, dtype=int)
+    k1 = np.setdiff1d(np.arange(n), removed_right)
+    R = X[k1] @ np.linalg.inv(X[removed_right]) if removed_right.size else \
+        np.zeros((k1.size, 0))
+    P1 = eye[k1] - R @ eye[removed_right]
+    Q1 = eye[:, k1]
+    reduced = [P1 @ m @ Q1 for m in matrices]
+    # the first integrals of the quotient: x_r = L x_k on Y x = 0
+    Y = _chain(reduced, transpose=True)
+    prefer_k1 = [int(np.flatnonzero(k1 == i)[0]) for i in prefer if i in k1]
+    removed_left = _eliminated(Y, prefer_k1) if Y.shape[0] else np.zeros(0, dtype=int)
+    k2 = np.setdiff1d(np.arange(k1.size), removed_left)
+    eye1 = np.eye(k1.size)
+    L = -np.linalg.solve(Y[:, removed_left], Y[:, k2]) if removed_left.size else \
+        np.zeros((0, k2.size))
+    P = eye1[k2] @ P1
+    Q = Q1 @ (eye1[:, k2] + eye1[:, removed_left] @ L)
+    removed = np.sort(np.concatenate([removed_right, k1[removed_left]])).astype(int)
+    return ConservedReduction(k1[k2], removed, P, Q, Y @ P1)
 
 
 def free_states(model: BridgeModel, keep: np.ndarray, matrices: list[np.ndarray]
