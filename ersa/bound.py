@@ -83,9 +83,13 @@ controller's trajectory. On the example at
 the first start ended at 2.4 and the controller's at 2.9 (both unstable), at twice the
 cost."""
 
+LINEAR_WIDENINGS = 6
+"""Widenings of the bound's bracket by ``v_step`` before they double."""
+
 MAX_DOUBLINGS = 6
-"""Widenings of the bound's bracket beyond the six steps of ``v_step``, each twice the last
-(with 4 m/s steps: up to 508 m/s beyond the first 24 m/s)."""
+"""Widenings of the bound's bracket beyond the :data:`LINEAR_WIDENINGS` steps of
+``v_step``, each twice the last (with 4 m/s steps: up to 508 m/s beyond the first
+28 m/s)."""
 
 
 @dataclass(frozen=True)
@@ -469,43 +473,26 @@ def _controller_peak(model: BridgeModel, speed: float, x0: np.ndarray,
     return tuple(float(x) for x in limit)
 
 
-def _bracket_and_bisect(unstable: Callable[[float], bool], solved: dict,
-                        start: float, settings: BoundSettings) -> Threshold:
-    """:func:`ersa.analysis.find_threshold` from [start, start + v_step] with six linear
-    widenings, and where those find no change of verdict, further widenings that double
-    each time (:data:`MAX_DOUBLINGS`; downwards to 1 m/s): on another bridge, or with a
-    weak or absent controller, the bound may lie tens of m/s from the controller's
-    boundary. Speeds already solved (``solved``) are not solved again."""
-    def cached(speed: float) -> bool:
-        return solved[speed].unstable if speed in solved else unstable(speed)
-    found = find_threshold(cached, start, start + settings.v_step, tol=settings.tol,
-                           max_expand=6, lower_limit=1.0)
+def _bracket_and_bisect(unstable: Callable[[float], bool], start: float,
+                        settings: BoundSettings) -> Threshold:
+    """:func:`ersa.analysis.find_threshold` from [start, start + v_step], widened by six
+    steps of ``v_step`` and then by :data:`MAX_DOUBLINGS` steps that double
+    (``growth="doubling"``; downwards to 1 m/s): on another bridge, or with a weak or
+    absent controller, the bound may lie tens of m/s from the controller's boundary. An
+    unbracketed search's reason says on which side the bound lies."""
+    found = find_threshold(unstable, start, start + settings.v_step, tol=settings.tol,
+                           max_expand=LINEAR_WIDENINGS + MAX_DOUBLINGS, lower_limit=1.0,
+                           growth="doubling", doubling_after=LINEAR_WIDENINGS)
     if found.bracketed:
         return found
-    verdicts = dict(found.evaluations)
-    step = settings.v_step
-    if not any(verdicts.values()):  # every speed decays: widen upwards
-        lo = max(verdicts)
-        for _ in range(MAX_DOUBLINGS):
-            step *= 2
-            if cached(lo + step):
-                return find_threshold(cached, lo, lo + step, tol=settings.tol, max_expand=0)
-            lo += step
-        return dataclasses.replace(found, hi=lo, reason=f"the optimal inputs still make the "
-                                   f"deck decay at {lo:.4g} m/s")
-    if all(verdicts.values()):  # none decays: widen downwards to 1 m/s
-        hi = min(verdicts)
-        for _ in range(MAX_DOUBLINGS):
-            if hi <= 1.0:
-                break
-            step *= 2
-            lo = max(1.0, hi - step)
-            if not cached(lo):
-                return find_threshold(cached, lo, hi, tol=settings.tol, max_expand=0)
-            hi = lo
-        return dataclasses.replace(found, lo=hi, reason=f"no optimal inputs make the deck "
-                                   f"decay down to {hi:.4g} m/s")
-    return found
+    verdicts = [unstable for _, unstable in found.evaluations]
+    if not any(verdicts):
+        reason = f"the optimal inputs still make the deck decay at {found.hi:.4g} m/s"
+    elif all(verdicts):
+        reason = f"no optimal inputs make the deck decay down to {found.lo:.4g} m/s"
+    else:  # not reached by a bracketing search; kept honest
+        reason = found.reason
+    return dataclasses.replace(found, reason=reason)
 
 
 def _sides(solved: dict) -> tuple[float | None, float | None]:
@@ -614,7 +601,7 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
                     break
             solved[speed] = best
             return best.unstable
-        found = _bracket_and_bisect(unstable, solved, start, settings)
+        found = _bracket_and_bisect(unstable, start, settings)
         lo, hi = (found.lo, found.hi) if found.bracketed else _sides(solved)
         reason = found.reason if found.bracketed else f"no bound: {found.reason}"
         failed = None if hi is None else solved[hi]

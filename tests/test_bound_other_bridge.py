@@ -15,7 +15,6 @@ import contextlib
 import dataclasses
 import io
 import math
-import types
 from pathlib import Path
 
 import numpy as np
@@ -80,14 +79,12 @@ def test_an_uncontrolled_damper_takes_its_stated_limit(config):
 
 
 def _threshold_at(value: float):
-    solved: dict = {}
     calls: list[float] = []
 
     def unstable(speed: float) -> bool:
         calls.append(speed)
-        solved[speed] = types.SimpleNamespace(unstable=speed > value)
         return speed > value
-    return unstable, solved, calls
+    return unstable, calls
 
 
 @pytest.mark.parametrize(("start", "threshold"), [(19.27, 82.6), (70.0, 2.5), (40.0, 41.3)])
@@ -95,18 +92,25 @@ def test_the_bracket_widens_until_the_verdict_changes(start, threshold):
     """On another bridge (or without a controller) the bound may lie far from the
     controller's boundary: the bracket widens past the six 4 m/s steps, both ways, and no
     speed is solved twice."""
-    unstable, solved, calls = _threshold_at(threshold)
-    found = _bracket_and_bisect(unstable, solved, start, BoundSettings(tol=0.1))
+    unstable, calls = _threshold_at(threshold)
+    found = _bracket_and_bisect(unstable, start, BoundSettings(tol=0.1))
     assert found.bracketed
     assert abs(found.value - threshold) <= 0.05
     assert len(calls) == len(set(calls))
 
 
 def test_an_unbracketed_bound_says_where_it_stopped():
-    unstable, solved, _ = _threshold_at(math.inf)
-    found = _bracket_and_bisect(unstable, solved, 30.0, BoundSettings(tol=0.1))
+    unstable, calls = _threshold_at(math.inf)
+    found = _bracket_and_bisect(unstable, 30.0, BoundSettings(tol=0.1))
     assert not found.bracketed and found.value is None
-    assert "still make the deck decay" in found.reason
+    assert "still make the deck decay at 562" in found.reason
+    # the first bracket, six 4 m/s steps, six that double: 30 + 4 + 24 + 504 m/s
+    assert calls == [30.0, 34.0, 38.0, 42.0, 46.0, 50.0, 54.0, 58.0, 66.0, 82.0, 114.0,
+                     178.0, 306.0, 562.0]
+    unstable, calls = _threshold_at(-math.inf)
+    found = _bracket_and_bisect(unstable, 70.0, BoundSettings(tol=0.1))
+    assert not found.bracketed and "down to 1 m/s" in found.reason
+    assert calls == [70.0, 66.0, 62.0, 58.0, 54.0, 50.0, 46.0, 38.0, 22.0, 1.0]
 
 
 def _run(argv: list[str]) -> tuple[int, str, str]:

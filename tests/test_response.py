@@ -298,10 +298,57 @@ def test_batch_follows_the_sequential_search_problem_by_problem():
     assert np.isnan(seen[-1][0]) and np.isfinite(seen[-1]).any()
 
 
+@pytest.mark.parametrize(("threshold", "expected"), [
+    # up: 30, 34 stable, then 38 (4), 46 (8), 62 (16), 94 (32): [62, 94] bisected
+    (70.0, [30.0, 34.0, 38.0, 46.0, 62.0, 94.0]),
+    # down: 30 unstable, then 26 (4), 18 (8), 2 (16), then the lower limit 1: [1, 2]
+    (1.5, [30.0, 26.0, 18.0, 2.0, 1.0]),
+])
+def test_doubling_growth_widens_by_steps_that_double(threshold, expected):
+    """growth="doubling" after one equal step: the expansion steps 4, 8, 16, 32 m/s
+    (sequences worked out by hand), then the bisection of the last step's bracket to tol."""
+    found = find_threshold(lambda v: v > threshold, 30.0, 34.0, tol=0.1, lower_limit=1.0,
+                           growth="doubling", doubling_after=1)
+    values = [v for v, _ in found.evaluations]
+    assert values[:len(expected)] == expected
+    assert found.bracketed and abs(found.value - threshold) <= 0.05
+    assert len(values) == len(set(values))
+    # from the last bracket of width w: ceil(log2(w / tol)) bisections
+    width = 32.0 if threshold > 30 else 1.0
+    assert len(values) == len(expected) + math.ceil(math.log2(width / 0.1))
+
+
+def test_doubling_growth_stops_at_max_expand_and_the_lower_limit():
+    found = find_threshold(lambda v: False, 30.0, 34.0, growth="doubling", max_expand=3)
+    assert not found.bracketed and [v for v, _ in found.evaluations] == [30, 34, 42, 58, 90]
+    found = find_threshold(lambda v: True, 30.0, 34.0, growth="doubling", lower_limit=0.0)
+    assert not found.bracketed and [v for v, _ in found.evaluations] == [30, 22, 6, 0]
+    assert "lower limit" in found.reason
+    # "linear" ignores doubling_after: the default search, unchanged
+    plain = find_threshold(lambda v: v > 61.0, 30.0, 34.0)
+    assert find_threshold(lambda v: v > 61.0, 30.0, 34.0, doubling_after=2) == plain
+    assert [v for v, _ in plain.evaluations][:9] == [30 + 4 * k for k in range(9)]
+
+
+def test_batch_doubling_follows_the_sequential_search():
+    limits = np.array([1.5, 33.0, 70.0, 700.0])
+
+    def many(vs):
+        return np.where(np.isfinite(vs), vs > limits, False)
+    batch = find_thresholds_batch(many, 30.0, 34.0, len(limits), growth="doubling",
+                                  doubling_after=2, max_expand=6, lower_limit=1.0)
+    sequential = tuple(find_threshold(lambda v, x=x: v > x, 30.0, 34.0, growth="doubling",
+                                      doubling_after=2, max_expand=6, lower_limit=1.0)
+                       for x in limits)
+    assert batch == sequential
+    assert [f.bracketed for f in batch] == [True, True, True, False]
+
+
 def test_threshold_search_rejects_bad_arguments():
     never = lambda v: False  # noqa: E731
     for kwargs in ({"lo": 50.0, "hi": 30.0}, {"lo": 30.0, "hi": math.inf},
-                   {"tol": 0.0}, {"step": -1.0}, {"max_expand": -1}, {"lower_limit": 31.0}):
+                   {"tol": 0.0}, {"step": -1.0}, {"max_expand": -1}, {"lower_limit": 31.0},
+                   {"growth": "geometric"}, {"growth": "doubling", "doubling_after": -1}):
         args = {"lo": 30.0, "hi": 50.0} | kwargs
         with pytest.raises(ValueError):
             find_threshold(never, **args)

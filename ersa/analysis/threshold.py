@@ -17,7 +17,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Threshold", "find_threshold", "find_thresholds_batch"]
+__all__ = ["GROWTHS", "Threshold", "find_threshold", "find_thresholds_batch"]
+
+GROWTHS = ("linear", "doubling")
+"""How the expansion step grows: equal steps, or steps that double (after
+``doubling_after`` equal ones)."""
 
 
 @dataclass(frozen=True)
@@ -65,11 +69,19 @@ class _Search:
     step: float
     max_expand: int
     lower_limit: float
+    doubling_after: int | None = None  # None: equal steps
     phase: str = "lo"          # lo, hi, down, up, bisect, done, failed
     expansions: int = 0
     trial: float = math.nan
     reason: str = ""
     evaluations: list[tuple[float, bool]] = field(default_factory=list)
+
+    def _step(self) -> float:
+        """The next expansion's step: ``step``, and beyond ``doubling_after`` expansions
+        twice the last."""
+        if self.doubling_after is None or self.expansions < self.doubling_after:
+            return self.step
+        return self.step * 2.0 ** (self.expansions - self.doubling_after + 1)
 
     def next_value(self) -> float | None:
         """The next value to evaluate, or None when finished."""
@@ -84,12 +96,12 @@ class _Search:
             if self.expansions >= self.max_expand:
                 return self._fail(f"unstable at every value tried, down to {self.hi:g} "
                                   f"({self.max_expand} expansion steps)")
-            self.trial = max(self.hi - self.step, self.lower_limit)
+            self.trial = max(self.hi - self._step(), self.lower_limit)
         elif self.phase == "up":
             if self.expansions >= self.max_expand:
                 return self._fail(f"stable at every value tried, up to {self.lo:g} "
                                   f"({self.max_expand} expansion steps)")
-            self.trial = self.lo + self.step
+            self.trial = self.lo + self._step()
         elif self.phase == "bisect":
             if self.hi - self.lo <= self.tol * (1.0 + 1e-9):
                 self.phase = "done"
@@ -146,7 +158,8 @@ class _Search:
 
 
 def _check_search(lo: float, hi: float, tol: float, step: float | None, max_expand: int,
-                  lower_limit: float | None) -> tuple[float, float]:
+                  lower_limit: float | None, growth: str = "linear",
+                  doubling_after: int = 0) -> tuple[float, float, int | None]:
     if not (math.isfinite(lo) and math.isfinite(hi)):
         raise ValueError(f"lo and hi must be finite, got {lo!r} and {hi!r}")
     if not lo < hi:
@@ -161,13 +174,20 @@ def _check_search(lo: float, hi: float, tol: float, step: float | None, max_expa
     limit = -math.inf if lower_limit is None else float(lower_limit)
     if math.isnan(limit) or limit > lo:
         raise ValueError(f"lower_limit must be <= lo, got {lower_limit!r} with lo={lo!r}")
-    return (hi - lo if step is None else float(step)), limit
+    if growth not in GROWTHS:
+        raise ValueError(f"growth must be one of {', '.join(GROWTHS)}, got {growth!r}")
+    if isinstance(doubling_after, bool) or not isinstance(doubling_after, int | np.integer) \
+            or doubling_after < 0:
+        raise ValueError(f"doubling_after must be an integer >= 0, got {doubling_after!r}")
+    return ((hi - lo if step is None else float(step)), limit,
+            int(doubling_after) if growth == "doubling" else None)
 
 
 def find_threshold(is_unstable: Callable[[float], bool], lo: float, hi: float,
                    tol: float = 0.1, step: float | None = None, max_expand: int = 10,
                    on_evaluate: Callable[[float, bool], object] | None = None, *,
-                   lower_limit: float | None = None) -> Threshold:
+                   lower_limit: float | None = None, growth: str = "linear",
+                   doubling_after: int = 0) -> Threshold:
     """Bracket and bisect the value where a predicate turns from stable to unstable.
 
     The predicate is assumed monotone: stable (False) below the threshold, unstable (True)
@@ -176,9 +196,12 @@ def find_threshold(is_unstable: Callable[[float], bool], lo: float, hi: float,
     1. Bracket. ``is_unstable(lo)`` is evaluated first. If it is True, lo becomes the
        upper bound and the lower bound steps down by ``step`` until a stable value is
        found. Otherwise ``is_unstable(hi)``; if False, hi becomes the lower bound and the
-       upper bound steps up by ``step`` until an unstable value is found. At most
-       ``max_expand`` steps are taken; beyond them (or when stepping down would pass
-       ``lower_limit``) the result has ``bracketed=False`` and ``value=None``.
+       upper bound steps up by ``step`` until an unstable value is found. With
+       ``growth="doubling"`` each step beyond the first ``doubling_after`` is twice the
+       last (a threshold far from the first guess is reached in logarithmically many
+       steps; the bisection then starts from the last step's width). At most
+       ``max_expand`` steps are taken in all; beyond them (or once the lower bound has
+       reached ``lower_limit``) the result has ``bracketed=False`` and ``value=None``.
     2. Bisect the bracket [lo, hi] until ``hi - lo <= tol``.
 
     From a bracket of width w, that is 2 + ceil(log2(w / tol)) evaluations.
@@ -200,6 +223,13 @@ def find_threshold(is_unstable: Callable[[float], bool], lo: float, hi: float,
     lower_limit : float, optional
         The lower bound never steps below this (e.g. 0.0 for a wind speed); none by
         default. Must be <= lo.
+    growth : {"linear", "doubling"}
+        Equal expansion steps (default), or steps that double after ``doubling_after``
+        equal ones (:data:`GROWTHS`).
+    doubling_after : int
+        With ``growth="doubling"``: the expansion steps of ``step`` before the first of
+        twice the last (default 0: the expansions are 2, 4, 8, ... ``step``; 2: ``step``,
+        ``step``, 2, 4, ... ``step``); ignored for "linear".
 
     Returns
     -------
@@ -209,17 +239,22 @@ def find_threshold(is_unstable: Callable[[float], bool], lo: float, hi: float,
     ------
     ValueError
         For a bracket that is not finite with lo < hi, a tol or step that is not > 0, a
-        max_expand that is not a non-negative integer, or lower_limit > lo.
+        max_expand or doubling_after that is not a non-negative integer, lower_limit > lo,
+        or an unknown growth.
 
     Examples
     --------
     >>> found = find_threshold(lambda v: v > 47.31, 30.0, 50.0, tol=0.1)
     >>> found.bracketed, round(found.value, 3), found.n_evaluations
     (True, 47.305, 10)
+    >>> far = find_threshold(lambda v: v > 130.0, 30.0, 34.0, growth="doubling")
+    >>> [v for v, _ in far.evaluations[:6]]
+    [30.0, 34.0, 42.0, 58.0, 90.0, 154.0]
     """
     lo, hi = float(lo), float(hi)
-    step_value, limit = _check_search(lo, hi, tol, step, max_expand, lower_limit)
-    search = _Search(lo, hi, float(tol), step_value, int(max_expand), limit)
+    step_value, limit, doubling = _check_search(lo, hi, tol, step, max_expand, lower_limit,
+                                                growth, doubling_after)
+    search = _Search(lo, hi, float(tol), step_value, int(max_expand), limit, doubling)
     while (value := search.next_value()) is not None:
         unstable = bool(is_unstable(value))
         search.report(unstable)
@@ -234,7 +269,8 @@ def find_thresholds_batch(is_unstable_many: Callable[[np.ndarray], np.ndarray],
                           tol: float = 0.1, step: float | Sequence[float] | None = None,
                           max_expand: int = 10,
                           on_evaluate: Callable[[np.ndarray, np.ndarray], object] | None = None,
-                          *, lower_limit: float | None = None) -> tuple[Threshold, ...]:
+                          *, lower_limit: float | None = None, growth: str = "linear",
+                          doubling_after: int = 0) -> tuple[Threshold, ...]:
     """:func:`find_threshold` for many problems at once, one trial value per problem.
 
     All problems bracket and bisect in lockstep: each round, ``is_unstable_many`` gets the
@@ -262,7 +298,7 @@ def find_thresholds_batch(is_unstable_many: Callable[[np.ndarray], np.ndarray],
     on_evaluate : callable, optional
         ``on_evaluate(values, unstable)`` after every round, with the arrays passed to and
         returned by ``is_unstable_many``.
-    lower_limit : float, optional
+    lower_limit, growth, doubling_after
         As in :func:`find_threshold`, for every problem.
 
     Returns
@@ -299,10 +335,11 @@ def find_thresholds_batch(is_unstable_many: Callable[[np.ndarray], np.ndarray],
     steps = [None] * n if step is None else list(per_problem("step", step))
     searches = []
     for k in range(n):
-        step_k, limit = _check_search(float(los[k]), float(his[k]), tol, steps[k], max_expand,
-                                      lower_limit)
+        step_k, limit, doubling = _check_search(float(los[k]), float(his[k]), tol, steps[k],
+                                                max_expand, lower_limit, growth,
+                                                doubling_after)
         searches.append(_Search(float(los[k]), float(his[k]), float(tol), step_k,
-                                int(max_expand), limit))
+                                int(max_expand), limit, doubling))
     while True:
         values = np.array([np.nan if (v := s.next_value()) is None else v for s in searches])
         active = np.isfinite(values)
