@@ -37,8 +37,11 @@ limit, the MEMD's half width, ERA's m_c e_c g). The bracket is widened by ``v_st
 steps, and beyond six of them by steps that double (:data:`MAX_DOUBLINGS`), so a bound far
 from the controller's boundary is still found. For a damper whose control power needs the
 inputs' rates (the MEMD: :func:`ersa.sim.openloop.has_input_power`) J9 of held inputs is
-not defined: it is reported as None, and ``energy_weight`` must be 0. What the bound proves
-and does not is in docs/design.md ("Optimal-control bound").
+not defined: it is reported as None, and ``energy_weight`` must be 0. At the stable end of
+each bracket, :func:`replay_check` compares the replay's final deck energy with the
+optimiser's (issue 23: within 1 %, of max(E_opt(T), :data:`REPLAY_FLOOR` · E_deck(0))),
+with the replay's own error from a replay at half its step. What the bound proves and
+does not is in docs/design.md ("Optimal-control bound", "The replay check").
 """
 
 from __future__ import annotations
@@ -70,8 +73,10 @@ from ersa.sim.openloop import (
 )
 from ersa.sim.result import SimulationResult
 
-__all__ = ["BoundResult", "BoundSettings", "OptimalRun", "bound_solver", "energy_front",
-           "optimal_bound", "solve_free_vibration", "table1_columns"]
+__all__ = ["REPLAY_FLOOR", "REPLAY_TOLERANCE", "BoundResult", "BoundSettings", "OptimalRun",
+           "ReplayCheck", "bound_solver", "energy_front", "optimal_bound", "replay_agrees",
+           "replay_check",
+           "solve_free_vibration", "table1_columns"]
 
 _SOLVERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
@@ -82,6 +87,19 @@ controller's trajectory. On the example at
 0.1745 rad, 45.15 m/s, one start ended at 0.97 and another at 0.88 (decays); at 46.15 m/s
 the first start ended at 2.4 and the controller's at 2.9 (both unstable), at twice the
 cost."""
+
+REPLAY_TOLERANCE = 0.01
+"""Issue 23: the replay's final deck energy within 1 % of the optimiser's."""
+
+REPLAY_FLOOR = 1e-3
+"""E_deck(T) below this share of E_deck(0) counts as at rest for :data:`REPLAY_TOLERANCE`:
+the 1 % is taken of max(E_opt(T), REPLAY_FLOOR · E_deck(0)). Below it the optimiser's own
+E(T) is not resolved: its shooting gaps (IPOPT's ``constr_viol_tol`` 1e-8), magnified by
+the 60 s open loop, move it by up to 9.5e-7 E_deck(0) on the example (0.0349 rad,
+54.35 m/s: the optimiser 5.9e-12, the replays at 0.003125 to 0.000390625 s and DOP853's
+step 9.5148e-07 to 5 digits), while the replays converge to 1e-4 relative even at 1e-13.
+So at rest the check allows 1e-5 E_deck(0), ten times that error and 8e4 times below the
+decay criterion's ``decay_ratio``² = 0.81 (docs/design.md, "The replay check")."""
 
 LINEAR_WIDENINGS = 6
 """Widenings of the bound's bracket by ``v_step`` before they double."""
@@ -242,6 +260,53 @@ class OptimalRun:
         return self.replay.energy()
 
 
+@dataclass(frozen=True)
+class ReplayCheck:
+    """The replay of one optimal solution against the optimiser's final deck energy.
+
+    Attributes
+    ----------
+    relative : float
+        |E_replay(T) − E_opt(T)| / E_opt(T) (inf where E_opt(T) is 0).
+    in_e0 : float
+        |E_replay(T) − E_opt(T)| / E_deck(0).
+    step_error : float
+        |E_replay(T) at ``replay_dt`` − at ``replay_dt`` / 2| / E_deck(0): the replay's own
+        integration error (RK4: the finer replay is about 16 times closer).
+    agrees : bool
+        |E_replay(T) − E_opt(T)| ≤ :data:`REPLAY_TOLERANCE` · max(E_opt(T),
+        :data:`REPLAY_FLOOR` · E_deck(0)) (:func:`replay_agrees`): issue 23's 1 %, of the
+        energy where it is not negligible.
+    """
+
+    relative: float
+    in_e0: float
+    step_error: float
+    agrees: bool
+
+
+def replay_agrees(e_opt: float, e_replay: float, e0: float) -> bool:
+    """|e_replay − e_opt| ≤ :data:`REPLAY_TOLERANCE` · max(e_opt, :data:`REPLAY_FLOOR` · e0)
+    (energies in one unit, e.g. J/m): the 1 % of the final energy, or of the floor where
+    the optimum has brought the deck to rest."""
+    gap = abs(e_replay - e_opt)
+    return bool(math.isfinite(gap) and gap <= REPLAY_TOLERANCE * max(e_opt, REPLAY_FLOOR * e0))
+
+
+def replay_check(model: BridgeModel, run: OptimalRun, settings: BoundSettings
+                 ) -> ReplayCheck:
+    """Issue 23's replay check of ``run`` (:class:`ReplayCheck`), with one more replay of
+    its inputs at half the step for the replay's own error."""
+    e0, e_opt, e_rep = run.initial_energy, run.final_energy, run.replay_final_energy
+    half = simulate_inputs(model, run.speed, run.replay.states[0], run.inputs,
+                           settings.interval, settings.replay_dt / 2)
+    e_half = math.inf if half.diverged else float(
+        deck_energy(half.states[-1], model.state_names, model.section))
+    gap = abs(e_rep - e_opt) if math.isfinite(e_rep) and not run.replay.diverged else math.inf
+    return ReplayCheck(gap / e_opt if e_opt > 0 else math.inf, gap / e0,
+                       abs(e_rep - e_half) / e0, replay_agrees(e_opt, e_rep, e0))
+
+
 
 @dataclass(frozen=True, eq=False)
 class BoundResult:
@@ -258,9 +323,16 @@ class BoundResult:
     did not) [m/s], either None when no such speed was tried: ``(X, None)`` means "the
     bound is above X m/s" (the optimum still decays at the highest speed tried),
     ``(None, Y)`` "below Y m/s". ``reason`` is one line per α0 on the outcome.
-    ``J9`` and ``replay_mismatch`` are those of the solution at ``bracket[i][0]``
-    (|E_replay(T) − E_opt(T)| / E_opt(T), the compiled simulator at ``replay_dt`` against
-    the optimiser's own integrator); ``evaluations`` counts the trial speeds per α0.
+    ``J9`` and the replay figures are those of the solution at ``bracket[i][0]``, the
+    decaying solution nearest the bound (:func:`replay_check`, the compiled simulator at
+    ``replay_dt`` against the optimiser's own integrator): ``replay_mismatch``
+    |E_replay(T) − E_opt(T)| / E_opt(T), ``replay_mismatch_e0`` the same difference over
+    E_deck(0), ``replay_step_error`` |E_replay(T) at dt − at dt/2| / E_deck(0) (the
+    replay's own error), ``replay_agrees`` the difference within :data:`REPLAY_TOLERANCE`
+    of max(E_opt(T), :data:`REPLAY_FLOOR` · E_deck(0)). The relative figure means
+    something only where E_opt(T) is not negligible against E_deck(0): where the optimum
+    brings the deck to rest (1e-13 of E_deck(0) at 0.0349 rad on the example) it compares
+    round-off-sized energies. ``evaluations`` counts the trial speeds per α0.
     """
 
     alpha0: tuple[float, ...]
@@ -275,12 +347,22 @@ class BoundResult:
     bracket: tuple[tuple[float | None, float | None], ...] = ()
     reason: tuple[str, ...] = ()
     replay_limited: tuple[bool, ...] = ()
+    replay_mismatch_e0: tuple[float | None, ...] = ()
+    replay_step_error: tuple[float | None, ...] = ()
+    replay_agrees: tuple[bool | None, ...] = ()
 
     def summary(self) -> dict:
-        """The figures ``ersa bound --json`` prints (``bracket`` as two-item lists)."""
+        """The figures ``ersa bound --json`` prints (``bracket`` as two-item lists; a
+        non-finite replay figure as None)."""
+        def finite(values):
+            return [v if v is None or math.isfinite(v) else None for v in values]
         return {"alpha0": list(self.alpha0), "v_bound": list(self.v_bound),
                 "J9": list(self.J9), "v_controller": list(self.v_controller),
-                "bracket": [list(b) for b in self.bracket], "reason": list(self.reason)}
+                "bracket": [list(b) for b in self.bracket], "reason": list(self.reason),
+                "replay_mismatch": finite(self.replay_mismatch),
+                "replay_mismatch_e0": finite(self.replay_mismatch_e0),
+                "replay_step_error": finite(self.replay_step_error),
+                "replay_agrees": list(self.replay_agrees)}
 
 
 def bound_solver(model: BridgeModel, settings: BoundSettings, weighted: bool = False
@@ -560,8 +642,8 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
                          f"{_input_label(damper_obj)}; give --max-input", "max_input")
     say = progress or (lambda _line: None)
     controller = flutter_boundary(config, damper_obj, alpha0s, settings.boundary, workers=1)
-    bounds, j9s, limits, counts, mismatch, brackets, reasons, limited = \
-        [], [], [], [], [], [], [], []
+    bounds, j9s, limits, counts, brackets, reasons, limited = [], [], [], [], [], [], []
+    checks: list[ReplayCheck | None] = []
     for alpha0, v_c in zip(alpha0s, controller.v_crit, strict=True):
         x0 = model.initial_state(alpha=alpha0)
         start = v_c if v_c is not None else settings.boundary.v_range[0]
@@ -622,11 +704,17 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
         stable = None if lo is None else solved.get(lo)
         # NaN where held inputs have no control power (has_input_power)
         j9s.append(None if stable is None or not math.isfinite(stable.J9) else stable.J9)
-        mismatch.append(None if stable is None else abs(
-            stable.replay_final_energy - stable.final_energy) / stable.final_energy)
+        checks.append(None if stable is None else replay_check(model, stable, settings))
+        if checks[-1] is not None and not checks[-1].agrees:
+            say(f"alpha0 {alpha0:g} rad: the replay at {lo:.3f} m/s is "
+                f"{checks[-1].in_e0:.3g} E_deck(0) off the optimiser's final energy")
+
+    def each(name: str) -> tuple:
+        return tuple(None if c is None else getattr(c, name) for c in checks)
     return BoundResult(tuple(alpha0s), tuple(bounds), tuple(j9s), tuple(controller.v_crit),
                        tuple(limits), model.damper_name, settings, tuple(counts),
-                       tuple(mismatch), tuple(brackets), tuple(reasons), tuple(limited))
+                       each("relative"), tuple(brackets), tuple(reasons), tuple(limited),
+                       each("in_e0"), each("step_error"), each("agrees"))
 
 
 def energy_front(config: Config, damper: str | Damper | None, alpha0: float,

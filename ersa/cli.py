@@ -1032,16 +1032,18 @@ def _bound(args: argparse.Namespace) -> int:
         emit_json(result.summary())
         return 0
     print(f"{'alpha0 [rad]':>12} {'bound [m/s]':>12} {'J9 [J/m]':>11} {'controller [m/s]':>17}"
-          f" {'max |u|':>10}")
-    for a, v, j, c, u, (lo, hi) in zip(result.alpha0, result.v_bound, result.J9,
-                                       result.v_controller, result.max_input, result.bracket,
-                                       strict=True):
+          f" {'max |u|':>10} {'replay off [E0]':>16}")
+    for a, v, j, c, u, (lo, hi), off, ok in zip(
+            result.alpha0, result.v_bound, result.J9, result.v_controller, result.max_input,
+            result.bracket, result.replay_mismatch_e0, result.replay_agrees, strict=True):
         # unbracketed: the side the bound lies on ("> X": decays up to X, the last tried)
         shown = f"{v:.2f}" if v is not None else f"> {lo:.2f}" if lo is not None else \
             f"< {hi:.2f}" if hi is not None else "-"
+        # the replay's final energy off the optimiser's, in E_deck(0); "!" beyond 1 %
+        replay = "-" if off is None else f"{off:.2g}{'' if ok else ' !'}"
         print(f"{a:12.4f} {shown:>12} "
               f"{'-' if j is None else f'{j:.4g}':>11} {'-' if c is None else f'{c:.2f}':>17}"
-              f" {max(u):10.4g}")
+              f" {max(u):10.4g} {replay:>16}")
     for a, v, why in zip(result.alpha0, result.v_bound, result.reason, strict=True):
         if v is None:
             message(f"alpha0 {a:g} rad: {why}")

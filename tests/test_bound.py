@@ -8,7 +8,9 @@ slow.
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -145,6 +147,55 @@ def test_optimal_torques_replayed_give_the_same_final_energy(config):
     assert run.J9 > 0
 
 
+def test_replay_check_against_a_numpy_rk4_and_its_convergence(config):
+    """ersa.bound.replay_check on a coarse optimum at 0.1745 rad, 44 m/s (E(T) a sizeable
+    share of E(0)), against the numpy RK4 written here at the replay's step, half and a
+    quarter of it: its figures in units of E_deck(0) are those differences, and RK4's
+    fourth order holds (each halving about 16 times closer), so the replay at dt/2 is the
+    better one and |E(dt) − E(dt/2)| the replay's own error."""
+    from ersa.bound import replay_check
+
+    settings = dataclasses.replace(COARSE, replay_dt=0.00625)  # the NLP is COARSE's
+    model = ersa.build_model(config, "era")
+    x0 = model.initial_state(alpha=0.1745)
+    run = solve_free_vibration(model, 44.0, x0, (12125.0, 12125.0), settings)
+    e0, e_opt = run.initial_energy, run.final_energy
+    assert e_opt > 0.05 * e0
+    energies = [deck_energy(_numpy_rk4(model, 44.0, x0, run.inputs, settings.interval, dt),
+                            model.state_names, model.section)
+                for dt in (0.00625, 0.003125, 0.0015625)]
+    first, second = energies[0] - energies[1], energies[1] - energies[2]
+    assert 10 < first / second < 24  # 2^4 = 16
+    check = replay_check(model, run, settings)
+    assert check.step_error == pytest.approx(abs(first) / e0, rel=1e-3)
+    assert check.in_e0 == pytest.approx(abs(energies[0] - e_opt) / e0, rel=1e-3, abs=1e-9)
+    assert check.relative == pytest.approx(check.in_e0 * e0 / e_opt, rel=1e-12)
+    # the optimiser (DOP853's step) against the converged replay, and the check's verdict
+    assert abs(e_opt - energies[2]) < 0.01 * e_opt
+    assert check.agrees == (abs(energies[0] - e_opt) <= 0.01 * e_opt)
+
+
+def test_replay_agreement_rule_with_the_rest_floor():
+    """The 1 % of issue 23 is taken of max(E_opt(T), REPLAY_FLOOR · E_deck(0)): figures of
+    the example (docs/design.md, "The replay check"), worked out by hand."""
+    from ersa.bound import REPLAY_FLOOR, replay_agrees
+
+    assert 0.01 * REPLAY_FLOOR <= 0.9 ** 2 / 1e4  # at rest: 1e4 times below the criterion
+    e0 = 1.0
+    # 0.0349 rad, 56.35 m/s: both at rest, 11.7 % apart but 1.6e-14 of E(0)
+    assert replay_agrees(1.41e-13, 1.575e-13, e0)
+    # 54.35 m/s: the optimiser 5.9e-12, the replay 9.5e-7 (1e-6 of E(0), within 1e-5)
+    assert replay_agrees(5.946e-12, 9.515e-7, e0)
+    # a replay 2e-5 of E(0) off an optimum at rest fails, as does one at 1e12
+    assert not replay_agrees(1.41e-13, 2e-5, e0)
+    assert not replay_agrees(8e-16, 1e12, e0)
+    # above the floor it is the plain 1 %: 0.0873 rad, and the former RK4 at 0.0125 s
+    assert replay_agrees(0.080817, 0.080827, e0)
+    assert not replay_agrees(0.0345, 0.1433, e0)
+    assert not replay_agrees(0.5, 0.5051, e0) and replay_agrees(0.5, 0.5049, e0)
+    assert not replay_agrees(0.5, math.inf, e0) and not replay_agrees(0.5, math.nan, e0)
+
+
 @pytest.mark.parametrize("gains", ["paper", "tuned", "design"])
 def test_optimum_dominates_the_gains_at_every_table1_amplitude(config, gains):
     """What the bound rests on, at every amplitude of Table 1 (cheap: the bisections are
@@ -190,7 +241,9 @@ def test_bound_command_json(config):
                          "--json"])
     assert code == 0
     data = json.loads(out.getvalue())
-    assert set(data) == {"alpha0", "v_bound", "J9", "v_controller", "bracket", "reason"}
+    assert set(data) == {"alpha0", "v_bound", "J9", "v_controller", "bracket", "reason",
+                         "replay_mismatch", "replay_mismatch_e0", "replay_step_error",
+                         "replay_agrees"}
     assert data["alpha0"] == [0.1745] and len(data["v_bound"]) == 1
     lo, hi = data["bracket"][0]
     assert hi - lo <= 4.0 and lo < data["v_bound"][0] < hi
@@ -318,6 +371,51 @@ def test_open_loop_sensitivity_far_above_flutter(config):
     kick[rate] = 1e-12
     assert norm(changes[0]) / norm(kick) > 1e6
     assert norm(changes[1]) == pytest.approx(2 * norm(changes[0]), rel=0.05)
+
+
+@pytest.mark.slow
+def test_replay_check_where_the_optimum_brings_the_deck_to_rest(config):
+    """0.0349 rad, the paper's gains' peak torque at their boundary (50.35 m/s, last
+    session's bisection: an input here), the bisection's chain 50.35 → 54.35 → 56.35 m/s
+    (56.35 m/s was its stable end, docs/design.md "The replay check"): the optimum brings
+    the deck to rest (E(T) below 1e-6 E_deck(0)), so a relative mismatch compares tiny
+    energies. A numpy RK4 written here reproduces the compiled replay at its step, the
+    compiled replays converge (each halving of dt at least 8 times closer), the optimiser
+    is off them by more than 1 % of E_opt(T) but by far less than 1e-5 E_deck(0), and the
+    check agrees in units of E_deck(0)."""
+    from ersa.bound import REPLAY_FLOOR, replay_check
+
+    model = ersa.build_model(config, "era")
+    x0 = model.initial_state(alpha=0.0349)
+    settings = BoundSettings(tol=0.5)
+    peak = ersa.simulate(model, 50.3515625, 60.0, x0, dt=settings.replay_dt).peak("M1")
+    step = settings.interval / settings.substeps
+    nodes = settings.n_intervals * settings.substeps
+    own = ersa.simulate(model, 50.3515625, 60.0, x0, dt=step)
+    starts = np.arange(0, nodes, settings.substeps)
+    guess = (own.states[:nodes + 1].T, np.vstack([own["M1"][starts], own["M2"][starts]]))
+    for speed in (50.3515625, 54.3515625, 56.3515625):
+        guess = solve_free_vibration(model, speed, x0, (peak, peak), settings, guess)
+        assert not guess.unstable
+    run, e0 = guess, guess.initial_energy
+
+    def energy(x):
+        return deck_energy(x, model.state_names, model.section) / e0
+    replays = [energy(simulate_inputs(model, run.speed, x0, run.inputs, settings.interval,
+                                      dt).states[-1]) for dt in (0.0015625, 0.00078125,
+                                                                 0.000390625)]
+    assert replays[0] < 1e-6
+    independent = energy(_numpy_rk4(model, run.speed, x0, run.inputs, settings.interval,
+                                    0.0015625))
+    assert independent == pytest.approx(replays[0], rel=1e-2)
+    assert abs(replays[1] - replays[2]) * 8 < abs(replays[0] - replays[1])
+    opt = run.final_energy / e0
+    assert abs(opt - replays[2]) > 0.01 * opt          # the relative 1 % is not met ...
+    assert abs(opt - replays[2]) < 0.01 * REPLAY_FLOOR  # ... and is noise in E_deck(0)
+    check = replay_check(model, run, settings)
+    assert check.agrees and check.relative > 0.01
+    assert check.in_e0 == pytest.approx(abs(opt - replays[0]), rel=1e-9)
+    assert check.step_error == pytest.approx(abs(replays[0] - replays[1]), rel=1e-9)
 
 
 def test_front_plot_draws_on_a_given_axes(tmp_path):
