@@ -75,8 +75,7 @@ from ersa.sim.result import SimulationResult
 
 __all__ = ["REPLAY_FLOOR", "REPLAY_TOLERANCE", "BoundResult", "BoundSettings", "OptimalRun",
            "ReplayCheck", "bound_solver", "energy_front", "optimal_bound", "replay_agrees",
-           "replay_check",
-           "solve_free_vibration", "table1_columns"]
+           "replay_check", "solve_free_vibration", "table1_columns"]
 
 _SOLVERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
@@ -106,8 +105,8 @@ LINEAR_WIDENINGS = 6
 
 MAX_DOUBLINGS = 6
 """Widenings of the bound's bracket beyond the :data:`LINEAR_WIDENINGS` steps of
-``v_step``, each twice the last (with 4 m/s steps: up to 508 m/s beyond the first
-28 m/s)."""
+``v_step``, each twice the last (with 4 m/s steps: 8 to 256 m/s, up to 504 m/s beyond
+the first 28 m/s)."""
 
 
 @dataclass(frozen=True)
@@ -332,7 +331,8 @@ class BoundResult:
     of max(E_opt(T), :data:`REPLAY_FLOOR` · E_deck(0)). The relative figure means
     something only where E_opt(T) is not negligible against E_deck(0): where the optimum
     brings the deck to rest (1e-13 of E_deck(0) at 0.0349 rad on the example) it compares
-    round-off-sized energies. ``evaluations`` counts the trial speeds per α0.
+    energies far below what the optimiser resolves (its shooting gaps, magnified, move
+    its E(T) by up to 1e-6 E_deck(0)). ``evaluations`` counts the trial speeds per α0.
     """
 
     alpha0: tuple[float, ...]
