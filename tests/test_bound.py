@@ -155,7 +155,7 @@ def test_replay_check_against_a_numpy_rk4_and_its_convergence(config):
     better one and |E(dt) − E(dt/2)| the replay's own error."""
     from ersa.bound import replay_check
 
-    settings = dataclasses.replace(COARSE, replay_dt=0.00625)  # the NLP is COARSE's
+    settings = dataclasses.replace(COARSE, replay_dt=0.0125)  # the NLP is COARSE's
     model = ersa.build_model(config, "era")
     x0 = model.initial_state(alpha=0.1745)
     run = solve_free_vibration(model, 44.0, x0, (12125.0, 12125.0), settings)
@@ -163,7 +163,7 @@ def test_replay_check_against_a_numpy_rk4_and_its_convergence(config):
     assert e_opt > 0.05 * e0
     energies = [deck_energy(_numpy_rk4(model, 44.0, x0, run.inputs, settings.interval, dt),
                             model.state_names, model.section)
-                for dt in (0.00625, 0.003125, 0.0015625)]
+                for dt in (0.0125, 0.00625, 0.003125)]
     first, second = energies[0] - energies[1], energies[1] - energies[2]
     assert 10 < first / second < 24  # 2^4 = 16
     check = replay_check(model, run, settings)
