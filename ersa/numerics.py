@@ -16,7 +16,8 @@
 * :func:`single_threaded_blas`: one BLAS thread while ersa's many small dense solves run
   (the RFA fits): a threaded BLAS makes them 30–100 times slower on a busy machine.
 * :func:`without_huge_pages`: numpy's large arrays without transparent huge pages while
-  the runs of a simulation batch make and drop them.
+  the runs of a simulation batch make and drop them, and :func:`reused_heap`: the C heap
+  keeping the memory of those arrays for the next ones meanwhile.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from typing import Any
 
 __all__ = ["RootResult", "Scaling", "balancing", "blend_gains", "content_key", "find_root",
            "pchip_coefficients", "single_threaded_blas", "solve_convex", "solved",
-           "status_text", "without_huge_pages"]
+           "reused_heap", "status_text", "without_huge_pages"]
 
 
 @dataclass(frozen=True)
@@ -342,6 +343,70 @@ def without_huge_pages() -> Iterator[None]:
             _PAGES_STATE["users"] -= 1
             if _PAGES_STATE["users"] == 0 and switch is not None:
                 switch(_PAGES_STATE["before"])
+
+
+_HEAP_LOCK = threading.Lock()
+_HEAP_STATE: dict[str, Any] = {"users": 0}
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's malloc.h
+HEAP_KEPT_BYTES = 1 << 30
+"""Free memory the C heap keeps for reuse inside :func:`reused_heap` [bytes]."""
+HEAP_MMAP_BYTES = 32 << 20
+"""Allocations up to this size come from the C heap inside :func:`reused_heap` [bytes]
+(glibc's largest threshold on 64-bit machines); larger ones are mapped on their own."""
+HEAP_DEFAULT_BYTES = 128 << 10
+"""glibc's initial trim and mapping thresholds, set back after :func:`reused_heap`."""
+
+
+def _libc() -> Any:
+    """The C library's ``mallopt`` and ``malloc_trim`` where they are glibc's, else None."""
+    if "libc" not in _HEAP_STATE:
+        libc = None
+        try:
+            import ctypes
+            import sys
+
+            if sys.platform.startswith("linux"):
+                candidate = ctypes.CDLL(None)
+                if hasattr(candidate, "mallopt") and hasattr(candidate, "malloc_trim"):
+                    libc = candidate
+        except (OSError, AttributeError):
+            libc = None
+        _HEAP_STATE["libc"] = libc
+    return _HEAP_STATE["libc"]
+
+
+@contextmanager
+def reused_heap() -> Iterator[None]:
+    """Run the block with the C heap keeping the memory numpy frees for its next arrays,
+    then give it back; set by the first of nested or concurrent users, undone by the last.
+    A forked child inherits the setting.
+
+    Why: glibc returns a freed array of more than its (adaptive) threshold to the system,
+    and the next one of that size starts on fresh pages, each zeroed by the kernel at its
+    first write (a page fault of 3-4 µs on the 2-core VM, which also streams the 4 KiB of
+    zeros). A batch of scenarios makes and drops such arrays many times: the wind records'
+    blocks of Eq. (22), the runs' wind rows. 18 scenarios of 300 s took 22 500 page faults
+    and 0.07 s of kernel time of 0.41 s in one process; inside this block they take the
+    results' own pages only (``ersa bench`` (b2), benchmarks/README.md). Afterwards the
+    thresholds are glibc's initial ones (128 KiB, no longer adaptive) and the free memory
+    is trimmed. Elsewhere than glibc the block runs unchanged; the results are the same
+    bit for bit either way.
+    """
+    libc = _libc()
+    with _HEAP_LOCK:
+        if _HEAP_STATE["users"] == 0 and libc is not None:
+            libc.mallopt(_M_MMAP_THRESHOLD, HEAP_MMAP_BYTES)
+            libc.mallopt(_M_TRIM_THRESHOLD, HEAP_KEPT_BYTES)
+        _HEAP_STATE["users"] += 1
+    try:
+        yield
+    finally:
+        with _HEAP_LOCK:
+            _HEAP_STATE["users"] -= 1
+            if _HEAP_STATE["users"] == 0 and libc is not None:
+                libc.mallopt(_M_MMAP_THRESHOLD, HEAP_DEFAULT_BYTES)
+                libc.mallopt(_M_TRIM_THRESHOLD, HEAP_DEFAULT_BYTES)
+                libc.malloc_trim(0)
 
 
 SOLVED = "optimal"

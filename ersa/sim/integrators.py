@@ -14,6 +14,7 @@ import weakref
 from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -22,7 +23,7 @@ from ersa.controllers import ModelPredictive
 from ersa.errors import SimulationError, raise_if_interrupted
 from ersa.models.linear import closed_loop, jacobians
 from ersa.models.system import BridgeModel
-from ersa.numerics import single_threaded_blas, without_huge_pages
+from ersa.numerics import reused_heap, single_threaded_blas, without_huge_pages
 from ersa.sim.actuated import (
     actuated_step,
     actuation_plan,
@@ -110,7 +111,7 @@ the states and outputs, so ten million are already gigabytes."""
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def _cached(model: BridgeModel, key: tuple, build: Callable[[], ca.Function]) -> ca.Function:
+def _cached(model: BridgeModel, key: tuple, build: Callable[[], Any]) -> Any:
     per_model = _CACHE.setdefault(model, {})
     if key not in per_model:
         per_model[key] = build()
@@ -230,8 +231,16 @@ def _wind_samples(wind: WindInput, times: np.ndarray, channels: int = 1) -> np.n
 
 def _first_violation(block: np.ndarray, limits: np.ndarray) -> int | None:
     """Index of the first column of ``block`` (n_states × k) outside the bounds."""
+    # the usual case in one contiguous pass over a chunk's states (block is the transpose
+    # of C-ordered rows) and one reduction without axis: |x| / limit < 1 after correct
+    # rounding means |x| <= limit (division is monotone), and a NaN, an inf, or a ratio
+    # that rounds to 1 goes to the exact test below, so the answer is the same
+    scaled = np.abs(block.T)
+    np.divide(scaled, limits, out=scaled)
+    if scaled.max(initial=0.0) < 1.0:
+        return None
     peak = np.max(np.abs(block), axis=1, initial=0.0)
-    if np.all(np.isfinite(peak) & (peak <= limits)):  # the usual case, in one pass
+    if np.all(np.isfinite(peak) & (peak <= limits)):
         return None
     bad = ~np.all(np.isfinite(block) & (np.abs(block) <= limits[:, None]), axis=0)
     hits = np.flatnonzero(bad)
@@ -402,11 +411,12 @@ def map_runs(run: Callable, items, settings: SimulationSettings,
     # second thread, which the fork ends and a change of the limit would start again,
     # busy-waits on no core that a run needs (0.05-0.1 s of CPU after each fork); and
     # no huge pages for the runs' large arrays, which cost more kernel time than they save
-    # (ersa.numerics.without_huge_pages)
+    # (ersa.numerics.without_huge_pages), whose memory the heap keeps for the next ones
+    # rather than have the kernel zero fresh pages for them (ersa.numerics.reused_heap)
     forked = workers > 1 and settings.parallel == "processes" and can_fork()
     threaded = workers > 1 and not forked and settings.integrator == "rk4" \
         and settings.compiled and jit_enabled()  # threads also where no fork is possible
-    with single_threaded_blas(), without_huge_pages():
+    with single_threaded_blas(), without_huge_pages(), reused_heap():
         if forked and (steps is None or steps >= FORK_STEPS):
             return fork_map(run, items, workers)
         if threaded:
@@ -457,10 +467,14 @@ def _check_step(model: BridgeModel, dt: float, speed: float) -> None:
     """Refuse a step that RK4 cannot be stable with: the fastest eigenvalue of the
     linearised model at rest (at the run's speed) times dt beyond :data:`RK4_REACH`. Such
     a run would only report a numerical blow-up as divergence."""
-    A = closed_loop(model, speed, np.zeros(model.n_states))[0]
-    if not np.all(np.isfinite(A)):
-        return  # the run itself reports what is wrong
-    fastest = float(np.max(np.abs(np.linalg.eigvals(A)), initial=0.0))
+    def build() -> float:
+        A = closed_loop(model, speed, np.zeros(model.n_states))[0]
+        if not np.all(np.isfinite(A)):
+            return math.nan  # the run itself reports what is wrong
+        return float(np.max(np.abs(np.linalg.eigvals(A)), initial=0.0))
+    # once per model and speed: every scenario of a batch runs at the same speed, and the
+    # linearisation and eigenvalues cost about 0.7 ms a run (4 % of a 300 s scenario)
+    fastest = _cached(model, ("fastest", float(speed)), build)
     if fastest * dt > RK4_REACH:
         raise SimulationError(f"dt = {dt:g} s is too long for the model's fastest motion "
                               f"(|lambda| = {fastest:.4g} 1/s, {fastest / (2 * math.pi):.4g} Hz): "
@@ -535,9 +549,9 @@ def _run(model: BridgeModel, settings: SimulationSettings, n_steps: int, chunk: 
                                 diverged)
     if settings.integrator == "rk4":
         # the fused outputs cover every sample but the last, which is evaluated apart
-        y = outputs[:n]  # the last row is filled here, in place
-        y[n - 1] = _evaluate_outputs(model, settings, states[n - 1:], w[n - 1:n],
-                                     w_rate[n - 1:n], speed, 1)[0]
+        y = outputs[:n]  # the last row is filled here, in place, by the compiled outputs
+        _outputs_function(model, settings, 1)(states[n - 1], w[n - 1], w_rate[n - 1], speed,
+                                               out=[y[n - 1:n]])
     else:
         y = _evaluate_outputs(model, settings, states, w[:n], w_rate[:n], speed, chunk + 1)
     time = step * np.arange(n)
