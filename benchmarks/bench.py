@@ -1300,13 +1300,21 @@ def _timed(fn: Callable[[], object]) -> tuple[object, dict]:
     children of :func:`ersa.workers.fork_map` reaped first: it does not wait for their
     exits; this process's CPU is read before, since OpenBLAS's threads, started again
     after a fork, busy-wait meanwhile)."""
+    import resource
+
     from ersa.workers import reap_children
 
+    own = resource.getrusage(resource.RUSAGE_SELF)
     start, cpu, children = time.perf_counter(), time.process_time(), _children_cpu()
     value = fn()
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+    after = resource.getrusage(resource.RUSAGE_SELF)
     reap_children()
-    return value, {"wall": wall, "cpu": cpu, "children_cpu": _children_cpu() - children}
+    # this process's kernel time and page faults: what the load does not change, and on
+    # the 2-core VM a fresh page costs 3-5 us of kernel time (benchmarks/README.md)
+    return value, {"wall": wall, "cpu": cpu, "children_cpu": _children_cpu() - children,
+                   "sys": after.ru_stime - own.ru_stime,
+                   "faults": after.ru_minflt - own.ru_minflt}
 
 
 def _same_runs(a, b) -> bool:
@@ -1364,8 +1372,12 @@ def two_core_ceiling(repeats: int = 3) -> dict:
     a forked child at once (:func:`ersa.workers.fork_map`); the ratio is twice the one
     process's CPU time over the larger of the two concurrent ones (2.0 where the cores
     share nothing). The compute kernel is a Python integer loop; the memory kernel streams
-    a 32 MB array (larger than the caches), as a long scenario's winds and states do.
+    a 32 MB array (larger than the caches), as a long scenario's winds and states do; the
+    faults kernel writes 4 × 32 MB of fresh pages, each zeroed by the kernel at its first
+    write, as a batch's result arrays are.
     Best of ``repeats``."""
+    import mmap
+
     from ersa.workers import fork_map
 
     def compute(_: int) -> float:
@@ -1381,11 +1393,20 @@ def two_core_ceiling(repeats: int = 3) -> dict:
             array = array * 1.0000001 + 0.5
         return time.process_time() - start
 
+    def faults(_: int) -> float:  # fresh pages, as a batch's results take them
+        start = time.process_time()
+        for _ in range(4):
+            region = mmap.mmap(-1, 32 << 20)
+            np.frombuffer(region, dtype=np.uint8)[::mmap.PAGESIZE] = 1
+            region.close()
+        return time.process_time() - start
+
     out = {}
-    for name, kernel in (("compute", compute), ("memory", memory)):
+    for name, kernel in (("compute", compute), ("memory", memory), ("faults", faults)):
         alone = min(kernel(0) for _ in range(repeats))
         both = min(max(fork_map(kernel, [0, 1], 2)) for _ in range(repeats))
         out[name] = {"alone_cpu": alone, "concurrent_cpu": both, "ceiling": 2 * alone / both}
+    out["faults"]["pages"] = 4 * (32 << 20) // mmap.PAGESIZE
     return out
 
 
@@ -1463,6 +1484,10 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
                                         for s in splits])),
         "shares_bound": float(np.median([r["sequential"]["cpu"] / max(r["split"]["shares_cpu"])
                                          for r in out["rounds"] if "split" in r]))}
+    if all("sys" in r["sequential"] for r in out["rounds"]):
+        out["sequential_kernel"] = {key: float(np.median([r["sequential"][key]
+                                                          for r in out["rounds"]]))
+                                    for key in ("sys", "cpu", "faults")}
     quiet = max(r["load"] for r in out["rounds"]) < 1.0
     key = "speedup" if quiet else "cpu_bound"
     out["chosen_by"] = "wall time (load below 1)" if quiet else "CPU-time bound (loaded)"
@@ -1697,7 +1722,10 @@ def batch_report(results: dict) -> list[str]:
             "    the machine's own 2-process ceiling (same kernel alone, then two at once): "
             f"compute-bound {c['compute']['ceiling']:.2f}x, memory-bound "
             f"{c['memory']['ceiling']:.2f}x ({c['memory']['alone_cpu']:.3f} s alone, "
-            f"{c['memory']['concurrent_cpu']:.3f} s each at once)")
+            f"{c['memory']['concurrent_cpu']:.3f} s each at once)"
+            + ("" if "faults" not in c else
+               f", fresh pages {c['faults']['ceiling']:.2f}x ("
+               f"{1e6 * c['faults']['alone_cpu'] / c['faults']['pages']:.1f} us a page alone)"))
     if b.get("split"):
         s = b["split"]
         lines.append(
@@ -1706,6 +1734,12 @@ def batch_report(results: dict) -> list[str]:
             f"child {s['shares_cpu'][1]:.3f} s ({s['shares_faults'][1]:.0f}): ratio "
             f"{s['share_ratio']:.3f}; fork {1e3 * s['fork_cpu']:.1f} ms CPU; sequential CPU "
             f"over the larger share {s['shares_bound']:.2f}x")
+    if b.get("sequential_kernel"):
+        k = b["sequential_kernel"]
+        lines.append(
+            f"    sequential, in the kernel (median of the rounds): {k['sys']:.3f} s of "
+            f"{k['cpu']:.3f} s CPU, {k['faults']:.0f} page faults (a fresh page: 3-5 us on "
+            "this VM; the results' own pages are most of them)")
     lines += [
         f"    chosen by {b['chosen_by']}: {b['chosen']}; the library's default: "
         f"{b['default']} (scenario_batch_speedup {r['scenario_batch_speedup']:.2f}x)",

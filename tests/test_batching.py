@@ -194,6 +194,54 @@ def test_without_huge_pages_restores_numpy_setting_after_nested_use():
         switch(before)
 
 
+def test_reused_heap_nests_and_changes_no_result(example):
+    """The heap's thresholds are the caller's business only: a run inside nested
+    ``reused_heap`` blocks equals one outside bit for bit, and the last user undoes it."""
+    model = ersa.build_model(example, "era")
+    wind = (np.linspace(0.0, 20.0, 1001), np.sin(np.linspace(0.0, 20.0, 1001)))
+    outside = ersa.simulate(model, 35.0, 20.0, {"alpha": 0.01}, wind=wind)
+    with ersa.numerics.reused_heap():
+        with ersa.numerics.reused_heap():
+            inside = ersa.simulate(model, 35.0, 20.0, {"alpha": 0.01}, wind=wind)
+        assert ersa.numerics._HEAP_STATE["users"] == 1
+    assert ersa.numerics._HEAP_STATE["users"] == 0
+    same_run(outside, inside)
+
+
+def _violation_by_definition(block: np.ndarray, limits: np.ndarray) -> int | None:
+    """The first column with a value that is not finite or beyond its state's bound."""
+    for j in range(block.shape[1]):
+        for i in range(block.shape[0]):
+            x = float(block[i, j])
+            if not math.isfinite(x) or abs(x) > float(limits[i]):
+                return j
+    return None
+
+
+def test_bounds_check_screen_agrees_with_its_definition():
+    """The divergence check's one-pass screen (|x| / bound < 1) gives the first sample
+    outside the bounds exactly as the definition, at the edges too: a value equal to
+    its bound (inside), the next float above it (outside, though the ratio rounds to 1),
+    NaN, infinities, infinite and zero bounds, on chunks laid out as a run's (the
+    transpose of C-ordered rows) and as plain arrays."""
+    rng = np.random.default_rng(3)
+    limits = np.array([1.0, 20.0, 1e6, np.inf, 0.0])
+    above = np.nextafter(1e6, np.inf)
+    cases = []
+    for value, row in [(1.0, 0), (-1.0, 0), (np.nextafter(1.0, 2.0), 0), (20.0, 1),
+                       (above, 2), (-above, 2), (1e6, 2), (np.nan, 1), (np.inf, 3),
+                       (-np.inf, 0), (1e300, 3), (0.0, 4), (-0.0, 4), (5e-324, 4)]:
+        for at in (0, 7, 49):
+            rows = 0.5 * rng.standard_normal((50, 5)) * np.array([1.0, 1.0, 1.0, 1.0, 0.0])
+            rows[at, row] = value
+            cases.append(rows)
+    cases.append(np.zeros((50, 5)))
+    for rows in cases:
+        for block in (rows.T, np.ascontiguousarray(rows.T)):
+            assert integrators._first_violation(block, limits) == \
+                _violation_by_definition(block, limits)
+
+
 @linux_only
 def test_fork_map_restores_the_collector_and_leaves_no_child_once_reaped():
     import gc

@@ -236,7 +236,8 @@ def _first_violation(block: np.ndarray, limits: np.ndarray) -> int | None:
     # rounding means |x| <= limit (division is monotone), and a NaN, an inf, or a ratio
     # that rounds to 1 goes to the exact test below, so the answer is the same
     scaled = np.abs(block.T)
-    np.divide(scaled, limits, out=scaled)
+    with np.errstate(divide="ignore", invalid="ignore"):  # a zero or infinite bound
+        np.divide(scaled, limits, out=scaled)
     if scaled.max(initial=0.0) < 1.0:
         return None
     peak = np.max(np.abs(block), axis=1, initial=0.0)
