@@ -1317,20 +1317,33 @@ def _timed(fn: Callable[[], object]) -> tuple[object, dict]:
                    "faults": after.ru_minflt - own.ru_minflt}
 
 
-def _same_runs(a, b) -> bool:
-    """Two lists of scenario results equal bit for bit: wind, both runs' states and
-    outputs, criteria (NaN equal to NaN)."""
-    def equal(x, y) -> bool:
-        return np.array_equal(x, y, equal_nan=True)
+def _runs_digest(runs) -> str:
+    """A digest of a list of scenario results, bit for bit: wind, both runs' states and
+    outputs, criteria (NaN as its bits), so that two batches compare equal without one
+    of them being held while the other runs (:func:`_drop`)."""
+    import hashlib
 
-    def same_criteria(x: dict, y: dict) -> bool:
-        return x.keys() == y.keys() and all(
-            x[k] == y[k] or (math.isnan(x[k]) and math.isnan(y[k])) for k in x)
-    return len(a) == len(b) and all(
-        equal(r.wind.u, q.wind.u) and equal(r.controlled.states, q.controlled.states)
-        and equal(r.controlled.outputs, q.controlled.outputs)
-        and equal(r.uncontrolled.states, q.uncontrolled.states)
-        and same_criteria(r.criteria, q.criteria) for r, q in zip(a, b, strict=True))
+    digest = hashlib.blake2b(digest_size=32)
+    for run in runs:
+        for array in (run.wind.u, run.controlled.states, run.controlled.outputs,
+                      run.uncontrolled.states, run.uncontrolled.outputs):
+            digest.update(repr(array.shape).encode())
+            digest.update(np.ascontiguousarray(array).data)
+        digest.update(repr(sorted((k, np.float64(v).tobytes())
+                                  for k, v in run.criteria.items())).encode())
+    return digest.hexdigest()
+
+
+def _drop() -> None:
+    """Give the freed results back to the system before the next contender runs, as in a
+    fresh process: a contender would otherwise reuse the last one's pages for its results
+    (no page faults), and a fork would copy the page tables of the held ones (40-55 ms of
+    CPU at 3600 s)."""
+    import ctypes
+
+    libc = ctypes.CDLL(None) if platform.system() == "Linux" else None
+    if libc is not None and hasattr(libc, "malloc_trim"):
+        libc.malloc_trim(0)
 
 
 BLAS_SPIN_SECONDS = 0.3
@@ -1437,6 +1450,9 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
     identical = dict.fromkeys(WAYS, True)
     for _ in range(rounds):  # back to back, so that each round sees about the same load
         sequential, row = _timed(lambda: run_scenarios(config, jobs, threads=1))
+        reference = _runs_digest(sequential)
+        del sequential
+        _drop()
         entry = {"sequential": row, "load": _load()[0]}
         for way in WAYS:
             workers.LAST_SPLIT.clear()  # a batch too small to fork leaves it empty
@@ -1446,7 +1462,9 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
                 entry["split"] = {"fork_cpu": workers.LAST_SPLIT["fork"][0],
                                   "shares_cpu": [c for c, _ in workers.LAST_SPLIT["shares"]],
                                   "shares_faults": [f for _, f in workers.LAST_SPLIT["shares"]]}
-            identical[way] = identical[way] and _same_runs(sequential, batched)
+            identical[way] = identical[way] and _runs_digest(batched) == reference
+            del batched
+            _drop()
             _let_blas_sleep()
         out["rounds"].append(entry)
     out["load_after"] = _load()

@@ -350,9 +350,11 @@ _HEAP_STATE: dict[str, Any] = {"users": 0}
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's malloc.h
 HEAP_KEPT_BYTES = 1 << 30
 """Free memory the C heap keeps for reuse inside :func:`reused_heap` [bytes]."""
-HEAP_MMAP_BYTES = 32 << 20
-"""Allocations up to this size come from the C heap inside :func:`reused_heap` [bytes]
-(glibc's largest threshold on 64-bit machines); larger ones are mapped on their own."""
+HEAP_MMAP_BYTES = 8 << 20
+"""Allocations up to this size come from the C heap inside :func:`reused_heap` [bytes];
+larger ones are mapped on their own: those are a long run's kept states and outputs,
+which need fresh pages either way (18 scenarios of 3600 s: 153 500 page faults against
+157 700 with glibc's largest threshold, 32 MiB)."""
 HEAP_DEFAULT_BYTES = 128 << 10
 """glibc's initial trim and mapping thresholds, set back after :func:`reused_heap`."""
 
