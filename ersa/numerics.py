@@ -355,8 +355,9 @@ HEAP_MMAP_BYTES = 8 << 20
 larger ones are mapped on their own: those are a long run's kept states and outputs,
 which need fresh pages either way (18 scenarios of 3600 s: 153 500 page faults against
 157 700 with glibc's largest threshold, 32 MiB)."""
-HEAP_DEFAULT_BYTES = 128 << 10
-"""glibc's initial trim and mapping thresholds, set back after :func:`reused_heap`."""
+HEAP_TRIM_BYTES = 2 * HEAP_MMAP_BYTES
+"""The trim threshold after :func:`reused_heap` [bytes]: twice the mapping threshold, as
+glibc's adaptive rule sets it once it has seen an array of that size freed."""
 
 
 def _libc() -> Any:
@@ -390,9 +391,10 @@ def reused_heap() -> Iterator[None]:
     blocks of Eq. (22), the runs' wind rows. 18 scenarios of 300 s took 22 500 page faults
     and 0.07 s of kernel time of 0.41 s in one process; inside this block they take the
     results' own pages only (``ersa bench`` (b2), benchmarks/README.md). Afterwards the
-    thresholds are glibc's initial ones (128 KiB, no longer adaptive) and the free memory
-    is trimmed. Elsewhere than glibc the block runs unchanged; the results are the same
-    bit for bit either way.
+    free memory is given back, and the heap keeps the thresholds glibc's adaptive rule
+    would have after an array of :data:`HEAP_MMAP_BYTES` (mapped above it, trimmed
+    above twice it; a first ``mallopt`` ends the adaptation for the process). Elsewhere
+    than glibc the block runs unchanged; the results are the same bit for bit either way.
     """
     libc = _libc()
     with _HEAP_LOCK:
@@ -406,8 +408,7 @@ def reused_heap() -> Iterator[None]:
         with _HEAP_LOCK:
             _HEAP_STATE["users"] -= 1
             if _HEAP_STATE["users"] == 0 and libc is not None:
-                libc.mallopt(_M_MMAP_THRESHOLD, HEAP_DEFAULT_BYTES)
-                libc.mallopt(_M_TRIM_THRESHOLD, HEAP_DEFAULT_BYTES)
+                libc.mallopt(_M_TRIM_THRESHOLD, HEAP_TRIM_BYTES)
                 libc.malloc_trim(0)
 
 
