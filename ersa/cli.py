@@ -122,9 +122,9 @@ def _simulate(args: argparse.Namespace) -> int:
 
         plot_phase_portrait(result, args.phase_plot)
         message(f"wrote {args.phase_plot}")
-    from ersa.analysis import classify_response
+    from ersa.boundary import classify_free_vibration
 
-    response = classify_response(result.time, result["alpha"], result.diverged)
+    response = classify_free_vibration(config, result, damper=damper)
     summary = result.summary()
     summary["response"] = {"kind": response.kind, "growth_rate": response.growth_rate,
                            "unstable": response.unstable}
@@ -933,6 +933,9 @@ def _boundary(args: argparse.Namespace) -> int:
     print(f"{'alpha0 [rad]':>12} {'v_crit [m/s]':>13}")
     for a, v in zip(result.alpha0, result.v_crit, strict=True):
         print(f"{a:12.4f} {'–' if v is None else f'{v:13.2f}':>13}")
+    for a, note in zip(result.alpha0, result.notes, strict=False):  # () when none
+        if note:
+            print(f"alpha0 = {a:g} rad: {note}")
     if energy is not None:
         _print_boundary_energy(energy, args.energy_against)
     return 0
