@@ -312,9 +312,12 @@ class BoundResult:
     """The bound at each α0 beside the current controller's boundary.
 
     ``replay_limited`` is True where, at the bracket's upper end, the optimiser's own
-    trajectory decays and only its replay does not: there the bound is set by the open-loop
-    replay's sensitivity far above the deck's flutter speed (docs/design.md), not by the
-    actuator, and the true open-loop bound is higher.
+    trajectory decays and only its replay does not. The replay is the figure to trust
+    there (it converges in its step, docs/design.md "The replay check"): the optimiser's
+    E(T) is off by its shooting gaps, magnified by the open loop far above the deck's
+    flutter speed. The bound is then what the inputs found achieve; whether other inputs
+    decay above it is not known, so it is a lower estimate, set by the optimiser's
+    accuracy rather than by the actuator.
 
     ``v_bound`` is the midpoint of the final bracket, None where none was found; then
     ``bracket`` and ``reason`` say on which side the bound lies. ``bracket`` is, per α0,
@@ -693,7 +696,7 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
             reason += (f"; at {hi:.3f} m/s the optimiser's trajectory decays (E(T)/E(0) "
                        f"{failed.final_energy / failed.initial_energy:.3g}) and only its "
                        f"replay does not ({failed.replay_final_energy / failed.initial_energy:.3g}"
-                       "): the replay's sensitivity sets this bound, not the actuator")
+                       "): the optimiser's accuracy sets this bound, not the actuator")
         if not found.bracketed or by_replay:
             say(f"alpha0 {alpha0:g} rad: {reason}")
         limited.append(bool(by_replay))
