@@ -340,6 +340,9 @@ def _flutter(args: argparse.Namespace) -> int:
 
         print(f"  {result.kind} mode: h/b = {abs(h):.3f} at {cmath.phase(h) * 57.29578:+.1f} "
               "deg relative to alpha")
+    if result.details.get("free_coordinates"):
+        print("  free coordinates (neutral zero roots, left out): "
+              + ", ".join(result.details["free_coordinates"]))
     return 0
 
 

@@ -254,3 +254,11 @@ def test_a_law_blind_to_the_arm_angles_leaves_a_cyclic_combination(gamma):
         assert result.kind == "flutter", result.message
         assert result.v_divergence == pytest.approx(bare.v_divergence, rel=1e-4)
     assert ss.v_crit == pytest.approx(pk.v_crit, rel=1e-3)
+
+
+def test_cli_names_the_free_coordinates(capsys):
+    assert main(["flutter", str(OTHER), "--damper", "era", "--gamma", "0.5"]) == 0
+    out = capsys.readouterr().out
+    assert "free coordinates (neutral zero roots, left out): gamma1, gamma2" in out
+    assert main(["flutter", str(OTHER), "--damper", "none"]) == 0
+    assert "free coordinates" not in capsys.readouterr().out
