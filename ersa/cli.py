@@ -122,9 +122,9 @@ def _simulate(args: argparse.Namespace) -> int:
 
         plot_phase_portrait(result, args.phase_plot)
         message(f"wrote {args.phase_plot}")
-    from ersa.analysis import classify_response
+    from ersa.boundary import classify_free_vibration
 
-    response = classify_response(result.time, result["alpha"], result.diverged)
+    response = classify_free_vibration(config, result, damper=damper)
     summary = result.summary()
     summary["response"] = {"kind": response.kind, "growth_rate": response.growth_rate,
                            "unstable": response.unstable}
@@ -340,6 +340,9 @@ def _flutter(args: argparse.Namespace) -> int:
 
         print(f"  {result.kind} mode: h/b = {abs(h):.3f} at {cmath.phase(h) * 57.29578:+.1f} "
               "deg relative to alpha")
+    if result.details.get("free_coordinates"):
+        print("  free coordinates (neutral zero roots, left out): "
+              + ", ".join(result.details["free_coordinates"]))
     return 0
 
 
@@ -933,6 +936,9 @@ def _boundary(args: argparse.Namespace) -> int:
     print(f"{'alpha0 [rad]':>12} {'v_crit [m/s]':>13}")
     for a, v in zip(result.alpha0, result.v_crit, strict=True):
         print(f"{a:12.4f} {'–' if v is None else f'{v:13.2f}':>13}")
+    for a, note in zip(result.alpha0, result.notes, strict=False):  # () when none
+        if note:
+            print(f"alpha0 = {a:g} rad: {note}")
     if energy is not None:
         _print_boundary_energy(energy, args.energy_against)
     return 0
@@ -1033,16 +1039,18 @@ def _bound(args: argparse.Namespace) -> int:
         emit_json(result.summary())
         return 0
     print(f"{'alpha0 [rad]':>12} {'bound [m/s]':>12} {'J9 [J/m]':>11} {'controller [m/s]':>17}"
-          f" {'max |u|':>10}")
-    for a, v, j, c, u, (lo, hi) in zip(result.alpha0, result.v_bound, result.J9,
-                                       result.v_controller, result.max_input, result.bracket,
-                                       strict=True):
+          f" {'max |u|':>10} {'replay off [E0]':>16}")
+    for a, v, j, c, u, (lo, hi), off, ok in zip(
+            result.alpha0, result.v_bound, result.J9, result.v_controller, result.max_input,
+            result.bracket, result.replay_mismatch_e0, result.replay_agrees, strict=True):
         # unbracketed: the side the bound lies on ("> X": decays up to X, the last tried)
         shown = f"{v:.2f}" if v is not None else f"> {lo:.2f}" if lo is not None else \
             f"< {hi:.2f}" if hi is not None else "-"
+        # the replay's final energy off the optimiser's, in E_deck(0); "!" beyond 1 %
+        replay = "-" if off is None else f"{off:.2g}{'' if ok else ' !'}"
         print(f"{a:12.4f} {shown:>12} "
               f"{'-' if j is None else f'{j:.4g}':>11} {'-' if c is None else f'{c:.2f}':>17}"
-              f" {max(u):10.4g}")
+              f" {max(u):10.4g} {replay:>16}")
     for a, v, why in zip(result.alpha0, result.v_bound, result.reason, strict=True):
         if v is None:
             message(f"alpha0 {a:g} rad: {why}")

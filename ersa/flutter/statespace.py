@@ -4,7 +4,10 @@ The closed-loop CasADi model is linearised about an equilibrium by its Jacobians
 the aerodynamic lag states), wrapped as a :class:`control.StateSpace`, and its
 eigenvalues are swept over the wind speed v. Flutter is the root of max Re λ(v) = 0 over
 the oscillating eigenvalues, static divergence a sign change of det A(v) (a real root
-crossing zero), each refined inside the first bracket of the sweep.
+crossing zero), each refined inside the first bracket of the sweep. States that only
+integrate (:func:`coupled_states`) and speed-independent first integrals (a free arm's
+momentum, :func:`conserved_reduction`) carry structural zero roots, neutral: they are left
+out, and the coordinates left without a state are ``details["free_coordinates"]``.
 """
 
 from __future__ import annotations
@@ -112,6 +115,149 @@ def coupled_states(A: np.ndarray, protect: tuple[int, ...] | list[int] = ()) -> 
             f"{np.max(np.abs(A)):.3g}): a gain, mass, stiffness or damping of the description "
             "is out of scale, and its eigenvalues cannot be computed in double precision")
     return np.array(keep, dtype=int)
+
+
+CONSERVED_TOLERANCE = 1e-10
+"""Relative size below which a singular value of the stacked, normalised state matrices
+counts as zero in :func:`conserved_reduction`. A structural zero is round-off (1e-17 to
+1e-16 of the largest entry on the ERA's free arms); a genuine coupling of a mode is many
+decades larger (the ERA's weakest, the compensation torque's reaction on the deck, is 1e-3
+of the largest entry at γ = 0.5 rad)."""
+
+
+@dataclass(frozen=True)
+class ConservedReduction:
+    """The system left once its speed-independent structural zero roots are removed.
+
+    A coordinate on which no force acts (a free ERA arm without controller: gravity
+    compensated, no stiffness, no damping) keeps its momentum, y₀ᵀx = const with
+    y₀ᵀA(v) = 0 at every speed, and that momentum's integral, y₁ᵀA(v) = y₀ᵀ: rows spanning a
+    left-invariant subspace on which A acts nilpotently. A combination of coordinates that
+    enters no equation (a cyclic one: A(v) x₀ = 0 at every speed) and its rate span a
+    right-invariant one. Each carries exactly as many zero roots, structural and neutral
+    (a family of equilibria: the arms rest at any angle), which round-off puts at ±1e-9
+    1/s, read as growth. The right ones are divided out (the quotient z = x_k − R x_r, with
+    R = X_k X_r⁻¹) and A restricted to Yx = 0 for the left ones (x_r = L x_k there); both
+    leave the other eigenvalues of A unchanged, and ``apply(A) = P A Q``. A real root
+    crossing zero at one speed (static divergence) is none of these: its null vectors
+    vary with v, so it is never removed.
+
+    Attributes
+    ----------
+    keep, removed : numpy.ndarray
+        Indices (into the matrices given) of the states kept and eliminated; the reduced
+        system's states are the kept ones (shifted along the cyclic directions, which only
+        move eliminated states' partners, for the right ones).
+    P, Q : numpy.ndarray
+        (len(keep), n) and (n, len(keep)): inputs map by P (B → P B), outputs by Q
+        (C → C Q).
+    left : numpy.ndarray
+        (d, n): the left first integrals' rows, as rows over the original states (an input
+        B they do not see, left @ B = 0, keeps them first integrals).
+    """
+
+    keep: np.ndarray
+    removed: np.ndarray
+    P: np.ndarray
+    Q: np.ndarray
+    left: np.ndarray
+
+    def apply(self, A: np.ndarray) -> np.ndarray:
+        """The reduced matrix (or stack of matrices, last two axes): P A Q."""
+        return self.P @ A @ self.Q
+
+
+def _chain(matrices: list[np.ndarray], transpose: bool) -> np.ndarray:
+    """Orthonormal rows (left, ``transpose``) or columns of the largest subspace on which
+    every matrix acts nilpotently into the chain: x with A x ∈ span Xⱼ₋₁ for all A."""
+    n = matrices[0].shape[0]
+    scaled = [(m.T if transpose else m) / max(float(np.max(np.abs(m))), 1e-300)
+              for m in matrices]
+    X = np.zeros((n, 0))
+    while X.shape[1] < n:
+        off = np.eye(n) - X @ X.T  # the component outside the chain so far
+        _, sigma, vt = np.linalg.svd(np.vstack([off @ m for m in scaled]))
+        null = vt[sigma <= CONSERVED_TOLERANCE * max(float(sigma[0]), 1e-300)].T
+        if null.shape[1] <= X.shape[1]:
+            break
+        X = np.linalg.qr(null)[0]
+    return X.T if transpose else X
+
+
+def _eliminated(basis: np.ndarray, prefer: list[int]) -> np.ndarray:
+    """The states (columns of the d × n ``basis``) to eliminate: ``prefer`` first, each
+    taken if it keeps the chosen columns well conditioned."""
+    d, n = basis.shape
+    chosen: list[int] = []
+    for i in prefer + [j for j in range(n) if j not in prefer]:
+        if len(chosen) == d:
+            break
+        if np.linalg.svd(basis[:, chosen + [i]], compute_uv=False)[-1] > 1e-6:
+            chosen.append(i)
+    return np.array(sorted(chosen), dtype=int)
+
+
+def conserved_reduction(matrices: list[np.ndarray], prefer: tuple[int, ...] = ()
+                        ) -> ConservedReduction:
+    """The speed-independent structural zero roots of A(v) and their states' elimination.
+
+    Parameters
+    ----------
+    matrices : list of array
+        A(v) at three or more distinct speeds (with A affine or quadratic in v, what is
+        null at three speeds is null at every speed).
+    prefer : tuple of int
+        States to eliminate first (a damper's free coordinates and rates), so that the
+        deck's states stay named in the result.
+
+    The chains are found from the singular values of the normalised matrices side by side
+    (:data:`CONSERVED_TOLERANCE`): first the cyclic (right) one, then the first integrals
+    (left) of the quotient.
+    """
+    n = matrices[0].shape[0]
+    eye = np.eye(n)
+    # the cyclic directions: z = x_k − R x_r
+    X = _chain(matrices, transpose=False)
+    removed_right = _eliminated(X.T, list(prefer)) if X.shape[1] else np.zeros(0, dtype=int)
+    k1 = np.setdiff1d(np.arange(n), removed_right)
+    R = X[k1] @ np.linalg.inv(X[removed_right]) if removed_right.size else \
+        np.zeros((k1.size, 0))
+    P1 = eye[k1] - R @ eye[removed_right]
+    Q1 = eye[:, k1]
+    reduced = [P1 @ m @ Q1 for m in matrices]
+    # the first integrals of the quotient: x_r = L x_k on Y x = 0
+    Y = _chain(reduced, transpose=True)
+    prefer_k1 = [int(np.flatnonzero(k1 == i)[0]) for i in prefer if i in k1]
+    removed_left = _eliminated(Y, prefer_k1) if Y.shape[0] else np.zeros(0, dtype=int)
+    k2 = np.setdiff1d(np.arange(k1.size), removed_left)
+    eye1 = np.eye(k1.size)
+    L = -np.linalg.solve(Y[:, removed_left], Y[:, k2]) if removed_left.size else \
+        np.zeros((0, k2.size))
+    P = eye1[k2] @ P1
+    Q = Q1 @ (eye1[:, k2] + eye1[:, removed_left] @ L)
+    removed = np.sort(np.concatenate([removed_right, k1[removed_left]])).astype(int)
+    return ConservedReduction(k1[k2], removed, P, Q, Y @ P1)
+
+
+def free_states(model: BridgeModel, keep: np.ndarray, matrices: list[np.ndarray]
+                ) -> tuple[np.ndarray, ConservedReduction]:
+    """:func:`conserved_reduction` of ``matrices`` (A at three or more speeds, over the
+    states ``keep``), preferring the damper's coordinates and rates; returns the new
+    ``keep`` (indices of the model's states) and the reduction."""
+    names = [model.state_names[i] if i < len(model.state_names) else "lag" for i in keep]
+    deck = set(model.coordinate_names[:2]) if model.modal is None else \
+        {f"q_{m}" for m in model.modal.modes}
+    damper = [c for c in model.coordinate_names if c not in deck]
+    prefer = tuple(j for j, name in enumerate(names)
+                   if name in damper or name.removesuffix("_dot") in damper)
+    reduction = conserved_reduction(matrices, prefer)
+    return keep[reduction.keep], reduction
+
+
+def free_coordinates(model: BridgeModel, keep: np.ndarray) -> list[str]:
+    """The model's coordinates none of whose states is analysed (free: neutral)."""
+    names = {model.state_names[i] for i in keep}
+    return [c for c in model.coordinate_names if c not in names and f"{c}_dot" not in names]
 
 
 @dataclass(frozen=True, eq=False)
@@ -401,6 +547,9 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
         v_mid = 0.5 * (lo + hi)
         keep = coupled_states(c0 + v_mid * c1 + v_mid**2 * c2)
         c0, c1, c2 = (c[np.ix_(keep, keep)] for c in polynomial)
+        keep, reduction = free_states(model, keep, [c0 + v * c1 + v**2 * c2
+                                                    for v in (lo, v_mid, hi)])
+        c0, c1, c2 = (reduction.apply(c) for c in (c0, c1, c2))
 
         def matrix(v: float) -> np.ndarray:
             return c0 + v * c1 + v**2 * c2
@@ -410,10 +559,16 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
         stack = (powers @ np.stack([c0, c1, c2]).reshape(3, -1)).reshape(
             speeds.size, keep.size, keep.size)
     else:
-        keep = coupled_states(state_matrices(model, 0.5 * (lo + hi), x0)[0])
+        coupled = coupled_states(state_matrices(model, 0.5 * (lo + hi), x0)[0])
+
+        def coupled_matrix(v: float) -> np.ndarray:
+            return state_matrices(model, v, x0)[0][np.ix_(coupled, coupled)]
+
+        keep, reduction = free_states(model, coupled, [coupled_matrix(v)
+                                                       for v in (lo, 0.5 * (lo + hi), hi)])
 
         def matrix(v: float) -> np.ndarray:
-            return state_matrices(model, v, x0)[0][np.ix_(keep, keep)]
+            return reduction.apply(coupled_matrix(v))
 
         stack = np.array([matrix(v) for v in speeds])
     with _blas_threads(keep.size):  # OpenBLAS's threads cost 5-20x on 146 states
@@ -435,6 +590,7 @@ def critical_speed(model: BridgeModel, v_range: tuple[float, float] = (1.0, 100.
         flutter_values = np.max(np.where(sets.imag > 0, sets.real, -np.inf), axis=1)
         det_values = np.prod(sets, axis=1).real
         details: dict = {"states": [model.state_names[i] for i in keep],
+                         "free_coordinates": free_coordinates(model, keep),
                          "_real_unstable_at_lowest": bool(np.max(sets[0].real) > 0)}
         if flutter_values[0] > 0 or details["_real_unstable_at_lowest"]:
             details["lowest_speed_reason"] = _lowest_speed_reason(model, x0, keep, sets[0],
