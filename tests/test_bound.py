@@ -29,7 +29,7 @@ from ersa.sim.openloop import simulate_inputs
 EXAMPLE = ersa.example_path()
 TUNED = Path(__file__).parents[1] / "examples" / "era_tuned_controller.toml"
 # RK4 (4 stages) where the step's accuracy is not what is checked: its NLP is half the C
-# source of rk8's (8 MB against 16 MB) and each solve evaluates a third of the stages
+# source of rk8's (8 MB against 16 MB), and an interval is 80 stages against rk8's 120
 COARSE = BoundSettings(horizon=12.0, interval=0.5, substeps=20, method="rk4", tol=1.0)
 # the default transcription (rk8 at 0.025 s) on a problem small enough for the virtual machine
 EXACT = BoundSettings(horizon=4.0, interval=0.5, substeps=10, tol=1.0)
