@@ -302,3 +302,25 @@ def era_free_vibration(data: dict, speeds, alpha0, duration: float = 300.0,
             alpha[:, i + 1] = z[:, 1]
     alpha[~np.isfinite(alpha)] = np.inf
     return np.arange(steps + 1) * dt, alpha
+
+
+def first_flutter_crossing(roots: Callable[[float], np.ndarray], half_width: float,
+                           xtol: float = 1e-10) -> float:
+    """The lowest flutter speed [m/s] of a flutter determinant given as ``roots(k)``: the
+    roots ω (Re ω > 0) of its polynomial in ω of e^{iωt} at reduced frequency k = ωb/v.
+
+    From k = 3 down to 0.05 (400 steps), the first Im ω of each k passing from > 0 (all
+    decaying) to ≤ 0 is a crossing, refined by ``brentq``; v = ω b / k there.
+    """
+    def growth(k: float) -> float:  # Im ω < 0: the motion e^{iωt} grows
+        return float(np.min(roots(k).imag))
+
+    ks = np.geomspace(3.0, 0.05, 400)
+    g = [growth(k) for k in ks]
+    speeds = []
+    for i in range(len(ks) - 1):
+        if g[i] > 0 >= g[i + 1]:
+            k = brentq(growth, ks[i + 1], ks[i], xtol=xtol)
+            w = roots(k)[np.argmin(np.abs(roots(k).imag))].real
+            speeds.append(w * half_width / k)
+    return min(speeds)

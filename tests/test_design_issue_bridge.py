@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.optimize import brentq
+from independent import first_flutter_crossing
 from scipy.special import hankel2
 
 import ersa
@@ -64,18 +64,7 @@ def flutter_speed(heave_mass: float) -> float:
         r = np.roots(det)
         return r[r.real > 0]
 
-    def growth(k: float) -> float:  # Im ω < 0: the motion e^{iωt} grows
-        return float(np.min(roots(k).imag))
-
-    ks = np.geomspace(3.0, 0.05, 400)
-    g = [growth(k) for k in ks]
-    speeds = []
-    for i in range(len(ks) - 1):
-        if g[i] > 0 >= g[i + 1]:
-            k = brentq(growth, ks[i + 1], ks[i], xtol=1e-10)
-            w = roots(k)[np.argmin(np.abs(roots(k).imag))].real
-            speeds.append(w * b / k)
-    return min(speeds)
+    return first_flutter_crossing(roots, b)
 
 
 def divergence_speed() -> float:

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.optimize import brentq
+from independent import first_flutter_crossing
 from scipy.special import hankel2
 
 import ersa
@@ -80,18 +80,7 @@ def determinant_flutter(gamma: float) -> float:
         r = np.roots(np.polysub(np.polymul(e[0][0], e[1][1]), np.polymul(e[0][1], e[1][0])))
         return r[r.real > 0]
 
-    def growth(k: float) -> float:
-        return float(np.min(roots(k).imag))
-
-    ks = np.geomspace(3.0, 0.05, 400)
-    g = [growth(k) for k in ks]
-    speeds = []
-    for i in range(len(ks) - 1):
-        if g[i] > 0 >= g[i + 1]:
-            k = brentq(growth, ks[i + 1], ks[i], xtol=1e-12)
-            w = roots(k)[np.argmin(np.abs(roots(k).imag))].real
-            speeds.append(w * b / k)
-    return min(speeds)
+    return first_flutter_crossing(roots, b, xtol=1e-12)
 
 
 def determinant_divergence(gamma: float) -> float:
