@@ -52,7 +52,7 @@ def _passive_ratio(model, speed: float, x0: np.ndarray, horizon: float) -> float
 def test_a_vanishing_input_bound_is_the_passive_decks_energy_criterion(config):
     """With |F| <= 1 mN/m the optimal inputs can do nothing, so the bound is the speed where
     the passive AMD deck's √(E(T)/E(0)) crosses the decay criterion 0.9 over the horizon:
-    here by expm of the linearised model (68.9 m/s at 12 s, measured; the passive AMD's
+    here by expm of the linearised model (69.34 m/s at 6 s, 68.89 at 12 s; the passive AMD's
     linear flutter speed is 67.77 m/s)."""
     settings = BoundSettings(**{**SHORT.__dict__, "max_input": (1e-3,)})
     result = optimal_bound(config, "amd", [0.0873], settings)
