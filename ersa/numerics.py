@@ -265,8 +265,48 @@ def _array(value: Any) -> Any:
     return np.asarray(value, dtype=float)
 
 
-_BLAS_LOCK = threading.Lock()
-_BLAS_STATE: dict[str, Any] = {"users": 0, "limit": None}  # the limit is process-wide
+class _ProcessSetting:
+    """A process-wide setting held by nested or concurrent users: ``apply()`` runs as the
+    first of them enters, ``restore()`` as the last leaves (:meth:`held`)."""
+
+    def __init__(self, apply: Callable[[], None], restore: Callable[[], None]) -> None:
+        self._lock = threading.Lock()
+        self._apply, self._restore = apply, restore
+        self.users = 0
+
+    @contextmanager
+    def held(self) -> Iterator[None]:
+        with self._lock:
+            if self.users == 0:
+                self._apply()
+            self.users += 1
+        try:
+            yield
+        finally:
+            with self._lock:
+                self.users -= 1
+                if self.users == 0:
+                    self._restore()
+
+
+_BLAS_STATE: dict[str, Any] = {"limit": None}  # the limit is process-wide
+
+
+def _limit_blas() -> None:
+    if "controller" not in _BLAS_STATE:
+        import scipy.linalg  # noqa: F401 - scipy's own OpenBLAS: loaded, limited too
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS_STATE["controller"] = ThreadpoolController()
+    _BLAS_STATE["limit"] = _BLAS_STATE["controller"].limit(limits=1, user_api="blas")
+
+
+def _restore_blas() -> None:
+    _BLAS_STATE.pop("limit").restore_original_limits()
+    _BLAS_STATE["limit"] = None
+
+
+_BLAS = _ProcessSetting(_limit_blas, _restore_blas)
 
 
 @contextmanager
@@ -290,27 +330,34 @@ def single_threaded_blas() -> Iterator[None]:
     >>> x.tolist()
     [1.0, 1.0, 1.0]
     """
-    with _BLAS_LOCK:
-        if _BLAS_STATE["users"] == 0:
-            if "controller" not in _BLAS_STATE:
-                import scipy.linalg  # noqa: F401 - scipy's own OpenBLAS: loaded, limited too
-                from threadpoolctl import ThreadpoolController
-
-                _BLAS_STATE["controller"] = ThreadpoolController()
-            _BLAS_STATE["limit"] = _BLAS_STATE["controller"].limit(limits=1, user_api="blas")
-        _BLAS_STATE["users"] += 1
-    try:
+    with _BLAS.held():
         yield
-    finally:
-        with _BLAS_LOCK:
-            _BLAS_STATE["users"] -= 1
-            if _BLAS_STATE["users"] == 0:
-                _BLAS_STATE.pop("limit").restore_original_limits()
-                _BLAS_STATE["limit"] = None
 
 
-_PAGES_LOCK = threading.Lock()
-_PAGES_STATE: dict[str, Any] = {"users": 0, "before": True}  # numpy's setting is global
+_PAGES_STATE: dict[str, Any] = {"before": True}  # numpy's setting is global
+
+
+def _hugepage_switch() -> Callable[[bool], Any] | None:
+    """numpy's private ``_set_madvise_hugepage``, None where it has none."""
+    import numpy as np
+
+    core = getattr(np, "_core", None) or getattr(np, "core", None)
+    return getattr(getattr(core, "multiarray", None), "_set_madvise_hugepage", None)
+
+
+def _pages_off() -> None:
+    switch = _hugepage_switch()
+    if switch is not None:
+        _PAGES_STATE["before"] = bool(switch(False))
+
+
+def _pages_back() -> None:
+    switch = _hugepage_switch()
+    if switch is not None:
+        switch(_PAGES_STATE["before"])
+
+
+_PAGES = _ProcessSetting(_pages_off, _pages_back)
 
 
 @contextmanager
@@ -328,25 +375,11 @@ def without_huge_pages() -> Iterator[None]:
     (b2), benchmarks/README.md). Where numpy offers no switch (a private function), the
     block runs unchanged. The results are the same bit for bit.
     """
-    import numpy as np
-
-    core = getattr(np, "_core", None) or getattr(np, "core", None)
-    switch = getattr(getattr(core, "multiarray", None), "_set_madvise_hugepage", None)
-    with _PAGES_LOCK:
-        if _PAGES_STATE["users"] == 0 and switch is not None:
-            _PAGES_STATE["before"] = bool(switch(False))
-        _PAGES_STATE["users"] += 1
-    try:
+    with _PAGES.held():
         yield
-    finally:
-        with _PAGES_LOCK:
-            _PAGES_STATE["users"] -= 1
-            if _PAGES_STATE["users"] == 0 and switch is not None:
-                switch(_PAGES_STATE["before"])
 
 
-_HEAP_LOCK = threading.Lock()
-_HEAP_STATE: dict[str, Any] = {"users": 0}
+_HEAP_STATE: dict[str, Any] = {}
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's malloc.h
 HEAP_KEPT_BYTES = 1 << 30
 """Free memory the C heap keeps for reuse inside :func:`reused_heap` [bytes]."""
@@ -396,20 +429,25 @@ def reused_heap() -> Iterator[None]:
     above twice it; a first ``mallopt`` ends the adaptation for the process). Elsewhere
     than glibc the block runs unchanged; the results are the same bit for bit either way.
     """
-    libc = _libc()
-    with _HEAP_LOCK:
-        if _HEAP_STATE["users"] == 0 and libc is not None:
-            libc.mallopt(_M_MMAP_THRESHOLD, HEAP_MMAP_BYTES)
-            libc.mallopt(_M_TRIM_THRESHOLD, HEAP_KEPT_BYTES)
-        _HEAP_STATE["users"] += 1
-    try:
+    with _HEAP.held():
         yield
-    finally:
-        with _HEAP_LOCK:
-            _HEAP_STATE["users"] -= 1
-            if _HEAP_STATE["users"] == 0 and libc is not None:
-                libc.mallopt(_M_TRIM_THRESHOLD, HEAP_TRIM_BYTES)
-                libc.malloc_trim(0)
+
+
+def _heap_kept() -> None:
+    libc = _libc()
+    if libc is not None:
+        libc.mallopt(_M_MMAP_THRESHOLD, HEAP_MMAP_BYTES)
+        libc.mallopt(_M_TRIM_THRESHOLD, HEAP_KEPT_BYTES)
+
+
+def _heap_back() -> None:
+    libc = _libc()
+    if libc is not None:
+        libc.mallopt(_M_TRIM_THRESHOLD, HEAP_TRIM_BYTES)
+        libc.malloc_trim(0)
+
+
+_HEAP = _ProcessSetting(_heap_kept, _heap_back)
 
 
 SOLVED = "optimal"

@@ -203,8 +203,8 @@ def test_reused_heap_nests_and_changes_no_result(example):
     with ersa.numerics.reused_heap():
         with ersa.numerics.reused_heap():
             inside = ersa.simulate(model, 35.0, 20.0, {"alpha": 0.01}, wind=wind)
-        assert ersa.numerics._HEAP_STATE["users"] == 1
-    assert ersa.numerics._HEAP_STATE["users"] == 0
+        assert ersa.numerics._HEAP.users == 1
+    assert ersa.numerics._HEAP.users == 0
     same_run(outside, inside)
 
 
