@@ -100,6 +100,10 @@ step 9.5148e-07 to 5 digits), while the replays converge to 1e-4 relative even a
 So at rest the check allows 1e-5 E_deck(0), ten times that error and 8e4 times below the
 decay criterion's ``decay_ratio``² = 0.81 (docs/design.md, "The replay check")."""
 
+MAX_NODES = 100_000
+"""Shooting nodes (intervals × substeps) the optimiser accepts: each is a state vector of
+decision variables and a compiled step; the default is 2 400 (240 × 10)."""
+
 LINEAR_WIDENINGS = 6
 """Widenings of the bound's bracket by ``v_step`` before they double."""
 
@@ -195,6 +199,10 @@ class BoundSettings:
         if round(intervals) > 5000:
             raise InputError(f"{round(intervals)} control intervals; the limit is 5000",
                              ("horizon", "interval"))
+        if round(intervals) * self.substeps > MAX_NODES:
+            raise InputError(f"{round(intervals)} intervals x {self.substeps} substeps = "
+                             f"{round(intervals) * self.substeps} shooting nodes; the limit is "
+                             f"{MAX_NODES}", "substeps")
         ratio = self.interval / self.replay_dt
         if ratio < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
             raise InputError(f"the interval {self.interval:g} s must be a whole number of "

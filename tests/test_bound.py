@@ -283,6 +283,21 @@ def test_bad_settings_are_one_line_errors(config):
         optimal_bound(config, "none", [0.1], COARSE)
 
 
+def test_a_huge_substeps_is_refused_in_one_line_before_any_build(capsys):
+    """240 intervals x 1e9 substeps would be 2.4e11 shooting nodes: refused by
+    BoundSettings, and by ``ersa bound --substeps`` as one line naming the option, before
+    the controller's boundary runs or the NLP is built."""
+    with pytest.raises(ersa.InputError, match="shooting nodes; the limit is 100000"):
+        BoundSettings(substeps=10**9)
+    assert BoundSettings(substeps=100_000 // 240).substeps == 416  # 99 840 nodes: accepted
+    code = cli.main(["bound", str(EXAMPLE), "--damper", "era", "--alpha0", "0.1745",
+                     "--substeps", "1000000000"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith("ersa: error: ") and "substeps" in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("controller", ["paper", "tuned", "design"])
 def test_bound_is_above_feedback_boundaries_at_table1(config, controller):
