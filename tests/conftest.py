@@ -3,8 +3,9 @@ figures the documentation prints (tests/golden.toml).
 
 The run is hermetic: ``ERSA_CACHE_DIR`` (the RFA fits and the compiled code) points at a
 temporary folder for the whole session, set in ``os.environ`` before ersa is imported so
-that every subprocess of the tests inherits it, and removed at the end. Nothing is read
-from or written to ``~/.cache/ersa``.
+that every subprocess of the tests inherits it, and removed at the end. Under pytest-xdist
+the workers share the controller's folder (``ERSA_TEST_CACHE_DIR``). Nothing is read from
+or written to ``~/.cache/ersa``.
 """
 
 from __future__ import annotations
@@ -19,7 +20,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-CACHE_DIR = tempfile.mkdtemp(prefix="ersa-test-cache-")
+if os.environ.get("PYTEST_XDIST_WORKER") and os.environ.get("ERSA_TEST_CACHE_DIR"):
+    # a pytest-xdist worker: the controller's folder, so code compiled by one worker is
+    # not compiled again by the other (builds are atomic: ersa.sim.compiled._build)
+    CACHE_DIR, OWN_CACHE = os.environ["ERSA_TEST_CACHE_DIR"], False
+else:
+    CACHE_DIR, OWN_CACHE = tempfile.mkdtemp(prefix="ersa-test-cache-"), True
+    os.environ["ERSA_TEST_CACHE_DIR"] = CACHE_DIR
 os.environ["ERSA_CACHE_DIR"] = CACHE_DIR
 
 import ersa  # noqa: E402  (after ERSA_CACHE_DIR is set)
@@ -27,7 +34,8 @@ from ersa.io import toml_dumps  # noqa: E402
 
 
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
-    shutil.rmtree(CACHE_DIR, ignore_errors=True)
+    if OWN_CACHE:  # the controller's (or the only process's), after every worker's end
+        shutil.rmtree(CACHE_DIR, ignore_errors=True)
 
 EXAMPLE = ersa.example_path()
 GOLDEN = Path(__file__).with_name("golden.toml")
