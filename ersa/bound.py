@@ -40,7 +40,9 @@ inputs' rates (the MEMD: :func:`ersa.sim.openloop.has_input_power`) J9 of held i
 not defined: it is reported as None, and ``energy_weight`` must be 0. At the stable end of
 each bracket, :func:`replay_check` compares the replay's final deck energy with the
 optimiser's (issue 23: within 1 %, of max(E_opt(T), :data:`REPLAY_FLOOR` · E_deck(0))),
-with the replay's own error from a replay at half its step. What the bound proves and
+with the replay's own error from a replay at half its step; where they disagree, that
+optimum is solved once more from itself and the better of the two kept (:func:`_polished`:
+IPOPT's first optimum is not always its best). What the bound proves and
 does not is in docs/design.md ("Optimal-control bound", "The replay check").
 """
 
@@ -334,7 +336,9 @@ class BoundResult:
     bound is above X m/s" (the optimum still decays at the highest speed tried),
     ``(None, Y)`` "below Y m/s". ``reason`` is one line per α0 on the outcome.
     ``J9`` and the replay figures are those of the solution at ``bracket[i][0]``, the
-    decaying solution nearest the bound (:func:`replay_check`, the compiled simulator at
+    decaying solution nearest the bound, re-solved once from itself where its replay
+    disagreed (:func:`_polished`; ``reason`` then says so) (:func:`replay_check`, the
+    compiled simulator at
     ``replay_dt`` against the optimiser's own integrator): ``replay_mismatch``
     |E_replay(T) − E_opt(T)| / E_opt(T), ``replay_mismatch_e0`` the same difference over
     E_deck(0), ``replay_step_error`` |E_replay(T) at dt − at dt/2| / E_deck(0) (the
@@ -588,6 +592,32 @@ def _bracket_and_bisect(unstable: Callable[[float], bool], start: float,
     return dataclasses.replace(found, reason=reason)
 
 
+def _polished(model: BridgeModel, run: OptimalRun, check: ReplayCheck, x0: np.ndarray,
+              limit: Sequence[float], settings: BoundSettings,
+              rate: Sequence[float] | None) -> tuple[OptimalRun, ReplayCheck, str]:
+    """``run`` (decaying, its replay off the optimiser's final energy) solved once more from
+    itself, kept where its replay leaves less energy: (run, its check, a reason clause).
+
+    IPOPT restarts its barrier (``mu_init``) from the solution, which moves the inputs held
+    at their bounds inside and can end in a better optimum. On the example with the tuned
+    gains at 0.0873 rad, 47.85 m/s: the first optimum E_opt(T) 0.0526 E_deck(0), replay
+    0.0533 (1.2 % off: the optimiser's shooting gaps of 4.7e-9, magnified by the open
+    loop; the same inputs through its own eighth-order step without gaps give the
+    replay's 0.05327), re-solved 7.6e-8, replay within 0.7 %. A second re-solve changed
+    nothing there, nor did one at 48.35 m/s, where no start decays."""
+    again = solve_free_vibration(model, run.speed, x0, limit, settings, run, rate)
+    first = (f"E(T)/E(0) {run.final_energy / run.initial_energy:.3g}, replay "
+             f"{run.replay_final_energy / run.initial_energy:.3g}")
+    if again.unstable or not again.replay_final_energy < run.replay_final_energy:
+        return run, check, (f"; at {run.speed:.3f} m/s the replay is off the optimiser "
+                            f"({first}) and a re-solve from that optimum found no better")
+    polished = replay_check(model, again, settings)
+    return again, polished, (
+        f"; at {run.speed:.3f} m/s the first optimum ({first}) was re-solved from itself: "
+        f"E(T)/E(0) {again.final_energy / again.initial_energy:.3g}, replay "
+        f"{again.replay_final_energy / again.initial_energy:.3g}")
+
+
 def _sides(solved: dict) -> tuple[float | None, float | None]:
     """(highest decaying, lowest failing) speed of an unbracketed search: where every speed
     decayed only the first is known, where none did only the second."""
@@ -705,6 +735,14 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
                        f"{failed.final_energy / failed.initial_energy:.3g}) and only its "
                        f"replay does not ({failed.replay_final_energy / failed.initial_energy:.3g}"
                        "): the optimiser's accuracy sets this bound, not the actuator")
+        # the decaying solution nearest the bound: its J9 and replay are reported
+        stable = None if lo is None else solved.get(lo)
+        check = None if stable is None else replay_check(model, stable, settings)
+        if check is not None and not check.agrees:
+            stable, check, line = _polished(model, stable, check, x0, limit, settings, rate)
+            solved[lo] = stable
+            reason += line
+            say(f"alpha0 {alpha0:g} rad: {line[2:]}")
         if not found.bracketed or by_replay:
             say(f"alpha0 {alpha0:g} rad: {reason}")
         limited.append(bool(by_replay))
@@ -712,13 +750,12 @@ def optimal_bound(config: Config, damper: str | Damper | None = None,
         bounds.append(found.value)
         brackets.append((lo, hi))
         reasons.append(reason)
-        stable = None if lo is None else solved.get(lo)
         # NaN where held inputs have no control power (has_input_power)
         j9s.append(None if stable is None or not math.isfinite(stable.J9) else stable.J9)
-        checks.append(None if stable is None else replay_check(model, stable, settings))
-        if checks[-1] is not None and not checks[-1].agrees:
+        checks.append(check)
+        if check is not None and not check.agrees:
             say(f"alpha0 {alpha0:g} rad: the replay at {lo:.3f} m/s is "
-                f"{checks[-1].in_e0:.3g} E_deck(0) off the optimiser's final energy")
+                f"{check.in_e0:.3g} E_deck(0) off the optimiser's final energy")
 
     def each(name: str) -> tuple:
         return tuple(None if c is None else getattr(c, name) for c in checks)

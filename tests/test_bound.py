@@ -338,15 +338,26 @@ def test_issue_figures_with_the_prototypes_settings(config):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("alpha0", [0.0873, 0.1745])
-def test_replay_of_the_bound_agrees_within_one_percent(config, alpha0):
+@pytest.mark.parametrize("controller, alpha0", [("paper", 0.0873), ("paper", 0.1745),
+                                                ("tuned", 0.0873)])
+def test_replay_of_the_bound_agrees_within_one_percent(config, controller, alpha0):
     """Issue 23: the optimal torques at the bracket's stable end, replayed through the
     compiled simulator, give the optimiser's final energy within 1 % (with the former RK4 at
     0.0125 s, 0.705 of E_deck(0) against 0.289 at 0.0873 rad; the default DOP853 step
     removes the error that the open loop magnifies:
-    test_open_loop_sensitivity_far_above_flutter)."""
-    result = optimal_bound(config, "era", [alpha0], BoundSettings())
+    test_open_loop_sensitivity_far_above_flutter). With the tuned gains at 0.0873 rad the
+    first optimum at the stable end (47.85 m/s) was 1.2 % off its replay, 0.0526 against
+    0.0533 E_deck(0); re-solved from itself it ends at 7.6e-8 and agrees
+    (docs/design.md, "The replay check")."""
+    from ersa.models.system import replace_controller
+
+    damper = config.damper("era")
+    if controller == "tuned":
+        damper = replace_controller(damper, ersa.load_controller(TUNED), str(TUNED))
+    result = optimal_bound(config, damper, [alpha0], BoundSettings())
+    assert result.replay_agrees[0], result.reason[0]
     assert result.replay_mismatch[0] < 0.01
+    assert result.bracket[0][0] >= result.v_controller[0]
 
 
 @pytest.mark.slow
