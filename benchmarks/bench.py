@@ -15,7 +15,8 @@ machine: each contender is timed several times and the best time kept.
     same wind record and equations for every contender: ersa compiled, ersa in CasADi's
     virtual machine, ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-6) on a plain numpy
     right-hand side with the wind interpolated, and a plain numpy RK4 loop;
-(b) 100 scenarios batched against 100 sequential compiled runs;
+(b) 100 scenarios batched (2 processes, 2 threads, 1 worker) against a loop of 100
+    compiled runs, 5 rounds (:func:`hundred_scenarios`);
 (c) one linear critical-speed computation;
 (d) RFA fits with 2 lags (the example's table, and a 7-point one) against as many bare
     numpy least-squares solves, and `ersa flutter --method statespace` on the 7-point
@@ -91,7 +92,7 @@ from ersa.rfa.derivatives import FlutterDerivatives
 
 TARGETS = {
     "scenario_vs_solve_ivp": 30.0, "scenario_vs_numpy_rk4": 50.0, "scenario_seconds": 0.020,
-    "batch_speedup": 1.5, "critical_speed_seconds": 0.2, "rfa_fit_seconds": 3.0,
+    "batch_speedup": 1.8, "critical_speed_seconds": 0.2, "rfa_fit_seconds": 3.0,
     "lmi_seconds": 2.0, "flutter_startup_seconds": 0.5, "pk_seconds": 0.09,
     "design_lmi_seconds": 2.0,
     "robustness_500_seconds": 10.0,
@@ -171,6 +172,56 @@ def bound_bisection(config, quick: bool = False) -> tuple[dict, dict]:
     return times, {"alpha0": 0.1745, "horizon": settings.horizon, "tol": settings.tol,
                    "v_bound": bound.v_bound[0], "v_controller": bound.v_controller[0],
                    "problems": bound.evaluations[0]}
+
+
+def hundred_scenarios(model, duration: float, x0, wind, dt: float, n: int = 100,
+                      rounds: int = 5) -> dict:
+    """(b): ``n`` scenarios of ``duration`` [s] (speeds 30–38 m/s, one wind record) as a
+    loop of :func:`ersa.simulate` calls (the sequential baseline: what a script does), as
+    one :func:`ersa.sim.simulate_batch` on one worker (the batch's own overhead, no
+    parallelism) and on 2 workers each way (processes, threads), back to back ``rounds``
+    times. Per contender the best wall time and per way the median over the rounds of
+    each round's loop (and one-worker batch) over it, with the range, and whether its
+    results equal the loop's bit for bit. The machine's noise moves single rounds by
+    ±20 %, so the median is the figure (a round's ratio above 2 is that noise, or the
+    loop's per-call set-up, which a batch pays once)."""
+    from ersa.sim import SimulationSettings, simulate, simulate_batch
+
+    speeds = np.linspace(30.0, 38.0, n)
+    winds = [wind] * n
+    one = SimulationSettings(dt=dt, threads=1)
+    contenders = {"batch_1": one, "processes": SimulationSettings(dt=dt, parallel="processes"),
+                  "threads": SimulationSettings(dt=dt, parallel="threads")}
+    simulate_batch(model, speeds[:2], duration, [x0] * 2, winds=winds[:2], settings=one)
+    walls: dict[str, list[float]] = {name: [] for name in ("loop", *contenders)}
+    identical = dict.fromkeys(contenders, True)
+    for _ in range(rounds):
+        start = time.perf_counter()
+        reference = [simulate(model, v, duration, x0, wind=wind, settings=one)
+                     for v in speeds]
+        walls["loop"].append(time.perf_counter() - start)
+        for name, settings in contenders.items():
+            start = time.perf_counter()
+            runs = simulate_batch(model, speeds, duration, [x0] * n, winds=winds,
+                                  settings=settings)
+            walls[name].append(time.perf_counter() - start)
+            identical[name] = identical[name] and all(
+                np.array_equal(a.states, b.states) for a, b in zip(runs, reference,
+                                                                   strict=True))
+            del runs
+        del reference
+    out: dict = {"scenarios": n, "rounds": rounds,
+                 "default": SimulationSettings().resolved_parallel,
+                 "loop": {"best": min(walls["loop"])}}
+    for name in contenders:
+        against = {base: np.asarray(walls[base]) / np.asarray(walls[name])
+                   for base in ("loop", "batch_1")}
+        out[name] = {"best": min(walls[name]), "identical": identical[name],
+                     "speedup_median": float(np.median(against["loop"])),
+                     "speedup_range": (float(against["loop"].min()),
+                                       float(against["loop"].max())),
+                     "parallel_median": float(np.median(against["batch_1"]))}
+    return out
 
 
 def best_time(fn: Callable[[], object], repeats: int = 3) -> float:
@@ -289,7 +340,7 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
     import ersa
     from ersa.flutter import critical_speed
     from ersa.rfa import read_derivatives
-    from ersa.sim import SimulationSettings, simulate, simulate_batch
+    from ersa.sim import SimulationSettings, simulate
     from ersa.sim.compiled import jit_enabled
     from ersa.wind import generate_wind
 
@@ -336,17 +387,12 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
     ratios["scenario_vs_uncompiled"] = times["ersa_uncompiled"] / times["ersa_compiled"]
 
     say("(b) 100 scenarios: batched against sequential")
-    n = 20 if quick else 100
-    speeds = np.linspace(30.0, 38.0, n)
-    winds = [wind.samples] * n
-    simulate_batch(model, speeds[:2], duration, [x0] * 2, winds=winds[:2], settings=compiled)
-    times["sequential_100"] = best_time(
-        lambda: [simulate(model, s_, duration, x0, wind=wind.samples, settings=compiled)
-                 for s_ in speeds], 1)
-    times["batched_100"] = best_time(
-        lambda: simulate_batch(model, speeds, duration, [x0] * n, winds=winds,
-                               settings=compiled), repeats)
-    ratios["batch_speedup"] = times["sequential_100"] / times["batched_100"]
+    results["batch_100"] = hundred_scenarios(model, duration, x0, wind.samples, dt,
+                                             20 if quick else 100, 1 if quick else 5)
+    b = results["batch_100"]
+    times["sequential_100"] = b["loop"]["best"]
+    times["batched_100"] = b[b["default"]]["best"]
+    ratios["batch_speedup"] = b[b["default"]]["speedup_median"]
 
     say("(c) linear critical speed")
     times["critical_speed"] = best_time(lambda: critical_speed(model), repeats + 2)
@@ -478,7 +524,7 @@ def run_benchmarks(quick: bool = False, progress: Callable[[str], None] | None =
         "scenario_vs_solve_ivp": ratios["scenario_vs_solve_ivp"] >= 30,
         "scenario_vs_numpy_rk4": ratios["scenario_vs_numpy_rk4"] >= 50,
         "scenario_under_20ms": times["ersa_compiled"] < 0.020,
-        "batch_speedup": ratios["batch_speedup"] >= 1.5,
+        "batch_speedup_1.8x": ratios["batch_speedup"] >= 1.8,
         "critical_speed_under_0.2s": times["critical_speed"] < 0.2,
         "rfa_fit_under_3s": times["rfa_fit"] < 3.0,
         "aero_model_cold_10_points_cpu_under_3s": times["aero_model_cold_10_points_cpu"] < 3.0,
@@ -1088,6 +1134,23 @@ def _fit_benchmarks(config: Config, data: FlutterDerivatives, results: dict,
                                               / times["flutter_warm_7_points_cpu"])
 
 
+def hundred_report(results: dict) -> list[str]:
+    """The lines of (b)."""
+    b = results["batch_100"]
+    lines = [f"(b) {b['scenarios']} scenarios, {b['rounds']} rounds: the sequential loop of "
+             f"simulate calls {b['loop']['best']:.3f} s (best); batched on 2 workers, "
+             "median of the rounds' loop over batch (target >= 1.8x):"]
+    for way in ("processes", "threads"):
+        e = b[way]
+        lines.append(f"    {way:<9} {e['best']:.3f} s best, {e['speedup_median']:.2f}x "
+                     f"({e['speedup_range'][0]:.2f}-{e['speedup_range'][1]:.2f}x); against "
+                     f"the same batch on 1 worker {e['parallel_median']:.2f}x; identical "
+                     f"{e['identical']}")
+    lines.append(f"    the 1-worker batch {b['batch_1']['best']:.3f} s best; the library's "
+                 f"default: {b['default']}")
+    return lines
+
+
 def format_report(results: dict) -> str:
     """The benchmark figures as a readable table."""
     t, r = results["times"], results["ratios"]
@@ -1100,9 +1163,7 @@ def format_report(results: dict) -> str:
     lines += [f"    solve_ivp / ersa  {r['scenario_vs_solve_ivp']:8.1f}x   (target >= 30x)",
               f"    numpy RK4 / ersa  {r['scenario_vs_numpy_rk4']:8.1f}x   (target >= 50x)",
               f"    uncompiled / ersa {r['scenario_vs_uncompiled']:8.1f}x",
-              "(b) 100 scenarios:",
-              f"    sequential {t['sequential_100']:.3f} s, batched {t['batched_100']:.3f} s, "
-              f"speed-up {r['batch_speedup']:.2f}x (target >= 1.5x)",
+              *hundred_report(results),
               f"(c) linear critical speed   {1e3 * t['critical_speed']:8.1f} ms (target < 200)",
               f"(d) RFA fit, 2 lags         {t['rfa_fit']:8.2f} s  (target < 3), "
               f"{r['rfa_fit_vs_lstsq']:.1f}x its {results['fit_evaluations']} bare "
@@ -1446,7 +1507,7 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
             for seed in range(1, seeds + 1) for name in config.dampers]
     run_scenarios(config, jobs[:len(config.dampers)], threads=1)  # build and compile
     out: dict = {"scenarios": len(jobs), "load_before": _load(), "rounds": [],
-                 "default": SimulationSettings().parallel}
+                 "default": SimulationSettings().resolved_parallel}
     identical = dict.fromkeys(WAYS, True)
     for _ in range(rounds):  # back to back, so that each round sees about the same load
         sequential, row = _timed(lambda: run_scenarios(config, jobs, threads=1))
@@ -1574,7 +1635,7 @@ def analysis_batches(config: Config, duration: float = 300.0, rounds: int = 2) -
         == values["compare_with_j1_sequential"],
         "boundary": values["boundary_processes"].v_crit == values["boundary_pool"].v_crit
         == values["boundary_sequential"].v_crit}
-    out["default"] = SimulationSettings().parallel
+    out["default"] = SimulationSettings().resolved_parallel
     return out
 
 
@@ -1691,7 +1752,9 @@ def scenario_growth(config: Config, quick: bool, repeats: int) -> dict:
 
 def scenario_benchmarks(config: Config, results: dict, quick: bool, repeats: int) -> None:
     """(b2) and (q) into ``results``."""
-    batch = scenario_batch(config, 30.0 if quick else 300.0, 2 if quick else 6,
+    # 34 records × 3 dampers: the 100 scenarios of (b), a Monte Carlo's size; 6 records
+    # (18 scenarios, 0.2 s of work) left the fork and hand-over 6 % of the batch
+    batch = scenario_batch(config, 30.0 if quick else 300.0, 2 if quick else 34,
                            1 if quick else 3)
     results["scenario_batch"] = batch
     results["two_core_ceiling"] = two_core_ceiling()

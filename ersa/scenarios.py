@@ -201,9 +201,9 @@ def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scen
         Workers of the runs (1: one after the other).
     uncontrolled : sequence, optional
         Per job, a bare-deck run of its scenario to reuse (or None).
-    parallel : {"processes", "threads"}, optional
-        How the workers run (:attr:`SimulationSettings.parallel`, whose default is
-        taken when None); the results do not depend on it, nor on ``threads``.
+    parallel : {"auto", "processes", "threads"}, optional
+        How the workers run (:attr:`SimulationSettings.parallel`, whose default "auto"
+        is taken when None); the results do not depend on it, nor on ``threads``.
 
     Returns
     -------
@@ -292,7 +292,7 @@ def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scen
     bare_steps = sum(steps(sc) for key, sc in distinct.items() if key not in bare_given)
     own_steps = sum(steps(sc) for _, sc in jobs)
     shares = _shares(keys, {key: key not in bare_given for key in distinct}, pooled.threads) \
-        if pooled.parallel == "processes" and pooled.threads > 1 else None
+        if pooled.resolved_parallel == "processes" and pooled.threads > 1 else None
     if shares is None:  # the winds and bare runs first, then the controlled runs
         shared = dict(zip(distinct, map_runs(wind_and_bare, distinct, pooled,
                                              steps=bare_steps), strict=True))

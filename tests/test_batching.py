@@ -22,6 +22,7 @@ from ersa.errors import SimulationError
 from ersa.numerics import single_threaded_blas
 from ersa.scenarios import Scenario, _shares, compare_dampers, run_scenarios
 from ersa.sim import SimulationSettings, integrators, simulate_batch
+from ersa.sim import compiled as jit
 from ersa.wind import generate_wind
 
 linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"),
@@ -310,7 +311,7 @@ def test_a_wind_record_does_not_depend_on_the_blas_threads_around_it():
 
 
 def test_bad_batch_settings_are_refused():
-    with pytest.raises(SimulationError, match="parallel must be processes or threads"):
+    with pytest.raises(SimulationError, match="parallel must be auto or processes or threads"):
         SimulationSettings(parallel="mpi")
     for bad in (0, 1.5, True):
         with pytest.raises(SimulationError, match="threads must be a whole number"):
@@ -320,7 +321,7 @@ def test_bad_batch_settings_are_refused():
 @linux_only
 def test_a_batch_below_the_fork_threshold_stays_in_this_process(monkeypatch):
     monkeypatch.setattr(integrators, "FORK_STEPS", 1000)
-    settings = SimulationSettings()
+    settings = SimulationSettings(parallel="processes")
     assert len(set(integrators.map_runs(lambda _: os.getpid(), [0, 1], settings,
                                         steps=999))) == 1
     assert len(set(integrators.map_runs(lambda _: os.getpid(), [0, 1], settings,
@@ -366,3 +367,21 @@ def test_no_fork_beside_a_running_thread_of_the_program():
     thread.start()
     thread.join()
     assert seen == [False]
+
+
+@linux_only
+def test_auto_takes_threads_for_compiled_rk4_and_processes_otherwise(monkeypatch):
+    """The default way (parallel "auto"): threads where the steps are compiled RK4 (they
+    release the GIL), processes for CVODES and the virtual machine, whose calls hold it;
+    an explicit way is kept. Checked by where the runs run: one process id for threads."""
+    assert SimulationSettings().parallel == "auto"
+    assert SimulationSettings().resolved_parallel == ("threads" if jit.jit_enabled()
+                                                      else "processes")
+    assert SimulationSettings(integrator="cvodes").resolved_parallel == "processes"
+    assert SimulationSettings(compiled=False).resolved_parallel == "processes"
+    assert SimulationSettings(parallel="processes").resolved_parallel == "processes"
+    assert SimulationSettings(parallel="threads", compiled=False).resolved_parallel == \
+        "threads"
+    monkeypatch.setattr(integrators, "FORK_STEPS", 0)
+    pids = set(integrators.map_runs(lambda _: os.getpid(), [0, 1], SimulationSettings()))
+    assert (pids == {os.getpid()}) if jit.jit_enabled() else (len(pids) == 2)

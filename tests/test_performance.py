@@ -139,7 +139,6 @@ def test_bench_quick_reports_every_figure(capsys):
     for ratio, (slow, fast) in {"scenario_vs_solve_ivp": ("solve_ivp_rk45", "ersa_compiled"),
                                 "scenario_vs_numpy_rk4": ("numpy_rk4", "ersa_compiled"),
                                 "scenario_vs_uncompiled": ("ersa_uncompiled", "ersa_compiled"),
-                                "batch_speedup": ("sequential_100", "batched_100"),
                                 "robustness_vs_critical_speed": ("critical_speed_x500",
                                                                  "robustness_500"),
                                 "field_vs_cholesky": ("span_field_cholesky",
@@ -148,6 +147,11 @@ def test_bench_quick_reports_every_figure(capsys):
                                                           "span_buffeting_bare_and_era")
                                 }.items():
         assert ratios[ratio] == pytest.approx(times[slow] / times[fast], rel=1e-12)
+    # (b)'s speed-up is the median of its rounds' ratios (one round in --quick)
+    b = data["batch_100"]
+    assert ratios["batch_speedup"] == b[b["default"]]["speedup_median"]
+    assert ratios["batch_speedup"] == pytest.approx(times["sequential_100"]
+                                                    / times["batched_100"], rel=1e-12)
     # the tuning's outcome is reported as found (its success is tests/test_tune.py's job)
     assert isinstance(data["tune_success"], bool) and data["tune_status"]
     (line,) = [t for t in BENCH.format_report(data).splitlines() if t.startswith("(i)")]
@@ -168,3 +172,20 @@ def test_bench_without_a_source_checkout_says_how_to_run_it(tmp_path, monkeypatc
     assert out == "" and len(err.splitlines()) == 1, err
     assert err.startswith("ersa: error: bench runs the benchmarks of a source checkout")
     assert "benchmarks/bench.py" in err and "pip install -e ." in err
+
+
+def test_hundred_scenarios_batches_equal_the_loop_bit_for_bit(example):
+    """(b) of ``ersa bench`` on 4 short scenarios, one round: each way's results equal the
+    loop's bit for bit, and with one round each median is that round's loop over batch."""
+    model = ersa.build_model(example, "era")
+    wind = generate_wind(35.0, 0.2, 2.0, 0.02, seed=3)
+    out = BENCH.hundred_scenarios(model, 2.0, model.initial_state(alpha=0.01), wind.samples,
+                                  0.02, n=4, rounds=1)
+    for way in ("batch_1", "processes", "threads"):
+        assert out[way]["identical"] is True
+        assert out[way]["speedup_median"] == pytest.approx(out["loop"]["best"]
+                                                           / out[way]["best"], rel=1e-12)
+        assert out[way]["speedup_range"][0] == out[way]["speedup_range"][1]
+    assert out["batch_1"]["parallel_median"] == 1.0
+    assert any(line.startswith("(b) 4 scenarios") for line in BENCH.hundred_report(
+        {"batch_100": out}))

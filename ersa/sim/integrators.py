@@ -62,11 +62,14 @@ class SimulationSettings:
     threads : int
         Workers of a batch (:func:`simulate_batch`, :func:`ersa.run_scenarios`): threads
         or processes, as ``parallel`` says; 1 runs it one run after the other.
-    parallel : {"processes", "threads"}
+    parallel : {"auto", "processes", "threads"}
         How a batch shares its workers (:func:`map_runs`): forked processes, this one
         taking a share (:func:`ersa.workers.fork_map`), or threads; the results are the
-        same bit for bit. The default is what ``ersa bench`` (b2) measured to pay
-        (benchmarks/README.md).
+        same bit for bit. "auto" (the default, :attr:`resolved_parallel`) takes threads
+        for compiled RK4, whose steps release the GIL, and processes otherwise (CVODES,
+        CasADi's virtual machine), as ``ersa bench`` (b), (b2) measured to pay
+        (benchmarks/README.md: on 2 cores, 100 scenarios of 300 s, threads 1.99-2.29x
+        over a loop of runs in the rounds' medians, processes 1.69-1.94x).
     """
 
     dt: float = 0.02
@@ -78,7 +81,7 @@ class SimulationSettings:
     atol: float = 1e-11
     compiled: bool = True
     threads: int = 2
-    parallel: str = "processes"
+    parallel: str = "auto"
 
     def __post_init__(self) -> None:
         if not (self.dt > 0 and math.isfinite(self.dt)):
@@ -95,7 +98,17 @@ class SimulationSettings:
                                   f"{self.threads!r}", "threads")
 
 
-PARALLEL = ("processes", "threads")
+    @property
+    def resolved_parallel(self) -> str:
+        """The way a batch runs: ``parallel``, or for "auto" "threads" where the steps are
+        compiled RK4 (the GIL released in each call) and "processes" otherwise."""
+        if self.parallel != "auto":
+            return self.parallel
+        return "threads" if self.integrator == "rk4" and self.compiled and jit_enabled() \
+            else "processes"
+
+
+PARALLEL = ("auto", "processes", "threads")
 """The ways a batch shares its workers (:attr:`SimulationSettings.parallel`)."""
 
 
@@ -392,7 +405,8 @@ def map_runs(run: Callable, items, settings: SimulationSettings,
     """``[run(item) for item in items]`` on ``settings.threads`` workers, in order either
     way, with the same results bit for bit.
 
-    ``settings.parallel`` chooses the workers. ``"processes"``: forked children share the
+    ``settings.parallel`` chooses the workers (:attr:`SimulationSettings.resolved_parallel`
+    for "auto"). ``"processes"``: forked children share the
     items with this process (:func:`ersa.workers.fork_map`); they inherit the built models
     and the inputs, and ``run`` should return only what the caller needs, since its
     results come back by pickling (their arrays through shared memory, not copied).
@@ -414,7 +428,7 @@ def map_runs(run: Callable, items, settings: SimulationSettings,
     # no huge pages for the runs' large arrays, which cost more kernel time than they save
     # (ersa.numerics.without_huge_pages), whose memory the heap keeps for the next ones
     # rather than have the kernel zero fresh pages for them (ersa.numerics.reused_heap)
-    forked = workers > 1 and settings.parallel == "processes" and can_fork()
+    forked = workers > 1 and settings.resolved_parallel == "processes" and can_fork()
     threaded = workers > 1 and not forked and settings.integrator == "rk4" \
         and settings.compiled and jit_enabled()  # threads also where no fork is possible
     with single_threaded_blas(), without_huge_pages(), reused_heap():
