@@ -189,3 +189,61 @@ def test_hundred_scenarios_batches_equal_the_loop_bit_for_bit(example):
     assert out["batch_1"]["parallel_median"] == 1.0
     assert any(line.startswith("(b) 4 scenarios") for line in BENCH.hundred_report(
         {"batch_100": out}))
+
+
+def test_an_nlp_compiled_in_parts_solves_as_the_virtual_machine(tmp_path, monkeypatch, capsys):
+    """compiled_nlpsol builds the NLP's functions as translation units compiled side by
+    side and linked into one library (jit._NLP_PARTS): the library holds every function,
+    nothing falls back to the virtual machine, and IPOPT on it finds the constrained
+    Rosenbrock optimum that the virtual machine's solver finds, and that of the closed
+    form: min (1 - x)² + 100 (y - x²)² on x² + y² ≤ 1 lies on the circle, at (0.7864, 0.6177)
+    (the stationarity conditions solved by scipy here)."""
+    import ctypes
+
+    import casadi as ca
+    from scipy.optimize import brentq
+
+    if not jit.jit_enabled():
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("ERSA_CACHE_DIR", str(tmp_path))
+    w = ca.MX.sym("w", 2)
+    nlp = {"x": w, "f": (1 - w[0]) ** 2 + 100 * (w[1] - w[0] ** 2) ** 2,
+           "g": w[0] ** 2 + w[1] ** 2}
+    options = {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-12}}
+    args = {"x0": [0.0, 0.0], "lbg": -np.inf, "ubg": 1.0}
+    compiled = jit.compiled_nlpsol("parts_test", "ipopt", nlp, options)(**args)
+    virtual = ca.nlpsol("vm", "ipopt", nlp, options)(**args)
+    assert "virtual machine" not in capsys.readouterr().err
+    (library,) = (tmp_path / "jit").glob("parts_test_*.so")
+    handle = ctypes.CDLL(str(library))
+    for name in ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l", "nlp_grad"):
+        assert hasattr(handle, name), name
+    x, y = np.asarray(compiled["x"]).ravel()
+    np.testing.assert_allclose([x, y], np.asarray(virtual["x"]).ravel(), atol=1e-9)
+
+    # on the circle x = cos t, y = sin t: d/dt f = 0
+    def slope(t):
+        c, s = np.cos(t), np.sin(t)
+        return 2 * (1 - c) * s + 200 * (s - c * c) * (c + 2 * c * s)
+    t = brentq(slope, 0.5, 1.0)
+    np.testing.assert_allclose([x, y], [np.cos(t), np.sin(t)], atol=1e-6)
+
+
+def test_a_unit_that_does_not_compile_fails_the_build_in_one_line(tmp_path):
+    """One bad translation unit of several: one SolverError line with the compiler's
+    message, no library, and no build folder or compiler process left behind."""
+    from ersa.errors import SolverError
+
+    if not jit.jit_enabled():
+        pytest.skip("no C compiler")
+    library = tmp_path / "two.so"
+    with pytest.raises(SolverError) as caught:
+        jit._build(("int good(void) { return 1; }\n", "this is not C\n"), library)
+    message = str(caught.value)
+    assert message.startswith("compiling generated code failed (")
+    assert "\n" not in message and "error" in message
+    assert not library.exists() and list(tmp_path.iterdir()) == []
+    jit._build(("int one(void) { return 1; }\n", "int two(void) { return 2; }\n"), library)
+    import ctypes
+    handle = ctypes.CDLL(str(library))
+    assert (handle.one(), handle.two()) == (1, 2)

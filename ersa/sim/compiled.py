@@ -188,7 +188,8 @@ def compile_function(function: ca.Function, compiled: bool = True
         return _LOADED[key]
 
 
-def _load_verified(source: str, library: Path, load: Callable[[Path], Any],
+def _load_verified(source: str | tuple[str, ...], library: Path,
+                   load: Callable[[Path], Any],
                    fallback: Callable[[], Any]) -> Any:
     """``load(library)`` of a cached library, rebuilt first when the entry is missing or
     damaged (truncated, another machine's, not a library), and rebuilt once more if loading
@@ -215,7 +216,8 @@ def _load_verified(source: str, library: Path, load: Callable[[Path], Any],
         return fallback()
 
 
-def _load_built(source: str, library: Path, load: Callable[[Path], Any]) -> Any:
+def _load_built(source: str | tuple[str, ...], library: Path,
+                load: Callable[[Path], Any]) -> Any:
     if not _intact(library):
         _build(source, library)
     try:
@@ -305,9 +307,14 @@ def _own_machine() -> int:
     return struct.unpack_from("<H" if header[5] == 1 else ">H", header, 18)[0]
 
 
-def _build(source: str, library: Path) -> None:
+def _build(source: str | tuple[str, ...], library: Path) -> None:
     """Compile ``source`` into ``library`` through a private build folder beside it (named
-    like :func:`ersa.io.temporary_name`, so a killed build's folder is removed later)."""
+    like :func:`ersa.io.temporary_name`, so a killed build's folder is removed later).
+
+    A tuple of sources (translation units that share no external name: CasADi's
+    generators of different names, each its own prefix for its helpers) is compiled one compiler per
+    core at a time and linked into one library: an NLP's Hessian and constraint Jacobian
+    compile side by side (:func:`compiled_nlpsol`)."""
     from ersa.io import remove_stale_temporaries, temporary_name
 
     library.parent.mkdir(parents=True, exist_ok=True)
@@ -315,18 +322,61 @@ def _build(source: str, library: Path) -> None:
     tmp = temporary_name(library.parent / "build", "build")
     tmp.mkdir()
     try:
-        c_file = Path(tmp) / "generated.c"
-        c_file.write_text(source)
         partial = Path(tmp) / library.name
-        result = subprocess.run([compiler(), *FLAGS, str(c_file), "-o", str(partial), "-lm"],
-                                capture_output=True, text=True, check=False)
-        if result.returncode != 0:
-            detail = " ".join(result.stderr.split())[:300] or f"exit {result.returncode}"
-            raise SolverError(f"compiling generated code failed ({detail}); ERSA_JIT=0 runs "
-                              "without a compiler")
+        if isinstance(source, str):
+            c_file = Path(tmp) / "generated.c"
+            c_file.write_text(source)
+            _compile([[compiler(), *FLAGS, str(c_file), "-o", str(partial), "-lm"]], Path(tmp))
+        else:
+            units = []
+            for i, text in enumerate(source):
+                units.append(Path(tmp) / f"generated_{i}.c")
+                units[-1].write_text(text)
+            compile_only = [flag for flag in FLAGS if flag != "-shared"]
+            _compile([[compiler(), *compile_only, "-c", str(unit), "-o", str(unit.with_suffix(
+                ".o"))] for unit in units], Path(tmp))
+            _compile([[compiler(), *FLAGS, *(str(unit.with_suffix(".o")) for unit in units),
+                       "-o", str(partial), "-lm"]], Path(tmp))
         os.replace(partial, library)  # atomic: a concurrent process sees all or nothing
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _compile(commands: list[list[str]], folder: Path) -> None:
+    """Run the compiler ``commands``, as many at once as there are cores, each one's
+    messages in a file of ``folder``; on the first failure the others are stopped and a
+    :class:`SolverError` names the compiler's first message."""
+    import time
+
+    pending = list(enumerate(commands))
+    running: list[tuple[subprocess.Popen, Path]] = []
+    failed = None
+    try:
+        while pending or running:
+            while pending and len(running) < (os.cpu_count() or 1) and failed is None:
+                i, command = pending.pop(0)
+                log = folder / f"compiler_{i}.txt"
+                with open(log, "w") as handle:
+                    running.append((subprocess.Popen(command, stdout=handle, stderr=handle,
+                                                     stdin=subprocess.DEVNULL), log))
+            done = [(p, log) for p, log in running if p.poll() is not None]
+            for p, log in done:
+                running.remove((p, log))
+                if p.returncode != 0 and failed is None:
+                    failed = " ".join(log.read_text(errors="replace").split())[:300] \
+                        or f"exit {p.returncode}"
+                    pending.clear()
+            if failed is not None:
+                break
+            if not done:
+                time.sleep(0.02)
+    finally:
+        for p, _ in running:  # a failure elsewhere, or an interrupt: no compiler left behind
+            p.kill()
+            p.wait()
+    if failed is not None:
+        raise SolverError(f"compiling generated code failed ({failed}); ERSA_JIT=0 runs "
+                          "without a compiler")
 
 
 def external_function(function: ca.Function, extra: tuple[ca.Function, ...] = ()
@@ -350,7 +400,12 @@ def external_function(function: ca.Function, extra: tuple[ca.Function, ...] = ()
                               lambda: function)
 
 
-_NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l", "nlp_grad")
+_NLP_PARTS = (("nlp_hess_l",), ("nlp_jac_g",),
+              ("nlp", "nlp_f", "nlp_g", "nlp_grad_f", "nlp_grad"))
+"""The NLP's functions (``nlp`` the oracle) in the translation units that
+:func:`compiled_nlpsol` compiles side by side: the bound's Hessian of the Lagrangian takes
+most of the compile (63 s of 109 s for the test suite's RK4 problem on this project's
+machine, the constraint Jacobian 23 s), so it compiles alone beside the rest."""
 
 
 def compiled_nlpsol(name: str, plugin: str, nlp: dict, options: dict) -> ca.Function:
@@ -373,12 +428,16 @@ def compiled_nlpsol(name: str, plugin: str, nlp: dict, options: dict) -> ca.Func
         if os.environ.get("ERSA_JIT", "1") != "0":
             _warn_once("no C compiler found: simulations run in CasADi's virtual machine")
         return solver
-    generator = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-    generator.add(solver.oracle())
-    for function in _NLP_FUNCTIONS:
-        generator.add(solver.get_function(function))
-    source = generator.dump()
-    digest = hashlib.sha256((source + " ".join(FLAGS)).encode()).hexdigest()[:20]
+    sources = []
+    for i, part in enumerate(_NLP_PARTS):  # compiled side by side, linked into one library
+        # the generator's name prefixes its helpers (casadi_sq, ...): one per part
+        generator = ca.CodeGenerator(f"{name}_{i}.c", {"with_header": False})
+        for function in part:
+            generator.add(solver.oracle() if function == "nlp" else
+                          solver.get_function(function))
+        sources.append(generator.dump())
+    source = tuple(sources)
+    digest = hashlib.sha256(("\0".join(source) + " ".join(FLAGS)).encode()).hexdigest()[:20]
     library = jit_cache_dir() / f"{name}_{digest}.so"
     with _LOCK:
         return _load_verified(

@@ -68,7 +68,7 @@ class SimulationSettings:
         same bit for bit. "auto" (the default, :attr:`resolved_parallel`) takes threads
         for compiled RK4, whose steps release the GIL, and processes otherwise (CVODES,
         CasADi's virtual machine), as ``ersa bench`` (b), (b2) measured to pay
-        (benchmarks/README.md: on 2 cores, 100 scenarios of 300 s, threads 1.99-2.29x
+        (benchmarks/README.md: on 2 cores, 100 scenarios of 300 s, threads 1.89-2.29x
         over a loop of runs in the rounds' medians, processes 1.69-1.94x).
     """
 
