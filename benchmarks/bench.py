@@ -1500,14 +1500,14 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
     """
     import ersa
     from ersa import workers
-    from ersa.scenarios import Scenario, run_scenarios
+    from ersa.scenarios import Scenario, run_scenarios, scenario_parallel
     from ersa.sim import SimulationSettings
 
     jobs = [(name, Scenario(duration=duration, turbulence_intensity=0.05, seed=seed))
             for seed in range(1, seeds + 1) for name in config.dampers]
     run_scenarios(config, jobs[:len(config.dampers)], threads=1)  # build and compile
     out: dict = {"scenarios": len(jobs), "load_before": _load(), "rounds": [],
-                 "default": SimulationSettings().resolved_parallel}
+                 "default": scenario_parallel(SimulationSettings())}
     identical = dict.fromkeys(WAYS, True)
     for _ in range(rounds):  # back to back, so that each round sees about the same load
         sequential, row = _timed(lambda: run_scenarios(config, jobs, threads=1))
@@ -1588,7 +1588,7 @@ def analysis_batches(config: Config, duration: float = 300.0, rounds: int = 2) -
     ``rounds`` times; the best round of each, its CPU times and whether the results are
     the same."""
     import ersa.boundary as boundary
-    from ersa.scenarios import compare_dampers, critical_speed_gain_of
+    from ersa.scenarios import compare_dampers, critical_speed_gain_of, scenario_parallel
     from ersa.sim import SimulationSettings
 
     j1 = {name: critical_speed_gain_of(config, name) for name in config.dampers}
@@ -1635,7 +1635,7 @@ def analysis_batches(config: Config, duration: float = 300.0, rounds: int = 2) -
         == values["compare_with_j1_sequential"],
         "boundary": values["boundary_processes"].v_crit == values["boundary_pool"].v_crit
         == values["boundary_sequential"].v_crit}
-    out["default"] = SimulationSettings().resolved_parallel
+    out["default"] = scenario_parallel(SimulationSettings())  # compare's way
     return out
 
 

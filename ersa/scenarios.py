@@ -287,6 +287,7 @@ def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scen
     pooled = settings or SimulationSettings(threads=threads)
     pooled = dataclasses.replace(pooled, threads=threads, **(
         {} if parallel is None else {"parallel": parallel}))
+    pooled = dataclasses.replace(pooled, parallel=scenario_parallel(pooled))
     def steps(scenario: Scenario) -> int:
         return int(round(scenario.duration / settings_of(scenario).dt))
     bare_steps = sum(steps(sc) for key, sc in distinct.items() if key not in bare_given)
@@ -313,6 +314,16 @@ def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scen
                            damper_obj.name)
             for (_, scenario), key, damper_obj, (own, criteria)
             in zip(jobs, keys, dampers, runs, strict=True)]
+
+
+def scenario_parallel(settings: SimulationSettings) -> str:
+    """How :func:`run_scenarios` shares its workers: ``settings.parallel``, and for "auto"
+    forked processes, whatever the integrator. A scenario's wind synthesis and its
+    criteria are Python and numpy that hold the GIL (the compiled steps are 42–46 % of its
+    CPU), so threads are capped near 1.3× by Amdahl: ``ersa bench`` (b2) on 102 scenarios
+    measured medians of 1.17–1.88× for threads against 1.45–2.29× for processes
+    (benchmarks/README.md)."""
+    return "processes" if settings.parallel == "auto" else settings.parallel
 
 
 BALANCE = 1.125

@@ -67,9 +67,11 @@ class SimulationSettings:
         taking a share (:func:`ersa.workers.fork_map`), or threads; the results are the
         same bit for bit. "auto" (the default, :attr:`resolved_parallel`) takes threads
         for compiled RK4, whose steps release the GIL, and processes otherwise (CVODES,
-        CasADi's virtual machine), as ``ersa bench`` (b), (b2) measured to pay
-        (benchmarks/README.md: on 2 cores, 100 scenarios of 300 s, threads 1.89-2.29x
-        over a loop of runs in the rounds' medians, processes 1.69-1.94x).
+        CasADi's virtual machine), as ``ersa bench`` (b) measured to pay
+        (benchmarks/README.md: on 2 cores, 100 runs of 300 s, threads 1.89-2.41x over a
+        loop of runs in the rounds' medians, processes 1.69-2.19x);
+        :func:`ersa.run_scenarios` forks under "auto", since its winds and criteria hold
+        the GIL (:func:`ersa.scenarios.scenario_parallel`).
     """
 
     dt: float = 0.02
