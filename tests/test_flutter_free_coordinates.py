@@ -251,3 +251,22 @@ def test_cli_names_the_free_coordinates(capsys):
     assert "free coordinates (neutral zero roots, left out): gamma1, gamma2" in out
     assert main(["flutter", str(OTHER), "--damper", "none"]) == 0
     assert "free coordinates" not in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("own, removed", [(0.0, True), (-0.3, True), (0.2, False)])
+def test_a_lone_state_is_dropped_only_where_it_cannot_grow(own, removed):
+    """A state that feeds no other (its column zero off the diagonal) has the eigenvalue
+    A_ii of its own (block triangular): dropped where that is a free integrator (0) or
+    decays, kept where it grows, so that the max Re λ of the kept states is the system's
+    own, by numpy's eigenvalues of the whole matrix."""
+    from ersa.flutter.statespace import coupled_states
+
+    A = np.array([[-0.1, 2.0, 0.0], [-3.0, -0.5, 0.0], [1.0, 1.0, own]])
+    keep = coupled_states(A)
+    assert (2 not in keep) == removed
+    kept = np.linalg.eigvals(A[np.ix_(keep, keep)])
+    dropped = [A[i, i] for i in range(3) if i not in keep]
+    np.testing.assert_allclose(np.sort_complex(np.concatenate([kept, dropped])),
+                               np.sort_complex(np.linalg.eigvals(A)), atol=1e-12)
+    # the 2 x 2 block decays (Re λ = -0.3): a growing lone state sets the verdict
+    assert kept.real.max() == pytest.approx(own if own > 0 else -0.3)

@@ -94,7 +94,10 @@ def coupled_states(A: np.ndarray, protect: tuple[int, ...] | list[int] = ()) -> 
     A state whose column of A is zero outside its own row (e.g. the free rotor angle of
     RMD, then its rate) only integrates; its eigenvalue A_ii says nothing of flutter and
     would pin max Re λ at 0. Such states are removed repeatedly, except those in
-    ``protect`` (e.g. measured states, which a feedback gain couples).
+    ``protect`` (e.g. measured states, which a feedback gain couples), and except where
+    A_ii > 0: the removed state's eigenvalue is exactly A_ii (the matrix is block
+    triangular), so a lone state that grows on its own (a rotor rate with negative
+    damping) is an instability of the system, and is kept for the analyses to see.
     """
     keep = list(range(A.shape[0]))
     if len(keep) == 1:  # a single state has no others to feed back into
@@ -106,7 +109,7 @@ def coupled_states(A: np.ndarray, protect: tuple[int, ...] | list[int] = ()) -> 
         changed = False
         for i in [j for j in keep if j not in protect]:
             others = [j for j in keep if j != i]
-            if np.all(np.abs(A[others, i]) <= tiny):
+            if A[i, i] <= tiny and np.all(np.abs(A[others, i]) <= tiny):
                 keep.remove(i)
                 changed = True
     if not keep:  # every coupling is below round-off of the largest entry
