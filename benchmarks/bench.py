@@ -1507,7 +1507,7 @@ def scenario_batch(config: Config, duration: float, seeds: int, rounds: int = 3)
             for seed in range(1, seeds + 1) for name in config.dampers]
     run_scenarios(config, jobs[:len(config.dampers)], threads=1)  # build and compile
     out: dict = {"scenarios": len(jobs), "load_before": _load(), "rounds": [],
-                 "default": scenario_parallel(SimulationSettings())}
+                 "default": scenario_parallel(SimulationSettings().parallel)}
     identical = dict.fromkeys(WAYS, True)
     for _ in range(rounds):  # back to back, so that each round sees about the same load
         sequential, row = _timed(lambda: run_scenarios(config, jobs, threads=1))
@@ -1635,7 +1635,7 @@ def analysis_batches(config: Config, duration: float = 300.0, rounds: int = 2) -
         == values["compare_with_j1_sequential"],
         "boundary": values["boundary_processes"].v_crit == values["boundary_pool"].v_crit
         == values["boundary_sequential"].v_crit}
-    out["default"] = scenario_parallel(SimulationSettings())  # compare's way
+    out["default"] = scenario_parallel(SimulationSettings().parallel)  # compare's way
     return out
 
 

@@ -302,7 +302,7 @@ def _limit_blas() -> None:
 
 
 def _restore_blas() -> None:
-    _BLAS_STATE.pop("limit").restore_original_limits()
+    _BLAS_STATE["limit"].restore_original_limits()
     _BLAS_STATE["limit"] = None
 
 

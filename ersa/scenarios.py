@@ -285,15 +285,14 @@ def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scen
         return own, criteria
 
     pooled = settings or SimulationSettings(threads=threads)
-    pooled = dataclasses.replace(pooled, threads=threads, **(
-        {} if parallel is None else {"parallel": parallel}))
-    pooled = dataclasses.replace(pooled, parallel=scenario_parallel(pooled))
+    pooled = dataclasses.replace(pooled, threads=threads,
+                                 parallel=scenario_parallel(parallel or pooled.parallel))
     def steps(scenario: Scenario) -> int:
         return int(round(scenario.duration / settings_of(scenario).dt))
     bare_steps = sum(steps(sc) for key, sc in distinct.items() if key not in bare_given)
     own_steps = sum(steps(sc) for _, sc in jobs)
     shares = _shares(keys, {key: key not in bare_given for key in distinct}, pooled.threads) \
-        if pooled.resolved_parallel == "processes" and pooled.threads > 1 else None
+        if pooled.parallel == "processes" and pooled.threads > 1 else None
     if shares is None:  # the winds and bare runs first, then the controlled runs
         shared = dict(zip(distinct, map_runs(wind_and_bare, distinct, pooled,
                                              steps=bare_steps), strict=True))
@@ -316,14 +315,15 @@ def run_scenarios(config: Config, jobs: Sequence[tuple[str | Damper | None, Scen
             in zip(jobs, keys, dampers, runs, strict=True)]
 
 
-def scenario_parallel(settings: SimulationSettings) -> str:
-    """How :func:`run_scenarios` shares its workers: ``settings.parallel``, and for "auto"
+def scenario_parallel(parallel: str) -> str:
+    """How :func:`run_scenarios` shares its workers for
+    :attr:`~ersa.sim.SimulationSettings.parallel` ``parallel``: that way, and for "auto"
     forked processes, whatever the integrator. A scenario's wind synthesis and its
     criteria are Python and numpy that hold the GIL (the compiled steps are 42–46 % of its
     CPU), so threads are capped near 1.3× by Amdahl: ``ersa bench`` (b2) on 102 scenarios
     measured medians of 1.17–1.88× for threads against 1.45–2.29× for processes
     (benchmarks/README.md)."""
-    return "processes" if settings.parallel == "auto" else settings.parallel
+    return "processes" if parallel == "auto" else parallel
 
 
 BALANCE = 1.125

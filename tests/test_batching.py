@@ -384,8 +384,8 @@ def test_auto_takes_threads_for_compiled_rk4_and_processes_otherwise(monkeypatch
         "threads"
     # run_scenarios forks under "auto": its winds and criteria hold the GIL
     from ersa.scenarios import scenario_parallel
-    assert scenario_parallel(SimulationSettings()) == "processes"
-    assert scenario_parallel(SimulationSettings(parallel="threads")) == "threads"
+    assert scenario_parallel(SimulationSettings().parallel) == "processes"
+    assert scenario_parallel("threads") == "threads"
     monkeypatch.setattr(integrators, "FORK_STEPS", 0)
     pids = set(integrators.map_runs(lambda _: os.getpid(), [0, 1], SimulationSettings()))
     assert (pids == {os.getpid()}) if jit.jit_enabled() else (len(pids) == 2)

@@ -23,6 +23,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -312,9 +313,9 @@ def _build(source: str | tuple[str, ...], library: Path) -> None:
     like :func:`ersa.io.temporary_name`, so a killed build's folder is removed later).
 
     A tuple of sources (translation units that share no external name: CasADi's
-    generators of different names, each its own prefix for its helpers) is compiled one compiler per
-    core at a time and linked into one library: an NLP's Hessian and constraint Jacobian
-    compile side by side (:func:`compiled_nlpsol`)."""
+    generators of different names, each its own prefix for its helpers) is compiled one
+    compiler per core at a time and linked into one library: an NLP's Hessian and
+    constraint Jacobian compile side by side (:func:`compiled_nlpsol`)."""
     from ersa.io import remove_stale_temporaries, temporary_name
 
     library.parent.mkdir(parents=True, exist_ok=True)
@@ -323,20 +324,18 @@ def _build(source: str | tuple[str, ...], library: Path) -> None:
     tmp.mkdir()
     try:
         partial = Path(tmp) / library.name
-        if isinstance(source, str):
-            c_file = Path(tmp) / "generated.c"
-            c_file.write_text(source)
-            _compile([[compiler(), *FLAGS, str(c_file), "-o", str(partial), "-lm"]], Path(tmp))
-        else:
-            units = []
-            for i, text in enumerate(source):
-                units.append(Path(tmp) / f"generated_{i}.c")
-                units[-1].write_text(text)
+        units = []
+        for i, text in enumerate((source,) if isinstance(source, str) else source):
+            units.append(Path(tmp) / f"generated_{i}.c")
+            units[-1].write_text(text)
+        if len(units) == 1:
+            inputs = [str(units[0])]
+        else:  # each unit to an object file, side by side, then one link
             compile_only = [flag for flag in FLAGS if flag != "-shared"]
-            _compile([[compiler(), *compile_only, "-c", str(unit), "-o", str(unit.with_suffix(
-                ".o"))] for unit in units], Path(tmp))
-            _compile([[compiler(), *FLAGS, *(str(unit.with_suffix(".o")) for unit in units),
-                       "-o", str(partial), "-lm"]], Path(tmp))
+            _compile([[compiler(), *compile_only, "-c", str(unit), "-o",
+                       str(unit.with_suffix(".o"))] for unit in units], Path(tmp))
+            inputs = [str(unit.with_suffix(".o")) for unit in units]
+        _compile([[compiler(), *FLAGS, *inputs, "-o", str(partial), "-lm"]], Path(tmp))
         os.replace(partial, library)  # atomic: a concurrent process sees all or nothing
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -346,8 +345,6 @@ def _compile(commands: list[list[str]], folder: Path) -> None:
     """Run the compiler ``commands``, as many at once as there are cores, each one's
     messages in a file of ``folder``; on the first failure the others are stopped and a
     :class:`SolverError` names the compiler's first message."""
-    import time
-
     pending = list(enumerate(commands))
     running: list[tuple[subprocess.Popen, Path]] = []
     failed = None

@@ -99,7 +99,6 @@ class SimulationSettings:
             raise SimulationError(f"threads must be a whole number of at least 1, got "
                                   f"{self.threads!r}", "threads")
 
-
     @property
     def resolved_parallel(self) -> str:
         """The way a batch runs: ``parallel``, or for "auto" "threads" where the steps are
