@@ -92,11 +92,17 @@ def stop_pool(pool: ProcessPoolExecutor, finished: bool) -> None:
         pool.shutdown()
         return
     processes = list((getattr(pool, "_processes", None) or {}).values())  # no public handle
+    # its manager thread closes the pool's wake-up pipe as it ends, and concurrent.futures'
+    # exit hook writes to that pipe without a lock (CPython 3.11 checks, then writes): an
+    # exit racing the thread's end printed an EBADF traceback, so it is ended here first
+    manager = getattr(pool, "_executor_manager_thread", None)  # shutdown forgets it
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         process.terminate()
     for process in processes:
         process.join(5)
+    if manager is not None and manager is not threading.current_thread():
+        manager.join(5)
 
 
 def can_fork() -> bool:

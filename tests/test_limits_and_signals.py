@@ -173,6 +173,30 @@ def test_sigterm_ends_robustness_and_its_workers_at_once():
     assert _wait_for(lambda: _gone(workers), 10), "orphaned workers"
 
 
+def _sleep(seconds: float) -> float:
+    time.sleep(seconds)
+    return seconds
+
+
+def test_a_stopped_pool_leaves_nothing_for_the_exit_to_race():
+    """A pool stopped in mid-work has its manager thread ended and its wake-up pipe closed
+    when stop_pool returns: concurrent.futures' exit hook writes to that pipe without a
+    lock, and an exit racing the thread's end printed an EBADF traceback after the one
+    ``ersa: terminated`` line (seen once in CI, the test above)."""
+    from ersa.workers import process_pool, stop_pool
+
+    pool = process_pool(2)
+    futures = [pool.submit(_sleep, 30.0) for _ in range(4)]
+    assert _wait_for(lambda: sum(f.running() for f in futures) >= 2, WAIT)
+    manager = pool._executor_manager_thread
+    wakeup = pool._executor_manager_thread_wakeup
+    start = time.monotonic()
+    stop_pool(pool, finished=False)
+    assert time.monotonic() - start < 10  # the tasks alone take 30 s
+    assert not manager.is_alive() and wakeup._closed
+    wakeup.wakeup()  # what the exit hook does: nothing now, not a write to a closed pipe
+
+
 @pytest.mark.parametrize("argv", [ROBUSTNESS, BOUNDARY], ids=["robustness", "boundary"])
 def test_workers_die_with_a_killed_parent(argv):
     """SIGKILL leaves the main process no chance to end its pool: the workers end
