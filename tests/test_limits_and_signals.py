@@ -11,10 +11,12 @@ from __future__ import annotations
 import json
 import os
 import signal
+import subprocess
 import sys
 import textwrap
 import time
 import tomllib
+from concurrent.futures import process as cfp
 from pathlib import Path
 
 import numpy as np
@@ -195,6 +197,55 @@ def test_a_stopped_pool_leaves_nothing_for_the_exit_to_race():
     assert time.monotonic() - start < 10  # the tasks alone take 30 s
     assert not manager.is_alive() and wakeup._closed
     wakeup.wakeup()  # what the exit hook does: nothing now, not a write to a closed pipe
+
+
+_EXIT_RACE = textwrap.dedent("""
+    # the exit race with its window widened: the exit hook checks the pipe, then writes to
+    # it 2 s later; a manager thread still running closes the pipe 1 s after it starts to
+    import sys, time
+    import concurrent.futures.process as cfp
+    from ersa.workers import process_pool, stop_pool
+
+    def wakeup(self):
+        if not self._closed:
+            if cfp._global_shutdown:  # the exit hook's call
+                time.sleep(2.0)
+            self._writer.send_bytes(b"")
+
+    def close(self, close=cfp._ThreadWakeup.close):
+        time.sleep(1.0)
+        close(self)
+
+    pool = process_pool(2)
+    futures = [pool.submit(time.sleep, 30.0) for _ in range(4)]
+    while sum(f.running() for f in futures) < 2:
+        time.sleep(0.01)
+    cfp._ThreadWakeup.wakeup, cfp._ThreadWakeup.close = wakeup, close
+    if sys.argv[1] == "stop_pool":
+        stop_pool(pool, finished=False)
+    else:  # the pool ended as stop_pool did before: its workers, not its manager thread
+        processes = list(pool._processes.values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.terminate()
+        for process in processes:
+            process.join(5)
+    """)
+
+
+@pytest.mark.skipif(not all(hasattr(cfp, name) for name in ("_ThreadWakeup", "_global_shutdown")),
+                    reason="this Python's concurrent.futures has other internals")
+def test_the_exit_race_with_its_window_widened():
+    """The race itself, made certain: the exit of a process whose pool was ended without
+    its manager thread prints the traceback (so the test can see it), that of one ended by
+    stop_pool prints nothing."""
+    def exit_of(how: str) -> str:
+        done = subprocess.run([sys.executable, "-c", _EXIT_RACE, how], capture_output=True,
+                              text=True, timeout=WAIT)
+        return done.stderr
+
+    assert "Traceback" in exit_of("workers only")
+    assert exit_of("stop_pool") == ""
 
 
 @pytest.mark.parametrize("argv", [ROBUSTNESS, BOUNDARY], ids=["robustness", "boundary"])
