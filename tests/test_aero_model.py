@@ -235,10 +235,12 @@ def test_a_quasi_steady_span_agrees_with_pk_in_every_linear_command(tmp_path):
     assert study.bare == pytest.approx(pk.v_crit, rel=0.005)
 
 
-@pytest.mark.slow
 def test_a_span_on_measured_derivatives_agrees_with_pk(tmp_path):
     """The deck table on the multimode span (five modes, RMD and MEMD with controllers:
-    the closed loops are checked too; about a minute of CPU)."""
+    the closed loops are checked too; 18 s). In the default suite since it found that the
+    span's fits were all refused with an internal error: their lag rows are 10⁷ times the
+    structural ones, and the free-coordinate reduction took every mode for free
+    (tests/test_flutter_free_coordinates.py::test_the_units_of_the_states_change_no_removal)."""
     from ersa.placement import placement_study
 
     deck_table().to_csv(tmp_path / "deck.csv", notation="scanlan")

@@ -270,3 +270,35 @@ def test_a_lone_state_is_dropped_only_where_it_cannot_grow(own, removed):
                                np.sort_complex(np.linalg.eigvals(A)), atol=1e-12)
     # the 2 x 2 block decays (Re λ = -0.3): a growing lone state sets the verdict
     assert kept.real.max() == pytest.approx(own if own > 0 else -0.3)
+
+
+@pytest.mark.parametrize("spread", [1e-4, 1e4, 1e7])
+def test_the_units_of_the_states_change_no_removal(other, era, spread):
+    """The zero roots are the system's, not its states' units. Rescaled by a diagonal
+    similarity D⁻¹ A D whose entries spread over ``spread`` (a span's lag rows are 10⁷
+    times its structural ones), the ERA's free arms at γ = 0.5 rad still lose exactly the
+    four roots numpy finds at zero, the reduced A has the other eigenvalues, and the bare
+    plate with its lag states scaled likewise loses none (numpy: no root near zero). Before
+    the balancing, relative to the largest entry the stiffness looked like round-off, and
+    every modal coordinate of a span on measured derivatives was taken for a free one."""
+    x0 = operating_point(era, 0.5)
+    rng = np.random.default_rng(7)
+    d = spread ** rng.uniform(0.0, 1.0, len(era.state_names))
+    matrices = [state_matrices(era, v, x0)[0] / d[:, None] * d[None, :]
+                for v in (1.0, 50.5, 100.0)]
+    reduction = conserved_reduction(matrices)
+    assert reduction.removed.size == 4
+    for A in matrices:
+        full = np.linalg.eigvals(A)
+        order = np.argsort(np.abs(full))
+        rest = np.sort_complex(full[order[4:]])
+        reduced = np.sort_complex(np.linalg.eigvals(reduction.apply(A)))
+        assert np.allclose(reduced, rest, rtol=1e-7, atol=1e-10)
+        np.testing.assert_allclose(reduction.P @ reduction.Q, np.eye(reduction.keep.size),
+                                   atol=1e-12)
+    bare = ersa.build_model(other, None)
+    lags = np.array([1.0 if n.startswith("ae") else 1.0 / spread for n in bare.state_names])
+    plate = [state_matrices(bare, v, bare.initial_state())[0] / lags[:, None] * lags[None, :]
+             for v in (1.0, 50.5, 100.0)]
+    assert all(np.min(np.abs(np.linalg.eigvals(A))) > 1e-3 for A in plate)
+    assert conserved_reduction(plate).removed.size == 0

@@ -215,8 +215,55 @@ def conserved_reduction(matrices: list[np.ndarray], prefer: tuple[int, ...] = ()
 
     The chains are found from the singular values of the normalised matrices side by side
     (:data:`CONSERVED_TOLERANCE`): first the cyclic (right) one, then the first integrals
-    (left) of the quotient.
+    (left) of the quotient. They are found on the matrices balanced by one diagonal
+    similarity (LAPACK's, powers of 2, exact): a span's lag rows can be 10⁷ times its
+    structural ones, and relative to those its stiffness alone looked like round-off, so
+    that every modal coordinate was taken for a free one. The reduced system's states
+    are the original ones, not their scaled versions.
     """
+    scale = balancing(sum(np.abs(m) for m in matrices))
+    cut = _conserved_reduction([m / scale[:, None] * scale[None, :] for m in matrices], prefer)
+    kept = scale[cut.keep]
+    # D_k P D⁻¹ A D Q D_k⁻¹: similar to the balanced reduction, over the states as named
+    return ConservedReduction(cut.keep, cut.removed, kept[:, None] * cut.P / scale[None, :],
+                              scale[:, None] * cut.Q / kept[None, :], cut.left / scale[None, :])
+
+
+def balancing(matrix: np.ndarray, sweeps: int = 100) -> np.ndarray:
+    """Powers of 2, d, such that D⁻¹ M D (D = diag d) has each state's row and column, off
+    the diagonal, of about equal 1-norm: Parlett and Reinsch's balancing, LAPACK's gebal
+    without its permutations (scipy.linalg.matrix_balance, which costs 0.3 s to import).
+    The similarity is exact in floating point and keeps the eigenvalues.
+
+    Examples
+    --------
+    A coupling of 1e6 one way and 1e-6 the other is balanced by a ratio of 1e6 ≈ 2²⁰:
+
+    >>> d = balancing(np.array([[0.0, 1e6], [1e-6, 0.0]]))
+    >>> bool(d[0] / d[1] == 2.0**20)
+    True
+    """
+    m = np.abs(np.asarray(matrix, dtype=float))
+    np.fill_diagonal(m, 0.0)
+    d = np.ones(m.shape[0])
+    for _ in range(sweeps):  # a few sweeps converge (LAPACK loops likewise)
+        changed = False
+        for i in range(d.size):
+            column, row = m[:, i] @ (d[i] / d), m[i] @ (d / d[i])
+            if column == 0.0 or row == 0.0:  # nothing to balance against
+                continue
+            f = 2.0 ** round(0.5 * math.log2(row / column))
+            if f != 1.0 and column * f + row / f < 0.95 * (column + row):
+                d[i] *= f
+                changed = True
+        if not changed:
+            break
+    return d
+
+
+def _conserved_reduction(matrices: list[np.ndarray], prefer: tuple[int, ...]
+                         ) -> ConservedReduction:
+    """:func:`conserved_reduction` of balanced ``matrices``."""
     n = matrices[0].shape[0]
     eye = np.eye(n)
     # the cyclic directions: z = x_k − R x_r
