@@ -247,3 +247,22 @@ def test_a_unit_that_does_not_compile_fails_the_build_in_one_line(tmp_path):
     import ctypes
     handle = ctypes.CDLL(str(library))
     assert (handle.one(), handle.two()) == (1, 2)
+
+
+def test_a_stopped_compiler_takes_its_children_with_it(tmp_path):
+    """A compiler driver's children (cc1, as) outlive a SIGKILL of the driver alone: the
+    assembler wrote its object file into the build folder after it was removed, which
+    left the folder behind (seen once in CI, the test above). Here the second command's
+    child writes a file 0.5 s on; the first command fails 0.2 s in, the second is
+    stopped, and 1 s later there is still no file."""
+    import time
+
+    from ersa.errors import SolverError
+
+    late = tmp_path / "late.o"
+    commands = [["sh", "-c", "sleep 0.2; echo broken >&2; exit 1"],
+                ["sh", "-c", f"(sleep 0.5; touch {late}) & wait"]]
+    with pytest.raises(SolverError, match="broken"):
+        jit._compile(commands, tmp_path)
+    time.sleep(1.0)
+    assert not late.exists()

@@ -17,6 +17,7 @@ import functools
 import hashlib
 import os
 import shutil
+import signal
 import stat
 import struct
 import subprocess
@@ -338,7 +339,18 @@ def _build(source: str | tuple[str, ...], library: Path) -> None:
         _compile([[compiler(), *FLAGS, *inputs, "-o", str(partial), "-lm"]], Path(tmp))
         os.replace(partial, library)  # atomic: a concurrent process sees all or nothing
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        _remove_folder(Path(tmp))
+
+
+def _remove_folder(folder: Path, seconds: float = 2.0) -> None:
+    """Remove ``folder``, again while a compiler stopped a moment ago (its assembler ends
+    after the driver) may still write a last file into it."""
+    end = time.monotonic() + seconds
+    while True:
+        shutil.rmtree(folder, ignore_errors=True)
+        if not folder.exists() or time.monotonic() > end:
+            return
+        time.sleep(0.02)
 
 
 def _compile(commands: list[list[str]], folder: Path) -> None:
@@ -353,9 +365,10 @@ def _compile(commands: list[list[str]], folder: Path) -> None:
             while pending and len(running) < (os.cpu_count() or 1) and failed is None:
                 i, command = pending.pop(0)
                 log = folder / f"compiler_{i}.txt"
-                with open(log, "w") as handle:
+                with open(log, "w") as handle:  # a process group: the driver and its cc1, as
                     running.append((subprocess.Popen(command, stdout=handle, stderr=handle,
-                                                     stdin=subprocess.DEVNULL), log))
+                                                     stdin=subprocess.DEVNULL,
+                                                     process_group=0), log))
             done = [(p, log) for p, log in running if p.poll() is not None]
             for p, log in done:
                 running.remove((p, log))
@@ -369,7 +382,10 @@ def _compile(commands: list[list[str]], folder: Path) -> None:
                 time.sleep(0.02)
     finally:
         for p, _ in running:  # a failure elsewhere, or an interrupt: no compiler left behind
-            p.kill()
+            try:  # the driver's children too: an assembler went on writing into the folder
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
             p.wait()
     if failed is not None:
         raise SolverError(f"compiling generated code failed ({failed}); ERSA_JIT=0 runs "
