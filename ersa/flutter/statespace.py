@@ -246,6 +246,8 @@ def balancing(matrix: np.ndarray, sweeps: int = 100) -> np.ndarray:
     m = np.abs(np.asarray(matrix, dtype=float))
     np.fill_diagonal(m, 0.0)
     d = np.ones(m.shape[0])
+    if not np.all(np.isfinite(m)):  # nothing to balance: the caller's own checks refuse it
+        return d
     for _ in range(sweeps):  # a few sweeps converge (LAPACK loops likewise)
         changed = False
         for i in range(d.size):
