@@ -51,9 +51,23 @@ def test_tune_meets_requirements_at_every_model(example, name):
     speeds = [35.0, 42.0, 48.0]
     models = design_models(example, name, speeds=speeds, measurements=CASES[name])
     settings = TuneSettings(min_damping=0.03, max_alpha_rms=0.02)
-    result = tune_controller(models, settings, structure(damper, example.section))
+    start = structure(damper, example.section)
+    result = tune_controller(models, settings, start)
     assert result.success, result.status
     assert type(result.controller) is type(damper.controller)
+    # the objective: the mean of σ_u² over models and inputs relative to the start's,
+    # by scipy's Lyapunov solver here, also after a re-solve (ERA's case re-solves; a
+    # re-solve relative to its own start read 0.571 against 0.531); 1e-3: the NLP's
+    # covariance variables hold to IPOPT's tolerance (4e-4 measured)
+    def input_variances(p):
+        return np.concatenate([stationary_variance(
+            m.A + m.B_u @ np.array(start.gain_for(m, p)), m.B_w,
+            np.array(start.gain_for(m, p)),
+            fit_shaping_filter(Turbulence(m.speed, settings.turbulence_intensity)))
+            for m in models])
+    effort = np.mean(input_variances(result.parameters)
+                     / input_variances(start.parameters.start))
+    assert result.objective == pytest.approx(effort, rel=1e-3)
     for model in models:
         poles, built, (A, B), keep = independent_poles(example, damper, result.controller,
                                                        model.speed, model.vertex)
@@ -64,7 +78,10 @@ def test_tune_meets_requirements_at_every_model(example, name):
         sigma = math.sqrt(stationary_variance(A[np.ix_(keep, keep)], B[keep], C, shaping)[0])
         reported = [c for c in result.constraints
                     if c.name == "alpha_rms" and c.model == model.label]
-        assert reported and reported[0].value == pytest.approx(sigma, rel=1e-6)
+        # the reference itself scatters by up to 1.0e-6 relative over difference steps of
+        # 1e-3 ... 1e-7 (measured: the Lyapunov solve magnifies the differences' round-off),
+        # so 1e-6 failed on another CPU; a wrong loop or filter is off by far more
+        assert reported and reported[0].value == pytest.approx(sigma, rel=1e-5)
         assert sigma <= 0.02 * (1 + 1e-6)
     # each requirement is reported with value, bound and active flag; at the least
     # effort some pole requirement (damping ratio or decay rate) is active

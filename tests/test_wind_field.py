@@ -194,6 +194,12 @@ def test_admittance_table_fit_and_errors():
     error = np.max(np.abs(fit.magnitude_squared(fine) * np.sqrt(1 + (fine / 0.3) ** 2) - 1))
     assert error < 0.005 and fit.max_error == pytest.approx(error, abs=1e-4)
     assert fit.response(0.0) == pytest.approx(1.0)
+    # the table changed in its last bit (as another CPU's exp and log change it) fits to
+    # the same optimum: from one start, one of these eight landed at 0.44 %
+    eps = np.finfo(float).eps
+    for seed in range(8):
+        noisy = table * (1 + eps * np.random.default_rng(seed).standard_normal(k.size))
+        assert fit_admittance(k, noisy, 3).max_error == pytest.approx(fit.max_error, rel=1e-4)
     with pytest.raises(SimulationError, match="admittance table needs"):
         fit_admittance(k[:4], table[:4], 3)
     with pytest.raises(SimulationError, match="unknown admittance"):

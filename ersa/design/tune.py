@@ -76,8 +76,12 @@ RESTARTS = 3
 """Most re-solves from the solution when the tracked poles lost numpy's."""
 
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
-                 "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6}
-"""IPOPT quiet (nothing on stdout)."""
+                 "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6,
+                 "ipopt.mu_strategy": "adaptive"}
+"""IPOPT quiet (nothing on stdout). The adaptive barrier: with the monotone default, ERA's
+three-speed tuning of tests/test_tune.py failed its restoration on one CPU and ended at
+IPOPT's acceptable level with every requirement slack (effort 0.538 of the start's); the
+adaptive one reaches the optimum, 0.530 with ζ = 0.03 active."""
 
 
 @dataclass(frozen=True)
@@ -225,6 +229,14 @@ def structure(damper, section, controller=None, points: Sequence[dict] | None = 
 @lru_cache(maxsize=32)
 def _shaping(speed: float, tu: float, spectrum: str) -> ShapingFilter:
     return fit_shaping_filter(Turbulence(speed, tu, spectrum))
+
+
+def _state_covariance(A: np.ndarray, B_w: np.ndarray, shaping: ShapingFilter) -> np.ndarray:
+    """P_xx of the stable loop A in series with the shaping filter (scipy's Lyapunov)."""
+    n, nf = A.shape[0], shaping.A.shape[0]
+    Aa = np.block([[A, B_w @ shaping.C], [np.zeros((nf, n)), shaping.A]])
+    Ba = np.vstack([np.zeros((n, 1)), shaping.B])
+    return linalg.solve_continuous_lyapunov(Aa, -Ba @ Ba.T)[:n, :n]
 
 
 @dataclass(frozen=True, eq=False)
@@ -476,14 +488,24 @@ def tune_controller(models: Sequence[LinearModel], settings: TuneSettings,
     scale = np.abs(start.parameters.start)
     scale = np.where(scale > 0, scale, 1.0)
     result = _solve(models, settings, start, start.parameters.start, scale)
+    reference = start.parameters.start
     for _ in range(RESTARTS):
         # a real pair that met and left the axis cannot be followed by its variables, so
         # a requirement may fail at numpy's poles: start again from the solution, with
-        # numpy's poles there, and keep the better
-        if result.success or not np.all(np.isfinite(result.parameters)) or \
+        # numpy's poles there, and keep the better. An optimum IPOPT accepted only to its
+        # acceptable tolerance is solved again too (one such, after a failed restoration,
+        # had every requirement slack and the effort's gradient nonzero).
+        if (result.success and result.status == "Solve_Succeeded") or \
+                not np.all(np.isfinite(result.parameters)) or \
                 max(np.max(lam.real) for lam in result.poles) >= 0:
             break
-        again = _solve(models, settings, start, result.parameters, scale)
+        # the effort stays relative to the first start's, so that a restart minimises the
+        # same objective
+        again = _solve(models, settings, start, result.parameters, scale, reference)
+        if result.success:
+            if again.success and again.objective <= result.objective:
+                result = again
+            break
         if not again.success and min(again.min_damping) <= min(result.min_damping):
             break
         result = again
@@ -491,8 +513,10 @@ def tune_controller(models: Sequence[LinearModel], settings: TuneSettings,
 
 
 def _solve(models: Sequence[LinearModel], settings: TuneSettings, start: Structure,
-           p0: np.ndarray, scale: np.ndarray) -> TuneResult:
-    """One NLP from parameters p0 (θ = p / scale)."""
+           p0: np.ndarray, scale: np.ndarray,
+           reference: np.ndarray | None = None) -> TuneResult:
+    """One NLP from parameters p0 (θ = p / scale); the effort is relative to the input
+    variances at ``reference`` (default p0)."""
     nlp = _NLP()
     theta = nlp.variable("theta", p0.size, p0 / scale, -settings.gain_bound,
                          settings.gain_bound)
@@ -529,6 +553,9 @@ def _solve(models: Sequence[LinearModel], settings: TuneSettings, start: Structu
             nlp.add(Pxx[ia, ia] / settings.max_alpha_rms**2, -ca.inf, 1.0)
         rms_report.append((index, "alpha_rms", sigma_alpha, settings.max_alpha_rms))
         u_var = ca.diag(ca.mtimes([K, Pxx, K.T]))
+        if reference is not None:
+            K0 = np.array(start.gain_for(model, reference))
+            P0 = _state_covariance(model.A + model.B_u @ K0, model.B_w, shaping)
         u0 = np.maximum(np.diag(K0 @ P0 @ K0.T), 1e-300)
         limits = settings.max_input_rms
         for j, name in enumerate(model.input_names):

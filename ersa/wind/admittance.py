@@ -194,11 +194,24 @@ def fit_admittance(k: np.ndarray, chi2: np.ndarray, order: int = ADMITTANCE_ORDE
     def residual(p: np.ndarray) -> np.ndarray:
         return np.log(model(p).magnitude_squared(k)) - log_target
 
-    # poles spread over the band, zeros a few times above them (a falling magnitude)
-    start = np.log(np.concatenate([np.geomspace(k[0] * 50, k[-1] / 2, order),
-                                   np.geomspace(k[0] * 200, k[-1] * 2, order)]))
-    solution = scipy.optimize.least_squares(residual, start, method="lm")
-    fit = model(solution.x)
+    # Poles spread over the band, zeros a few times above them (a falling magnitude). The
+    # problem has several local optima, and from one start a change in the last bit of
+    # the data (another CPU's exp and log) moved the table of test_wind_field from 0.16 %
+    # to 0.44 %: the lowest of a few spreads is kept.
+    best = None
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        for low, high, zeros in ((50, 2, None), (50, 2, 4), (20, 5, 2), (100, 1, 8),
+                                 (10, 10, 3)):
+            poles = np.geomspace(k[0] * low, k[-1] / high, order)
+            above = (np.geomspace(k[0] * 200, k[-1] * 2, order) if zeros is None
+                     else poles * zeros)
+            solution = scipy.optimize.least_squares(
+                residual, np.log(np.concatenate([poles, above])), method="lm")
+            if np.isfinite(solution.cost) and (best is None or solution.cost < best.cost):
+                best = solution
+    if best is None:
+        raise SimulationError(f"the admittance fit of {name!r} found no finite optimum")
+    fit = model(best.x)
     error = float(np.max(np.abs(fit.magnitude_squared(k) / chi2 - 1.0)))
     return RationalAdmittance(tuple(sorted(fit.poles)), tuple(sorted(fit.zeros)), error,
                               fit.band, name)
