@@ -231,12 +231,13 @@ def _shaping(speed: float, tu: float, spectrum: str) -> ShapingFilter:
     return fit_shaping_filter(Turbulence(speed, tu, spectrum))
 
 
-def _state_covariance(A: np.ndarray, B_w: np.ndarray, shaping: ShapingFilter) -> np.ndarray:
-    """P_xx of the stable loop A in series with the shaping filter (scipy's Lyapunov)."""
+def _loop_covariance(A: np.ndarray, B_w: np.ndarray, shaping: ShapingFilter) -> np.ndarray:
+    """P of the stable loop A in series with the shaping filter (scipy's Lyapunov), the
+    loop's states first."""
     n, nf = A.shape[0], shaping.A.shape[0]
     Aa = np.block([[A, B_w @ shaping.C], [np.zeros((nf, n)), shaping.A]])
     Ba = np.vstack([np.zeros((n, 1)), shaping.B])
-    return linalg.solve_continuous_lyapunov(Aa, -Ba @ Ba.T)[:n, :n]
+    return linalg.solve_continuous_lyapunov(Aa, -Ba @ Ba.T)
 
 
 @dataclass(frozen=True, eq=False)
@@ -407,9 +408,8 @@ class _NLP:
         (P_xx, the start's P_xx)."""
         n, nf = A_start.shape[0], shaping.A.shape[0]
         coupling = B_w @ shaping.C
-        Aa0 = np.block([[A_start, coupling], [np.zeros((nf, n)), shaping.A]])
         Ba = np.vstack([np.zeros((n, 1)), shaping.B])
-        P0 = linalg.solve_continuous_lyapunov(Aa0, -Ba @ Ba.T)
+        P0 = _loop_covariance(A_start, B_w, shaping)
         d = np.sqrt(np.maximum(np.diag(P0), 1e-300))
         iu = np.triu_indices(n + nf)
         # variances (the diagonal) cannot be negative: excludes the indefinite Lyapunov
@@ -555,7 +555,8 @@ def _solve(models: Sequence[LinearModel], settings: TuneSettings, start: Structu
         u_var = ca.diag(ca.mtimes([K, Pxx, K.T]))
         if reference is not None:
             K0 = np.array(start.gain_for(model, reference))
-            P0 = _state_covariance(model.A + model.B_u @ K0, model.B_w, shaping)
+            n = model.A.shape[0]
+            P0 = _loop_covariance(model.A + model.B_u @ K0, model.B_w, shaping)[:n, :n]
         u0 = np.maximum(np.diag(K0 @ P0 @ K0.T), 1e-300)
         limits = settings.max_input_rms
         for j, name in enumerate(model.input_names):
