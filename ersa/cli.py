@@ -48,9 +48,17 @@ def command(name: str) -> Callable:
     return register
 
 
+_LINE_OPEN = [False]
+"""A progress line is being written: a signal that ends the command in the middle of it
+(``print`` writes the text and its newline apart) finds its own line's start here."""
+
+
 def message(text: str) -> None:
     """Progress and notes: always stderr, so ``--json`` output stays clean."""
-    print(text, file=sys.stderr, flush=True)
+    _LINE_OPEN[0] = True
+    sys.stderr.write(text + "\n")
+    sys.stderr.flush()
+    _LINE_OPEN[0] = False
 
 
 _JSON_OUT: list[list[str]] = []
@@ -1812,6 +1820,9 @@ _SIGNAL_EXIT = {signal.SIGINT: (130, "interrupted (SIGINT)"),
 def _interrupted(signum: int) -> int:
     """The one line and the exit code of a command stopped by ``signum``."""
     code, what = _SIGNAL_EXIT[signum]
+    if _LINE_OPEN[0]:  # the signal cut a progress line short: end it first
+        _LINE_OPEN[0] = False
+        sys.stderr.write("\n")
     print(f"ersa: {what}; finished work is kept", file=sys.stderr)
     return code
 

@@ -147,6 +147,41 @@ def test_signal_during_tune_ends_it_without_output(tmp_path, name, code):
     assert len(_one_line(done.stderr)) == 1, done.stderr.decode()
 
 
+class _CutStderr:
+    """Standard error whose next write stops halfway, as a signal's exception does when it
+    arrives between ``print``'s text and newline (seen once in CI: the test above read
+    'objective min-inputersa: interrupted (SIGINT)...', a line not starting 'ersa:')."""
+
+    def __init__(self):
+        self.text, self.cut = "", True
+
+    def write(self, text: str) -> int:
+        if self.cut:
+            self.cut = False
+            self.text += text[:len(text) // 2]
+            raise KeyboardInterrupt
+        self.text += text
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+
+def test_a_signal_that_cuts_a_progress_line_short_still_has_its_own_line(monkeypatch):
+    stderr = _CutStderr()
+    monkeypatch.setattr(sys, "stderr", stderr)
+    progress = "tune: 10 starts, 4 parameters, objective min-input"
+    with pytest.raises(KeyboardInterrupt):
+        cli.message(progress)
+    assert cli._interrupted(signal.SIGINT) == 130
+    assert stderr.text.splitlines() == [progress[:(len(progress) + 1) // 2],
+                                        "ersa: interrupted (SIGINT); finished work is kept"]
+    cli.message("next")  # a whole line leaves no line open
+    assert cli._interrupted(signal.SIGTERM) == 143
+    assert stderr.text.splitlines()[-2:] == ["next",
+                                             "ersa: terminated (SIGTERM); finished work is kept"]
+
+
 def _workers(argv: list) -> tuple:
     process = _spawn(argv)
     assert _wait_for(lambda: len(_children(process.pid)) >= 2, WAIT), "no workers started"
