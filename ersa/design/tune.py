@@ -553,11 +553,12 @@ def _solve(models: Sequence[LinearModel], settings: TuneSettings, start: Structu
             nlp.add(Pxx[ia, ia] / settings.max_alpha_rms**2, -ca.inf, 1.0)
         rms_report.append((index, "alpha_rms", sigma_alpha, settings.max_alpha_rms))
         u_var = ca.diag(ca.mtimes([K, Pxx, K.T]))
+        K_ref, P_ref = K0, P0
         if reference is not None:
-            K0 = np.array(start.gain_for(model, reference))
+            K_ref = np.array(start.gain_for(model, reference))
             n = model.A.shape[0]
-            P0 = _loop_covariance(model.A + model.B_u @ K0, model.B_w, shaping)[:n, :n]
-        u0 = np.maximum(np.diag(K0 @ P0 @ K0.T), 1e-300)
+            P_ref = _loop_covariance(model.A + model.B_u @ K_ref, model.B_w, shaping)[:n, :n]
+        u0 = np.maximum(np.diag(K_ref @ P_ref @ K_ref.T), 1e-300)
         limits = settings.max_input_rms
         for j, name in enumerate(model.input_names):
             sigma_u = ca.sqrt(ca.fmax(u_var[j], 0))
